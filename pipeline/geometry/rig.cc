@@ -1,0 +1,384 @@
+#include "pipeline/geometry/rig.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/persistence.hpp>
+
+namespace voxcap {
+namespace {
+
+// Reads a numeric matrix stored either as an OpenCV matrix node (rows/cols/data)
+// or as a plain sequence (flat or nested). `field` names it in errors.
+StatusOr<Eigen::MatrixXd> ReadMatrix(const cv::FileNode& node, int rows, int cols,
+                                     const std::string& field) {
+  if (node.empty() || node.isNone()) return InvalidArgumentError(field + ": missing");
+  std::vector<double> values;
+  int got_rows = -1, got_cols = -1;
+  cv::FileNode data = node;
+  if (node.isMap()) {
+    data = node["data"];
+    if (data.empty()) return InvalidArgumentError(field + ": matrix has no 'data'");
+    if (!node["rows"].isInt() || !node["cols"].isInt()) {
+      return InvalidArgumentError(field + ": matrix needs integer 'rows' and 'cols'");
+    }
+    got_rows = static_cast<int>(node["rows"]);
+    got_cols = static_cast<int>(node["cols"]);
+  }
+  auto push = [&](const cv::FileNode& v) -> Status {
+    if (!v.isReal() && !v.isInt()) {
+      return InvalidArgumentError(field + ": element is not a number");
+    }
+    values.push_back(static_cast<double>(v));
+    return OkStatus();
+  };
+  if (data.isSeq()) {
+    int nested_rows = 0;
+    for (const cv::FileNode& v : data) {
+      if (v.isSeq()) {
+        ++nested_rows;
+        for (const cv::FileNode& w : v) VOXCAP_RETURN_IF_ERROR(push(w));
+      } else {
+        VOXCAP_RETURN_IF_ERROR(push(v));
+      }
+    }
+    if (got_rows < 0 && nested_rows > 0) {
+      got_rows = nested_rows;
+      got_cols = static_cast<int>(values.size()) / nested_rows;
+    }
+  } else {
+    VOXCAP_RETURN_IF_ERROR(push(data));
+  }
+  const int n = static_cast<int>(values.size());
+  if (got_rows < 0) {
+    // Flat sequence: accept exactly rows*cols values (vectors may be either orientation).
+    got_rows = rows;
+    got_cols = n / std::max(rows, 1);
+    if (n != rows * cols) got_cols = -1;
+  }
+  const bool vector_ok = (rows == 1 || cols == 1) && got_rows * got_cols == rows * cols &&
+                         (got_rows == 1 || got_cols == 1);
+  if (!((got_rows == rows && got_cols == cols) || vector_ok) || n != rows * cols) {
+    std::ostringstream msg;
+    msg << field << ": expected " << rows << "x" << cols << " matrix, got ";
+    if (got_cols < 0) {
+      msg << n << " values";
+    } else {
+      msg << got_rows << "x" << got_cols << " (" << n << " values)";
+    }
+    return InvalidArgumentError(msg.str());
+  }
+  Eigen::MatrixXd m(rows, cols);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) m(r, c) = values[r * cols + c];
+  }
+  if (!m.allFinite()) return InvalidArgumentError(field + ": contains NaN or infinity");
+  return m;
+}
+
+StatusOr<std::vector<double>> ReadDistortion(const cv::FileNode& node, const std::string& field) {
+  if (node.empty() || node.isNone()) return std::vector<double>(5, 0.0);  // no distortion
+  cv::FileNode data = node.isMap() ? node["data"] : node;
+  std::vector<double> values;
+  if (data.isSeq()) {
+    for (const cv::FileNode& v : data) {
+      if (!v.isReal() && !v.isInt()) return InvalidArgumentError(field + ": element is not a number");
+      values.push_back(static_cast<double>(v));
+    }
+  }
+  if (values.size() != 4 && values.size() != 5 && values.size() != 8 && values.size() != 12 &&
+      values.size() != 14) {
+    return InvalidArgumentError(field + ": expected 4 or 5 coefficients (k1 k2 p1 p2 [k3]), got " +
+                                std::to_string(values.size()));
+  }
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i])) return InvalidArgumentError(field + ": contains NaN or infinity");
+    if (i >= 5 && values[i] != 0) {
+      return InvalidArgumentError(field +
+                                  ": rational/thin-prism/tilt terms (beyond k3) are not supported");
+    }
+  }
+  values.resize(5, 0.0);
+  return values;
+}
+
+const char* FirstPresent(const cv::FileNode& parent, std::initializer_list<const char*> names) {
+  for (const char* n : names) {
+    if (!parent[n].empty() && !parent[n].isNone()) return n;
+  }
+  return nullptr;
+}
+
+// Reads intrinsics + extrinsics of one camera node. `where` is the prefix for errors.
+StatusOr<Camera> ReadCameraNode(const cv::FileNode& node, const std::string& where,
+                                double translation_unit_m) {
+  Camera cam;
+  const char* k_name = FirstPresent(node, {"camera_matrix", "CameraMatrix", "K", "mtx"});
+  if (!k_name) return InvalidArgumentError(where + "camera_matrix: missing");
+  VOXCAP_ASSIGN_OR_RETURN(Eigen::MatrixXd k,
+                          ReadMatrix(node[k_name], 3, 3, where + k_name));
+  if (k(1, 0) != 0 || k(2, 0) != 0 || k(2, 1) != 0 || k(2, 2) != 1) {
+    return InvalidArgumentError(where + k_name + ": last row must be [0 0 1] and K(1,0) = 0");
+  }
+  cam.SetK(k);
+  const char* d_name =
+      FirstPresent(node, {"distortion_coefficients", "DistortionCoeffs", "D", "dist"});
+  if (d_name) {
+    VOXCAP_ASSIGN_OR_RETURN(std::vector<double> d, ReadDistortion(node[d_name], where + d_name));
+    for (int i = 0; i < 5; ++i) cam.dist[i] = d[i];
+  }
+
+  Eigen::Matrix3d r;
+  if (const char* rm = FirstPresent(node, {"rotation_matrix", "R", "Rotation_matrix"})) {
+    VOXCAP_ASSIGN_OR_RETURN(Eigen::MatrixXd m, ReadMatrix(node[rm], 3, 3, where + rm));
+    r = m;
+  } else if (const char* rv = FirstPresent(
+                 node, {"rotation_vector", "rotation_vectors", "rvec", "Rotation"})) {
+    // "Rotation" in some tools holds a 3x3 matrix, elsewhere a Rodrigues vector.
+    StatusOr<Eigen::MatrixXd> vec = ReadMatrix(node[rv], 3, 1, where + rv);
+    if (!vec.ok()) {
+      StatusOr<Eigen::MatrixXd> mat = ReadMatrix(node[rv], 3, 3, where + rv);
+      if (!mat.ok()) return vec.status();
+      r = *mat;
+    } else {
+      cv::Mat rvec = (cv::Mat_<double>(3, 1) << (*vec)(0), (*vec)(1), (*vec)(2));
+      cv::Mat rmat;
+      cv::Rodrigues(rvec, rmat);
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) r(i, j) = rmat.at<double>(i, j);
+    }
+  } else {
+    return InvalidArgumentError(where +
+                                "rotation_matrix: missing (also looked for rotation_vector, "
+                                "rotation_vectors, rvec)");
+  }
+  const char* t_name =
+      FirstPresent(node, {"translation_vector", "translation_vectors", "tvec", "T", "Translation"});
+  if (!t_name) {
+    return InvalidArgumentError(where +
+                                "translation_vector: missing (also looked for "
+                                "translation_vectors, tvec)");
+  }
+  VOXCAP_ASSIGN_OR_RETURN(Eigen::MatrixXd t, ReadMatrix(node[t_name], 3, 1, where + t_name));
+  cam.cam_from_world.linear() = r;
+  cam.cam_from_world.translation() = Eigen::Vector3d(t(0), t(1), t(2)) * translation_unit_m;
+
+  if (!node["image_width"].empty()) cam.width = static_cast<int>(node["image_width"]);
+  if (!node["image_height"].empty()) cam.height = static_cast<int>(node["image_height"]);
+  if (!node["name"].empty()) cam.name = static_cast<std::string>(node["name"]);
+  return cam;
+}
+
+void WriteMatrix(cv::FileStorage& fs, const std::string& key, const Eigen::MatrixXd& m) {
+  cv::Mat mat(static_cast<int>(m.rows()), static_cast<int>(m.cols()), CV_64F);
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) mat.at<double>(r, c) = m(r, c);
+  fs << key << mat;
+}
+
+int FormatFlag(const std::string& hint) {
+  std::string ext = hint;
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext == ".json") return cv::FileStorage::FORMAT_JSON;
+  if (ext == ".xml") return cv::FileStorage::FORMAT_XML;
+  if (ext == ".yaml" || ext == ".yml") return cv::FileStorage::FORMAT_YAML;
+  return -1;
+}
+
+StatusOr<Rig> ParseRigStorage(cv::FileStorage& fs, const std::string& name) {
+  Rig rig;
+  const std::string pre = name + ": ";
+  double unit = 1.0;
+  if (!fs["translation_unit_m"].empty()) unit = static_cast<double>(fs["translation_unit_m"]);
+  if (!(unit > 0) || !std::isfinite(unit)) {
+    return InvalidArgumentError(pre + "translation_unit_m: must be a positive number");
+  }
+  cv::FileNode cams = fs["cameras"];
+  if (cams.empty() || cams.isNone()) {
+    // A single-camera OpenCV calibration file is a one-camera rig.
+    if (!fs["camera_matrix"].empty()) {
+      VOXCAP_ASSIGN_OR_RETURN(Camera cam, ReadCameraNode(fs.root(), pre, unit));
+      rig.cameras.push_back(std::move(cam));
+    } else {
+      return InvalidArgumentError(pre + "cameras: missing");
+    }
+  } else {
+    if (!cams.isSeq()) return InvalidArgumentError(pre + "cameras: must be a sequence");
+    int i = 0;
+    for (const cv::FileNode& c : cams) {
+      const std::string where = pre + "cameras[" + std::to_string(i) + "].";
+      VOXCAP_ASSIGN_OR_RETURN(Camera cam, ReadCameraNode(c, where, unit));
+      if (cam.name.empty()) cam.name = "cam" + std::to_string(i);
+      rig.cameras.push_back(std::move(cam));
+      ++i;
+    }
+  }
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    Status s = rig.cameras[i].Check();
+    if (!s.ok()) {
+      return s.WithPrefix(name + ": cameras[" + std::to_string(i) + "] (" + rig.cameras[i].name +
+                          ")");
+    }
+  }
+  cv::FileNode vol = fs["volume"];
+  if (!vol.empty() && !vol.isNone()) {
+    Volume v;
+    VOXCAP_ASSIGN_OR_RETURN(Eigen::MatrixXd mc,
+                            ReadMatrix(vol["min_corner"], 3, 1, pre + "volume.min_corner"));
+    v.min_corner = Eigen::Vector3d(mc(0), mc(1), mc(2));
+    if (!vol["voxel_size"].isReal() && !vol["voxel_size"].isInt()) {
+      return InvalidArgumentError(pre + "volume.voxel_size: missing or not a number");
+    }
+    v.voxel_size = static_cast<double>(vol["voxel_size"]);
+    VOXCAP_ASSIGN_OR_RETURN(Eigen::MatrixXd d, ReadMatrix(vol["dims"], 3, 1, pre + "volume.dims"));
+    for (int i = 0; i < 3; ++i) {
+      if (d(i) != std::floor(d(i)) || d(i) > 1e6) {
+        return InvalidArgumentError(pre + "volume.dims: must be whole numbers");
+      }
+      v.dims[i] = static_cast<int>(d(i));
+    }
+    Status s = v.Check();
+    if (!s.ok()) return s.WithPrefix(name);
+    rig.volume = v;
+  }
+  if (rig.cameras.empty()) return InvalidArgumentError(pre + "cameras: the rig has no cameras");
+  return rig;
+}
+
+// OpenCV's message minus its source location, with the document line if given.
+std::string CvParseMessage(const cv::Exception& e, int line_shift) {
+  std::string msg = e.err;
+  static const std::regex kLine(R"(\((\d+)\): )");
+  std::smatch m;
+  const std::string what = e.what();
+  std::string::const_iterator begin = what.begin();
+  int line = -1;
+  while (std::regex_search(begin, what.end(), m, kLine)) {
+    line = std::stoi(m[1]);
+    begin = m[0].second;
+  }
+  if (line >= 0) msg += " (line " + std::to_string(std::max(1, line - line_shift)) + ")";
+  return msg;
+}
+
+}  // namespace
+
+Status Rig::Check() const {
+  if (cameras.empty()) return InvalidArgumentError("cameras: the rig has no cameras");
+  for (size_t i = 0; i < cameras.size(); ++i) {
+    Status s = cameras[i].Check();
+    if (!s.ok()) return s.WithPrefix("cameras[" + std::to_string(i) + "]");
+  }
+  if (volume) return volume->Check();
+  return OkStatus();
+}
+
+StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
+                       const std::string& name) {
+  const int fmt = FormatFlag(format_hint);
+  if (fmt < 0) {
+    return InvalidArgumentError(name + ": unknown rig format '" + format_hint +
+                                "' (use .yaml, .yml, .json or .xml)");
+  }
+  // OpenCV's YAML reader insists on a "%YAML" directive; hand-written files often
+  // lack it, so add one (and report line numbers of the original text).
+  std::string doc = text;
+  int line_shift = 0;
+  if (fmt == cv::FileStorage::FORMAT_YAML && doc.rfind("%YAML", 0) != 0) {
+    doc = "%YAML:1.0\n" + doc;
+    line_shift = 1;
+  }
+  try {
+    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | fmt);
+    if (!fs.isOpened()) return InvalidArgumentError(name + ": not a readable rig document");
+    return ParseRigStorage(fs, name);
+  } catch (const cv::Exception& e) {
+    return InvalidArgumentError(name + ": parse error: " + CvParseMessage(e, line_shift));
+  }
+}
+
+StatusOr<Rig> ReadRig(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFoundError(path + ": cannot open rig file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ParseRig(ss.str(), std::filesystem::path(path).extension().string(), path);
+}
+
+StatusOr<std::string> SerializeRig(const Rig& rig, const std::string& format_hint) {
+  const int fmt = FormatFlag(format_hint);
+  if (fmt < 0) return InvalidArgumentError("unknown rig format '" + format_hint + "'");
+  VOXCAP_RETURN_IF_ERROR(rig.Check());
+  try {
+    cv::FileStorage fs(format_hint, cv::FileStorage::WRITE | cv::FileStorage::MEMORY | fmt);
+    fs << "voxcap_rig_version" << 1;
+    fs << "translation_unit_m" << 1.0;
+    fs << "cameras" << "[";
+    for (const Camera& c : rig.cameras) {
+      fs << "{";
+      fs << "name" << c.name;
+      fs << "image_width" << c.width << "image_height" << c.height;
+      WriteMatrix(fs, "camera_matrix", c.K());
+      Eigen::MatrixXd d(1, 5);
+      for (int i = 0; i < 5; ++i) d(0, i) = c.dist[i];
+      WriteMatrix(fs, "distortion_coefficients", d);
+      WriteMatrix(fs, "rotation_matrix", c.cam_from_world.linear());
+      WriteMatrix(fs, "translation_vector", Eigen::MatrixXd(c.cam_from_world.translation()));
+      fs << "}";
+    }
+    fs << "]";
+    if (rig.volume) {
+      const Volume& v = *rig.volume;
+      fs << "volume" << "{";
+      fs << "min_corner" << std::vector<double>{v.min_corner.x(), v.min_corner.y(),
+                                                 v.min_corner.z()};
+      fs << "voxel_size" << v.voxel_size;
+      fs << "dims" << std::vector<int>{v.dims.x(), v.dims.y(), v.dims.z()};
+      fs << "}";
+    }
+    return fs.releaseAndGetString();
+  } catch (const cv::Exception& e) {
+    return InternalError("writing rig: " + e.err);
+  }
+}
+
+Status WriteRig(const Rig& rig, const std::string& path) {
+  VOXCAP_ASSIGN_OR_RETURN(std::string text,
+                          SerializeRig(rig, std::filesystem::path(path).extension().string()));
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return UnavailableError(path + ": cannot write rig file");
+    out << text;
+    if (!out.flush()) return UnavailableError(path + ": write failed");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);  // atomic replace: a crash never leaves half a rig
+  if (ec) return UnavailableError(path + ": " + ec.message());
+  return OkStatus();
+}
+
+StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileOptions& options) {
+  if (!std::filesystem::exists(path)) return NotFoundError(path + ": cannot open camera file");
+  try {
+    cv::FileStorage fs(path, cv::FileStorage::READ);
+    if (!fs.isOpened()) return InvalidArgumentError(path + ": not a readable OpenCV file");
+    VOXCAP_ASSIGN_OR_RETURN(Camera cam,
+                            ReadCameraNode(fs.root(), path + ": ", options.translation_unit_m));
+    if (cam.width == 0) cam.width = options.width;
+    if (cam.height == 0) cam.height = options.height;
+    if (!options.name.empty()) cam.name = options.name;
+    Status s = cam.Check();
+    if (!s.ok()) return s.WithPrefix(path);
+    return cam;
+  } catch (const cv::Exception& e) {
+    return InvalidArgumentError(path + ": parse error: " + CvParseMessage(e, 0));
+  }
+}
+
+}  // namespace voxcap
