@@ -1,0 +1,81 @@
+// Scene description files (YAML, docs/scene-format.md): the rig, the volume,
+// the room, the people (motion, placement, build, clothing), lighting drift,
+// shadows, sensor noise and JPEG quality of one synthetic capture.
+//
+//   StatusOr<SceneSpec> scene = LoadScene("scenes/two_people.yaml");
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pipeline/geometry/rig.h"
+#include "pipeline/util/status.h"
+#include "sim/body.h"
+#include "sim/mocap.h"
+
+namespace voxcap {
+
+struct PersonSpec {
+  std::string name;
+  std::string bvh;                   // resolved path
+  MocapOptions mocap;                // unit/up overrides
+  Eigen::Vector2d position{0, 0};    // where the clip's first pelvis position lands (m)
+  double heading_deg = 0;            // facing at the first frame, counter-clockwise from +X
+  double time_offset_s = 0;          // clip time at scene time 0
+  double speed = 1.0;                // playback speed
+  bool loop = false;                 // loop the clip (else hold its last frame)
+  Build build = Build::kAverage;
+  double height_m = 0;               // 0 = the clip's own height
+  Clothing clothing;
+  double enter_s = -1e9;             // present in the room from ...
+  double leave_s = 1e9;              // ... until (seconds of scene time)
+};
+
+struct RingSpec {
+  int cameras = 8;
+  double radius_m = 4.0;
+  double height_m = 2.6;
+  Eigen::Vector3d target{0, 0, 1.0};
+  int width = 640;
+  int height = 480;
+  double hfov_deg = 68;
+  std::array<double, 5> distortion{};
+  double yaw_jitter_deg = 0;
+};
+
+struct SceneSpec {
+  std::string name = "scene";
+  std::string path;  // the file it came from
+  uint64_t seed = 1;
+  double fps = 30;
+  int num_frames = 30;
+  int num_background_frames = 10;
+  Rig rig;                  // cameras (+ volume)
+  std::optional<RingSpec> ring;  // how the rig was generated, if it was
+  Eigen::Vector3d room_size{10, 10, 3.2};  // x, y extent centred on the origin; height
+  std::vector<PersonSpec> people;
+  double light_drift = 0.25;     // relative gain amplitude
+  double light_period_s = 6.0;
+  Eigen::Vector3d light_dir{0.35, 0.25, -1.0};
+  double ambient = 0.45;
+  double shadow_strength = 0.45;
+  double shadow_softness_m = 0.25;
+  double noise_sigma = 3.0;  // grey levels
+  int jpeg_quality = 85;
+};
+
+// Paths inside the scene resolve against the scene file's folder, then the
+// project's data folder (VOXCAP_DATA_DIR, default <source>/data).
+StatusOr<SceneSpec> LoadScene(const std::string& path);
+StatusOr<SceneSpec> ParseScene(const std::string& yaml_text, const std::string& name,
+                               const std::string& base_dir);
+
+// N cameras on a circle looking at the target (the studio's default rig).
+Rig MakeRingRig(const RingSpec& ring, uint64_t seed);
+
+std::string DataDir();
+
+}  // namespace voxcap

@@ -1,0 +1,478 @@
+#include "sim/studio.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include <tbb/parallel_for.h>
+
+namespace voxcap {
+namespace {
+
+// ---------- procedural textures (deterministic, no image files needed) ----------
+
+inline uint32_t HashU(int32_t x, int32_t y, uint32_t seed) {
+  uint32_t h = static_cast<uint32_t>(x) * 0x8da6b343u ^ static_cast<uint32_t>(y) * 0xd8163841u ^
+               seed * 0xcb1ab31fu;
+  h ^= h >> 13;
+  h *= 0x5bd1e995u;
+  h ^= h >> 15;
+  return h;
+}
+inline float Hash01(int32_t x, int32_t y, uint32_t seed) {
+  return (HashU(x, y, seed) & 0xffffff) / 16777216.0f;
+}
+float ValueNoise(float x, float y, uint32_t seed) {
+  const float fx = std::floor(x), fy = std::floor(y);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  float u = x - fx, v = y - fy;
+  u = u * u * (3 - 2 * u);
+  v = v * v * (3 - 2 * v);
+  const float a = Hash01(ix, iy, seed), b = Hash01(ix + 1, iy, seed);
+  const float c = Hash01(ix, iy + 1, seed), d = Hash01(ix + 1, iy + 1, seed);
+  return (a * (1 - u) + b * u) * (1 - v) + (c * (1 - u) + d * u) * v;
+}
+float Fbm(float x, float y, uint32_t seed) {
+  float sum = 0, amp = 0.5f, f = 1;
+  for (int o = 0; o < 4; ++o) {
+    sum += amp * ValueNoise(x * f, y * f, seed + o);
+    amp *= 0.5f;
+    f *= 2.03f;
+  }
+  return sum;  // ~[0, 0.94]
+}
+
+Eigen::Vector3f FloorAlbedo(float x, float y) {
+  // 0.5 m tiles with grout lines, a tint per tile and a fine mottle.
+  const float tile = 0.5f;
+  const float tx = x / tile, ty = y / tile;
+  const int ix = static_cast<int>(std::floor(tx)), iy = static_cast<int>(std::floor(ty));
+  const float gx = std::min(tx - ix, ix + 1 - tx) * tile, gy = std::min(ty - iy, iy + 1 - ty) * tile;
+  if (gx < 0.006f || gy < 0.006f) return {0.30f, 0.29f, 0.27f};
+  const float tint = 0.88f + 0.24f * Hash01(ix, iy, 17);
+  const float mottle = 0.85f + 0.3f * Fbm(x * 12, y * 12, 5);
+  const Eigen::Vector3f base(0.62f, 0.54f, 0.43f);
+  return base * tint * mottle;
+}
+
+Eigen::Vector3f WallAlbedo(int wall, float u, float z) {
+  static const Eigen::Vector3f kPaint[4] = {
+      {0.70f, 0.72f, 0.66f}, {0.74f, 0.70f, 0.60f}, {0.62f, 0.68f, 0.74f}, {0.72f, 0.66f, 0.68f}};
+  if (z < 0.12f) return {0.25f, 0.18f, 0.12f};  // baseboard
+  if (std::abs(z - 1.0f) < 0.025f) return {0.45f, 0.36f, 0.28f};  // chair rail
+  // Posters: one every 2.1 m along the wall, each its own colour and pattern.
+  const float period = 2.1f;
+  const int k = static_cast<int>(std::floor(u / period));
+  const float lu = u - k * period;
+  if (lu > 0.5f && lu < 1.25f && z > 1.25f && z < 2.0f) {
+    const uint32_t h = HashU(k, wall, 99);
+    Eigen::Vector3f c(0.2f + 0.6f * ((h & 255) / 255.f), 0.2f + 0.6f * (((h >> 8) & 255) / 255.f),
+                      0.2f + 0.6f * (((h >> 16) & 255) / 255.f));
+    const bool stripe = static_cast<int>(std::floor((z - 1.25f) / 0.09f)) % 2 == 0;
+    if (lu < 0.54f || lu > 1.21f || z < 1.29f || z > 1.96f) return {0.9f, 0.9f, 0.88f};  // frame
+    return stripe ? c : Eigen::Vector3f(0.85f * c.y(), 0.85f * c.z(), 0.85f * c.x());
+  }
+  const float mottle = 0.9f + 0.2f * Fbm(u * 6, z * 6, 40 + wall);
+  return kPaint[wall & 3] * mottle;
+}
+
+// Standard normal samples; noise indexes this with a fast RNG (a Box-Muller per
+// pixel and channel would cost more than the rest of the render).
+const std::vector<float>& GaussTable() {
+  static const std::vector<float> table = [] {
+    std::mt19937 rng(12345);
+    std::normal_distribution<float> n(0, 1);
+    std::vector<float> t(1 << 16);
+    for (float& v : t) v = n(rng);
+    return t;
+  }();
+  return table;
+}
+
+inline uint64_t SplitMix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+inline float Smoothstep(float e0, float e1, float x) {
+  const float t = std::clamp((x - e0) / (e1 - e0), 0.0f, 1.0f);
+  return t * t * (3 - 2 * t);
+}
+
+float SegmentDistance2D(const Eigen::Vector2f& p, const Eigen::Vector2f& a,
+                        const Eigen::Vector2f& b) {
+  const Eigen::Vector2f ab = b - a;
+  const float l2 = ab.squaredNorm();
+  const float t = l2 > 0 ? std::clamp((p - a).dot(ab) / l2, 0.0f, 1.0f) : 0.0f;
+  return (p - (a + t * ab)).norm();
+}
+
+}  // namespace
+
+float FloorShadow::At(float x, float y) const {
+  const int i = static_cast<int>((x - origin.x()) / cell);
+  const int j = static_cast<int>((y - origin.y()) / cell);
+  if (x < origin.x() || y < origin.y() || i >= nx || j >= ny) return 1.0f;
+  return shade[static_cast<size_t>(j) * nx + i];
+}
+
+// Everything about one camera that does not change between frames.
+struct Studio::ViewCache {
+  int w = 0, h = 0;
+  Eigen::Vector3f centre;
+  std::vector<Eigen::Vector3f> rays;       // unit world direction per pixel
+  std::vector<Eigen::Vector3f> base;       // lit room colour per pixel (before gain)
+  std::vector<Eigen::Vector2f> floor_xy;   // floor point per pixel; NaN if not floor
+};
+
+Studio::~Studio() = default;
+
+StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
+  std::unique_ptr<Studio> s(new Studio());
+  s->scene_ = scene;
+  VOXCAP_RETURN_IF_ERROR(scene.rig.Check().WithPrefix(scene.path + ": rig"));
+  if (!scene.rig.volume) return InvalidArgumentError(scene.path + ": no volume");
+  for (const PersonSpec& p : scene.people) {
+    StatusOr<MocapClip> clip = LoadMocapClip(p.bvh, p.mocap);
+    if (!clip.ok()) return clip.status().WithPrefix(scene.path + ": person '" + p.name + "'");
+    s->clips_.push_back(std::move(*clip));
+  }
+  for (size_t i = 0; i < scene.people.size(); ++i) {
+    const PersonSpec& p = scene.people[i];
+    const MocapClip& clip = s->clips_[i];
+    double t0 = p.time_offset_s;
+    if (p.loop && clip.Duration() > 0) t0 = std::fmod(std::fmod(t0, clip.Duration()) + clip.Duration(), clip.Duration());
+    const BodyPoints b0 = clip.Sample(t0);
+    const Eigen::Vector3d f0 = FacingDirection(b0);
+    const double scale = p.height_m > 0 ? p.height_m / clip.height_m : 1.0;
+    const double yaw = p.heading_deg * M_PI / 180 - std::atan2(f0.y(), f0.x());
+    Eigen::Affine3d t = Eigen::Affine3d::Identity();
+    t.translate(Eigen::Vector3d(p.position.x(), p.position.y(), 0));
+    t.rotate(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+    t.scale(scale);
+    t.translate(Eigen::Vector3d(-b0[kPelvis].x(), -b0[kPelvis].y(), 0));
+    s->placement_.push_back(t);
+    s->scale_.push_back(scale);
+  }
+
+  // Static room per view: ray per pixel (lens distortion included), first hit
+  // with the room box, its texture and its light.
+  const Eigen::Vector3f light = scene.light_dir.cast<float>();
+  const float ambient = static_cast<float>(scene.ambient);
+  const float hx = static_cast<float>(scene.room_size.x() / 2);
+  const float hy = static_cast<float>(scene.room_size.y() / 2);
+  const float hz = static_cast<float>(scene.room_size.z());
+  for (const Camera& cam : scene.rig.cameras) {
+    auto vc = std::make_unique<ViewCache>();
+    vc->w = cam.width;
+    vc->h = cam.height;
+    vc->centre = cam.CenterWorld().cast<float>();
+    const size_t n = static_cast<size_t>(cam.width) * cam.height;
+    vc->rays.resize(n);
+    vc->base.resize(n);
+    vc->floor_xy.resize(n);
+    const Eigen::Vector3f o = vc->centre;
+    tbb::parallel_for(0, cam.height, [&](int y) {
+      for (int x = 0; x < cam.width; ++x) {
+        const size_t i = static_cast<size_t>(y) * cam.width + x;
+        const Eigen::Vector3f d = cam.RayWorld(Eigen::Vector2d(x, y)).cast<float>();
+        vc->rays[i] = d;
+        vc->floor_xy[i] = Eigen::Vector2f(NAN, NAN);
+        // Nearest of the six faces whose hit point lies on the face.
+        float best = std::numeric_limits<float>::infinity();
+        int face = -1;
+        const float planes[6] = {0, hz, -hx, hx, -hy, hy};
+        const int axis[6] = {2, 2, 0, 0, 1, 1};
+        for (int f = 0; f < 6; ++f) {
+          const float dd = d[axis[f]];
+          if (std::abs(dd) < 1e-9f) continue;
+          const float t = (planes[f] - o[axis[f]]) / dd;
+          if (!(t > 1e-4f) || t >= best) continue;
+          const Eigen::Vector3f p = o + t * d;
+          if (std::abs(p.x()) > hx + 1e-3f || std::abs(p.y()) > hy + 1e-3f || p.z() < -1e-3f ||
+              p.z() > hz + 1e-3f) {
+            continue;
+          }
+          best = t;
+          face = f;
+        }
+        Eigen::Vector3f colour(0.5f, 0.5f, 0.5f);
+        if (face >= 0) {
+          const Eigen::Vector3f p = o + best * d;
+          if (face == 0) {
+            vc->floor_xy[i] = p.head<2>();
+            colour = FloorAlbedo(p.x(), p.y()) * (ambient + (1 - ambient) * -light.z());
+          } else if (face == 1) {
+            colour = Eigen::Vector3f(0.80f, 0.80f, 0.78f) * 0.85f;
+          } else {
+            const int wall = face - 2;
+            const float u = axis[face] == 0 ? p.y() : p.x();
+            Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+            normal[axis[face]] = planes[face] > 0 ? -1.0f : 1.0f;  // into the room
+            const float diffuse = std::max(0.0f, -normal.dot(light));
+            colour = WallAlbedo(wall, u, p.z()) * (ambient + 0.25f + (1 - ambient) * diffuse);
+          }
+        }
+        vc->base[i] = colour;
+      }
+    });
+    s->views_.push_back(std::move(vc));
+  }
+  return s;
+}
+
+double Studio::Gain(double t) const {
+  return 1.0 + scene_.light_drift * std::sin(2 * M_PI * t / scene_.light_period_s);
+}
+
+FrameTruth Studio::Truth(int frame) const {
+  FrameTruth truth;
+  truth.frame = frame;
+  truth.time_s = frame / scene_.fps;
+  truth.timestamp_us = std::llround(truth.time_s * 1e6);
+  for (size_t i = 0; i < scene_.people.size(); ++i) {
+    const PersonSpec& p = scene_.people[i];
+    if (truth.time_s < p.enter_s || truth.time_s >= p.leave_s) continue;
+    const MocapClip& clip = clips_[i];
+    double tc = p.time_offset_s + truth.time_s * p.speed;
+    if (p.loop && clip.Duration() > 0) {
+      tc = std::fmod(std::fmod(tc, clip.Duration()) + clip.Duration(), clip.Duration());
+    }
+    PersonTruth person;
+    person.id = static_cast<int>(i) + 1;
+    const BodyPoints local = clip.Sample(tc);
+    for (int k = 0; k < kNumBodyPoints; ++k) person.points[k] = placement_[i] * local[k];
+    BodyShape shape;
+    shape.build = p.build;
+    shape.height_m = clip.height_m * scale_[i];
+    person.body = BuildBody(person.points, shape);
+    truth.people.push_back(std::move(person));
+  }
+
+  // Soft shadows: each capsule projected along the light onto the floor; the
+  // penumbra widens and the shadow fades with the capsule's height.
+  auto shadow = std::make_shared<FloorShadow>();
+  const Eigen::Vector3f light = scene_.light_dir.cast<float>();
+  const float soft = static_cast<float>(scene_.shadow_softness_m);
+  Eigen::Vector2f lo(1e9f, 1e9f), hi(-1e9f, -1e9f);
+  struct Proj {
+    Eigen::Vector2f a, b;
+    float r, w, strength;
+  };
+  std::vector<Proj> proj;
+  for (const PersonTruth& p : truth.people) {
+    for (const Capsule& c : p.body) {
+      auto onto_floor = [&](const Eigen::Vector3f& q) -> Eigen::Vector2f {
+        return (q - (std::max(q.z(), 0.0f) / light.z()) * light).head<2>();
+      };
+      const float h = std::max(0.0f, 0.5f * (c.a.z() + c.b.z()));
+      Proj pr{onto_floor(c.a), onto_floor(c.b), c.radius, 0.02f + soft * std::min(h, 2.0f) / 2,
+              std::exp(-0.35f * h)};
+      const float m = pr.r + pr.w;
+      lo = lo.cwiseMin(pr.a.cwiseMin(pr.b) - Eigen::Vector2f(m, m));
+      hi = hi.cwiseMax(pr.a.cwiseMax(pr.b) + Eigen::Vector2f(m, m));
+      proj.push_back(pr);
+    }
+  }
+  if (!proj.empty()) {
+    shadow->origin = lo;
+    shadow->nx = static_cast<int>(std::ceil((hi.x() - lo.x()) / shadow->cell)) + 1;
+    shadow->ny = static_cast<int>(std::ceil((hi.y() - lo.y()) / shadow->cell)) + 1;
+    std::vector<float> light_left(static_cast<size_t>(shadow->nx) * shadow->ny, 1.0f);
+    for (const Proj& pr : proj) {
+      const float m = pr.r + pr.w;
+      const Eigen::Vector2f a = pr.a.cwiseMin(pr.b) - Eigen::Vector2f(m, m) - lo;
+      const Eigen::Vector2f b = pr.a.cwiseMax(pr.b) + Eigen::Vector2f(m, m) - lo;
+      const int i0 = std::max(0, static_cast<int>(a.x() / shadow->cell));
+      const int j0 = std::max(0, static_cast<int>(a.y() / shadow->cell));
+      const int i1 = std::min(shadow->nx - 1, static_cast<int>(b.x() / shadow->cell) + 1);
+      const int j1 = std::min(shadow->ny - 1, static_cast<int>(b.y() / shadow->cell) + 1);
+      for (int j = j0; j <= j1; ++j) {
+        for (int i = i0; i <= i1; ++i) {
+          const Eigen::Vector2f q = lo + Eigen::Vector2f((i + 0.5f) * shadow->cell,
+                                                         (j + 0.5f) * shadow->cell);
+          const float d = SegmentDistance2D(q, pr.a, pr.b);
+          const float occ = (1 - Smoothstep(pr.r - pr.w, pr.r + pr.w, d)) * pr.strength;
+          light_left[static_cast<size_t>(j) * shadow->nx + i] *= 1 - occ;
+        }
+      }
+    }
+    shadow->shade.resize(light_left.size());
+    const float k = static_cast<float>(scene_.shadow_strength);
+    for (size_t i = 0; i < light_left.size(); ++i) shadow->shade[i] = 1 - k * (1 - light_left[i]);
+  }
+  truth.shadow = std::move(shadow);
+  return truth;
+}
+
+void Studio::RenderView(const FrameTruth& truth, int view, cv::Mat* bgr, cv::Mat* ids) const {
+  const uint64_t seed = SplitMix(scene_.seed ^ SplitMix(truth.frame * 131 + view + 1));
+  Render(truth, truth.time_s, seed, view, bgr, ids);
+}
+
+void Studio::RenderBackground(int k, int view, cv::Mat* bgr) const {
+  FrameTruth empty;
+  empty.frame = -1 - k;
+  const double t = -(scene_.num_background_frames - k) / scene_.fps;
+  const uint64_t seed = SplitMix(scene_.seed ^ SplitMix(0xb9ull << 40 | (k * 131 + view + 1)));
+  Render(empty, t, seed, view, bgr, nullptr);
+}
+
+void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int view,
+                    cv::Mat* bgr, cv::Mat* ids) const {
+  const ViewCache& vc = *views_[view];
+  const Camera& cam = scene_.rig.cameras[view];
+  const int w = vc.w, h = vc.h;
+  bgr->create(h, w, CV_8UC3);
+  if (ids) {
+    ids->create(h, w, CV_8UC1);
+    ids->setTo(0);
+  }
+  // People: per capsule, rays inside its projected bounding box only.
+  thread_local std::vector<float> depth;
+  thread_local std::vector<int32_t> hit;  // person << 8 | capsule, -1 = none
+  depth.assign(static_cast<size_t>(w) * h, std::numeric_limits<float>::infinity());
+  hit.assign(static_cast<size_t>(w) * h, -1);
+  for (size_t pi = 0; pi < truth.people.size(); ++pi) {
+    const std::vector<Capsule>& body = truth.people[pi].body;
+    for (size_t ci = 0; ci < body.size(); ++ci) {
+      const Capsule& c = body[ci];
+      const Eigen::Vector3f lo = c.a.cwiseMin(c.b).array() - c.radius;
+      const Eigen::Vector3f hi = c.a.cwiseMax(c.b).array() + c.radius;
+      double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
+      bool behind = false, any_front = false;
+      // A 3x3x3 lattice on the box: with lens distortion the box's edges bow, so
+      // corners alone could miss the outermost pixels.
+      for (int k = 0; k < 27; ++k) {
+        const Eigen::Vector3f f(0.5f * (k % 3), 0.5f * ((k / 3) % 3), 0.5f * (k / 9));
+        const Eigen::Vector3d q = (lo.array() + f.array() * (hi - lo).array()).matrix().cast<double>();
+        const Eigen::Vector3d qc = cam.cam_from_world * q;
+        if (qc.z() < 0.05) {
+          behind = true;
+          continue;
+        }
+        any_front = true;
+        Eigen::Vector2d px;
+        cam.ProjectCam(qc, &px);
+        x0 = std::min(x0, px.x());
+        y0 = std::min(y0, px.y());
+        x1 = std::max(x1, px.x());
+        y1 = std::max(y1, px.y());
+      }
+      if (!any_front) continue;
+      int bx0, by0, bx1, by1;
+      if (behind) {
+        bx0 = 0, by0 = 0, bx1 = w - 1, by1 = h - 1;
+      } else {
+        bx0 = std::max(0, static_cast<int>(std::floor(x0)) - 2);
+        by0 = std::max(0, static_cast<int>(std::floor(y0)) - 2);
+        bx1 = std::min(w - 1, static_cast<int>(std::ceil(x1)) + 2);
+        by1 = std::min(h - 1, static_cast<int>(std::ceil(y1)) + 2);
+      }
+      if (bx0 > bx1 || by0 > by1) continue;
+      for (int y = by0; y <= by1; ++y) {
+        for (int x = bx0; x <= bx1; ++x) {
+          const size_t i = static_cast<size_t>(y) * w + x;
+          const float tt = IntersectCapsule(c, vc.centre, vc.rays[i]);
+          if (tt > 0 && tt < depth[i]) {
+            depth[i] = tt;
+            hit[i] = static_cast<int32_t>(pi << 8 | ci);
+          }
+        }
+      }
+    }
+  }
+
+  const float gain = static_cast<float>(Gain(t));
+  const Eigen::Vector3f light = scene_.light_dir.cast<float>();
+  const float ambient = static_cast<float>(scene_.ambient);
+  const float sigma = static_cast<float>(scene_.noise_sigma);
+  const std::vector<float>& gauss = GaussTable();
+  const FloorShadow* shadow = truth.shadow.get();
+  uint64_t rng = noise_seed | 1;
+  for (int y = 0; y < h; ++y) {
+    uint8_t* out = bgr->ptr<uint8_t>(y);
+    uint8_t* id_row = ids ? ids->ptr<uint8_t>(y) : nullptr;
+    for (int x = 0; x < w; ++x) {
+      const size_t i = static_cast<size_t>(y) * w + x;
+      Eigen::Vector3f c;
+      const int32_t hv = hit[i];
+      if (hv >= 0) {
+        const PersonTruth& person = truth.people[hv >> 8];
+        const Capsule& cap = person.body[hv & 255];
+        const Eigen::Vector3f p = vc.centre + depth[i] * vc.rays[i];
+        const Eigen::Vector3f n = CapsuleNormal(cap, p);
+        const float diffuse = std::max(0.0f, -n.dot(light));
+        // A faint fabric/skin texture so people are not flat colour.
+        const float tex = 0.93f + 0.14f * ValueNoise(p.x() * 40 + p.z() * 7, p.y() * 40 + p.z() * 31,
+                                                      static_cast<uint32_t>(person.id));
+        c = scene_.people[person.id - 1].clothing.PartColour(cap.part) *
+            (ambient + (1 - ambient) * diffuse) * tex;
+        if (id_row) id_row[x] = static_cast<uint8_t>(person.id);
+      } else {
+        c = vc.base[i];
+        const Eigen::Vector2f& f = vc.floor_xy[i];
+        if (shadow && shadow->nx > 0 && !std::isnan(f.x())) c *= shadow->At(f.x(), f.y());
+      }
+      c *= gain * 255.0f;
+      if (sigma > 0) {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        c.x() += sigma * gauss[rng & 0xffff];
+        c.y() += sigma * gauss[(rng >> 16) & 0xffff];
+        c.z() += sigma * gauss[(rng >> 32) & 0xffff];
+      }
+      out[3 * x + 0] = static_cast<uint8_t>(std::clamp(c.z() + 0.5f, 0.0f, 255.0f));
+      out[3 * x + 1] = static_cast<uint8_t>(std::clamp(c.y() + 0.5f, 0.0f, 255.0f));
+      out[3 * x + 2] = static_cast<uint8_t>(std::clamp(c.x() + 0.5f, 0.0f, 255.0f));
+    }
+  }
+}
+
+VoxelTruth Studio::Voxels(const FrameTruth& truth) const {
+  const Volume& vol = volume();
+  VoxelTruth out;
+  out.labels.assign(vol.NumVoxels(), 0);
+  out.per_person.resize(truth.people.size());
+  thread_local std::vector<float> best;
+  best.assign(vol.NumVoxels(), 0.0f);
+  const float vs = static_cast<float>(vol.voxel_size);
+  const Eigen::Vector3f mn = vol.min_corner.cast<float>();
+  for (size_t pi = 0; pi < truth.people.size(); ++pi) {
+    for (const Capsule& c : truth.people[pi].body) {
+      const Eigen::Vector3f lo = c.a.cwiseMin(c.b).array() - c.radius;
+      const Eigen::Vector3f hi = c.a.cwiseMax(c.b).array() + c.radius;
+      Eigen::Vector3i i0, i1;
+      for (int k = 0; k < 3; ++k) {
+        i0[k] = std::max(0, static_cast<int>(std::floor((lo[k] - mn[k]) / vs - 0.5f)));
+        i1[k] = std::min(vol.dims[k] - 1, static_cast<int>(std::ceil((hi[k] - mn[k]) / vs - 0.5f)));
+      }
+      for (int z = i0.z(); z <= i1.z(); ++z) {
+        for (int y = i0.y(); y <= i1.y(); ++y) {
+          for (int x = i0.x(); x <= i1.x(); ++x) {
+            const Eigen::Vector3f p = mn + vs * Eigen::Vector3f(x + 0.5f, y + 0.5f, z + 0.5f);
+            const float d = CapsuleDepth(c, p);
+            if (d <= 0) continue;
+            const int64_t idx = vol.Index(x, y, z);
+            if (d > best[idx]) {
+              best[idx] = d;
+              out.labels[idx] = static_cast<uint8_t>(truth.people[pi].id);
+            }
+          }
+        }
+      }
+    }
+  }
+  std::vector<int> index_of_id(256, -1);
+  for (size_t pi = 0; pi < truth.people.size(); ++pi) index_of_id[truth.people[pi].id] = pi;
+  for (int64_t i = 0; i < vol.NumVoxels(); ++i) {
+    if (out.labels[i]) out.per_person[index_of_id[out.labels[i]]].push_back(static_cast<uint32_t>(i));
+  }
+  return out;
+}
+
+}  // namespace voxcap
