@@ -58,7 +58,8 @@ std::vector<Capsule> BuildBody(const BodyPoints& p, const BodyShape& shape) {
   // Head: a sphere under the head top, hair as a slightly larger cap above its centre.
   const Eigen::Vector3f up_dir = (v(kHeadTop) - v(kNeck)).normalized();
   const float head_r = 0.095f;
-  const Eigen::Vector3f head_c = v(kHeadTop) - head_r * s * up_dir;
+  // The head top sits just inside the sphere, so it is inside the silhouette.
+  const Eigen::Vector3f head_c = v(kHeadTop) - 0.8f * head_r * s * up_dir;
   add(head_c, head_c, head_r, kPartHead);
   add(head_c + 0.03f * s * up_dir, head_c + 0.03f * s * up_dir, 0.085f, kPartHair);
   add(v(kNeck), head_c, 0.05f, kPartNeck);

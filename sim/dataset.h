@@ -1,0 +1,93 @@
+// Datasets on disk (docs/dataset-format.md): what the studio writes (rig,
+// background frames, per-frame per-view images, ground truth) and what a real
+// user has (one video file per camera plus a rig file, listed in a manifest).
+// One reader serves both, so every later stage runs the same way on each.
+//
+//   Status s = WriteStudioDataset(*studio, "out/demo", {});
+//   StatusOr<std::unique_ptr<Dataset>> ds = Dataset::Open("out/demo");
+//   std::vector<cv::Mat> views;
+//   (*ds)->ReadFrame(0, &views);
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "pipeline/geometry/rig.h"
+#include "pipeline/util/status.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+
+struct WriteOptions {
+  int max_frames = -1;         // -1 = the scene's frame count
+  bool write_masks = true;
+  bool write_voxels = true;
+  // Called after each frame with (frames done, frames total).
+  std::function<void(int, int)> progress;
+};
+
+struct WriteStats {
+  int frames = 0;
+  int views = 0;
+  double render_seconds = 0;  // summed over threads: render only (no encode/IO)
+  double encode_seconds = 0;
+  double wall_seconds = 0;
+  int64_t bytes = 0;
+};
+
+StatusOr<WriteStats> WriteStudioDataset(const Studio& studio, const std::string& dir,
+                                        const WriteOptions& options);
+
+struct TruthPerson {
+  int id = 0;
+  std::array<Eigen::Vector3d, kNumJoints> joints;
+};
+
+class Dataset {
+ public:
+  // `path`: a dataset directory (holding dataset.yaml) or a manifest .yaml file.
+  static StatusOr<std::unique_ptr<Dataset>> Open(const std::string& path);
+  ~Dataset();
+
+  const std::string& name() const { return name_; }
+  const Rig& rig() const { return rig_; }
+  int num_views() const { return static_cast<int>(rig_.cameras.size()); }
+  int num_frames() const { return num_frames_; }
+  int num_background_frames() const { return num_background_; }
+  double fps() const { return fps_; }
+  bool has_truth() const { return has_truth_; }
+  bool is_video() const { return !videos_.empty(); }
+
+  // All views of one frame (BGR, 8 bit). Video datasets read fastest in order.
+  Status ReadFrame(int frame, std::vector<cv::Mat>* views, int64_t* timestamp_us = nullptr);
+  Status ReadBackground(int index, std::vector<cv::Mat>* views);
+  // Ground truth (studio datasets only).
+  Status ReadTruthMasks(int frame, std::vector<cv::Mat>* masks) const;
+  Status ReadTruthVoxels(int frame, Volume* volume, std::vector<int>* ids,
+                         std::vector<std::vector<uint32_t>>* per_person) const;
+  const std::vector<TruthPerson>& TruthJoints(int frame) const { return joints_[frame]; }
+
+ private:
+  struct Video;
+  Dataset() = default;
+  std::string name_, dir_;
+  Rig rig_;
+  int num_frames_ = 0, num_background_ = 0;
+  double fps_ = 30;
+  bool has_truth_ = false;
+  std::vector<std::string> view_names_;
+  std::vector<int64_t> timestamps_;
+  std::vector<std::vector<TruthPerson>> joints_;
+  std::vector<std::unique_ptr<Video>> videos_, background_videos_;
+};
+
+// Per-frame voxel truth file ("VXVOX001" format).
+Status WriteVoxelFile(const std::string& path, const Volume& vol, const std::vector<int>& ids,
+                      const std::vector<std::vector<uint32_t>>& per_person);
+
+}  // namespace voxcap
