@@ -1,0 +1,7 @@
+voxcap_add_executable(NAME voxcap-eval SRCS eval_main.cc
+  DEPS voxcap_sim CLI11::CLI11 nlohmann_json::nlohmann_json)
+voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim benchmark::benchmark)
+# The evaluation harness is itself tested: a short scene must give a sane report.
+add_test(NAME eval_smoke COMMAND voxcap-eval --scene ${PROJECT_SOURCE_DIR}/scenes/two_people.yaml
+         --frames 4 --json --report ${CMAKE_CURRENT_BINARY_DIR}/eval_smoke.json)
+set_tests_properties(eval_smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"joints_on_own_silhouette_fraction\": 0\\.[89]")

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The README's test command: installs what is missing, builds, runs every test.
+# VOXCAP_SANITIZE=1 builds into build-asan with ASan + UBSan and runs the same tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+if [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
+  export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-asan}
+  export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
+  export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+  scripts/build.sh -DVOXCAP_SANITIZE=ON
+else
+  scripts/build.sh
+fi
+ctest --test-dir "${VOXCAP_BUILD_DIR:-build}" --output-on-failure -j "$(nproc)"
