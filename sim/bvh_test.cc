@@ -263,3 +263,55 @@ TEST(Bvh, WholeDevelopmentSetLoads) {
 
 }  // namespace
 }  // namespace voxcap
+
+namespace voxcap {
+namespace {
+
+TEST(Mocap, JointMappingPerFamilyIsTheDocumentedOne) {
+  // docs/skeleton.md: chest, neck, head, l_shoulder, l_elbow, l_wrist, l_hip,
+  // l_knee, l_ankle, l_toe per skeleton family.
+  const std::vector<std::pair<std::string, std::vector<std::string>>> expected = {
+      {"data/mocap/cmu/05_20-mb.bvh",
+       {"Spine", "Neck", "Head", "LeftArm", "LeftForeArm", "LeftHand", "LeftUpLeg", "LeftLeg",
+        "LeftFoot", "LeftToeBase"}},
+      {"data/mocap/cmu/131_01.bvh",
+       {"Chest", "lowerneck", "Head", "LeftShoulder", "LeftElbow", "LeftWrist", "LeftHip",
+        "LeftKnee", "LeftAnkle", "LeftToe"}},
+      {"data/mocap/cmu/18_01.bvh",
+       {"upperback", "lowerneck", "head", "lhumerus", "lradius", "lwrist", "lfemur", "ltibia",
+        "lfoot", "ltoes"}},
+      {"tests/data/mocap/pirouette.bvh",
+       {"chest", "neck", "head", "lShldr", "lForeArm", "lHand", "lThigh", "lShin", "lFoot",
+        "lFoot_end"}},
+      {"data/mocap/cmu/002_01.bvh",
+       {"CC_Base_Spine02", "CC_Base_NeckTwist01", "CC_Base_Head", "CC_Base_L_Upperarm",
+        "CC_Base_L_Forearm", "CC_Base_L_Hand", "CC_Base_L_Thigh", "CC_Base_L_Calf",
+        "CC_Base_L_Foot", "CC_Base_L_ToeBase"}},
+      {"tests/data/mocap/dataset-1_walk_normal_001.bvh",
+       {"Chest", "Neck", "Head", "UpperArm_L", "LowerArm_L", "Hand_L", "UpperLeg_L",
+        "LowerLeg_L", "Foot_L", "Toes_L"}},
+      {"tests/data/mocap/aachan.bvh",
+       {"Chest2", "Neck", "Head", "LeftShoulder", "LeftElbow", "LeftWrist", "LeftHip",
+        "LeftKnee", "LeftAnkle", "LeftToe"}},
+  };
+  const int points[] = {kChest, kNeck, kHead, kLShoulder, kLElbow, kLWrist,
+                        kLHip,  kLKnee, kLAnkle, kLToe};
+  for (const auto& [path, names] : expected) {
+    SCOPED_TRACE(path);
+    StatusOr<BvhMotion> bvh = ReadBvh(std::string(VOXCAP_SOURCE_DIR) + "/" + path);
+    ASSERT_TRUE(bvh.ok());
+    StatusOr<MocapClip> clip = ClipFromBvh(*bvh, path, {});
+    ASSERT_TRUE(clip.ok());
+    for (size_t k = 0; k < names.size(); ++k) {
+      ASSERT_GE(clip->source_joint[points[k]], 0);
+      EXPECT_EQ(bvh->joints[clip->source_joint[points[k]]].name, names[k]);
+    }
+    // Right side mirrors the left one.
+    const int r = clip->source_joint[kRWrist];
+    ASSERT_GE(r, 0);
+    EXPECT_NE(r, clip->source_joint[kLWrist]);
+  }
+}
+
+}  // namespace
+}  // namespace voxcap

@@ -90,7 +90,7 @@ StatusOr<MocapClip> ClipFromBvh(const BvhMotion& bvh, const std::string& name,
   if (bvh.num_frames < 1) return InvalidArgumentError(name + ": the clip has no frames");
   clip.source_joint.fill(-1);
   for (const Candidates& c : Table()) {
-    const bool sided = JointMirror(c.point) != c.point || c.point == kLToe;
+    const bool sided = c.point == kLToe || JointMirror(c.point) != c.point;
     for (int side = 0; side < (sided ? 2 : 1); ++side) {
       const int point = side == 0 ? c.point : RightOf(c.point);
       for (const std::string& pattern : c.names) {

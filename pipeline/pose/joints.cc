@@ -19,7 +19,7 @@ constexpr std::array<int, kNumJoints> kMirror = {
 std::string_view JointName(int joint) {
   return joint >= 0 && joint < kNumJoints ? kNames[joint] : std::string_view("?");
 }
-int JointParent(int joint) { return kParents[joint]; }
-int JointMirror(int joint) { return kMirror[joint]; }
+int JointParent(int joint) { return joint >= 0 && joint < kNumJoints ? kParents[joint] : -1; }
+int JointMirror(int joint) { return joint >= 0 && joint < kNumJoints ? kMirror[joint] : joint; }
 
 }  // namespace voxcap

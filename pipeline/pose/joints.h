@@ -32,9 +32,9 @@ enum Joint : int {
 };
 
 std::string_view JointName(int joint);
-// Parent in the kinematic tree; -1 for the pelvis (root).
+// Parent in the kinematic tree; -1 for the pelvis (root) and for ids outside the set.
 int JointParent(int joint);
-// The mirror joint (left <-> right); itself for joints on the midline.
+// The mirror joint (left <-> right); itself for midline joints and ids outside the set.
 int JointMirror(int joint);
 
 // Shelf/Campus order: R ankle, R knee, R hip, L hip, L knee, L ankle, R wrist,

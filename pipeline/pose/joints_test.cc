@@ -14,6 +14,10 @@ TEST(Joints, TreeIsRootedAndAcyclic) {
     EXPECT_EQ(JointMirror(JointMirror(j)), j);
   }
   EXPECT_EQ(JointParent(kPelvis), -1);
+  // Ids beyond the set (the studio's extra body points) are safe to ask about.
+  EXPECT_EQ(JointMirror(kNumJoints + 2), kNumJoints + 2);
+  EXPECT_EQ(JointParent(-1), -1);
+  EXPECT_EQ(JointName(99), "?");
 }
 
 TEST(Joints, NamesAreUniqueAndSidesMirror) {
