@@ -42,7 +42,9 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "voxcap-eval: %s\n", scene.status().ToString().c_str());
     return 2;
   }
+  const auto setup0 = Clock::now();
   StatusOr<std::unique_ptr<Studio>> studio_or = Studio::Create(*scene);
+  const double setup_ms = MsSince(setup0);
   if (!studio_or.ok()) {
     std::fprintf(stderr, "voxcap-eval: %s\n", studio_or.status().ToString().c_str());
     return 2;
@@ -110,6 +112,10 @@ int main(int argc, char** argv) {
                      {"volume_voxels", studio.volume().NumVoxels()}};
   nlohmann::json st;
   st["render_views_per_s_per_core"] = render_ms.size() / (render_ms.Sum() / 1e3);
+  // One-time: clips, per-pixel rays and the static room per camera (all cores).
+  st["setup_ms"] = setup_ms;
+  // Same-run ratio: rendering a view against decoding its JPEG.
+  st["render_to_jpeg_decode_ratio"] = render_ms.Median() / decode_ms.Median();
   render_ms.WriteMs(st, "render_view");
   truth_ms.WriteMs(st, "truth_pose");
   voxel_ms.WriteMs(st, "truth_voxels");

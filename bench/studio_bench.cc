@@ -34,6 +34,23 @@ void BM_RenderView(benchmark::State& state) {
 }
 BENCHMARK(BM_RenderView)->Unit(benchmark::kMillisecond);
 
+// The same view with nobody in it: the per-pixel floor of the renderer
+// (background, shadow lookup, gain, noise); the rest of BM_RenderView is people.
+void BM_RenderEmptyView(benchmark::State& state) {
+  const Studio& s = DemoStudio();
+  FrameTruth t = s.Truth(30);
+  t.people.clear();
+  t.shadow.reset();
+  cv::Mat bgr, ids;
+  int v = 0;
+  for (auto _ : state) {
+    s.RenderView(t, v, &bgr, &ids);
+    v = (v + 1) % s.num_views();
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_RenderEmptyView)->Unit(benchmark::kMillisecond);
+
 void BM_TruthPose(benchmark::State& state) {
   const Studio& s = DemoStudio();
   int f = 0;

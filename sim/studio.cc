@@ -373,9 +373,16 @@ void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int 
         by1 = std::min(h - 1, static_cast<int>(std::ceil(y1)) + 2);
       }
       if (bx0 > bx1 || by0 > by1) continue;
+      // Bounding-sphere reject: the screen box of a slanted limb is mostly
+      // empty, and one dot product per pixel skips the exact test there.
+      const Eigen::Vector3f oc = 0.5f * (c.a + c.b) - vc.centre;
+      const float bound = 0.5f * (c.b - c.a).norm() + c.radius;
+      const float oc2 = oc.squaredNorm(), bound2 = bound * bound;
       for (int y = by0; y <= by1; ++y) {
         for (int x = bx0; x <= bx1; ++x) {
           const size_t i = static_cast<size_t>(y) * w + x;
+          const float along = oc.dot(vc.rays[i]);
+          if (oc2 - along * along > bound2) continue;
           const float tt = IntersectCapsule(c, vc.centre, vc.rays[i]);
           if (tt > 0 && tt < depth[i]) {
             depth[i] = tt;
@@ -392,6 +399,16 @@ void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int 
   const float sigma = static_cast<float>(scene_.noise_sigma);
   const std::vector<float>& gauss = GaussTable();
   const FloorShadow* shadow = truth.shadow.get();
+  // Shadow box in floor coordinates; empty when there is no shadow. NaN floor
+  // coordinates (walls, ceiling) fail every comparison.
+  float sx0 = 1, sx1 = 0, sy0 = 1, sy1 = 0, inv_cell = 0;
+  if (shadow && shadow->nx > 0) {
+    sx0 = shadow->origin.x();
+    sy0 = shadow->origin.y();
+    sx1 = sx0 + shadow->nx * shadow->cell * 0.9999f;
+    sy1 = sy0 + shadow->ny * shadow->cell * 0.9999f;
+    inv_cell = 1.0f / shadow->cell;
+  }
   uint64_t rng = noise_seed | 1;
   for (int y = 0; y < h; ++y) {
     uint8_t* out = bgr->ptr<uint8_t>(y);
@@ -415,7 +432,12 @@ void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int 
       } else {
         c = vc.base[i];
         const Eigen::Vector2f& f = vc.floor_xy[i];
-        if (shadow && shadow->nx > 0 && !std::isnan(f.x())) c *= shadow->At(f.x(), f.y());
+        // Floor pixels outside the shadow's box (most of them) skip the lookup.
+        if (f.x() >= sx0 && f.x() < sx1 && f.y() >= sy0 && f.y() < sy1) {
+          const int si = static_cast<int>((f.x() - sx0) * inv_cell);
+          const int sj = static_cast<int>((f.y() - sy0) * inv_cell);
+          c *= shadow->shade[static_cast<size_t>(sj) * shadow->nx + si];
+        }
       }
       c *= gain * 255.0f;
       if (sigma > 0) {
