@@ -60,7 +60,8 @@ bool ParseDouble(std::string_view s, double* v) {
 
 class Parser {
  public:
-  Parser(std::string_view text, std::string name) : tok_(text), name_(std::move(name)) {}
+  Parser(std::string_view text, std::string name)
+      : tok_(text), name_(std::move(name)), text_size_(text.size()) {}
 
   StatusOr<BvhMotion> Parse() {
     Token t;
@@ -87,6 +88,12 @@ class Parser {
     m_.num_frames = static_cast<int>(frames);
     if (m_.num_channels == 0) return Error(t, "the hierarchy has no channels");
     const size_t n = static_cast<size_t>(m_.num_frames) * m_.num_channels;
+    // Every value takes at least two characters ("0 "): a frame count the text
+    // cannot hold is an error, not a giant allocation.
+    if (n > text_size_ / 2 + 1) {
+      return Error(t, "Frames: " + std::to_string(m_.num_frames) + " frames of " +
+                          std::to_string(m_.num_channels) + " values cannot fit in the file");
+    }
     m_.values.resize(n);
     for (size_t i = 0; i < n; ++i) {
       if (!tok_.Next(&t)) {
@@ -187,6 +194,7 @@ class Parser {
   Tokenizer tok_;
   std::string name_;
   BvhMotion m_;
+  size_t text_size_ = 0;
   int depth_ = 0;
 };
 

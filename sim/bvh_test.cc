@@ -232,6 +232,7 @@ TEST(Bvh, MalformedFilesReportTheLine) {
   ExpectBvhError(replace("1 2 3 0 0 0 0 0 0", "1 2 3 0 0 0 0 0 0 7"), 20, "more motion values");
   ExpectBvhError(s.substr(0, s.find("MOTION")), 16, "MOTION");
   ExpectBvhError("", 1, "HIERARCHY");
+  ExpectBvhError(replace("Frames: 2", "Frames: 900000000"), 18, "cannot fit");
   std::string deep = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 0\n";
   for (int i = 0; i < 300; ++i) deep += "JOINT j{\nOFFSET 0 0 0\nCHANNELS 0\n";
   StatusOr<BvhMotion> d = ParseBvh(deep, "deep.bvh");

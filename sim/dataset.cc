@@ -66,7 +66,7 @@ Status WriteVoxelFile(const std::string& path, const Volume& vol, const std::vec
     const uint32_t count = static_cast<uint32_t>(per_person[i].size());
     put(&id, 4);
     put(&count, 4);
-    put(per_person[i].data(), count * 4);
+    put(per_person[i].data(), size_t{count} * 4);
   }
   return WriteFileAtomic(path, buf.data(), buf.size());
 }

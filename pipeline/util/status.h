@@ -114,6 +114,7 @@ class [[nodiscard]] StatusOr {
 // VOXCAP_ASSIGN_OR_RETURN(Rig rig, ReadRig(path));
 #define VOXCAP_ASSIGN_OR_RETURN(lhs, expr) \
   VOXCAP_ASSIGN_OR_RETURN_IMPL(VOXCAP_CONCAT(voxcap_or_, __LINE__), lhs, expr)
+// NOLINTNEXTLINE(bugprone-macro-parentheses): lhs may be a declaration
 #define VOXCAP_ASSIGN_OR_RETURN_IMPL(tmp, lhs, expr) \
   auto tmp = (expr);                                 \
   if (!tmp.ok()) return tmp.status();                \
