@@ -21,9 +21,9 @@ const Studio& DemoStudio() {
   return *studio;
 }
 
-void BM_RenderView(benchmark::State& state) {
+// Renders frame `t` round-robin over the views.
+void RenderLoop(benchmark::State& state, const FrameTruth& t) {
   const Studio& s = DemoStudio();
-  const FrameTruth t = s.Truth(30);
   cv::Mat bgr, ids;
   int v = 0;
   for (auto _ : state) {
@@ -32,6 +32,8 @@ void BM_RenderView(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations());
 }
+
+void BM_RenderView(benchmark::State& state) { RenderLoop(state, DemoStudio().Truth(30)); }
 BENCHMARK(BM_RenderView)->Unit(benchmark::kMillisecond);
 
 // The same view with nobody in it: the per-pixel floor of the renderer
@@ -41,13 +43,7 @@ void BM_RenderEmptyView(benchmark::State& state) {
   FrameTruth t = s.Truth(30);
   t.people.clear();
   t.shadow.reset();
-  cv::Mat bgr, ids;
-  int v = 0;
-  for (auto _ : state) {
-    s.RenderView(t, v, &bgr, &ids);
-    v = (v + 1) % s.num_views();
-  }
-  state.SetItemsProcessed(state.iterations());
+  RenderLoop(state, t);
 }
 BENCHMARK(BM_RenderEmptyView)->Unit(benchmark::kMillisecond);
 

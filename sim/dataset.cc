@@ -39,6 +39,14 @@ std::string ImagePath(const std::string& dir, const std::string& sub, const std:
   return dir + "/" + sub + "/" + view + "/" + Frame6(i) + ext;
 }
 
+Status ReadJpegFile(const std::string& path, cv::Mat* out) {
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes, ReadFileBytes(path));
+  StatusOr<cv::Mat> img = DecodeJpeg(bytes.data(), bytes.size());
+  if (!img.ok()) return img.status().WithPrefix(path);
+  *out = std::move(*img);
+  return OkStatus();
+}
+
 Status MakeDirs(const std::string& d) {
   std::error_code ec;
   fs::create_directories(d, ec);
@@ -413,11 +421,8 @@ Status Dataset::ReadFrame(int frame, std::vector<cv::Mat>* views, int64_t* times
     return OkStatus();
   }
   for (int v = 0; v < num_views(); ++v) {
-    const std::string p = ImagePath(dir_, "frames", view_names_[v], frame, ".jpg");
-    VOXCAP_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes, ReadFileBytes(p));
-    StatusOr<cv::Mat> img = DecodeJpeg(bytes.data(), bytes.size());
-    if (!img.ok()) return img.status().WithPrefix(p);
-    (*views)[v] = std::move(*img);
+    VOXCAP_RETURN_IF_ERROR(
+        ReadJpegFile(ImagePath(dir_, "frames", view_names_[v], frame, ".jpg"), &(*views)[v]));
   }
   return OkStatus();
 }
@@ -433,11 +438,8 @@ Status Dataset::ReadBackground(int index, std::vector<cv::Mat>* views) {
       VOXCAP_RETURN_IF_ERROR(background_videos_[v]->Read(index, &(*views)[v]));
       continue;
     }
-    const std::string p = ImagePath(dir_, "background", view_names_[v], index, ".jpg");
-    VOXCAP_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes, ReadFileBytes(p));
-    StatusOr<cv::Mat> img = DecodeJpeg(bytes.data(), bytes.size());
-    if (!img.ok()) return img.status().WithPrefix(p);
-    (*views)[v] = std::move(*img);
+    VOXCAP_RETURN_IF_ERROR(
+        ReadJpegFile(ImagePath(dir_, "background", view_names_[v], index, ".jpg"), &(*views)[v]));
   }
   return OkStatus();
 }
