@@ -8,7 +8,7 @@ packages=(
   libopencv-dev libeigen3-dev libtbb-dev
   libyaml-cpp-dev libspdlog-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libturbojpeg0-dev
+  libturbojpeg0-dev libtinyxml2-dev
 )
 
 missing=()

@@ -1,6 +1,7 @@
 #include "sim/bvh.h"
 
 #include <filesystem>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -312,6 +313,40 @@ TEST(Mocap, JointMappingPerFamilyIsTheDocumentedOne) {
     ASSERT_GE(r, 0);
     EXPECT_NE(r, clip->source_joint[kLWrist]);
   }
+}
+
+}  // namespace
+}  // namespace voxcap
+
+namespace voxcap {
+namespace {
+
+TEST(Bvh, CorruptedFilesNeverCrash) {
+  std::mt19937 rng(99);
+  const std::string good = kGood;
+  int errors = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    std::string doc = good;
+    const int edits = 1 + static_cast<int>(rng() % 3);
+    for (int e = 0; e < edits && !doc.empty(); ++e) {
+      const size_t pos = rng() % doc.size();
+      switch (rng() % 3) {
+        case 0: doc[pos] = static_cast<char>(rng() % 128); break;
+        case 1: doc.erase(pos, 1 + rng() % 8); break;
+        case 2: doc.insert(pos, 1, "{} \n9-.eX"[rng() % 9]); break;
+      }
+    }
+    StatusOr<BvhMotion> b = ParseBvh(doc, "fuzz.bvh");
+    if (!b.ok()) {
+      ++errors;
+      continue;
+    }
+    // Whatever parses must be usable: FK on every frame, mapping may refuse.
+    std::vector<Eigen::Vector3d> p;
+    for (int f = 0; f < b->num_frames; ++f) b->ForwardKinematics(f, &p);
+    (void)ClipFromBvh(*b, "fuzz", {});
+  }
+  EXPECT_GT(errors, 1000);
 }
 
 }  // namespace

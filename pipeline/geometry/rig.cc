@@ -1,6 +1,9 @@
 #include "pipeline/geometry/rig.h"
 
+#include <cctype>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -9,6 +12,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/persistence.hpp>
+#include <tinyxml2.h>
 
 namespace voxcap {
 namespace {
@@ -266,6 +270,100 @@ std::string CvParseMessage(const cv::Exception& e, int line_shift) {
   return msg;
 }
 
+// OpenCV 4.6's XML FileStorage reader crashes (SIGSEGV) on some corrupt
+// documents, found by the fuzz test in rig_test. XML is therefore parsed with
+// tinyxml2 and re-expressed as the equivalent OpenCV YAML, whose reader
+// survives the same fuzzing; fields are then read by one code path.
+bool ParseNumberList(const char* text, std::vector<double>* out) {
+  out->clear();
+  const char* p = text;
+  while (*p) {
+    while (*p && std::isspace(static_cast<unsigned char>(*p))) ++p;
+    if (!*p) break;
+    char* end = nullptr;
+    const double v = std::strtod(p, &end);
+    if (end == p) return false;
+    if (*end && !std::isspace(static_cast<unsigned char>(*end))) return false;
+    out->push_back(v);
+    p = end;
+  }
+  return !out->empty();
+}
+
+std::string YamlNumber(double v) {
+  if (std::isnan(v)) return ".nan";
+  if (std::isinf(v)) return v > 0 ? ".inf" : "-.inf";
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+std::string YamlString(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    if (static_cast<unsigned char>(c) < 0x20) continue;
+    out += c;
+  }
+  return out + "\"";
+}
+
+Status XmlToYaml(const tinyxml2::XMLElement* e, int depth, bool force_list, std::string* out) {
+  if (depth > 64) return InvalidArgumentError("XML nested more than 64 deep");
+  const tinyxml2::XMLElement* child = e->FirstChildElement();
+  if (!child) {
+    const char* text = e->GetText() ? e->GetText() : "";
+    std::vector<double> nums;
+    if (ParseNumberList(text, &nums)) {
+      if (nums.size() == 1 && !force_list) {
+        *out += YamlNumber(nums[0]);
+      } else {
+        *out += "[";
+        for (size_t i = 0; i < nums.size(); ++i) *out += (i ? ", " : "") + YamlNumber(nums[i]);
+        *out += "]";
+      }
+    } else {
+      std::string t = text;
+      const size_t a = t.find_first_not_of(" \t\r\n"), b = t.find_last_not_of(" \t\r\n");
+      t = a == std::string::npos ? "" : t.substr(a, b - a + 1);
+      if (t.size() >= 2 && t.front() == '"' && t.back() == '"') t = t.substr(1, t.size() - 2);
+      *out += YamlString(t);
+    }
+    return OkStatus();
+  }
+  bool all_items = true;
+  for (const auto* c = child; c; c = c->NextSiblingElement()) all_items &= std::string(c->Name()) == "_";
+  *out += all_items ? "[" : "{";
+  bool first = true;
+  for (const auto* c = child; c; c = c->NextSiblingElement()) {
+    if (!first) *out += ", ";
+    first = false;
+    if (!all_items) *out += std::string(c->Name()) + ": ";
+    VOXCAP_RETURN_IF_ERROR(XmlToYaml(c, depth + 1, std::string(c->Name()) == "data", out));
+  }
+  *out += all_items ? "]" : "}";
+  return OkStatus();
+}
+
+StatusOr<std::string> XmlDocumentToYaml(const std::string& text, const std::string& name) {
+  tinyxml2::XMLDocument doc;
+  if (doc.Parse(text.data(), text.size()) != tinyxml2::XML_SUCCESS) {
+    return InvalidArgumentError(name + ": parse error: " + std::string(doc.ErrorStr()));
+  }
+  const tinyxml2::XMLElement* root = doc.RootElement();
+  if (!root || std::string(root->Name()) != "opencv_storage") {
+    return InvalidArgumentError(name + ": parse error: the root element must be <opencv_storage>");
+  }
+  std::string yaml = "%YAML:1.0\n---\n";
+  for (const auto* c = root->FirstChildElement(); c; c = c->NextSiblingElement()) {
+    yaml += std::string(c->Name()) + ": ";
+    Status s = XmlToYaml(c, 1, false, &yaml);
+    if (!s.ok()) return s.WithPrefix(name);
+    yaml += "\n";
+  }
+  return yaml;
+}
+
 }  // namespace
 
 Status Rig::Check() const {
@@ -289,16 +387,24 @@ StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
   // lack it, so add one (and report line numbers of the original text).
   std::string doc = text;
   int line_shift = 0;
-  if (fmt == cv::FileStorage::FORMAT_YAML && doc.rfind("%YAML", 0) != 0) {
+  int read_fmt = fmt;
+  if (fmt == cv::FileStorage::FORMAT_XML) {
+    VOXCAP_ASSIGN_OR_RETURN(doc, XmlDocumentToYaml(text, name));
+    read_fmt = cv::FileStorage::FORMAT_YAML;
+  } else if (fmt == cv::FileStorage::FORMAT_YAML && doc.rfind("%YAML", 0) != 0) {
     doc = "%YAML:1.0\n" + doc;
     line_shift = 1;
   }
   try {
-    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | fmt);
+    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | read_fmt);
     if (!fs.isOpened()) return InvalidArgumentError(name + ": not a readable rig document");
     return ParseRigStorage(fs, name);
   } catch (const cv::Exception& e) {
     return InvalidArgumentError(name + ": parse error: " + CvParseMessage(e, line_shift));
+  } catch (const std::exception& e) {
+    // OpenCV's parsers can also throw standard exceptions on corrupt input
+    // (seen: std::length_error from a mangled string); input never escapes as one.
+    return InvalidArgumentError(name + ": parse error: " + e.what());
   }
 }
 
@@ -364,9 +470,21 @@ Status WriteRig(const Rig& rig, const std::string& path) {
 }
 
 StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileOptions& options) {
-  if (!std::filesystem::exists(path)) return NotFoundError(path + ": cannot open camera file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFoundError(path + ": cannot open camera file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string doc = ss.str();
+  std::string ext = std::filesystem::path(path).extension().string();
+  if (FormatFlag(ext) < 0) ext = ".xml";  // OpenCV's calibration tools default to XML
+  if (FormatFlag(ext) == cv::FileStorage::FORMAT_XML) {
+    VOXCAP_ASSIGN_OR_RETURN(doc, XmlDocumentToYaml(doc, path));
+    ext = ".yaml";
+  } else if (FormatFlag(ext) == cv::FileStorage::FORMAT_YAML && doc.rfind("%YAML", 0) != 0) {
+    doc = "%YAML:1.0\n" + doc;
+  }
   try {
-    cv::FileStorage fs(path, cv::FileStorage::READ);
+    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | FormatFlag(ext));
     if (!fs.isOpened()) return InvalidArgumentError(path + ": not a readable OpenCV file");
     VOXCAP_ASSIGN_OR_RETURN(Camera cam,
                             ReadCameraNode(fs.root(), path + ": ", options.translation_unit_m));
@@ -378,6 +496,8 @@ StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileO
     return cam;
   } catch (const cv::Exception& e) {
     return InvalidArgumentError(path + ": parse error: " + CvParseMessage(e, 0));
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(path + ": parse error: " + e.what());
   }
 }
 

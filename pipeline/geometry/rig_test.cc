@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
@@ -195,6 +196,46 @@ TEST(Rig, UuInfomcvCheckerboardReprojectsOntoHandClickedCorners) {
     std::printf("uu-infomcv cam%d: mean reprojection error vs hand-clicked corners %.2f px\n", n,
                 best);
     EXPECT_LE(best, 2.5) << "camera " << n;
+  }
+}
+
+}  // namespace
+}  // namespace voxcap
+
+namespace voxcap {
+namespace {
+
+// Corrupted rig documents must come back as errors, never crash or hang:
+// byte flips, truncations and insertions of a valid file, in every format.
+TEST(Rig, CorruptedDocumentsNeverCrash) {
+  std::mt19937 rng(2024);
+  for (const char* ext : {".yaml", ".json", ".xml"}) {
+    Rig rig;
+    Camera c;
+    c.name = "c";
+    c.width = 64;
+    c.height = 48;
+    c.fx = c.fy = 50;
+    rig.cameras = {c, c};
+    rig.volume = Volume{{0, 0, 0}, 0.1, {4, 4, 4}};
+    StatusOr<std::string> good = SerializeRig(rig, ext);
+    ASSERT_TRUE(good.ok());
+    int errors = 0;
+    for (int trial = 0; trial < 5000; ++trial) {
+      std::string doc = *good;
+      const int edits = 1 + static_cast<int>(rng() % 4);
+      for (int e = 0; e < edits && !doc.empty(); ++e) {
+        const size_t pos = rng() % doc.size();
+        switch (rng() % 3) {
+          case 0: doc[pos] = static_cast<char>(rng() % 128); break;
+          case 1: doc.resize(pos); break;
+          case 2: doc.insert(pos, 1, "[]{}:,-\n 0.e\"<>/"[rng() % 17]); break;
+        }
+      }
+      StatusOr<Rig> r = ParseRig(doc, ext, "fuzz");
+      errors += !r.ok();
+    }
+    EXPECT_GT(errors, 0) << ext;
   }
 }
 
