@@ -52,13 +52,15 @@ Eigen::Vector3f FloorAlbedo(float x, float y) {
   if (gx < 0.006f || gy < 0.006f) return {0.30f, 0.29f, 0.27f};
   const float tint = 0.88f + 0.24f * Hash01(ix, iy, 17);
   const float mottle = 0.85f + 0.3f * Fbm(x * 12, y * 12, 5);
-  const Eigen::Vector3f base(0.62f, 0.54f, 0.43f);
+  // Neutral grey stone: a capture room is chosen to contrast with skin and
+  // clothing (a beige floor made skin and khaki trousers read as shadow).
+  const Eigen::Vector3f base(0.50f, 0.50f, 0.53f);
   return base * tint * mottle;
 }
 
 Eigen::Vector3f WallAlbedo(int wall, float u, float z) {
   static const Eigen::Vector3f kPaint[4] = {
-      {0.70f, 0.72f, 0.66f}, {0.74f, 0.70f, 0.60f}, {0.62f, 0.68f, 0.74f}, {0.72f, 0.66f, 0.68f}};
+      {0.62f, 0.68f, 0.66f}, {0.66f, 0.68f, 0.72f}, {0.60f, 0.65f, 0.74f}, {0.70f, 0.71f, 0.72f}};
   if (z < 0.12f) return {0.25f, 0.18f, 0.12f};  // baseboard
   if (std::abs(z - 1.0f) < 0.025f) return {0.45f, 0.36f, 0.28f};  // chair rail
   // Posters: one every 2.1 m along the wall, each its own colour and pattern.

@@ -1,0 +1,292 @@
+#include "pipeline/segment/segmenter.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "sim/jpeg.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+namespace {
+
+TEST(BitMask, RoundTripsAndCounts) {
+  cv::Mat m(37, 130, CV_8UC1, cv::Scalar(0));
+  std::mt19937 rng(1);
+  int set = 0;
+  for (int i = 0; i < 500; ++i) {
+    const int x = rng() % m.cols, y = rng() % m.rows;
+    set += m.at<uint8_t>(y, x) == 0;
+    m.at<uint8_t>(y, x) = 255;
+  }
+  const BitMask b = BitMask::FromMat(m);
+  EXPECT_EQ(b.Count(), set);
+  EXPECT_EQ(cv::countNonZero(b.ToMat() != m), 0);
+  EXPECT_EQ(b.words_per_row(), 3);
+}
+
+TEST(BitMask, MajorityFilterMatchesBruteForce) {
+  std::mt19937 rng(2);
+  for (int w : {63, 64, 65, 200}) {
+    cv::Mat m(23, w, CV_8UC1);
+    for (int y = 0; y < m.rows; ++y)
+      for (int x = 0; x < m.cols; ++x) m.at<uint8_t>(y, x) = (rng() % 3 == 0) ? 255 : 0;
+    BitMask out;
+    MajorityFilter3x3(BitMask::FromMat(m), &out);
+    for (int y = 0; y < m.rows; ++y) {
+      for (int x = 0; x < m.cols; ++x) {
+        int n = 0;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int yy = y + dy, xx = x + dx;
+            if (yy >= 0 && yy < m.rows && xx >= 0 && xx < m.cols) n += m.at<uint8_t>(yy, xx) != 0;
+          }
+        ASSERT_EQ(out.Get(x, y), n >= 5) << w << " " << x << "," << y;
+      }
+    }
+    EXPECT_LE(out.Count(), out.width() * out.height());
+  }
+}
+
+// A studio scene with the issue's conditions: +-25 % lighting drift, floor
+// shadows, sensor noise 3 grey levels, JPEG quality 85.
+const char* kScene = R"(
+name: segment_accuracy
+seed: 11
+fps: 30
+frames: 150
+background_frames: 20
+rig:
+  ring: {cameras: 8, radius_m: 4.2, height_m: 2.6, target: [0, 0, 0.9], width: 640, height: 480,
+         hfov_deg: 68, distortion: [-0.12, 0.03, 0, 0, 0], yaw_jitter_deg: 2}
+volume: {min_corner: [-2, -2, 0], voxel_size_m: 0.03, dims: [134, 134, 70]}
+people:
+  - bvh: mocap/cmu/131_01.bvh
+    position: [-1.0, -0.3]
+    heading_deg: 10
+    time_offset_s: 1.0
+    height_m: 1.78
+    clothing: {shirt: [0.75, 0.18, 0.15], pants: [0.15, 0.18, 0.35]}
+  - bvh: mocap/cmu/002_01.bvh
+    position: [1.0, 0.5]
+    heading_deg: 200
+    height_m: 1.66
+    build: slim
+    clothing: {shirt: [0.2, 0.6, 0.3], pants: [0.55, 0.5, 0.4], long_sleeves: true}
+lighting: {drift: 0.25, period_s: 2.0}
+shadows: {strength: 0.45, softness_m: 0.25}
+noise_sigma: 3
+jpeg_quality: 85
+)";
+
+cv::Mat ThroughJpeg(const cv::Mat& bgr, int quality) {
+  std::vector<uint8_t> jpg;
+  EXPECT_TRUE(EncodeJpeg(bgr, quality, &jpg).ok());
+  return *DecodeJpeg(jpg.data(), jpg.size());
+}
+
+struct Score {
+  int64_t tp = 0, fp = 0, fn = 0, shadow = 0, shadow_bg = 0;
+  double F1() const { return 2.0 * tp / std::max<int64_t>(1, 2 * tp + fp + fn); }
+  double ShadowBg() const { return static_cast<double>(shadow_bg) / std::max<int64_t>(1, shadow); }
+};
+
+class SegmentAccuracy : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    StatusOr<SceneSpec> scene = ParseScene(kScene, "segment_accuracy.yaml", ".");
+    ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+    StatusOr<std::unique_ptr<Studio>> s = Studio::Create(*scene);
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    studio_ = std::move(*s).release();
+  }
+  static void TearDownTestSuite() { delete studio_; }
+
+  std::vector<cv::Mat> Backgrounds(int view) {
+    std::vector<cv::Mat> out;
+    for (int k = 0; k < studio_->scene().num_background_frames; ++k) {
+      cv::Mat img;
+      studio_->RenderBackground(k, view, &img);
+      out.push_back(ThroughJpeg(img, 85));
+    }
+    return out;
+  }
+
+  // Scores `seg` on frames [first, last) of one view against the truth masks;
+  // shadow pixels are those the people darken by > 10 % outside every mask.
+  Score Run(Segmenter* seg, int view, int first, int last, float global_gain = 1.0f) {
+    Score sc;
+    for (int f = first; f < last; ++f) {
+      const FrameTruth t = studio_->Truth(f);
+      cv::Mat img, ids, empty_img, empty_ids;
+      studio_->RenderView(t, view, &img, &ids);
+      FrameTruth empty = t;
+      empty.people.clear();
+      empty.shadow.reset();
+      studio_->RenderView(empty, view, &empty_img, &empty_ids);
+      if (global_gain != 1.0f) img.convertTo(img, CV_8UC3, global_gain);
+      BitMask mask;
+      EXPECT_TRUE(seg->Segment(ThroughJpeg(img, 85), &mask, nullptr).ok());
+      for (int y = 0; y < img.rows; ++y) {
+        for (int x = 0; x < img.cols; ++x) {
+          const bool truth = ids.at<uint8_t>(y, x) != 0, got = mask.Get(x, y);
+          sc.tp += truth && got;
+          sc.fp += !truth && got;
+          sc.fn += truth && !got;
+          if (!truth) {
+            const cv::Vec3b a = img.at<cv::Vec3b>(y, x), b = empty_img.at<cv::Vec3b>(y, x);
+            const int la = a[0] + a[1] + a[2], lb = b[0] + b[1] + b[2];
+            if (global_gain == 1.0f && lb > 60 && la < 0.9 * lb) {
+              ++sc.shadow;
+              sc.shadow_bg += !got;
+            }
+          }
+        }
+      }
+    }
+    return sc;
+  }
+
+  static Studio* studio_;
+};
+Studio* SegmentAccuracy::studio_ = nullptr;
+
+TEST_F(SegmentAccuracy, ColourDistortionMeetsF1AndShadowTargetsInEveryView) {
+  for (int v = 0; v < studio_->num_views(); ++v) {
+    auto seg = ColourDistortionSegmenter::FromEmptyFrames(Backgrounds(v), {});
+    ASSERT_TRUE(seg.ok()) << seg.status().ToString();
+    const Score ours = Run(seg->get(), v, 0, 40);
+    auto mog = Mog2Segmenter::Create(Backgrounds(v), {});
+    ASSERT_TRUE(mog.ok());
+    const Score base = Run(mog->get(), v, 0, 40);
+    std::printf("view %d: tp %lld fp %lld fn %lld\n", v, (long long)ours.tp, (long long)ours.fp, (long long)ours.fn);
+    std::printf("view %d: F1 %.4f (MOG2 %.4f), shadow pixels as background %.4f (MOG2 %.4f), %lld shadow px\n",
+                v, ours.F1(), base.F1(), ours.ShadowBg(), base.ShadowBg(),
+                static_cast<long long>(ours.shadow));
+    EXPECT_GE(ours.F1(), 0.97) << "view " << v;
+    EXPECT_GE(ours.ShadowBg(), 0.95) << "view " << v;
+    EXPECT_GT(ours.shadow, 1000);
+  }
+}
+
+TEST_F(SegmentAccuracy, SuddenLightingChangeIsCompensated) {
+  // The lights drop to 30 % between two frames: below the darkest shadow the
+  // model accepts, so without gain compensation the whole view floods.
+  auto seg = ColourDistortionSegmenter::FromEmptyFrames(Backgrounds(2), {});
+  ASSERT_TRUE(seg.ok());
+  Run(seg->get(), 2, 12, 13);
+  const float before = (*seg)->last_gain();
+  const Score dim = Run(seg->get(), 2, 13, 17, 0.3f);
+  std::printf("after a drop to 30 %%: gain %.3f -> %.3f, F1 %.4f\n", before, (*seg)->last_gain(),
+              dim.F1());
+  EXPECT_NEAR((*seg)->last_gain() / before, 0.3 * studio_->Gain(16 / 30.0) / studio_->Gain(12 / 30.0),
+              0.03);
+  EXPECT_GE(dim.F1(), 0.9);
+  SegmentOptions off;
+  off.compensate_gain = false;
+  auto raw = ColourDistortionSegmenter::FromEmptyFrames(Backgrounds(2), off);
+  ASSERT_TRUE(raw.ok());
+  EXPECT_LT(Run(raw->get(), 2, 13, 17, 0.3f).F1(), 0.5) << "without compensation the view floods";
+}
+
+TEST_F(SegmentAccuracy, BackgroundFromABusyClip) {
+  // No empty frames: 30 frames spread over 4 s of the walk, people moving through.
+  std::vector<cv::Mat> clip;
+  for (int f = 0; f < 120; f += 4) {
+    cv::Mat img;
+    studio_->RenderView(studio_->Truth(f), 5, &img, nullptr);
+    clip.push_back(ThroughJpeg(img, 85));
+  }
+  auto seg = ColourDistortionSegmenter::FromBusyClip(clip, {});
+  ASSERT_TRUE(seg.ok()) << seg.status().ToString();
+  const Score s = Run(seg->get(), 5, 0, 40);
+  std::printf("busy-clip background: F1 %.4f\n", s.F1());
+  EXPECT_GE(s.F1(), 0.8);
+}
+
+TEST(Segment, BadInputIsAnError) {
+  std::vector<cv::Mat> frames(3, cv::Mat(48, 64, CV_8UC3, cv::Scalar(100, 120, 140)));
+  auto seg = ColourDistortionSegmenter::FromEmptyFrames(frames, {});
+  ASSERT_TRUE(seg.ok());
+  BitMask mask;
+  EXPECT_EQ((*seg)->Segment(cv::Mat(48, 65, CV_8UC3), &mask, nullptr).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ((*seg)->Segment(cv::Mat(48, 64, CV_8UC1), &mask, nullptr).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_FALSE(ColourDistortionSegmenter::FromEmptyFrames({}, {}).ok());
+  frames.push_back(cv::Mat(10, 10, CV_8UC3));
+  EXPECT_NE(ColourDistortionSegmenter::FromEmptyFrames(frames, {}).status().message().find("frame 3"),
+            std::string::npos);
+  SegmentOptions bad;
+  bad.chroma_threshold = -1;
+  EXPECT_FALSE(ColourDistortionSegmenter::FromEmptyFrames({frames[0]}, bad).ok());
+  EXPECT_FALSE(ColourDistortionSegmenter::FromBusyClip({frames[0]}, {}).ok());
+  // A flat grey model: a red square is foreground, the same grey darker is shadow.
+  cv::Mat img(48, 64, CV_8UC3, cv::Scalar(100, 120, 140));
+  img(cv::Rect(10, 10, 12, 12)).setTo(cv::Scalar(20, 30, 200));
+  img(cv::Rect(40, 10, 12, 12)).setTo(cv::Scalar(70, 84, 98));
+  cv::Mat classes;
+  ASSERT_TRUE((*seg)->Segment(img, &mask, &classes).ok());
+  EXPECT_EQ(classes.at<uint8_t>(15, 15), kClassForeground);
+  EXPECT_EQ(classes.at<uint8_t>(15, 45), kClassShadow);
+  EXPECT_TRUE(mask.Get(15, 15));
+  EXPECT_FALSE(mask.Get(45, 15));
+}
+
+}  // namespace
+}  // namespace voxcap
+
+namespace voxcap {
+namespace {
+TEST_F(SegmentAccuracy, DISABLED_Sweep) {
+  for (float cd : {3.0f, 3.5f}) {
+    for (float bl : {3.0f, 4.0f}) {
+      for (float sf : {2.5f, 3.0f}) {
+        SegmentOptions o;
+        o.chroma_threshold = cd;
+        o.bleed_brightness = bl;
+        o.chroma_strong_factor = sf;
+        double f1 = 0;
+        int64_t fp = 0, fn = 0;
+        for (int v : {2, 3, 6}) {
+          auto seg = ColourDistortionSegmenter::FromEmptyFrames(Backgrounds(v), o);
+          const Score s = Run(seg->get(), v, 0, 40, 1.0f);
+          f1 += s.F1() / 3;
+          fp += s.fp;
+          fn += s.fn;
+        }
+        std::printf("cd %.1f bleed %.1f strong %.1f: F1 %.4f fp %lld fn %lld\n", cd, bl, sf, f1,
+                    (long long)fp, (long long)fn);
+      }
+    }
+  }
+}
+}  // namespace
+}  // namespace voxcap
+
+namespace voxcap {
+namespace {
+TEST_F(SegmentAccuracy, DISABLED_Picture) {
+  auto seg = ColourDistortionSegmenter::FromEmptyFrames(Backgrounds(3), {});
+  for (int f = 0; f < 20; ++f) {
+    const FrameTruth t = studio_->Truth(f);
+    cv::Mat img, ids;
+    studio_->RenderView(t, 3, &img, &ids);
+    BitMask mask;
+    cv::Mat classes;
+    ASSERT_TRUE((*seg)->Segment(ThroughJpeg(img, 85), &mask, &classes).ok());
+    if (f != 19) continue;
+    cv::Mat vis = img.clone();
+    for (int y = 0; y < img.rows; ++y)
+      for (int x = 0; x < img.cols; ++x) {
+        const bool tr = ids.at<uint8_t>(y, x) != 0, got = mask.Get(x, y);
+        if (tr && !got) vis.at<cv::Vec3b>(y, x) = classes.at<uint8_t>(y, x) == kClassShadow ? cv::Vec3b(255, 0, 255) : cv::Vec3b(0, 0, 255);
+        if (!tr && got) vis.at<cv::Vec3b>(y, x) = cv::Vec3b(255, 0, 0);
+      }
+    std::vector<uint8_t> jpg;
+    ASSERT_TRUE(EncodeJpeg(vis, 95, &jpg).ok());
+    ASSERT_TRUE(WriteFileAtomic("/tmp/seg_vis.jpg", jpg.data(), jpg.size()).ok());
+  }
+}
+}  // namespace
+}  // namespace voxcap

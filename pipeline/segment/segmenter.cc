@@ -1,0 +1,457 @@
+#include "pipeline/segment/segmenter.h"
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/background_segm.hpp>
+#include <tbb/parallel_for.h>
+
+namespace voxcap {
+
+Status SegmentOptions::Check() const {
+  if (!(chroma_threshold > 0)) return InvalidArgumentError("chroma_threshold must be > 0");
+  if (!(brightness_low < 0 && brightness_high > 0)) {
+    return InvalidArgumentError("brightness_low must be < 0 < brightness_high");
+  }
+  if (!(shadow_min_ratio > 0 && shadow_min_ratio < 1)) {
+    return InvalidArgumentError("shadow_min_ratio must be in (0, 1)");
+  }
+  if (!(highlight_max_ratio > 1)) return InvalidArgumentError("highlight_max_ratio must be > 1");
+  if (!(min_sigma > 0)) return InvalidArgumentError("min_sigma must be > 0");
+  if (!(bleed_brightness >= 0) || !(chroma_strong_factor >= 1)) {
+    return InvalidArgumentError("bleed_brightness must be >= 0 and chroma_strong_factor >= 1");
+  }
+  if (!(learning_rate >= 0 && learning_rate < 1)) {
+    return InvalidArgumentError("learning_rate must be in [0, 1)");
+  }
+  if (min_blob_px < 0 || max_hole_px < 0) return InvalidArgumentError("blob sizes must be >= 0");
+  return OkStatus();
+}
+
+// Per-pixel model, structure of arrays so the classification loop vectorises.
+struct ColourDistortionSegmenter::Model {
+  size_t n = 0;
+  std::vector<float> e[3];      // mean colour (B, G, R)
+  std::vector<float> is[3];     // 1 / spread
+  std::vector<float> w[3];      // alpha = w . I  (E_c / s_c^2 / sum E_k^2 / s_k^2)
+  std::vector<float> inv_a;     // 1 / RMS of (alpha - 1) over training
+  std::vector<float> inv_b;     // 1 / RMS of CD over training
+  int frames_since_update = 0;
+
+  void Resize(size_t count) {
+    n = count;
+    for (int c = 0; c < 3; ++c) {
+      e[c].assign(n, 0);
+      is[c].assign(n, 0);
+      w[c].assign(n, 0);
+    }
+    inv_a.assign(n, 0);
+    inv_b.assign(n, 0);
+  }
+  void UpdateWeights(size_t i) {
+    float denom = 0;
+    for (int c = 0; c < 3; ++c) denom += e[c][i] * e[c][i] * is[c][i] * is[c][i];
+    denom = std::max(denom, 1e-6f);
+    for (int c = 0; c < 3; ++c) w[c][i] = e[c][i] * is[c][i] * is[c][i] / denom;
+  }
+};
+
+namespace {
+
+Status CheckFrames(const std::vector<cv::Mat>& frames) {
+  if (frames.empty()) return InvalidArgumentError("background model: no training frames");
+  for (size_t i = 0; i < frames.size(); ++i) {
+    if (frames[i].type() != CV_8UC3) {
+      return InvalidArgumentError("background model: frame " + std::to_string(i) +
+                                  " is not 8-bit BGR");
+    }
+    if (frames[i].size() != frames[0].size()) {
+      return InvalidArgumentError("background model: frame " + std::to_string(i) + " is " +
+                                  std::to_string(frames[i].cols) + "x" +
+                                  std::to_string(frames[i].rows) + ", frame 0 is " +
+                                  std::to_string(frames[0].cols) + "x" +
+                                  std::to_string(frames[0].rows));
+    }
+  }
+  return OkStatus();
+}
+
+float Median(std::vector<float>* v) {
+  if (v->empty()) return 1.0f;
+  auto mid = v->begin() + v->size() / 2;
+  std::nth_element(v->begin(), mid, v->end());
+  return *mid;
+}
+
+}  // namespace
+
+StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::FromEmptyFrames(
+    const std::vector<cv::Mat>& frames, const SegmentOptions& options) {
+  return Build(frames, options, /*robust=*/false);
+}
+
+StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::FromBusyClip(
+    const std::vector<cv::Mat>& frames, const SegmentOptions& options) {
+  if (frames.size() < 5) {
+    return InvalidArgumentError("background from a busy clip needs at least 5 frames, got " +
+                                std::to_string(frames.size()));
+  }
+  return Build(frames, options, /*robust=*/true);
+}
+
+StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::Build(
+    const std::vector<cv::Mat>& frames, const SegmentOptions& options, bool robust) {
+  VOXCAP_RETURN_IF_ERROR(options.Check());
+  VOXCAP_RETURN_IF_ERROR(CheckFrames(frames));
+  std::unique_ptr<ColourDistortionSegmenter> seg(new ColourDistortionSegmenter());
+  seg->options_ = options;
+  seg->width_ = frames[0].cols;
+  seg->height_ = frames[0].rows;
+  const size_t n = static_cast<size_t>(seg->width_) * seg->height_;
+  const size_t nf = frames.size();
+  auto model = std::make_shared<Model>();
+  model->Resize(n);
+  auto px = [&](size_t f, size_t i, int c) {
+    return static_cast<float>(frames[f].data[frames[f].step[0] * (i / seg->width_) +
+                                              3 * (i % seg->width_) + c]);
+  };
+
+  // 1. Provisional background (mean, or median for a busy clip), unit spread.
+  // 2. Per-frame gain against it, so drift in the training frames is not
+  //    mistaken for per-pixel variation. 3. Final mean/median and spread of the
+  //    gain-corrected frames. 4. Normalisers a and b from the same frames.
+  std::vector<float> gains(nf, 1.0f);
+  for (int pass = 0; pass < 2; ++pass) {
+    tbb::parallel_for(size_t{0}, n, size_t{4096}, [&](size_t begin) {
+      const size_t end = std::min(n, begin + 4096);
+      std::vector<float> vals(nf);
+      for (size_t i = begin; i < end; ++i) {
+        for (int c = 0; c < 3; ++c) {
+          for (size_t f = 0; f < nf; ++f) vals[f] = px(f, i, c) / gains[f];
+          float centre, spread;
+          if (robust) {
+            centre = Median(&vals);
+            for (float& v : vals) v = std::abs(v - centre);
+            spread = 1.4826f * Median(&vals);
+          } else {
+            double s = 0, s2 = 0;
+            for (float v : vals) s += v, s2 += double{v} * v;
+            centre = static_cast<float>(s / nf);
+            spread = static_cast<float>(std::sqrt(std::max(0.0, s2 / nf - double{centre} * centre)));
+          }
+          model->e[c][i] = centre;
+          model->is[c][i] = 1.0f / std::max(spread, options.min_sigma);
+        }
+        model->UpdateWeights(i);
+      }
+    }, tbb::simple_partitioner());
+    if (pass == 1 || nf == 1) break;
+    seg->model_ = model;
+    for (size_t f = 0; f < nf; ++f) gains[f] = seg->EstimateGain(frames[f]);
+  }
+  // Normalisers: the typical |alpha - 1| and CD of background pixels.
+  tbb::parallel_for(size_t{0}, n, size_t{4096}, [&](size_t begin) {
+    const size_t end = std::min(n, begin + 4096);
+    std::vector<float> da(nf), dc(nf);
+    for (size_t i = begin; i < end; ++i) {
+      for (size_t f = 0; f < nf; ++f) {
+        float I[3];
+        for (int c = 0; c < 3; ++c) I[c] = px(f, i, c) / gains[f];
+        const float alpha = model->w[0][i] * I[0] + model->w[1][i] * I[1] + model->w[2][i] * I[2];
+        float cd2 = 0;
+        for (int c = 0; c < 3; ++c) {
+          const float d = (I[c] - alpha * model->e[c][i]) * model->is[c][i];
+          cd2 += d * d;
+        }
+        da[f] = std::abs(alpha - 1);
+        dc[f] = std::sqrt(cd2);
+      }
+      float a, b;
+      if (robust) {
+        a = 1.4826f * Median(&da);
+        b = 1.2f * Median(&dc);  // RMS of a Rayleigh variable is 1.2 x its median
+      } else {
+        double sa = 0, sb = 0;
+        for (size_t f = 0; f < nf; ++f) sa += double{da[f]} * da[f], sb += double{dc[f]} * dc[f];
+        a = static_cast<float>(std::sqrt(sa / nf));
+        b = static_cast<float>(std::sqrt(sb / nf));
+      }
+      // Floors: a handful of frames underestimates the spread, and a pixel that
+      // never changed (a saturated patch) must not get an infinite normaliser.
+      model->inv_a[i] = 1.0f / std::max(a, 0.015f);
+      model->inv_b[i] = 1.0f / std::max(b, 1.0f);
+    }
+  }, tbb::simple_partitioner());
+  seg->model_ = model;
+  return seg;
+}
+
+float ColourDistortionSegmenter::EstimateGain(const cv::Mat& bgr) const {
+  // Median brightness factor over a sparse grid: the global lighting change.
+  // People and shadows cover a small share of the view, so the median is the room's.
+  const Model& m = *model_;
+  std::vector<float> alphas;
+  alphas.reserve(static_cast<size_t>(width_ / 8 + 1) * (height_ / 8 + 1));
+  for (int y = 4; y < height_; y += 8) {
+    const uint8_t* row = bgr.ptr<uint8_t>(y);
+    for (int x = 4; x < width_; x += 8) {
+      const size_t i = static_cast<size_t>(y) * width_ + x;
+      const float a = m.w[0][i] * row[3 * x] + m.w[1][i] * row[3 * x + 1] +
+                      m.w[2][i] * row[3 * x + 2];
+      alphas.push_back(a);
+    }
+  }
+  const float g = Median(&alphas);
+  return std::clamp(g, 0.05f, 20.0f);
+}
+
+Status ColourDistortionSegmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) {
+  if (bgr.type() != CV_8UC3) return InvalidArgumentError("segment: image is not 8-bit BGR");
+  if (bgr.cols != width_ || bgr.rows != height_) {
+    return InvalidArgumentError("segment: image is " + std::to_string(bgr.cols) + "x" +
+                                std::to_string(bgr.rows) + ", the background model is " +
+                                std::to_string(width_) + "x" + std::to_string(height_));
+  }
+  Model& m = *model_;
+  gain_ = options_.compensate_gain ? EstimateGain(bgr) : 1.0f;
+  const float inv_g = 1.0f / gain_;
+  const float cd_t2 = options_.chroma_threshold * options_.chroma_threshold;
+  const float lo = options_.brightness_low, hi = options_.brightness_high;
+  const float smin = options_.shadow_min_ratio, hmax = options_.highlight_max_ratio;
+  const float bleed = options_.bleed_brightness;
+  const float cd_strong2 = cd_t2 * options_.chroma_strong_factor * options_.chroma_strong_factor;
+  BitMask raw(width_, height_);
+  if (classes) classes->create(height_, width_, CV_8UC1);
+  // Hand-written rather than cv:: calls: one pass per pixel with every
+  // quantity in registers; the branch-free form lets the compiler vectorise.
+  thread_local std::vector<uint8_t> fg_row;
+  fg_row.resize(width_);
+  for (int y = 0; y < height_; ++y) {
+    const uint8_t* p = bgr.ptr<uint8_t>(y);
+    const size_t base = static_cast<size_t>(y) * width_;
+    const float* e0 = &m.e[0][base];
+    const float* e1 = &m.e[1][base];
+    const float* e2 = &m.e[2][base];
+    const float* s0 = &m.is[0][base];
+    const float* s1 = &m.is[1][base];
+    const float* s2 = &m.is[2][base];
+    const float* w0 = &m.w[0][base];
+    const float* w1 = &m.w[1][base];
+    const float* w2 = &m.w[2][base];
+    const float* ia = &m.inv_a[base];
+    const float* ib = &m.inv_b[base];
+    uint8_t* cls = classes ? classes->ptr<uint8_t>(y) : nullptr;
+    uint8_t* out = fg_row.data();
+    for (int x = 0; x < width_; ++x) {
+      const float i0 = p[3 * x], i1 = p[3 * x + 1], i2 = p[3 * x + 2];
+      const float alpha = w0[x] * i0 + w1[x] * i1 + w2[x] * i2;
+      const float d0 = (i0 - alpha * e0[x]) * s0[x];
+      const float d1 = (i1 - alpha * e1[x]) * s1[x];
+      const float d2 = (i2 - alpha * e2[x]) * s2[x];
+      const float cd2 = (d0 * d0 + d1 * d1 + d2 * d2) * ib[x] * ib[x];
+      const float ratio = alpha * inv_g;
+      const float an = (ratio - 1.0f) * ia[x];
+      const bool same_brightness = an > -bleed && an < bleed;
+      const bool fg = (cd2 > (same_brightness ? cd_strong2 : cd_t2)) || ratio < smin || ratio > hmax;
+      out[x] = fg;
+      if (cls) {
+        cls[x] = fg ? kClassForeground
+                    : (an < lo ? kClassShadow : (an > hi ? kClassHighlight : kClassBackground));
+      }
+    }
+    uint64_t* bits = raw.Row(y);
+    for (int x = 0; x < width_; ++x) bits[x >> 6] |= static_cast<uint64_t>(out[x]) << (x & 63);
+  }
+
+  // Slow adaptation of pixels that are plain background (not shadow, not
+  // person), every 4th frame so the per-frame cost stays low.
+  if (options_.learning_rate > 0 && ++m.frames_since_update >= 4) {
+    m.frames_since_update = 0;
+    const float rho = std::min(1.0f, 4 * options_.learning_rate);
+    for (int y = 0; y < height_; ++y) {
+      const uint8_t* p = bgr.ptr<uint8_t>(y);
+      const uint64_t* bits = raw.Row(y);
+      for (int x = 0; x < width_; ++x) {
+        if ((bits[x >> 6] >> (x & 63)) & 1) continue;
+        const size_t i = static_cast<size_t>(y) * width_ + x;
+        const float alpha = m.w[0][i] * p[3 * x] + m.w[1][i] * p[3 * x + 1] + m.w[2][i] * p[3 * x + 2];
+        const float an = (alpha * inv_g - 1.0f) * m.inv_a[i];
+        if (an < lo || an > hi) continue;
+        for (int c = 0; c < 3; ++c) m.e[c][i] += rho * (p[3 * x + c] * inv_g - m.e[c][i]);
+        m.UpdateWeights(i);
+      }
+    }
+  }
+
+  if (options_.majority_filter) {
+    MajorityFilter3x3(raw, mask);
+  } else {
+    *mask = std::move(raw);
+  }
+  if (options_.min_blob_px > 0 || options_.max_hole_px > 0) {
+    CleanBlobs(mask, options_.min_blob_px, options_.max_hole_px);
+  }
+  return OkStatus();
+}
+
+cv::Mat ColourDistortionSegmenter::MeanImage() const {
+  cv::Mat out(height_, width_, CV_8UC3);
+  for (int y = 0; y < height_; ++y) {
+    uint8_t* row = out.ptr<uint8_t>(y);
+    for (int x = 0; x < width_; ++x) {
+      const size_t i = static_cast<size_t>(y) * width_ + x;
+      for (int c = 0; c < 3; ++c) {
+        row[3 * x + c] = static_cast<uint8_t>(std::clamp(model_->e[c][i] + 0.5f, 0.0f, 255.0f));
+      }
+    }
+  }
+  return out;
+}
+
+// ---------------------------------- MOG2 ----------------------------------
+
+struct Mog2Segmenter::Impl {
+  cv::Ptr<cv::BackgroundSubtractorMOG2> mog;
+  int width = 0, height = 0;
+};
+
+Mog2Segmenter::~Mog2Segmenter() = default;
+
+StatusOr<std::unique_ptr<Mog2Segmenter>> Mog2Segmenter::Create(const std::vector<cv::Mat>& training,
+                                                               const SegmentOptions& options,
+                                                               double var_threshold) {
+  VOXCAP_RETURN_IF_ERROR(options.Check());
+  VOXCAP_RETURN_IF_ERROR(CheckFrames(training));
+  std::unique_ptr<Mog2Segmenter> seg(new Mog2Segmenter());
+  seg->options_ = options;
+  seg->impl_ = std::make_unique<Impl>();
+  seg->impl_->mog = cv::createBackgroundSubtractorMOG2(500, var_threshold, /*detectShadows=*/true);
+  seg->impl_->width = training[0].cols;
+  seg->impl_->height = training[0].rows;
+  cv::Mat fg;
+  for (const cv::Mat& f : training) seg->impl_->mog->apply(f, fg, -1);
+  return seg;
+}
+
+Status Mog2Segmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) {
+  if (bgr.type() != CV_8UC3 || bgr.cols != impl_->width || bgr.rows != impl_->height) {
+    return InvalidArgumentError("segment: image does not match the MOG2 model");
+  }
+  cv::Mat fg;
+  impl_->mog->apply(bgr, fg, -1);
+  if (classes) {
+    classes->create(fg.size(), CV_8UC1);
+    for (int y = 0; y < fg.rows; ++y) {
+      const uint8_t* s = fg.ptr<uint8_t>(y);
+      uint8_t* d = classes->ptr<uint8_t>(y);
+      for (int x = 0; x < fg.cols; ++x) {
+        d[x] = s[x] == 255 ? kClassForeground : (s[x] == 127 ? kClassShadow : kClassBackground);
+      }
+    }
+  }
+  cv::Mat fg_only = fg == 255;
+  BitMask raw = BitMask::FromMat(fg_only);
+  if (options_.majority_filter) {
+    MajorityFilter3x3(raw, mask);
+  } else {
+    *mask = std::move(raw);
+  }
+  if (options_.min_blob_px > 0 || options_.max_hole_px > 0) {
+    CleanBlobs(mask, options_.min_blob_px, options_.max_hole_px);
+  }
+  return OkStatus();
+}
+
+// ------------------------------- clean-up ---------------------------------
+
+namespace {
+
+// Adds one bit-plane into a 4-bit bit-sliced counter (counts up to 15).
+inline void AddBit(uint64_t b, uint64_t& c0, uint64_t& c1, uint64_t& c2, uint64_t& c3) {
+  const uint64_t k0 = c0 & b;
+  c0 ^= b;
+  const uint64_t k1 = c1 & k0;
+  c1 ^= k0;
+  const uint64_t k2 = c2 & k1;
+  c2 ^= k1;
+  c3 |= k2;
+}
+
+}  // namespace
+
+void MajorityFilter3x3(const BitMask& in, BitMask* out) {
+  const int w = in.width(), h = in.height(), nw = in.words_per_row();
+  out->Reset(w, h);
+  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
+  for (int y = 0; y < h; ++y) {
+    const uint64_t* rows[3] = {y > 0 ? in.Row(y - 1) : nullptr, in.Row(y),
+                               y + 1 < h ? in.Row(y + 1) : nullptr};
+    uint64_t* dst = out->Row(y);
+    for (int k = 0; k < nw; ++k) {
+      uint64_t c0 = 0, c1 = 0, c2 = 0, c3 = 0;
+      for (const uint64_t* r : rows) {
+        if (!r) continue;
+        const uint64_t mid = r[k];
+        const uint64_t prev = k > 0 ? r[k - 1] : 0;
+        const uint64_t next = k + 1 < nw ? r[k + 1] : 0;
+        AddBit(mid, c0, c1, c2, c3);
+        AddBit((mid << 1) | (prev >> 63), c0, c1, c2, c3);  // neighbour at x-1
+        AddBit((mid >> 1) | (next << 63), c0, c1, c2, c3);  // neighbour at x+1
+      }
+      // count >= 5  <=>  c3 | (c2 & (c1 | c0))
+      uint64_t v = c3 | (c2 & (c1 | c0));
+      if (k == nw - 1) v &= last_mask;
+      dst[k] = v;
+    }
+  }
+}
+
+void CleanBlobs(BitMask* mask, int min_blob, int max_hole) {
+  cv::Mat m = mask->ToMat();
+  cv::Mat labels, stats, centroids;
+  if (min_blob > 0) {
+    const int n = cv::connectedComponentsWithStats(m, labels, stats, centroids, 8, CV_32S);
+    for (int y = 0; y < m.rows; ++y) {
+      const int* l = labels.ptr<int>(y);
+      uint8_t* r = m.ptr<uint8_t>(y);
+      for (int x = 0; x < m.cols; ++x) {
+        if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < min_blob) r[x] = 0;
+      }
+    }
+  }
+  if (max_hole > 0) {
+    cv::Mat inv = m == 0;
+    const int n = cv::connectedComponentsWithStats(inv, labels, stats, centroids, 4, CV_32S);
+    for (int y = 0; y < m.rows; ++y) {
+      const int* l = labels.ptr<int>(y);
+      uint8_t* r = m.ptr<uint8_t>(y);
+      for (int x = 0; x < m.cols; ++x) {
+        if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < max_hole) r[x] = 255;
+      }
+    }
+  }
+  *mask = BitMask::FromMat(m);
+}
+
+Status SegmentViews(const std::vector<Segmenter*>& segmenters, const std::vector<cv::Mat>& images,
+                    std::vector<BitMask>* masks) {
+  if (segmenters.size() != images.size()) {
+    return InvalidArgumentError("segment: " + std::to_string(images.size()) + " images for " +
+                                std::to_string(segmenters.size()) + " cameras");
+  }
+  masks->resize(images.size());
+  std::mutex mu;
+  Status first;
+  tbb::parallel_for(size_t{0}, images.size(), [&](size_t v) {
+    Status s = segmenters[v]->Segment(images[v], &(*masks)[v], nullptr);
+    if (!s.ok()) {
+      std::lock_guard<std::mutex> lock(mu);
+      if (first.ok()) first = s.WithPrefix("view " + std::to_string(v));
+    }
+  });
+  return first;
+}
+
+}  // namespace voxcap

@@ -1,0 +1,118 @@
+// Background segmentation: per-camera background models that turn a colour
+// image into a bit-packed foreground mask.
+//
+// The default model is the brightness / chroma distortion model of
+// Horprasert et al. as used in papers/001: per pixel a mean colour E and
+// spread s are learned; a new colour I is split into a brightness factor
+// alpha (I ~ alpha E) and a chroma distortion CD = |(I - alpha E) / s|, both
+// normalised by the pixel's own variation over the training frames, so a
+// shadow (darker, same chroma) is told apart from a person (other chroma).
+// A global gain is estimated every frame and divided out, so lighting drift
+// or a sudden lighting change does not turn a view into foreground.
+// OpenCV's MOG2 sits behind the same interface as an option and a baseline.
+//
+//   auto seg = ColourDistortionSegmenter::FromEmptyFrames(backgrounds, {});
+//   BitMask mask;
+//   Status s = (*seg)->Segment(image, &mask, nullptr);
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "pipeline/segment/bitmask.h"
+#include "pipeline/util/status.h"
+
+namespace voxcap {
+
+struct SegmentOptions {
+  // Normalised thresholds, in units of the pixel's own RMS variation.
+  float chroma_threshold = 3.0f;     // CD above: foreground
+  float brightness_low = -5.0f;      // darker than this: shadow (or foreground, below)
+  float brightness_high = 5.0f;      // brighter than this: highlight (or foreground)
+  // Absolute brightness limits of shadows and highlights (ratio to background).
+  float shadow_min_ratio = 0.5f;     // darker than this: foreground even with same chroma
+  float highlight_max_ratio = 1.5f;  // brighter than this: foreground
+  // JPEG's 4:2:0 chroma subsampling smears a person's colour one or two pixels
+  // onto the background beside them, where brightness is unchanged. A pixel
+  // whose brightness is within this many RMS of the background's needs a
+  // chroma distortion `chroma_strong_factor` times the threshold (0 = off).
+  float bleed_brightness = 3.0f;
+  float chroma_strong_factor = 3.0f;
+  float min_sigma = 2.5f;            // grey levels: floor on the learned spread
+  float learning_rate = 0.02f;       // background pixels follow slow changes (0 = frozen)
+  bool compensate_gain = true;       // estimate and remove a global gain per frame
+  bool majority_filter = true;       // 3x3 majority vote on the mask (bit-parallel)
+  int min_blob_px = 0;               // >0: remove foreground blobs smaller than this
+  int max_hole_px = 0;               // >0: fill background holes smaller than this
+  Status Check() const;
+};
+
+enum PixelClass : uint8_t { kClassBackground = 0, kClassShadow = 1, kClassHighlight = 2, kClassForeground = 3 };
+
+class Segmenter {
+ public:
+  virtual ~Segmenter() = default;
+  // `classes` (optional): one PixelClass per pixel, before mask clean-up.
+  virtual Status Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) = 0;
+  virtual std::string name() const = 0;
+};
+
+class ColourDistortionSegmenter : public Segmenter {
+ public:
+  // From frames of the empty scene (any number >= 1; 10+ recommended).
+  static StatusOr<std::unique_ptr<ColourDistortionSegmenter>> FromEmptyFrames(
+      const std::vector<cv::Mat>& frames, const SegmentOptions& options);
+  // When no empty frames exist: a clip in which people move; the per-pixel
+  // temporal median is the background and spreads are robust (MAD) estimates.
+  static StatusOr<std::unique_ptr<ColourDistortionSegmenter>> FromBusyClip(
+      const std::vector<cv::Mat>& frames, const SegmentOptions& options);
+
+  Status Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) override;
+  std::string name() const override { return "colour_distortion"; }
+  float last_gain() const { return gain_; }
+  cv::Mat MeanImage() const;  // the current background (BGR, 8 bit)
+
+ private:
+  struct Model;
+  ColourDistortionSegmenter() = default;
+  static StatusOr<std::unique_ptr<ColourDistortionSegmenter>> Build(
+      const std::vector<cv::Mat>& frames, const SegmentOptions& options, bool robust);
+  float EstimateGain(const cv::Mat& bgr) const;
+
+  SegmentOptions options_;
+  int width_ = 0, height_ = 0;
+  std::shared_ptr<Model> model_;
+  float gain_ = 1.0f;
+};
+
+// OpenCV's MOG2 (detectShadows on; shadows count as background), trained on the
+// given frames first. A baseline: it has no per-frame gain compensation.
+class Mog2Segmenter : public Segmenter {
+ public:
+  static StatusOr<std::unique_ptr<Mog2Segmenter>> Create(const std::vector<cv::Mat>& training,
+                                                         const SegmentOptions& options,
+                                                         double var_threshold = 16.0);
+  ~Mog2Segmenter() override;
+  Status Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) override;
+  std::string name() const override { return "mog2"; }
+
+ private:
+  struct Impl;
+  Mog2Segmenter() = default;
+  std::unique_ptr<Impl> impl_;
+  SegmentOptions options_;
+};
+
+// 3x3 majority vote, 64 pixels per word operation (removes speckle, fills pinholes).
+void MajorityFilter3x3(const BitMask& in, BitMask* out);
+// Removes foreground blobs below min_blob pixels and fills holes below max_hole.
+void CleanBlobs(BitMask* mask, int min_blob, int max_hole);
+
+// Segments view v of `images` with segmenters[v], views in parallel.
+Status SegmentViews(const std::vector<Segmenter*>& segmenters, const std::vector<cv::Mat>& images,
+                    std::vector<BitMask>* masks);
+
+}  // namespace voxcap
