@@ -5,3 +5,5 @@ voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim ben
 add_test(NAME eval_smoke COMMAND voxcap-eval --scene ${PROJECT_SOURCE_DIR}/scenes/two_people.yaml
          --frames 4 --json --report ${CMAKE_CURRENT_BINARY_DIR}/eval_smoke.json)
 set_tests_properties(eval_smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"joints_on_own_silhouette_fraction\": 0\\.[89]")
+voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc
+  DEPS voxcap_segment voxcap_sim benchmark::benchmark)

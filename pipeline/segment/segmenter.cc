@@ -38,7 +38,10 @@ struct ColourDistortionSegmenter::Model {
   std::vector<float> w[3];      // alpha = w . I  (E_c / s_c^2 / sum E_k^2 / s_k^2)
   std::vector<float> inv_a;     // 1 / RMS of (alpha - 1) over training
   std::vector<float> inv_b;     // 1 / RMS of CD over training
-  int frames_since_update = 0;
+  // Packed form the per-frame loop reads (8 floats per pixel instead of 11):
+  // with t = v . I,  alpha = k t  and  CD^2 / b^2 = q . I^2 - t^2.
+  std::vector<float> q[3], v[3], k;
+  int frame_counter = 0;
 
   void Resize(size_t count) {
     n = count;
@@ -49,6 +52,23 @@ struct ColourDistortionSegmenter::Model {
     }
     inv_a.assign(n, 0);
     inv_b.assign(n, 0);
+    for (int c = 0; c < 3; ++c) {
+      q[c].assign(n, 0);
+      v[c].assign(n, 0);
+    }
+    k.assign(n, 0);
+  }
+  // (I - alpha E)^T S (I - alpha E) = I^T S I - (E^T S I)^2 / (E^T S E), S = diag(1/s^2).
+  void Pack(size_t i) {
+    float d = 0;
+    for (int c = 0; c < 3; ++c) d += e[c][i] * e[c][i] * is[c][i] * is[c][i];
+    d = std::max(d, 1e-6f);
+    const float sd = std::sqrt(d), b = inv_b[i];
+    for (int c = 0; c < 3; ++c) {
+      q[c][i] = b * b * is[c][i] * is[c][i];
+      v[c][i] = b * is[c][i] * is[c][i] * e[c][i] / sd;
+    }
+    k[i] = 1.0f / (b * sd);
   }
   void UpdateWeights(size_t i) {
     float denom = 0;
@@ -83,6 +103,71 @@ float Median(std::vector<float>* v) {
   auto mid = v->begin() + v->size() / 2;
   std::nth_element(v->begin(), mid, v->end());
   return *mid;
+}
+
+struct ClassifyParams {
+  float inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed;
+};
+
+// The per-pixel hot loop, hand-written rather than a chain of cv:: calls: one
+// pass with every quantity in registers, branch-free so it vectorises; built
+// for AVX2 and for baseline x86-64, chosen at run time (binaries stay portable).
+template <bool kClasses>
+inline void ClassifyRowImpl(const uint8_t* __restrict b, const uint8_t* __restrict g,
+                            const uint8_t* __restrict r, const float* const* model, int n,
+                            const ClassifyParams& p, uint8_t* __restrict fg_out,
+                            uint8_t* __restrict cls) {
+  const float* __restrict q0 = model[0];
+  const float* __restrict q1 = model[1];
+  const float* __restrict q2 = model[2];
+  const float* __restrict v0 = model[3];
+  const float* __restrict v1 = model[4];
+  const float* __restrict v2 = model[5];
+  const float* __restrict kk = model[6];
+  const float* __restrict ia = model[7];
+  for (int x = 0; x < n; ++x) {
+    const float i0 = b[x], i1 = g[x], i2 = r[x];
+    const float t = v0[x] * i0 + v1[x] * i1 + v2[x] * i2;
+    const float cd2 = q0[x] * i0 * i0 + q1[x] * i1 * i1 + q2[x] * i2 * i2 - t * t;
+    const float ratio = kk[x] * t * p.inv_g;
+    const float an = (ratio - 1.0f) * ia[x];
+    const bool same = an > -p.bleed && an < p.bleed;
+    const float thr = same ? p.cd_strong2 : p.cd_t2;
+    const bool fg = (cd2 > thr) | (ratio < p.smin) | (ratio > p.hmax);
+    fg_out[x] = fg;
+    if constexpr (kClasses) {
+      cls[x] = fg ? kClassForeground
+                  : (an < p.lo ? kClassShadow : (an > p.hi ? kClassHighlight : kClassBackground));
+    }
+  }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+void ClassifyRowFast(const uint8_t* b, const uint8_t* g, const uint8_t* r, const float* const* model,
+                     int n, const ClassifyParams& p, uint8_t* fg_out) {
+  ClassifyRowImpl<false>(b, g, r, model, n, p, fg_out, nullptr);
+}
+
+void ClassifyRow(const uint8_t* b, const uint8_t* g, const uint8_t* r, const float* const* model,
+                 int n, const ClassifyParams& p, uint8_t* fg_out, uint8_t* cls) {
+  if (cls) {
+    ClassifyRowImpl<true>(b, g, r, model, n, p, fg_out, cls);
+  } else {
+    ClassifyRowFast(b, g, r, model, n, p, fg_out);
+  }
+}
+
+// 0/1 bytes -> bits, 64 pixels per word.
+void PackRow(const uint8_t* fg, int n, uint64_t* bits) {
+  const int words = (n + 63) / 64;
+  for (int k = 0; k < words; ++k) {
+    uint64_t w = 0;
+    const int x0 = k * 64, x1 = std::min(n, x0 + 64);
+    for (int x = x0; x < x1; ++x) w |= static_cast<uint64_t>(fg[x]) << (x - x0);
+    bits[k] = w;
+  }
 }
 
 }  // namespace
@@ -145,6 +230,8 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
           model->is[c][i] = 1.0f / std::max(spread, options.min_sigma);
         }
         model->UpdateWeights(i);
+        model->inv_b[i] = 1.0f;  // provisional, so EstimateGain can use the packed form
+        model->Pack(i);
       }
     }, tbb::simple_partitioner());
     if (pass == 1 || nf == 1) break;
@@ -182,6 +269,7 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
       // never changed (a saturated patch) must not get an infinite normaliser.
       model->inv_a[i] = 1.0f / std::max(a, 0.015f);
       model->inv_b[i] = 1.0f / std::max(b, 1.0f);
+      model->Pack(i);
     }
   }, tbb::simple_partitioner());
   seg->model_ = model;
@@ -198,9 +286,8 @@ float ColourDistortionSegmenter::EstimateGain(const cv::Mat& bgr) const {
     const uint8_t* row = bgr.ptr<uint8_t>(y);
     for (int x = 4; x < width_; x += 8) {
       const size_t i = static_cast<size_t>(y) * width_ + x;
-      const float a = m.w[0][i] * row[3 * x] + m.w[1][i] * row[3 * x + 1] +
-                      m.w[2][i] * row[3 * x + 2];
-      alphas.push_back(a);
+      const float t = m.v[0][i] * row[3 * x] + m.v[1][i] * row[3 * x + 1] + m.v[2][i] * row[3 * x + 2];
+      alphas.push_back(m.k[i] * t);
     }
   }
   const float g = Median(&alphas);
@@ -222,65 +309,50 @@ Status ColourDistortionSegmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv:
   const float smin = options_.shadow_min_ratio, hmax = options_.highlight_max_ratio;
   const float bleed = options_.bleed_brightness;
   const float cd_strong2 = cd_t2 * options_.chroma_strong_factor * options_.chroma_strong_factor;
+
   BitMask raw(width_, height_);
   if (classes) classes->create(height_, width_, CV_8UC1);
-  // Hand-written rather than cv:: calls: one pass per pixel with every
-  // quantity in registers; the branch-free form lets the compiler vectorise.
-  thread_local std::vector<uint8_t> fg_row;
-  fg_row.resize(width_);
+  ClassifyParams prm{inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed};
+  thread_local std::vector<uint8_t> planes, fg_row;
+  planes.resize(3 * static_cast<size_t>(width_));
+  fg_row.resize(static_cast<size_t>(width_) + 64);
   for (int y = 0; y < height_; ++y) {
     const uint8_t* p = bgr.ptr<uint8_t>(y);
-    const size_t base = static_cast<size_t>(y) * width_;
-    const float* e0 = &m.e[0][base];
-    const float* e1 = &m.e[1][base];
-    const float* e2 = &m.e[2][base];
-    const float* s0 = &m.is[0][base];
-    const float* s1 = &m.is[1][base];
-    const float* s2 = &m.is[2][base];
-    const float* w0 = &m.w[0][base];
-    const float* w1 = &m.w[1][base];
-    const float* w2 = &m.w[2][base];
-    const float* ia = &m.inv_a[base];
-    const float* ib = &m.inv_b[base];
-    uint8_t* cls = classes ? classes->ptr<uint8_t>(y) : nullptr;
-    uint8_t* out = fg_row.data();
+    uint8_t* pb = planes.data();
+    uint8_t* pg = pb + width_;
+    uint8_t* pr = pg + width_;
     for (int x = 0; x < width_; ++x) {
-      const float i0 = p[3 * x], i1 = p[3 * x + 1], i2 = p[3 * x + 2];
-      const float alpha = w0[x] * i0 + w1[x] * i1 + w2[x] * i2;
-      const float d0 = (i0 - alpha * e0[x]) * s0[x];
-      const float d1 = (i1 - alpha * e1[x]) * s1[x];
-      const float d2 = (i2 - alpha * e2[x]) * s2[x];
-      const float cd2 = (d0 * d0 + d1 * d1 + d2 * d2) * ib[x] * ib[x];
-      const float ratio = alpha * inv_g;
-      const float an = (ratio - 1.0f) * ia[x];
-      const bool same_brightness = an > -bleed && an < bleed;
-      const bool fg = (cd2 > (same_brightness ? cd_strong2 : cd_t2)) || ratio < smin || ratio > hmax;
-      out[x] = fg;
-      if (cls) {
-        cls[x] = fg ? kClassForeground
-                    : (an < lo ? kClassShadow : (an > hi ? kClassHighlight : kClassBackground));
-      }
+      pb[x] = p[3 * x];
+      pg[x] = p[3 * x + 1];
+      pr[x] = p[3 * x + 2];
     }
-    uint64_t* bits = raw.Row(y);
-    for (int x = 0; x < width_; ++x) bits[x >> 6] |= static_cast<uint64_t>(out[x]) << (x & 63);
+    const size_t base = static_cast<size_t>(y) * width_;
+    const float* model[8] = {&m.q[0][base], &m.q[1][base], &m.q[2][base], &m.v[0][base],
+                             &m.v[1][base], &m.v[2][base], &m.k[base], &m.inv_a[base]};
+    ClassifyRow(pb, pg, pr, model, width_, prm, fg_row.data(),
+                classes ? classes->ptr<uint8_t>(y) : nullptr);
+    PackRow(fg_row.data(), width_, raw.Row(y));
   }
 
   // Slow adaptation of pixels that are plain background (not shadow, not
-  // person), every 4th frame so the per-frame cost stays low.
-  if (options_.learning_rate > 0 && ++m.frames_since_update >= 4) {
-    m.frames_since_update = 0;
-    const float rho = std::min(1.0f, 4 * options_.learning_rate);
-    for (int y = 0; y < height_; ++y) {
+  // person). Each frame updates every 32nd row, in turn, with up to 32x the
+  // rate: re-packing a pixel costs a square root and divisions, so updating
+  // every pixel every frame would cost as much as classifying it.
+  if (options_.learning_rate > 0) {
+    constexpr int kStride = 32;
+    const int phase = m.frame_counter++ % kStride;
+    const float rho = std::min(0.5f, kStride * options_.learning_rate);
+    for (int y = phase; y < height_; y += kStride) {
       const uint8_t* p = bgr.ptr<uint8_t>(y);
       const uint64_t* bits = raw.Row(y);
       for (int x = 0; x < width_; ++x) {
         if ((bits[x >> 6] >> (x & 63)) & 1) continue;
         const size_t i = static_cast<size_t>(y) * width_ + x;
-        const float alpha = m.w[0][i] * p[3 * x] + m.w[1][i] * p[3 * x + 1] + m.w[2][i] * p[3 * x + 2];
-        const float an = (alpha * inv_g - 1.0f) * m.inv_a[i];
+        const float t = m.v[0][i] * p[3 * x] + m.v[1][i] * p[3 * x + 1] + m.v[2][i] * p[3 * x + 2];
+        const float an = (m.k[i] * t * inv_g - 1.0f) * m.inv_a[i];
         if (an < lo || an > hi) continue;
         for (int c = 0; c < 3; ++c) m.e[c][i] += rho * (p[3 * x + c] * inv_g - m.e[c][i]);
-        m.UpdateWeights(i);
+        m.Pack(i);
       }
     }
   }

@@ -1,0 +1,95 @@
+// Segmentation benchmarks: one VGA view of the demo scene, one thread, ours
+// against OpenCV MOG2 on the same frames (issue: >= 5x faster), plus the JPEG
+// decode of the same view (the per-frame floor). Run:
+//   build/bench/segment_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
+#include <benchmark/benchmark.h>
+#include <opencv2/core/utility.hpp>
+
+#include "pipeline/segment/segmenter.h"
+#include "sim/jpeg.h"
+#include "sim/scene.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+namespace {
+
+struct Fixture {
+  std::vector<cv::Mat> backgrounds, frames;
+  std::vector<std::vector<uint8_t>> jpegs;
+};
+
+const Fixture& Data() {
+  static Fixture* fx = [] {
+    auto* f = new Fixture();
+    StatusOr<SceneSpec> scene =
+        LoadScene(std::string(VOXCAP_SOURCE_DIR) + "/scenes/two_people.yaml");
+    if (!scene.ok()) std::abort();
+    StatusOr<std::unique_ptr<Studio>> s = Studio::Create(*scene);
+    if (!s.ok()) std::abort();
+    auto through_jpeg = [&](const cv::Mat& img) {
+      std::vector<uint8_t> jpg;
+      if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
+      f->jpegs.push_back(jpg);
+      return *DecodeJpeg(jpg.data(), jpg.size());
+    };
+    for (int k = 0; k < scene->num_background_frames; ++k) {
+      cv::Mat img;
+      (*s)->RenderBackground(k, 0, &img);
+      f->backgrounds.push_back(through_jpeg(img));
+    }
+    f->jpegs.clear();
+    for (int fr = 0; fr < 30; ++fr) {
+      cv::Mat img;
+      (*s)->RenderView((*s)->Truth(fr), 0, &img, nullptr);
+      f->frames.push_back(through_jpeg(img));
+    }
+    return f;
+  }();
+  return *fx;
+}
+
+void Run(benchmark::State& state, Segmenter* seg) {
+  const Fixture& d = Data();
+  BitMask mask;
+  size_t i = 0;
+  for (auto _ : state) {
+    if (!seg->Segment(d.frames[i], &mask, nullptr).ok()) std::abort();
+    i = (i + 1) % d.frames.size();
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
+void BM_SegmentColourDistortion(benchmark::State& state) {
+  cv::setNumThreads(1);
+  SegmentOptions opt;
+  opt.majority_filter = state.range(0) != 0;
+  auto seg = ColourDistortionSegmenter::FromEmptyFrames(Data().backgrounds, opt);
+  if (!seg.ok()) std::abort();
+  Run(state, seg->get());
+}
+BENCHMARK(BM_SegmentColourDistortion)->Arg(1)->Arg(0)->ArgName("majority")->Unit(benchmark::kMillisecond);
+
+void BM_SegmentMog2(benchmark::State& state) {
+  cv::setNumThreads(1);  // MOG2 parallelises internally; compare one core with one core
+  SegmentOptions opt;
+  opt.majority_filter = false;
+  auto seg = Mog2Segmenter::Create(Data().backgrounds, opt);
+  if (!seg.ok()) std::abort();
+  Run(state, seg->get());
+}
+BENCHMARK(BM_SegmentMog2)->Unit(benchmark::kMillisecond);
+
+void BM_JpegDecodeVga(benchmark::State& state) {
+  const Fixture& d = Data();
+  size_t i = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(DecodeJpeg(d.jpegs[i].data(), d.jpegs[i].size()));
+    i = (i + 1) % d.jpegs.size();
+  }
+}
+BENCHMARK(BM_JpegDecodeVga)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace voxcap
+
+BENCHMARK_MAIN();
