@@ -8,8 +8,10 @@
 #include <fstream>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/core/utility.hpp>
 
 #include "bench/eval_report.h"
+#include "pipeline/segment/segmenter.h"
 #include "sim/jpeg.h"
 #include "sim/progress.h"
 #include "sim/scene.h"
@@ -36,6 +38,7 @@ int main(int argc, char** argv) {
   app.add_option("--report", report_path, "JSON report to write")->required();
   app.add_option("--frames", frames, "evaluate only the first N frames");
   CLI11_PARSE(app, argc, argv);
+  cv::setNumThreads(1);  // per-core figures: MOG2 would otherwise use every core
 
   StatusOr<SceneSpec> scene = LoadScene(scene_path);
   if (!scene.ok()) {
@@ -52,6 +55,37 @@ int main(int argc, char** argv) {
   const Studio& studio = **studio_or;
   const int n = frames >= 0 ? std::min(frames, studio.num_frames()) : studio.num_frames();
   const int views = studio.num_views();
+
+  // Background models per view from the empty-room frames, through JPEG like
+  // everything a client sends.
+  std::vector<std::unique_ptr<Segmenter>> ours, mog2;
+  {
+    std::vector<uint8_t> buf;
+    for (int v = 0; v < views; ++v) {
+      std::vector<cv::Mat> bgs;
+      for (int k = 0; k < scene->num_background_frames; ++k) {
+        cv::Mat img;
+        studio.RenderBackground(k, v, &img);
+        if (!EncodeJpeg(img, scene->jpeg_quality, &buf).ok()) return 1;
+        bgs.push_back(*DecodeJpeg(buf.data(), buf.size()));
+      }
+      if (bgs.empty()) {
+        std::fprintf(stderr, "voxcap-eval: the scene has no background frames\n");
+        return 2;
+      }
+      auto a = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+      auto b = Mog2Segmenter::Create(bgs, {});
+      if (!a.ok() || !b.ok()) return 1;
+      ours.push_back(std::move(*a));
+      mog2.push_back(std::move(*b));
+    }
+  }
+  struct Counts {
+    int64_t tp = 0, fp = 0, fn = 0, shadow = 0, shadow_bg = 0;
+    double F1() const { return 2.0 * tp / std::max<int64_t>(1, 2 * tp + fp + fn); }
+  };
+  std::vector<Counts> seg_ours(views), seg_mog(views);
+  Samples seg_ms, mog_ms;
 
   // Everything runs on this one thread, so the timings are per-core figures.
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
@@ -83,6 +117,40 @@ int main(int argc, char** argv) {
       StatusOr<cv::Mat> dec = DecodeJpeg(jpg.data(), jpg.size());
       decode_ms.Add(MsSince(t0));
       if (!dec.ok()) return 1;
+      // Segmentation against the truth mask; shadow pixels are those the
+      // people darken by > 10 % outside every mask (rendered without them).
+      FrameTruth empty = truth;
+      empty.people.clear();
+      empty.shadow.reset();
+      cv::Mat empty_img;
+      studio.RenderView(empty, v, &empty_img, nullptr);
+      BitMask m_ours, m_mog;
+      t0 = Clock::now();
+      if (!ours[v]->Segment(*dec, &m_ours, nullptr).ok()) return 1;
+      seg_ms.Add(MsSince(t0));
+      t0 = Clock::now();
+      if (!mog2[v]->Segment(*dec, &m_mog, nullptr).ok()) return 1;
+      mog_ms.Add(MsSince(t0));
+      for (int y = 0; y < ids.rows; ++y) {
+        const uint8_t* idr = ids.ptr<uint8_t>(y);
+        const uint8_t* a = bgr.ptr<uint8_t>(y);
+        const uint8_t* b = empty_img.ptr<uint8_t>(y);
+        for (int x = 0; x < ids.cols; ++x) {
+          const bool tr = idr[x] != 0;
+          const bool is_shadow = !tr && (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]) > 60 &&
+                                 (a[3 * x] + a[3 * x + 1] + a[3 * x + 2]) <
+                                     0.9 * (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]);
+          for (int which = 0; which < 2; ++which) {
+            Counts& c = which ? seg_mog[v] : seg_ours[v];
+            const bool got = which ? m_mog.Get(x, y) : m_ours.Get(x, y);
+            c.tp += tr && got;
+            c.fp += !tr && got;
+            c.fn += tr && !got;
+            c.shadow += is_shadow;
+            c.shadow_bg += is_shadow && !got;
+          }
+        }
+      }
       // Joints that land in the image and on their own person's silhouette.
       const Camera& cam = studio.rig().cameras[v];
       for (const PersonTruth& p : truth.people) {
@@ -127,7 +195,36 @@ int main(int argc, char** argv) {
       projected_joints ? static_cast<double>(visible_joints) / projected_joints : 0.0;
   report["studio"] = st;
   // Stages land with their issues; until then they are reported as not measured.
-  report["segmentation"] = nullptr;
+  {
+    nlohmann::json seg;
+    Samples f1, f1_mog, sh, sh_mog;
+    nlohmann::json per_view = nlohmann::json::array();
+    for (int v = 0; v < views; ++v) {
+      auto frac = [](const Counts& c) {
+        return static_cast<double>(c.shadow_bg) / std::max<int64_t>(1, c.shadow);
+      };
+      f1.Add(seg_ours[v].F1());
+      f1_mog.Add(seg_mog[v].F1());
+      sh.Add(frac(seg_ours[v]));
+      sh_mog.Add(frac(seg_mog[v]));
+      per_view.push_back({{"view", studio.rig().cameras[v].name},
+                          {"f1", seg_ours[v].F1()},
+                          {"shadow_as_background_fraction", frac(seg_ours[v])},
+                          {"mog2_f1", seg_mog[v].F1()}});
+    }
+    seg["method"] = ours[0]->name();
+    seg["f1_min"] = f1.Percentile(0);
+    seg["f1_median"] = f1.Median();
+    seg["shadow_as_background_fraction_min"] = sh.Percentile(0);
+    seg["mog2_f1_median"] = f1_mog.Median();
+    seg["mog2_shadow_as_background_fraction_min"] = sh_mog.Percentile(0);
+    seg_ms.WriteMs(seg, "segment_view");
+    mog_ms.WriteMs(seg, "mog2_view");
+    seg["speedup_vs_mog2"] = mog_ms.Median() / seg_ms.Median();
+    seg["segment_to_jpeg_decode_ratio"] = seg_ms.Median() / decode_ms.Median();
+    seg["per_view"] = per_view;
+    report["segmentation"] = seg;
+  }
   report["hull"] = nullptr;
   report["labeling"] = nullptr;
   report["pose"] = nullptr;
@@ -135,6 +232,7 @@ int main(int argc, char** argv) {
   render_ms.WriteMs(timings, "studio_render_view");
   decode_ms.WriteMs(timings, "jpeg_decode_view");
   timings["jpeg_decode_frame_set_median_ms"] = decode_ms.Median() * views;
+  seg_ms.WriteMs(timings, "segment_view");
   report["timings"] = timings;
 
   std::ofstream out(report_path);
@@ -155,7 +253,14 @@ int main(int argc, char** argv) {
               voxels_per_person.Median(), studio.volume().voxel_size * 1e3);
   std::printf("JPEG decode of one %d-view frame set: %.2f ms (the floor every frame pays)\n",
               views, decode_ms.Median() * views);
-  for (const char* stage : {"segmentation", "hull", "labeling", "pose"}) {
+  const nlohmann::json& sj = report["segmentation"];
+  std::printf("segmentation (%s): F1 min %.4f median %.4f, shadow pixels as background min %.4f; "
+              "MOG2 F1 median %.4f; %.2f ms per view, %.1fx faster than MOG2\n",
+              sj["method"].get<std::string>().c_str(), sj["f1_min"].get<double>(),
+              sj["f1_median"].get<double>(), sj["shadow_as_background_fraction_min"].get<double>(),
+              sj["mog2_f1_median"].get<double>(), sj["segment_view_median_ms"].get<double>(),
+              sj["speedup_vs_mog2"].get<double>());
+  for (const char* stage : {"hull", "labeling", "pose"}) {
     std::printf("%s: %s\n", stage, report[stage].is_null() ? "not built yet" : report[stage].dump().c_str());
   }
   std::printf("report: %s\n", report_path.c_str());
