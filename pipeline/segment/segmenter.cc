@@ -105,6 +105,16 @@ float Median(std::vector<float>* v) {
   return *mid;
 }
 
+// The mask clean-up every segmenter shares: majority vote, then blob/hole removal.
+void ApplyCleanUp(const SegmentOptions& o, BitMask* raw, BitMask* mask) {
+  if (o.majority_filter) {
+    MajorityFilter3x3(*raw, mask);
+  } else {
+    *mask = std::move(*raw);
+  }
+  if (o.min_blob_px > 0 || o.max_hole_px > 0) CleanBlobs(mask, o.min_blob_px, o.max_hole_px);
+}
+
 struct ClassifyParams {
   float inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed;
 };
@@ -357,14 +367,7 @@ Status ColourDistortionSegmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv:
     }
   }
 
-  if (options_.majority_filter) {
-    MajorityFilter3x3(raw, mask);
-  } else {
-    *mask = std::move(raw);
-  }
-  if (options_.min_blob_px > 0 || options_.max_hole_px > 0) {
-    CleanBlobs(mask, options_.min_blob_px, options_.max_hole_px);
-  }
+  ApplyCleanUp(options_, &raw, mask);
   return OkStatus();
 }
 
@@ -425,14 +428,7 @@ Status Mog2Segmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classe
   }
   cv::Mat fg_only = fg == 255;
   BitMask raw = BitMask::FromMat(fg_only);
-  if (options_.majority_filter) {
-    MajorityFilter3x3(raw, mask);
-  } else {
-    *mask = std::move(raw);
-  }
-  if (options_.min_blob_px > 0 || options_.max_hole_px > 0) {
-    CleanBlobs(mask, options_.min_blob_px, options_.max_hole_px);
-  }
+  ApplyCleanUp(options_, &raw, mask);
   return OkStatus();
 }
 
