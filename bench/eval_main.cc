@@ -86,6 +86,7 @@ int main(int argc, char** argv) {
   };
   std::vector<Counts> seg_ours(views), seg_mog(views);
   Samples seg_ms, mog_ms;
+  std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
 
   // Everything runs on this one thread, so the timings are per-core figures.
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
@@ -113,10 +114,9 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "voxcap-eval: %s\n", s.ToString().c_str());
         return 1;
       }
-      t0 = Clock::now();
       StatusOr<cv::Mat> dec = DecodeJpeg(jpg.data(), jpg.size());
-      decode_ms.Add(MsSince(t0));
       if (!dec.ok()) return 1;
+      if (f < 10) kept_jpegs.push_back(jpg);
       // Segmentation against the truth mask; shadow pixels are those the
       // people darken by > 10 % outside every mask (rendered without them).
       FrameTruth empty = truth;
@@ -164,6 +164,16 @@ int main(int argc, char** argv) {
       }
     }
     bar.Update(f + 1);
+  }
+  // The decode floor, timed in a loop of its own: interleaved with the
+  // segmenters' models (tens of MB per view) it would run on cold caches.
+  for (int rep = 0; rep < 3; ++rep) {
+    for (const auto& j : kept_jpegs) {
+      const auto t0 = Clock::now();
+      StatusOr<cv::Mat> dec = DecodeJpeg(j.data(), j.size());
+      decode_ms.Add(MsSince(t0));
+      if (!dec.ok()) return 1;
+    }
   }
 
   const Camera& cam0 = studio.rig().cameras[0];
