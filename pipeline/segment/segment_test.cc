@@ -3,6 +3,7 @@
 #include <random>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "sim/jpeg.h"
 #include "sim/studio.h"
@@ -236,3 +237,21 @@ TEST(Segment, BadInputIsAnError) {
 }  // namespace
 }  // namespace voxcap
 
+
+namespace voxcap {
+namespace {
+TEST(BitMask, DilationMatchesBruteForce) {
+  std::mt19937 rng(5);
+  for (int w : {63, 64, 65, 130}) {
+    cv::Mat m(19, w, CV_8UC1);
+    for (int y = 0; y < m.rows; ++y)
+      for (int x = 0; x < m.cols; ++x) m.at<uint8_t>(y, x) = (rng() % 9 == 0) ? 255 : 0;
+    BitMask out;
+    Dilate3x3(BitMask::FromMat(m), &out);
+    cv::Mat ref;
+    cv::dilate(m, ref, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+    EXPECT_EQ(cv::countNonZero(out.ToMat() != ref), 0) << w;
+  }
+}
+}  // namespace
+}  // namespace voxcap

@@ -476,6 +476,31 @@ void MajorityFilter3x3(const BitMask& in, BitMask* out) {
   }
 }
 
+void Dilate3x3(const BitMask& in, BitMask* out) {
+  const int w = in.width(), h = in.height(), nw = in.words_per_row();
+  out->Reset(w, h);
+  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
+  std::vector<uint64_t> horiz(static_cast<size_t>(nw) * h);
+  for (int y = 0; y < h; ++y) {
+    const uint64_t* r = in.Row(y);
+    for (int k = 0; k < nw; ++k) {
+      const uint64_t prev = k > 0 ? r[k - 1] : 0, next = k + 1 < nw ? r[k + 1] : 0;
+      horiz[static_cast<size_t>(y) * nw + k] =
+          r[k] | (r[k] << 1) | (prev >> 63) | (r[k] >> 1) | (next << 63);
+    }
+  }
+  for (int y = 0; y < h; ++y) {
+    uint64_t* dst = out->Row(y);
+    for (int k = 0; k < nw; ++k) {
+      uint64_t v = horiz[static_cast<size_t>(y) * nw + k];
+      if (y > 0) v |= horiz[static_cast<size_t>(y - 1) * nw + k];
+      if (y + 1 < h) v |= horiz[static_cast<size_t>(y + 1) * nw + k];
+      if (k == nw - 1) v &= last_mask;
+      dst[k] = v;
+    }
+  }
+}
+
 void CleanBlobs(BitMask* mask, int min_blob, int max_hole) {
   cv::Mat m = mask->ToMat();
   cv::Mat labels, stats, centroids;

@@ -108,6 +108,8 @@ class Mog2Segmenter : public Segmenter {
 
 // 3x3 majority vote, 64 pixels per word operation (removes speckle, fills pinholes).
 void MajorityFilter3x3(const BitMask& in, BitMask* out);
+// 3x3 dilation (OR of the 8-neighbourhood), 64 pixels per word operation.
+void Dilate3x3(const BitMask& in, BitMask* out);
 // Removes foreground blobs below min_blob pixels and fills holes below max_hole.
 void CleanBlobs(BitMask* mask, int min_blob, int max_hole);
 

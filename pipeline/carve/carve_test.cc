@@ -1,0 +1,158 @@
+#include "pipeline/carve/carver.h"
+
+#include <gtest/gtest.h>
+
+#include "pipeline/segment/segmenter.h"
+#include "sim/jpeg.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+namespace {
+
+std::string Scene(int cameras, int width, int height, double voxel) {
+  return "name: carve_test\nseed: 4\nfps: 30\nframes: 30\nbackground_frames: 15\n"
+         "rig:\n  ring: {cameras: " + std::to_string(cameras) + ", radius_m: 4.2, height_m: 2.6, "
+         "target: [0, 0, 0.9], width: " + std::to_string(width) + ", height: " +
+         std::to_string(height) + ", hfov_deg: 68, distortion: [-0.12, 0.03, 0, 0, 0]}\n"
+         "volume: {min_corner: [-2, -2, 0], voxel_size_m: " + std::to_string(voxel) +
+         ", max_corner: [2, 2, 2.1]}\n"
+         "people:\n"
+         "  - {bvh: mocap/cmu/131_01.bvh, position: [-0.8, -0.2], time_offset_s: 1.0, height_m: 1.78,\n"
+         "     clothing: {shirt: [0.75, 0.18, 0.15], pants: [0.15, 0.18, 0.35]}}\n"
+         "  - {bvh: mocap/cmu/002_01.bvh, position: [0.9, 0.5], heading_deg: 200, height_m: 1.66,\n"
+         "     build: slim, clothing: {shirt: [0.2, 0.6, 0.3], pants: [0.55, 0.5, 0.4]}}\n"
+         "lighting: {drift: 0.25, period_s: 2.0}\nshadows: {strength: 0.45}\nnoise_sigma: 3\n"
+         "jpeg_quality: 85\n";
+}
+
+std::unique_ptr<Studio> MakeStudio(int cameras, int width, int height, double voxel) {
+  StatusOr<SceneSpec> scene = ParseScene(Scene(cameras, width, height, voxel), "carve.yaml", ".");
+  EXPECT_TRUE(scene.ok()) << scene.status().ToString();
+  StatusOr<std::unique_ptr<Studio>> s = Studio::Create(*scene);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  return std::move(*s);
+}
+
+std::vector<BitMask> TruthMasks(const Studio& s, const FrameTruth& t) {
+  std::vector<BitMask> masks;
+  for (int v = 0; v < s.num_views(); ++v) {
+    cv::Mat img, ids;
+    s.RenderView(t, v, &img, &ids);
+    masks.push_back(BitMask::FromMat(ids));
+  }
+  return masks;
+}
+
+TEST(Carve, TableCarvingEqualsTheNaiveLoop) {
+  auto studio = MakeStudio(4, 320, 240, 0.04);
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+  ASSERT_TRUE(table.ok()) << table.status().ToString();
+  for (int f : {0, 17}) {
+    const std::vector<BitMask> masks = TruthMasks(*studio, studio->Truth(f));
+    for (int m : {0, 1}) {
+      CarveOptions opt;
+      opt.max_background_votes = m;
+      Hull naive, fast, flat;
+      ASSERT_TRUE(CarveNaive(studio->rig(), studio->volume(), masks, opt, &naive).ok());
+      ASSERT_TRUE(Carver(&*table, opt).Carve(masks, &fast).ok());
+      opt.coarse_to_fine = false;
+      ASSERT_TRUE(Carver(&*table, opt).Carve(masks, &flat).ok());
+      EXPECT_EQ(fast.voxels, naive.voxels) << "coarse-to-fine must not change the hull, m=" << m;
+      EXPECT_EQ(flat.voxels, naive.voxels);
+      EXPECT_GT(naive.voxels.size(), 1000u);
+      EXPECT_LT(fast.surface.size(), fast.voxels.size());
+      EXPECT_GT(fast.surface.size(), fast.voxels.size() / 5);
+    }
+  }
+}
+
+// Recall (truth voxels kept) and precision of the hull carved from the
+// studio's exact masks, for 4, 6 and 8 cameras.
+TEST(Carve, HullFromExactMasksKeepsEveryBodyVoxel) {
+  for (int cams : {4, 6, 8}) {
+    auto studio = MakeStudio(cams, 640, 480, 0.03);
+    StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+    ASSERT_TRUE(table.ok());
+    int64_t kept = 0, truth_total = 0, hull_total = 0;
+    for (int f = 0; f < 30; f += 6) {
+      const FrameTruth t = studio->Truth(f);
+      Hull hull;
+      ASSERT_TRUE(Carver(&*table, {}).Carve(TruthMasks(*studio, t), &hull).ok());
+      const VoxelTruth vt = studio->Voxels(t);
+      for (const auto& list : vt.per_person) {
+        for (uint32_t v : list) kept += hull.Get(v);
+        truth_total += static_cast<int64_t>(list.size());
+      }
+      hull_total += static_cast<int64_t>(hull.voxels.size());
+    }
+    const double recall = static_cast<double>(kept) / truth_total;
+    const double precision = static_cast<double>(kept) / hull_total;
+    std::printf("%d cameras, exact masks: hull recall %.4f precision %.4f (table %.0f MB, built in %.0f ms)\n",
+                cams, recall, precision, table->MemoryBytes() / 1e6, table->build_ms());
+    EXPECT_GE(recall, 0.995) << cams << " cameras";
+    EXPECT_GT(precision, 0.3);
+  }
+}
+
+TEST(Carve, OneMissedSilhouetteIsToleratedWithKOfN) {
+  auto studio = MakeStudio(6, 320, 240, 0.04);
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+  ASSERT_TRUE(table.ok());
+  const FrameTruth t = studio->Truth(5);
+  std::vector<BitMask> masks = TruthMasks(*studio, t);
+  Hull all;
+  ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &all).ok());
+  masks[2] = BitMask(masks[2].width(), masks[2].height());  // camera 2 saw nobody
+  Hull strict, tolerant;
+  ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &strict).ok());
+  CarveOptions k_of_n;
+  k_of_n.max_background_votes = 1;
+  ASSERT_TRUE(Carver(&*table, k_of_n).Carve(masks, &tolerant).ok());
+  EXPECT_LT(strict.voxels.size(), all.voxels.size() / 10) << "m = 0: one empty view carves people away";
+  int64_t kept = 0;
+  for (uint32_t v : all.voxels) kept += tolerant.Get(v);
+  EXPECT_EQ(kept, static_cast<int64_t>(all.voxels.size())) << "m = 1 keeps every voxel";
+}
+
+TEST(Carve, CamerasThatDoNotSeeAVoxelAbstain) {
+  // A volume reaching far outside every camera's view: those voxels have no
+  // votes and stay empty, even with all-foreground masks.
+  auto studio = MakeStudio(4, 160, 120, 0.1);
+  Volume wide = studio->volume();
+  wide.min_corner = {-8, -8, 0};
+  wide.dims = {160, 160, 20};
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), wide);
+  ASSERT_TRUE(table.ok());
+  std::vector<BitMask> full;
+  for (int v = 0; v < 4; ++v) {
+    cv::Mat ones(120, 160, CV_8UC1, cv::Scalar(255));
+    full.push_back(BitMask::FromMat(ones));
+  }
+  Hull hull;
+  ASSERT_TRUE(Carver(&*table, {}).Carve(full, &hull).ok());
+  EXPECT_FALSE(hull.Get(wide.Index(0, 0, 0)));        // (-8, -8): behind or outside every view
+  EXPECT_TRUE(hull.Get(wide.Index(80, 80, 5)));       // the centre of the room
+  CarveOptions one;
+  one.min_views = 1;
+  Hull loose;
+  ASSERT_TRUE(Carver(&*table, one).Carve(full, &loose).ok());
+  EXPECT_GE(loose.voxels.size(), hull.voxels.size());
+}
+
+TEST(Carve, BadInputIsAnError) {
+  auto studio = MakeStudio(4, 160, 120, 0.1);
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+  ASSERT_TRUE(table.ok());
+  Hull hull;
+  std::vector<BitMask> three(3, BitMask(160, 120));
+  EXPECT_EQ(Carver(&*table, {}).Carve(three, &hull).code(), StatusCode::kInvalidArgument);
+  std::vector<BitMask> wrong(4, BitMask(161, 120));
+  const Status s = Carver(&*table, {}).Carve(wrong, &hull);
+  EXPECT_NE(s.message().find("161x120"), std::string::npos) << s.ToString();
+  CarveOptions bad;
+  bad.min_views = 0;
+  EXPECT_FALSE(Carver(&*table, bad).Carve(std::vector<BitMask>(4, BitMask(160, 120)), &hull).ok());
+}
+
+}  // namespace
+}  // namespace voxcap
