@@ -156,3 +156,59 @@ TEST(Carve, BadInputIsAnError) {
 
 }  // namespace
 }  // namespace voxcap
+
+namespace voxcap {
+namespace {
+
+// The accuracy check: hulls from our own segmentation of the studio
+// images (drift, shadows, noise, JPEG 85), for 4, 6 and 8 cameras.
+TEST(Carve, HullFromSegmentedImagesKeepsTheBody) {
+  for (int cams : {4, 6, 8}) {
+    auto studio = MakeStudio(cams, 640, 480, 0.03);
+    StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+    ASSERT_TRUE(table.ok());
+    std::vector<std::unique_ptr<Segmenter>> segs;
+    std::vector<uint8_t> jpg;
+    auto through_jpeg = [&](const cv::Mat& img) {
+      EXPECT_TRUE(EncodeJpeg(img, 85, &jpg).ok());
+      return *DecodeJpeg(jpg.data(), jpg.size());
+    };
+    for (int v = 0; v < cams; ++v) {
+      std::vector<cv::Mat> bgs;
+      for (int k = 0; k < studio->scene().num_background_frames; ++k) {
+        cv::Mat img;
+        studio->RenderBackground(k, v, &img);
+        bgs.push_back(through_jpeg(img));
+      }
+      auto s = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+      ASSERT_TRUE(s.ok());
+      segs.push_back(std::move(*s));
+    }
+    int64_t kept = 0, truth_total = 0, hull_total = 0;
+    for (int f = 0; f < 30; f += 3) {
+      const FrameTruth t = studio->Truth(f);
+      std::vector<BitMask> masks(cams);
+      for (int v = 0; v < cams; ++v) {
+        cv::Mat img;
+        studio->RenderView(t, v, &img, nullptr);
+        ASSERT_TRUE(segs[v]->Segment(through_jpeg(img), &masks[v], nullptr).ok());
+      }
+      Hull hull;
+      ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &hull).ok());
+      const VoxelTruth vt = studio->Voxels(t);
+      for (const auto& list : vt.per_person) {
+        for (uint32_t v : list) kept += hull.Get(v);
+        truth_total += static_cast<int64_t>(list.size());
+      }
+      hull_total += static_cast<int64_t>(hull.voxels.size());
+    }
+    const double recall = static_cast<double>(kept) / truth_total;
+    const double precision = static_cast<double>(kept) / hull_total;
+    std::printf("%d cameras, segmented images: hull recall %.4f precision %.4f\n", cams, recall,
+                precision);
+    EXPECT_GE(recall, 0.995) << cams << " cameras";
+  }
+}
+
+}  // namespace
+}  // namespace voxcap

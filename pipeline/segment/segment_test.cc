@@ -255,3 +255,32 @@ TEST(BitMask, DilationMatchesBruteForce) {
 }
 }  // namespace
 }  // namespace voxcap
+
+namespace voxcap {
+namespace {
+TEST(BitMask, SpeckleFilterMatchesBruteForce) {
+  std::mt19937 rng(7);
+  for (int w : {63, 64, 65, 130}) {
+    cv::Mat m(21, w, CV_8UC1);
+    for (int y = 0; y < m.rows; ++y)
+      for (int x = 0; x < m.cols; ++x) m.at<uint8_t>(y, x) = (rng() % 2 == 0) ? 255 : 0;
+    BitMask out;
+    SpeckleFilter3x3(BitMask::FromMat(m), &out);
+    for (int y = 0; y < m.rows; ++y) {
+      for (int x = 0; x < m.cols; ++x) {
+        int n = 0;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int yy = y + dy, xx = x + dx;
+            if ((dx || dy) && yy >= 0 && yy < m.rows && xx >= 0 && xx < m.cols) {
+              n += m.at<uint8_t>(yy, xx) != 0;
+            }
+          }
+        const bool c = m.at<uint8_t>(y, x) != 0;
+        ASSERT_EQ(out.Get(x, y), c ? n >= 2 : n >= 6) << w << " " << x << "," << y;
+      }
+    }
+  }
+}
+}  // namespace
+}  // namespace voxcap

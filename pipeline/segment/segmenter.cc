@@ -109,6 +109,8 @@ float Median(std::vector<float>* v) {
 void ApplyCleanUp(const SegmentOptions& o, BitMask* raw, BitMask* mask) {
   if (o.majority_filter) {
     MajorityFilter3x3(*raw, mask);
+  } else if (o.speckle_filter) {
+    SpeckleFilter3x3(*raw, mask);
   } else {
     *mask = std::move(*raw);
   }
@@ -470,6 +472,34 @@ void MajorityFilter3x3(const BitMask& in, BitMask* out) {
       }
       // count >= 5  <=>  c3 | (c2 & (c1 | c0))
       uint64_t v = c3 | (c2 & (c1 | c0));
+      if (k == nw - 1) v &= last_mask;
+      dst[k] = v;
+    }
+  }
+}
+
+void SpeckleFilter3x3(const BitMask& in, BitMask* out) {
+  const int w = in.width(), h = in.height(), nw = in.words_per_row();
+  out->Reset(w, h);
+  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
+  for (int y = 0; y < h; ++y) {
+    const uint64_t* rows[3] = {y > 0 ? in.Row(y - 1) : nullptr, in.Row(y),
+                               y + 1 < h ? in.Row(y + 1) : nullptr};
+    uint64_t* dst = out->Row(y);
+    for (int k = 0; k < nw; ++k) {
+      uint64_t c0 = 0, c1 = 0, c2 = 0, c3 = 0;
+      for (int r = 0; r < 3; ++r) {
+        if (!rows[r]) continue;
+        const uint64_t mid = rows[r][k];
+        const uint64_t prev = k > 0 ? rows[r][k - 1] : 0;
+        const uint64_t next = k + 1 < nw ? rows[r][k + 1] : 0;
+        if (r != 1) AddBit(mid, c0, c1, c2, c3);  // the centre itself is not a neighbour
+        AddBit((mid << 1) | (prev >> 63), c0, c1, c2, c3);
+        AddBit((mid >> 1) | (next << 63), c0, c1, c2, c3);
+      }
+      const uint64_t centre = rows[1][k];
+      const uint64_t ge2 = c1 | c2 | c3, ge6 = c3 | (c2 & c1);
+      uint64_t v = (centre & ge2) | (~centre & ge6);
       if (k == nw - 1) v &= last_mask;
       dst[k] = v;
     }

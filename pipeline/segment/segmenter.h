@@ -44,7 +44,12 @@ struct SegmentOptions {
   float min_sigma = 2.5f;            // grey levels: floor on the learned spread
   float learning_rate = 0.02f;       // background pixels follow slow changes (0 = frozen)
   bool compensate_gain = true;       // estimate and remove a global gain per frame
-  bool majority_filter = true;       // 3x3 majority vote on the mask (bit-parallel)
+  // Speckle clean-up (bit-parallel): a foreground pixel with fewer than 2 of
+  // its 8 neighbours foreground is dropped, a background pixel with 6 or more
+  // is filled. Unlike a majority vote it keeps 1-pixel-wide limbs, which the
+  // hull needs (majority: hull recall 0.9935 with 8 cameras; this: see docs).
+  bool speckle_filter = true;
+  bool majority_filter = false;      // 3x3 majority vote instead (erodes thin parts)
   int min_blob_px = 0;               // >0: remove foreground blobs smaller than this
   int max_hole_px = 0;               // >0: fill background holes smaller than this
   Status Check() const;
@@ -108,6 +113,9 @@ class Mog2Segmenter : public Segmenter {
 
 // 3x3 majority vote, 64 pixels per word operation (removes speckle, fills pinholes).
 void MajorityFilter3x3(const BitMask& in, BitMask* out);
+// Drops foreground pixels with < 2 foreground neighbours, fills background
+// pixels with >= 6 (of 8), 64 pixels per word operation.
+void SpeckleFilter3x3(const BitMask& in, BitMask* out);
 // 3x3 dilation (OR of the 8-neighbourhood), 64 pixels per word operation.
 void Dilate3x3(const BitMask& in, BitMask* out);
 // Removes foreground blobs below min_blob pixels and fills holes below max_hole.
