@@ -7,3 +7,5 @@ add_test(NAME eval_smoke COMMAND voxcap-eval --scene ${PROJECT_SOURCE_DIR}/scene
 set_tests_properties(eval_smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"joints_on_own_silhouette_fraction\": 0\\.[89]")
 voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc
   DEPS voxcap_segment voxcap_sim benchmark::benchmark)
+voxcap_add_executable(NAME carve_bench SRCS carve_bench.cc
+  DEPS voxcap_carve voxcap_segment voxcap_sim benchmark::benchmark)

@@ -1,0 +1,179 @@
+// Carving benchmarks (one thread unless the name says otherwise):
+//   - the papers/000 volume (120x120x68 at 35 mm), 8 VGA views: table carver
+//     (coarse-to-fine and flat) against the straightforward per-voxel loop;
+//   - segmentation + carving of an 8-view frame set against decoding its 8 JPEGs;
+//   - scaling with views (4, 8, 16), resolution (VGA, 720p) and voxel size.
+// Run: build/bench/carve_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
+#include <map>
+#include <tuple>
+
+#include <benchmark/benchmark.h>
+#include <opencv2/core/utility.hpp>
+#include <tbb/global_control.h>
+
+#include "pipeline/carve/carver.h"
+#include "pipeline/segment/segmenter.h"
+#include "sim/jpeg.h"
+#include "sim/scene.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+namespace {
+
+struct Setup {
+  std::unique_ptr<Studio> studio;
+  std::unique_ptr<ProjectionTable> table;
+  std::vector<BitMask> masks;                         // exact masks of one frame
+  std::vector<std::vector<uint8_t>> jpegs;            // that frame's views, JPEG q85
+  std::vector<std::unique_ptr<Segmenter>> segmenters;  // one per view
+};
+
+// views, image width (640 or 1280), voxel size in mm.
+const Setup& Get(int views, int width, int voxel_mm) {
+  static std::map<std::tuple<int, int, int>, std::unique_ptr<Setup>> cache;
+  auto& slot = cache[{views, width, voxel_mm}];
+  if (slot) return *slot;
+  slot = std::make_unique<Setup>();
+  const int height = width == 640 ? 480 : 720;
+  const double vs = voxel_mm / 1000.0;
+  // 4.2 x 4.2 x 2.38 m: 120 x 120 x 68 voxels at 35 mm, as in papers/000.
+  const std::string yaml =
+      "name: carve_bench\nseed: 3\nfps: 30\nframes: 40\nbackground_frames: 10\n"
+      "rig:\n  ring: {cameras: " + std::to_string(views) + ", radius_m: 4.2, height_m: 2.6, "
+      "target: [0, 0, 0.9], width: " + std::to_string(width) + ", height: " + std::to_string(height) +
+      ", hfov_deg: 68, distortion: [-0.12, 0.03, 0, 0, 0]}\n"
+      "volume: {min_corner: [-2.1, -2.1, 0], voxel_size_m: " + std::to_string(vs) +
+      ", dims: [" + std::to_string(static_cast<int>(4.2 / vs + 0.5)) + ", " +
+      std::to_string(static_cast<int>(4.2 / vs + 0.5)) + ", " +
+      std::to_string(static_cast<int>(2.38 / vs + 0.5)) + "]}\n"
+      "people:\n"
+      "  - {bvh: mocap/cmu/131_01.bvh, position: [-0.8, -0.2], time_offset_s: 1.0, height_m: 1.78}\n"
+      "  - {bvh: mocap/cmu/002_01.bvh, position: [0.9, 0.5], heading_deg: 200, height_m: 1.66}\n";
+  StatusOr<SceneSpec> scene = ParseScene(yaml, "carve_bench.yaml", std::string(VOXCAP_SOURCE_DIR) + "/data");
+  if (!scene.ok()) std::abort();
+  StatusOr<std::unique_ptr<Studio>> s = Studio::Create(*scene);
+  if (!s.ok()) std::abort();
+  slot->studio = std::move(*s);
+  StatusOr<ProjectionTable> t = ProjectionTable::Build(slot->studio->rig(), slot->studio->volume());
+  if (!t.ok()) std::abort();
+  slot->table = std::make_unique<ProjectionTable>(std::move(*t));
+  const FrameTruth truth = slot->studio->Truth(20);
+  std::vector<uint8_t> jpg;
+  for (int v = 0; v < views; ++v) {
+    std::vector<cv::Mat> bgs;
+    for (int k = 0; k < 10; ++k) {
+      cv::Mat img;
+      slot->studio->RenderBackground(k, v, &img);
+      if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
+      bgs.push_back(*DecodeJpeg(jpg.data(), jpg.size()));
+    }
+    auto seg = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+    if (!seg.ok()) std::abort();
+    slot->segmenters.push_back(std::move(*seg));
+    cv::Mat img, ids;
+    slot->studio->RenderView(truth, v, &img, &ids);
+    slot->masks.push_back(BitMask::FromMat(ids));
+    if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
+    slot->jpegs.push_back(jpg);
+  }
+  return *slot;
+}
+
+void OneThread() {
+  static tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  cv::setNumThreads(1);
+}
+
+void BM_CarveTable(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(8, 640, 35);
+  CarveOptions opt;
+  opt.coarse_to_fine = state.range(0) != 0;
+  Carver carver(s.table.get(), opt);
+  Hull hull;
+  for (auto _ : state) {
+    if (!carver.Carve(s.masks, &hull).ok()) std::abort();
+  }
+  state.counters["voxels"] = static_cast<double>(hull.voxels.size());
+  state.counters["table_MB"] = s.table->MemoryBytes() / 1e6;
+  state.counters["table_build_ms"] = s.table->build_ms();
+}
+BENCHMARK(BM_CarveTable)->Arg(1)->Arg(0)->ArgName("coarse")->Unit(benchmark::kMillisecond);
+
+void BM_CarveNaive(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(8, 640, 35);
+  Hull hull;
+  for (auto _ : state) {
+    if (!CarveNaive(s.studio->rig(), s.studio->volume(), s.masks, {}, &hull).ok()) std::abort();
+  }
+  state.counters["voxels"] = static_cast<double>(hull.voxels.size());
+}
+BENCHMARK(BM_CarveNaive)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// Segmentation + carving of one 8-view VGA frame set (decoded images in hand)...
+void BM_SegmentAndCarve8(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(8, 640, 35);
+  std::vector<cv::Mat> images;
+  for (const auto& j : s.jpegs) images.push_back(*DecodeJpeg(j.data(), j.size()));
+  std::vector<Segmenter*> segs;
+  for (const auto& p : s.segmenters) segs.push_back(p.get());
+  Carver carver(s.table.get(), {});
+  std::vector<BitMask> masks;
+  Hull hull;
+  for (auto _ : state) {
+    if (!SegmentViews(segs, images, &masks).ok()) std::abort();
+    if (!carver.Carve(masks, &hull).ok()) std::abort();
+  }
+}
+BENCHMARK(BM_SegmentAndCarve8)->Unit(benchmark::kMillisecond);
+
+// ...against decoding the same 8 JPEGs.
+void BM_Decode8(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(8, 640, 35);
+  for (auto _ : state) {
+    for (const auto& j : s.jpegs) benchmark::DoNotOptimize(DecodeJpeg(j.data(), j.size()));
+  }
+}
+BENCHMARK(BM_Decode8)->Unit(benchmark::kMillisecond);
+
+// Scaling: views x width x voxel size (carving only, exact masks).
+void BM_CarveScaling(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)),
+                       static_cast<int>(state.range(2)));
+  Carver carver(s.table.get(), {});
+  Hull hull;
+  for (auto _ : state) {
+    if (!carver.Carve(s.masks, &hull).ok()) std::abort();
+  }
+  state.counters["volume_voxels"] = static_cast<double>(s.studio->volume().NumVoxels());
+  state.counters["table_MB"] = s.table->MemoryBytes() / 1e6;
+}
+BENCHMARK(BM_CarveScaling)
+    ->ArgNames({"views", "width", "voxel_mm"})
+    ->Args({4, 640, 35})
+    ->Args({8, 640, 35})
+    ->Args({16, 640, 35})
+    ->Args({8, 1280, 35})
+    ->Args({8, 640, 30})
+    ->Args({8, 640, 20})
+    ->Unit(benchmark::kMillisecond);
+
+void BM_CarveTwoThreads(benchmark::State& state) {
+  static tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+  const Setup& s = Get(8, 640, 35);
+  Carver carver(s.table.get(), {});
+  Hull hull;
+  for (auto _ : state) {
+    if (!carver.Carve(s.masks, &hull).ok()) std::abort();
+  }
+}
+BENCHMARK(BM_CarveTwoThreads)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace voxcap
+
+BENCHMARK_MAIN();
