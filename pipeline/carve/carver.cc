@@ -36,13 +36,14 @@ StatusOr<ProjectionTable> ProjectionTable::Build(const Rig& rig, const Volume& v
   for (const Camera& cam : rig.cameras) {
     t.sizes_.emplace_back(cam.width, cam.height);
     const uint32_t wpr = static_cast<uint32_t>((cam.width + 63) / 64);
+    const double fold = cam.FoldRadius2();
     std::vector<uint32_t> e(nv);
     tbb::parallel_for(0, d.z(), [&](int z) {
       for (int y = 0; y < d.y(); ++y) {
         for (int x = 0; x < d.x(); ++x) {
           const int64_t v = volume.Index(x, y, z);
           Eigen::Vector2d px;
-          if (!cam.Project(volume.Center(Eigen::Vector3i(x, y, z)), &px) || !cam.InImage(px)) {
+          if (!cam.ProjectInView(volume.Center(Eigen::Vector3i(x, y, z)), fold, &px)) {
             e[v] = kOutside;
             continue;
           }
@@ -72,7 +73,7 @@ StatusOr<ProjectionTable> ProjectionTable::Build(const Rig& rig, const Volume& v
         const Eigen::Vector3d p((k & 1) ? hi.x() : lo.x(), (k & 2) ? hi.y() : lo.y(),
                                 (k & 4) ? hi.z() : lo.z());
         Eigen::Vector2d px;
-        ok = cam.Project(p, &px) && cam.InImage(px);
+        ok = cam.ProjectInView(p, fold, &px);
         x0 = std::min(x0, px.x()), y0 = std::min(y0, px.y());
         x1 = std::max(x1, px.x()), y1 = std::max(y1, px.y());
       }
@@ -257,6 +258,8 @@ Status CarveNaive(const Rig& rig, const Volume& volume, const std::vector<BitMas
     for (size_t c = 0; c < masks.size(); ++c) Dilate3x3(input_masks[c], &masks[c]);
   }
   hull->occupancy.assign((volume.NumVoxels() + 63) / 64, 0);
+  std::vector<double> folds;
+  for (const Camera& cam : rig.cameras) folds.push_back(cam.FoldRadius2());
   for (int z = 0; z < volume.dims.z(); ++z) {
     for (int y = 0; y < volume.dims.y(); ++y) {
       for (int x = 0; x < volume.dims.x(); ++x) {
@@ -265,7 +268,7 @@ Status CarveNaive(const Rig& rig, const Volume& volume, const std::vector<BitMas
         for (size_t c = 0; c < rig.cameras.size(); ++c) {
           const Camera& cam = rig.cameras[c];
           Eigen::Vector2d px;
-          if (!cam.Project(p, &px) || !cam.InImage(px)) continue;
+          if (!cam.ProjectInView(p, folds[c], &px)) continue;
           ++seen;
           const int ix = std::clamp<int>(static_cast<int>(std::lround(px.x())), 0, cam.width - 1);
           const int iy = std::clamp<int>(static_cast<int>(std::lround(px.y())), 0, cam.height - 1);

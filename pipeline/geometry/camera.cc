@@ -79,6 +79,18 @@ bool Camera::ProjectCam(const Eigen::Vector3d& p, Eigen::Vector2d* pixel) const 
   return true;
 }
 
+double Camera::FoldRadius2() const {
+  const double k1 = dist[0], k2 = dist[1], k3 = dist[4];
+  double prev = 0;
+  for (double r = 0.005; r <= 4.0; r += 0.005) {
+    const double r2 = r * r;
+    const double f = r * (1 + r2 * (k1 + r2 * (k2 + r2 * k3)));
+    if (f <= prev) return (r - 0.005) * (r - 0.005);
+    prev = f;
+  }
+  return 16.0;
+}
+
 Eigen::Vector3d Camera::CenterWorld() const { return cam_from_world.inverse().translation(); }
 
 Eigen::Vector3d Camera::RayWorld(const Eigen::Vector2d& pixel) const {

@@ -50,6 +50,21 @@ struct Camera {
            pixel.y() < height - 0.5;
   }
 
+  // Squared normalised radius where the radial distortion stops growing (the
+  // "fold" of strong barrel distortion). Beyond it the model maps points far
+  // outside the field of view back into the image; 16 when there is no fold
+  // within r = 4. Cost: a short scan, so callers that project many points
+  // compute it once.
+  double FoldRadius2() const;
+  // Project, but false beyond the fold (pass FoldRadius2() in).
+  bool ProjectInView(const Eigen::Vector3d& p_world, double fold_radius2,
+                     Eigen::Vector2d* pixel) const {
+    const Eigen::Vector3d p = cam_from_world * p_world;
+    if (!(p.z() > 0) || p.head<2>().squaredNorm() > fold_radius2 * p.z() * p.z()) return false;
+    *pixel = NormalizedToPixel(Distort(p.head<2>() / p.z()));
+    return InImage(*pixel);
+  }
+
   Eigen::Vector3d CenterWorld() const;
   // Unit direction in world coordinates of the ray through a pixel (distortion removed).
   Eigen::Vector3d RayWorld(const Eigen::Vector2d& pixel) const;

@@ -104,6 +104,36 @@ TEST(Camera, RayThroughProjectionHitsThePoint) {
   EXPECT_LT((dir - to_p).norm(), 1e-12);
 }
 
+TEST(Camera, PointsBeyondTheDistortionFoldAreNotInView) {
+  // The real uu-infomcv camera 1 (k1 = -0.39): a point far outside the field
+  // of view lands back inside the image under the polynomial model.
+  Camera cam;
+  cam.width = 644;
+  cam.height = 486;
+  cam.fx = 492.3;
+  cam.fy = 494.7;
+  cam.cx = 341.1;
+  cam.cy = 225.1;
+  cam.dist = {-0.390, 0.2526, 0.0008, -0.0017, -0.1073};
+  const double fold = cam.FoldRadius2();
+  EXPECT_GT(fold, 0.5);
+  EXPECT_LT(fold, 4.0);
+  // Find such a point beyond the fold (more than ~60 degrees off axis).
+  Eigen::Vector2d px;
+  bool folded_in = false;
+  Eigen::Vector3d far;
+  for (double x = std::sqrt(fold) + 0.01; x < 4 && !folded_in; x += 0.01) {
+    far = Eigen::Vector3d(x, 0.0, 1.0);
+    folded_in = cam.Project(far, &px) && cam.InImage(px);
+  }
+  ASSERT_TRUE(folded_in) << "the polynomial folds far points back into the image";
+  EXPECT_FALSE(cam.ProjectInView(far, fold, &px));
+  EXPECT_TRUE(cam.ProjectInView(Eigen::Vector3d(0.3, 0.2, 1.0), fold, &px));
+  Camera plain = cam;
+  plain.dist = {};
+  EXPECT_EQ(plain.FoldRadius2(), 16.0);
+}
+
 TEST(Camera, PointBehindCameraDoesNotProject) {
   Camera cam;
   cam.width = 10;

@@ -1,0 +1,3 @@
+# Integration tests on real recordings (no ground truth: consistency checks).
+voxcap_add_test(NAME real_data_test SRCS real_data_test.cc
+  DEPS voxcap_carve voxcap_segment voxcap_sim tinyxml2::tinyxml2 opencv_imgproc opencv_imgcodecs)
