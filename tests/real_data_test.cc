@@ -6,6 +6,7 @@
 // pictures used in docs/segmentation.md.
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -162,6 +163,99 @@ TEST(RealData, UuInfomcvHullExplainsEverySilhouette) {
     EXPECT_GE(covered[c], 0.9) << "cam" << c + 1;
     EXPECT_GE(explained[c], 0.9) << "cam" << c + 1;
   }
+}
+
+}  // namespace
+}  // namespace voxcap
+
+namespace voxcap {
+namespace {
+
+struct Box {
+  double xc, yc, w, h;
+};
+
+std::map<int, std::vector<Box>> ReadPetsBoxes(const std::string& path) {
+  std::map<int, std::vector<Box>> out;
+  tinyxml2::XMLDocument doc;
+  if (doc.LoadFile(path.c_str()) != tinyxml2::XML_SUCCESS) return out;
+  const auto* ds = doc.FirstChildElement("dataset");
+  for (const auto* f = ds ? ds->FirstChildElement("frame") : nullptr; f;
+       f = f->NextSiblingElement("frame")) {
+    std::vector<Box>& boxes = out[f->IntAttribute("number")];
+    const auto* list = f->FirstChildElement("objectlist");
+    for (const auto* o = list ? list->FirstChildElement("object") : nullptr; o;
+         o = o->NextSiblingElement("object")) {
+      const auto* b = o->FirstChildElement("box");
+      if (b) boxes.push_back({b->DoubleAttribute("xc"), b->DoubleAttribute("yc"),
+                              b->DoubleAttribute("w"), b->DoubleAttribute("h")});
+    }
+  }
+  return out;
+}
+
+// PETS 2009 S2L1 View_001 with no empty frames: the background comes from the
+// busy clip itself (temporal median), then every 5th frame is segmented.
+TEST(RealData, PetsForegroundSitsOnTheAnnotatedPedestrians) {
+  const std::string video = "/usr/share/doc/opencv-doc/examples/data/vtest.avi";
+  if (!fs::exists(video)) GTEST_SKIP() << video << " missing: scripts/setup.sh installs opencv-doc";
+  const auto boxes = ReadPetsBoxes(kSrc + "/tests/data/pets2009-s2l1/PETS2009-S2L1.xml");
+  ASSERT_GT(boxes.size(), 700u);
+  cv::VideoCapture cap(video);
+  ASSERT_TRUE(cap.isOpened());
+  std::vector<cv::Mat> frames;
+  for (cv::Mat f; cap.read(f);) frames.push_back(f.clone());
+  ASSERT_EQ(frames.size(), 795u);
+  std::vector<cv::Mat> clip;
+  for (size_t i = 0; i < frames.size(); i += 13) clip.push_back(frames[i]);
+  SegmentOptions opt;
+  opt.min_blob_px = 30;  // compression blocks on an outdoor scene
+  auto seg = ColourDistortionSegmenter::FromBusyClip(clip, opt);
+  ASSERT_TRUE(seg.ok()) << seg.status().ToString();
+  int64_t boxes_total = 0, boxes_hit = 0, fg_total = 0, fg_outside = 0;
+  for (size_t f = 0; f < frames.size(); f += 5) {
+    BitMask mask;
+    ASSERT_TRUE((*seg)->Segment(frames[f], &mask, nullptr).ok());
+    const auto it = boxes.find(static_cast<int>(f));
+    const std::vector<Box> none;
+    const std::vector<Box>& bs = it == boxes.end() ? none : it->second;
+    cv::Mat inside(mask.height(), mask.width(), CV_8UC1, cv::Scalar(0));
+    for (const Box& b : bs) {
+      const cv::Rect r = cv::Rect(static_cast<int>(b.xc - b.w / 2), static_cast<int>(b.yc - b.h / 2),
+                                  static_cast<int>(b.w), static_cast<int>(b.h)) &
+                         cv::Rect(0, 0, mask.width(), mask.height());
+      if (r.area() == 0) continue;
+      int64_t on = 0;
+      for (int y = r.y; y < r.y + r.height; ++y)
+        for (int x = r.x; x < r.x + r.width; ++x) on += mask.Get(x, y);
+      ++boxes_total;
+      boxes_hit += on >= 0.3 * r.area();
+      inside(r).setTo(255);
+    }
+    for (int y = 0; y < mask.height(); ++y)
+      for (int x = 0; x < mask.width(); ++x) {
+        if (!mask.Get(x, y)) continue;
+        ++fg_total;
+        fg_outside += inside.at<uint8_t>(y, x) == 0;
+      }
+    if (OutDir() && f == 400) {
+      cv::Mat vis = frames[f].clone();
+      vis.setTo(cv::Scalar(0, 0, 255), mask.ToMat());
+      cv::addWeighted(frames[f], 0.5, vis, 0.5, 0, vis);
+      for (const Box& b : bs) {
+        cv::rectangle(vis, cv::Rect(static_cast<int>(b.xc - b.w / 2), static_cast<int>(b.yc - b.h / 2),
+                                    static_cast<int>(b.w), static_cast<int>(b.h)),
+                      cv::Scalar(0, 255, 0), 1);
+      }
+      cv::imwrite(std::string(OutDir()) + "/pets_frame400.png", vis);
+    }
+  }
+  const double hit = static_cast<double>(boxes_hit) / boxes_total;
+  const double outside = static_cast<double>(fg_outside) / fg_total;
+  std::printf("PETS S2L1 View_001: %lld boxes, %.3f with >= 30 %% foreground; %.3f of the "
+              "foreground outside every box\n", static_cast<long long>(boxes_total), hit, outside);
+  EXPECT_GE(hit, 0.8);
+  EXPECT_LE(outside, 0.35);
 }
 
 }  // namespace
