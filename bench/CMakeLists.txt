@@ -1,5 +1,5 @@
 voxcap_add_executable(NAME voxcap-eval SRCS eval_main.cc
-  DEPS voxcap_sim voxcap_segment CLI11::CLI11 nlohmann_json::nlohmann_json)
+  DEPS voxcap_sim voxcap_segment voxcap_carve CLI11::CLI11 nlohmann_json::nlohmann_json)
 voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim benchmark::benchmark)
 # The evaluation harness is itself tested: a short scene must give a sane report.
 add_test(NAME eval_smoke COMMAND voxcap-eval --scene ${PROJECT_SOURCE_DIR}/scenes/two_people.yaml

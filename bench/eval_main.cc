@@ -9,8 +9,10 @@
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core/utility.hpp>
+#include <tbb/global_control.h>
 
 #include "bench/eval_report.h"
+#include "pipeline/carve/carver.h"
 #include "pipeline/segment/segmenter.h"
 #include "sim/jpeg.h"
 #include "sim/progress.h"
@@ -38,7 +40,9 @@ int main(int argc, char** argv) {
   app.add_option("--report", report_path, "JSON report to write")->required();
   app.add_option("--frames", frames, "evaluate only the first N frames");
   CLI11_PARSE(app, argc, argv);
-  cv::setNumThreads(1);  // per-core figures: MOG2 would otherwise use every core
+  // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
+  cv::setNumThreads(1);
+  tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
 
   StatusOr<SceneSpec> scene = LoadScene(scene_path);
   if (!scene.ok()) {
@@ -87,6 +91,14 @@ int main(int argc, char** argv) {
   std::vector<Counts> seg_ours(views), seg_mog(views);
   Samples seg_ms, mog_ms;
   std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio.rig(), studio.volume());
+  if (!table.ok()) {
+    std::fprintf(stderr, "voxcap-eval: %s\n", table.status().ToString().c_str());
+    return 2;
+  }
+  const Carver carver(&*table, {});
+  Samples carve_ms, hull_voxels;
+  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0;
 
   // Everything runs on this one thread, so the timings are per-core figures.
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
@@ -101,6 +113,7 @@ int main(int argc, char** argv) {
     const VoxelTruth vox = studio.Voxels(truth);
     voxel_ms.Add(MsSince(t0));
     for (const auto& list : vox.per_person) voxels_per_person.Add(static_cast<double>(list.size()));
+    std::vector<BitMask> frame_masks(views);
     for (int v = 0; v < views; ++v) {
       cv::Mat bgr, ids;
       t0 = Clock::now();
@@ -128,6 +141,7 @@ int main(int argc, char** argv) {
       t0 = Clock::now();
       if (!ours[v]->Segment(*dec, &m_ours, nullptr).ok()) return 1;
       seg_ms.Add(MsSince(t0));
+      frame_masks[v] = m_ours;
       t0 = Clock::now();
       if (!mog2[v]->Segment(*dec, &m_mog, nullptr).ok()) return 1;
       mog_ms.Add(MsSince(t0));
@@ -162,6 +176,17 @@ int main(int argc, char** argv) {
                                             static_cast<int>(std::lround(px.x()))) == p.id;
         }
       }
+    }
+    // The hull from our own masks against the truth voxels.
+    Hull hull;
+    t0 = Clock::now();
+    if (!carver.Carve(frame_masks, &hull).ok()) return 1;
+    carve_ms.Add(MsSince(t0));
+    hull_voxels.Add(static_cast<double>(hull.voxels.size()));
+    hull_total += static_cast<int64_t>(hull.voxels.size());
+    for (const auto& list : vox.per_person) {
+      for (uint32_t idx : list) hull_kept += hull.Get(idx);
+      hull_truth += static_cast<int64_t>(list.size());
     }
     bar.Update(f + 1);
   }
@@ -235,7 +260,16 @@ int main(int argc, char** argv) {
     seg["per_view"] = per_view;
     report["segmentation"] = seg;
   }
-  report["hull"] = nullptr;
+  {
+    nlohmann::json hull;
+    hull["recall_fraction"] = static_cast<double>(hull_kept) / std::max<int64_t>(1, hull_truth);
+    hull["precision_fraction"] = static_cast<double>(hull_kept) / std::max<int64_t>(1, hull_total);
+    hull["voxels_median"] = hull_voxels.Median();
+    hull["table_build_ms"] = table->build_ms();
+    hull["table_memory_mb"] = table->MemoryBytes() / 1e6;
+    carve_ms.WriteMs(hull, "carve_frame");
+    report["hull"] = hull;
+  }
   report["labeling"] = nullptr;
   report["pose"] = nullptr;
   nlohmann::json timings;
@@ -243,6 +277,7 @@ int main(int argc, char** argv) {
   decode_ms.WriteMs(timings, "jpeg_decode_view");
   timings["jpeg_decode_frame_set_median_ms"] = decode_ms.Median() * views;
   seg_ms.WriteMs(timings, "segment_view");
+  carve_ms.WriteMs(timings, "carve_frame");
   report["timings"] = timings;
 
   std::ofstream out(report_path);
@@ -270,7 +305,13 @@ int main(int argc, char** argv) {
               sj["f1_median"].get<double>(), sj["shadow_as_background_fraction_min"].get<double>(),
               sj["mog2_f1_median"].get<double>(), sj["segment_view_median_ms"].get<double>(),
               sj["speedup_vs_mog2"].get<double>());
-  for (const char* stage : {"hull", "labeling", "pose"}) {
+  const nlohmann::json& hj = report["hull"];
+  std::printf("hull (from our masks, %d views): recall %.4f precision %.4f, %.0f voxels, carve %.2f "
+              "ms per frame (table %.0f MB, built in %.0f ms)\n", views,
+              hj["recall_fraction"].get<double>(), hj["precision_fraction"].get<double>(),
+              hj["voxels_median"].get<double>(), hj["carve_frame_median_ms"].get<double>(),
+              hj["table_memory_mb"].get<double>(), hj["table_build_ms"].get<double>());
+  for (const char* stage : {"labeling", "pose"}) {
     std::printf("%s: %s\n", stage, report[stage].is_null() ? "not built yet" : report[stage].dump().c_str());
   }
   std::printf("report: %s\n", report_path.c_str());
