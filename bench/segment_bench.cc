@@ -61,18 +61,19 @@ void Run(benchmark::State& state, Segmenter* seg) {
 
 void BM_SegmentColourDistortion(benchmark::State& state) {
   cv::setNumThreads(1);
-  SegmentOptions opt;
-  opt.majority_filter = state.range(0) != 0;
+  SegmentOptions opt;  // cleanup: 0 none, 1 speckle (default), 2 majority
+  opt.speckle_filter = state.range(0) == 1;
+  opt.majority_filter = state.range(0) == 2;
   auto seg = ColourDistortionSegmenter::FromEmptyFrames(Data().backgrounds, opt);
   if (!seg.ok()) std::abort();
   Run(state, seg->get());
 }
-BENCHMARK(BM_SegmentColourDistortion)->Arg(1)->Arg(0)->ArgName("majority")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SegmentColourDistortion)->Arg(1)->Arg(0)->Arg(2)->ArgName("cleanup")->Unit(benchmark::kMillisecond);
 
 void BM_SegmentMog2(benchmark::State& state) {
   cv::setNumThreads(1);  // MOG2 parallelises internally; compare one core with one core
   SegmentOptions opt;
-  opt.majority_filter = false;
+  opt.speckle_filter = false;  // MOG2's own output, no clean-up
   auto seg = Mog2Segmenter::Create(Data().backgrounds, opt);
   if (!seg.ok()) std::abort();
   Run(state, seg->get());
