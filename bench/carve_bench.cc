@@ -129,6 +129,23 @@ void BM_SegmentAndCarve8(benchmark::State& state) {
 }
 BENCHMARK(BM_SegmentAndCarve8)->Unit(benchmark::kMillisecond);
 
+// The same work with lazy segmentation: only the pixels carving needs.
+void BM_LazySegmentAndCarve8(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(8, 640, 35);
+  std::vector<cv::Mat> images;
+  for (const auto& j : s.jpegs) images.push_back(*DecodeJpeg(j.data(), j.size()));
+  std::vector<ColourDistortionSegmenter*> segs;
+  for (const auto& p : s.segmenters) segs.push_back(static_cast<ColourDistortionSegmenter*>(p.get()));
+  Carver carver(s.table.get(), {});
+  Hull hull;
+  for (auto _ : state) {
+    if (!carver.CarveFromImages(segs, images, &hull).ok()) std::abort();
+  }
+  state.counters["voxels"] = static_cast<double>(hull.voxels.size());
+}
+BENCHMARK(BM_LazySegmentAndCarve8)->Unit(benchmark::kMillisecond);
+
 // ...against decoding the same 8 JPEGs.
 void BM_Decode8(benchmark::State& state) {
   OneThread();

@@ -140,6 +140,20 @@ void BuildTileSums(const BitMask& m, TileSums* t) {
   }
 }
 
+void BuildTileSums(const std::vector<uint8_t>& tiles, int tx, int ty, TileSums* t) {
+  t->tx = tx;
+  t->ty = ty;
+  const int w = tx + 1;
+  t->sat.assign(static_cast<size_t>(ty + 1) * w, 0);
+  for (int j = 0; j < ty; ++j) {
+    int32_t run = 0;
+    for (int i = 0; i < tx; ++i) {
+      run += tiles[static_cast<size_t>(j) * tx + i] != 0;
+      t->sat[(j + 1) * w + i + 1] = t->sat[j * w + i + 1] + run;
+    }
+  }
+}
+
 }  // namespace
 
 void FinishHull(const Volume& volume, Hull* hull) {
@@ -234,6 +248,74 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const 
                 if (e == ProjectionTable::kOutside) continue;
                 ++seen;
                 if (!((words[c][e >> 6] >> (e & 63)) & 1) && ++background > m) break;
+              }
+              if (background <= m && seen >= min_views) {
+                std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),
+                                                                std::memory_order_relaxed);
+              }
+            }
+          }
+        }
+      }
+    }
+  });
+  FinishHull(vol, hull);
+  return OkStatus();
+}
+
+Status Carver::CarveFromImages(const std::vector<ColourDistortionSegmenter*>& segmenters,
+                               const std::vector<cv::Mat>& images, Hull* hull) const {
+  VOXCAP_RETURN_IF_ERROR(options_.Check());
+  const ProjectionTable& t = *table_;
+  const int nc = t.num_cameras();
+  if (static_cast<int>(segmenters.size()) != nc || static_cast<int>(images.size()) != nc) {
+    return InvalidArgumentError("carve: " + std::to_string(images.size()) + " images for " +
+                                std::to_string(nc) + " cameras");
+  }
+  std::vector<Status> st(nc);
+  std::vector<TileSums> tiles(nc);
+  tbb::parallel_for(0, nc, [&](int c) {
+    st[c] = segmenters[c]->BeginLazy(images[c]);
+    if (st[c].ok()) {
+      BuildTileSums(segmenters[c]->CoarseTiles(), segmenters[c]->tiles_x(),
+                    segmenters[c]->tiles_y(), &tiles[c]);
+    }
+  });
+  for (int c = 0; c < nc; ++c) {
+    if (!st[c].ok()) return st[c].WithPrefix("view " + std::to_string(c));
+  }
+  const Volume& vol = t.volume();
+  const Eigen::Vector3i d = vol.dims, nb = t.blocks();
+  const int m = options_.max_background_votes, min_views = options_.min_views;
+  const bool dilate = options_.dilate_masks;
+  hull->occupancy.assign((vol.NumVoxels() + 63) / 64, 0);
+  uint64_t* occ = hull->occupancy.data();
+  auto foreground = [&](int c, uint32_t e) {
+    return dilate ? segmenters[c]->DilatedForegroundAt(e) : segmenters[c]->ForegroundAt(e);
+  };
+  constexpr int kB = ProjectionTable::kBlock;
+  tbb::parallel_for(0, nb.z(), [&](int bz) {
+    for (int by = 0; by < nb.y(); ++by) {
+      for (int bx = 0; bx < nb.x(); ++bx) {
+        const int64_t b = bx + int64_t{nb.x()} * (by + int64_t{nb.y()} * bz);
+        int empty_views = 0;
+        for (int c = 0; c < nc && empty_views <= m; ++c) {
+          const auto& r = t.rects(c)[b];
+          if (r.x0 <= r.x1 && !tiles[c].AnyIn(r)) ++empty_views;
+        }
+        if (empty_views > m) continue;
+        const int z1 = std::min(d.z(), (bz + 1) * kB), y1 = std::min(d.y(), (by + 1) * kB);
+        const int x1 = std::min(d.x(), (bx + 1) * kB);
+        for (int z = bz * kB; z < z1; ++z) {
+          for (int y = by * kB; y < y1; ++y) {
+            for (int x = bx * kB; x < x1; ++x) {
+              const int64_t v = vol.Index(x, y, z);
+              int seen = 0, background = 0;
+              for (int c = 0; c < nc; ++c) {
+                const uint32_t e = t.entries(c)[v];
+                if (e == ProjectionTable::kOutside) continue;
+                ++seen;
+                if (!foreground(c, e) && ++background > m) break;
               }
               if (background <= m && seen >= min_views) {
                 std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),

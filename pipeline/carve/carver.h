@@ -15,6 +15,7 @@
 
 #include "pipeline/geometry/rig.h"
 #include "pipeline/segment/bitmask.h"
+#include "pipeline/segment/segmenter.h"
 #include "pipeline/util/status.h"
 
 namespace voxcap {
@@ -81,6 +82,13 @@ class Carver {
       : table_(table), options_(options) {}
   // `masks[c]` must match camera c's image size.
   Status Carve(const std::vector<BitMask>& masks, Hull* hull) const;
+  // Segments lazily while carving: each view is sampled on a stride-4 grid for
+  // the block test, then only the pixels that voxels of surviving blocks
+  // project to (and their 8 neighbours, the dilation) are classified. Same
+  // rule per pixel as Segment() without clean-up; the masks are never built
+  // whole. `images[c]` must stay alive during the call.
+  Status CarveFromImages(const std::vector<ColourDistortionSegmenter*>& segmenters,
+                         const std::vector<cv::Mat>& images, Hull* hull) const;
 
  private:
   const ProjectionTable* table_;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <atomic>
 #include <mutex>
 
 #include <opencv2/imgproc.hpp>
@@ -371,6 +372,117 @@ Status ColourDistortionSegmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv:
 
   ApplyCleanUp(options_, &raw, mask);
   return OkStatus();
+}
+
+bool ColourDistortionSegmenter::ClassifyPixel(int x, int y) const {
+  const Model& m = *model_;
+  const size_t i = static_cast<size_t>(y) * width_ + x;
+  const uint8_t* p = lazy_image_->ptr<uint8_t>(y) + 3 * x;
+  const float i0 = p[0], i1 = p[1], i2 = p[2];
+  const float t = m.v[0][i] * i0 + m.v[1][i] * i1 + m.v[2][i] * i2;
+  const float cd2 = m.q[0][i] * i0 * i0 + m.q[1][i] * i1 * i1 + m.q[2][i] * i2 * i2 - t * t;
+  const float ratio = m.k[i] * t / gain_;
+  const float an = (ratio - 1.0f) * m.inv_a[i];
+  const float cd_t2 = options_.chroma_threshold * options_.chroma_threshold;
+  const float strong = cd_t2 * options_.chroma_strong_factor * options_.chroma_strong_factor;
+  const bool same = an > -options_.bleed_brightness && an < options_.bleed_brightness;
+  return cd2 > (same ? strong : cd_t2) || ratio < options_.shadow_min_ratio ||
+         ratio > options_.highlight_max_ratio;
+}
+
+Status ColourDistortionSegmenter::BeginLazy(const cv::Mat& bgr) {
+  if (bgr.type() != CV_8UC3 || bgr.cols != width_ || bgr.rows != height_) {
+    return InvalidArgumentError("segment: image does not match the background model");
+  }
+  lazy_image_ = &bgr;
+  gain_ = options_.compensate_gain ? EstimateGain(bgr) : 1.0f;
+  lazy_done_.Reset(width_, height_);
+  lazy_fg_.Reset(width_, height_);
+  lazy_done3_.Reset(width_, height_);
+  lazy_fg3_.Reset(width_, height_);
+  // Stride-4 samples: 4 per 8x8 tile; a tile with a foreground sample, and its
+  // 8 neighbours, may hold foreground.
+  const int tx = tiles_x(), ty = tiles_y();
+  std::vector<uint8_t> hit(static_cast<size_t>(tx) * ty, 0);
+  for (int y = 2; y < height_; y += 4) {
+    for (int x = 2; x < width_; x += 4) {
+      if (Foreground(x, y)) hit[(y / 8) * tx + x / 8] = 1;
+    }
+  }
+  coarse_tiles_.assign(hit.size(), 0);
+  for (int j = 0; j < ty; ++j) {
+    for (int i = 0; i < tx; ++i) {
+      if (!hit[j * tx + i]) continue;
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int di = -1; di <= 1; ++di) {
+          const int a = i + di, b = j + dj;
+          if (a >= 0 && b >= 0 && a < tx && b < ty) coarse_tiles_[b * tx + a] = 1;
+        }
+    }
+  }
+  return OkStatus();
+}
+
+bool ColourDistortionSegmenter::Foreground(int x, int y) {
+  uint64_t* done = lazy_done_.Row(y) + (x >> 6);
+  uint64_t* fg = lazy_fg_.Row(y) + (x >> 6);
+  const uint64_t bit = uint64_t{1} << (x & 63);
+  if (std::atomic_ref<uint64_t>(*done).load(std::memory_order_acquire) & bit) {
+    return std::atomic_ref<uint64_t>(*fg).load(std::memory_order_relaxed) & bit;
+  }
+  const bool f = ClassifyPixel(x, y);
+  if (f) std::atomic_ref<uint64_t>(*fg).fetch_or(bit, std::memory_order_relaxed);
+  std::atomic_ref<uint64_t>(*done).fetch_or(bit, std::memory_order_release);
+  return f;
+}
+
+namespace {
+
+// Memo lookup: 1 = foreground, 0 = background, -1 = not yet known.
+inline int MemoGet(const BitMask& done, const BitMask& fg, uint32_t word, uint64_t bit) {
+  uint64_t* d = const_cast<uint64_t*>(done.Row(0)) + word;
+  if (!(std::atomic_ref<uint64_t>(*d).load(std::memory_order_acquire) & bit)) return -1;
+  uint64_t* f = const_cast<uint64_t*>(fg.Row(0)) + word;
+  return (std::atomic_ref<uint64_t>(*f).load(std::memory_order_relaxed) & bit) ? 1 : 0;
+}
+
+inline void MemoSet(BitMask& done, BitMask& fg, uint32_t word, uint64_t bit, bool value) {
+  if (value) std::atomic_ref<uint64_t>(fg.Row(0)[word]).fetch_or(bit, std::memory_order_relaxed);
+  std::atomic_ref<uint64_t>(done.Row(0)[word]).fetch_or(bit, std::memory_order_release);
+}
+
+}  // namespace
+
+bool ColourDistortionSegmenter::ForegroundAt(uint32_t entry) {
+  const uint32_t word = entry >> 6;
+  const uint64_t bit = uint64_t{1} << (entry & 63);
+  const int known = MemoGet(lazy_done_, lazy_fg_, word, bit);
+  if (known >= 0) return known;
+  const uint32_t wpr = static_cast<uint32_t>(lazy_done_.words_per_row());
+  const int y = static_cast<int>(word / wpr);
+  const int x = static_cast<int>((word - y * wpr) * 64 + (entry & 63));
+  const bool f = ClassifyPixel(x, y);
+  MemoSet(lazy_done_, lazy_fg_, word, bit, f);
+  return f;
+}
+
+bool ColourDistortionSegmenter::DilatedForegroundAt(uint32_t entry) {
+  const uint32_t word = entry >> 6;
+  const uint64_t bit = uint64_t{1} << (entry & 63);
+  const int known = MemoGet(lazy_done3_, lazy_fg3_, word, bit);
+  if (known >= 0) return known;
+  const uint32_t wpr = static_cast<uint32_t>(lazy_done_.words_per_row());
+  const int y = static_cast<int>(word / wpr);
+  const int x = static_cast<int>((word - y * wpr) * 64 + (entry & 63));
+  bool f = Foreground(x, y);
+  for (int dy = -1; dy <= 1 && !f; ++dy) {
+    for (int dx = -1; dx <= 1 && !f; ++dx) {
+      const int xx = x + dx, yy = y + dy;
+      if ((dx || dy) && xx >= 0 && yy >= 0 && xx < width_ && yy < height_) f = Foreground(xx, yy);
+    }
+  }
+  MemoSet(lazy_done3_, lazy_fg3_, word, bit, f);
+  return f;
 }
 
 cv::Mat ColourDistortionSegmenter::MeanImage() const {

@@ -78,6 +78,22 @@ class ColourDistortionSegmenter : public Segmenter {
   Status Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) override;
   std::string name() const override { return "colour_distortion"; }
   float last_gain() const { return gain_; }
+
+  // Lazy segmentation, for the carver: after BeginLazy(image), Foreground(x, y)
+  // classifies single pixels on demand with the same rule as Segment() (no
+  // clean-up, no model update), memoised and safe to call from many threads.
+  // CoarseTiles() says which 8x8 tiles may hold foreground, from a stride-4
+  // sample grid, grown by one tile. The image must outlive the lazy frame.
+  Status BeginLazy(const cv::Mat& bgr);
+  bool Foreground(int x, int y);
+  // The same, addressed as a BitMask entry (row word index << 6 | bit), and
+  // the 3x3-dilated answer; both memoised per pixel, so the carver's many
+  // voxels per pixel cost one lookup each after the first.
+  bool ForegroundAt(uint32_t entry);
+  bool DilatedForegroundAt(uint32_t entry);
+  const std::vector<uint8_t>& CoarseTiles() const { return coarse_tiles_; }
+  int tiles_x() const { return (width_ + 7) / 8; }
+  int tiles_y() const { return (height_ + 7) / 8; }
   cv::Mat MeanImage() const;  // the current background (BGR, 8 bit)
 
  private:
@@ -87,10 +103,16 @@ class ColourDistortionSegmenter : public Segmenter {
       const std::vector<cv::Mat>& frames, const SegmentOptions& options, bool robust);
   float EstimateGain(const cv::Mat& bgr) const;
 
+  bool ClassifyPixel(int x, int y) const;
+
   SegmentOptions options_;
   int width_ = 0, height_ = 0;
   std::shared_ptr<Model> model_;
   float gain_ = 1.0f;
+  // Lazy frame state.
+  const cv::Mat* lazy_image_ = nullptr;
+  BitMask lazy_done_, lazy_fg_, lazy_done3_, lazy_fg3_;
+  std::vector<uint8_t> coarse_tiles_;
 };
 
 // OpenCV's MOG2 (detectShadows on; shadows count as background), trained on the
