@@ -74,6 +74,7 @@ StatusOr<ProjectionTable> ProjectionTable::Build(const Rig& rig, const Volume& v
                                 (k & 4) ? hi.z() : lo.z());
         Eigen::Vector2d px;
         ok = cam.ProjectInView(p, fold, &px);
+        if (!ok) break;
         x0 = std::min(x0, px.x()), y0 = std::min(y0, px.y());
         x1 = std::max(x1, px.x()), y1 = std::max(y1, px.y());
       }
@@ -154,6 +155,54 @@ void BuildTileSums(const std::vector<uint8_t>& tiles, int tx, int ty, TileSums* 
   }
 }
 
+// The block loop both carving paths share: blocks that more than m fully
+// seeing cameras find empty (per `tiles`, when given) are skipped; every other
+// voxel takes the cameras' votes from `foreground(camera, table entry)`.
+template <typename Foreground>
+void CarveBlocks(const ProjectionTable& t, const CarveOptions& options,
+                 const std::vector<TileSums>* tiles, Foreground foreground, uint64_t* occ) {
+  const Volume& vol = t.volume();
+  const Eigen::Vector3i d = vol.dims, nb = t.blocks();
+  const int nc = t.num_cameras();
+  const int m = options.max_background_votes, min_views = options.min_views;
+  constexpr int kB = ProjectionTable::kBlock;
+  tbb::parallel_for(0, nb.z(), [&](int bz) {
+    for (int by = 0; by < nb.y(); ++by) {
+      for (int bx = 0; bx < nb.x(); ++bx) {
+        const int64_t b = bx + int64_t{nb.x()} * (by + int64_t{nb.y()} * bz);
+        if (tiles) {
+          int empty_views = 0;
+          for (int c = 0; c < nc && empty_views <= m; ++c) {
+            const auto& r = t.rects(c)[b];
+            if (r.x0 <= r.x1 && !(*tiles)[c].AnyIn(r)) ++empty_views;
+          }
+          if (empty_views > m) continue;
+        }
+        const int z1 = std::min(d.z(), (bz + 1) * kB), y1 = std::min(d.y(), (by + 1) * kB);
+        const int x1 = std::min(d.x(), (bx + 1) * kB);
+        for (int z = bz * kB; z < z1; ++z) {
+          for (int y = by * kB; y < y1; ++y) {
+            for (int x = bx * kB; x < x1; ++x) {
+              const int64_t v = vol.Index(x, y, z);
+              int seen = 0, background = 0;
+              for (int c = 0; c < nc; ++c) {
+                const uint32_t e = t.entries(c)[v];
+                if (e == ProjectionTable::kOutside) continue;
+                ++seen;
+                if (!foreground(c, e) && ++background > m) break;
+              }
+              if (background <= m && seen >= min_views) {
+                std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),
+                                                                std::memory_order_relaxed);
+              }
+            }
+          }
+        }
+      }
+    }
+  });
+}
+
 }  // namespace
 
 void FinishHull(const Volume& volume, Hull* hull) {
@@ -210,55 +259,12 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const 
     tbb::parallel_for(0, nc, [&](int c) { BuildTileSums(masks[c], &tiles[c]); });
   }
   const Volume& vol = t.volume();
-  const Eigen::Vector3i d = vol.dims, nb = t.blocks();
-  const int m = options_.max_background_votes, min_views = options_.min_views;
   hull->occupancy.assign((vol.NumVoxels() + 63) / 64, 0);
-  uint64_t* occ = hull->occupancy.data();
   std::vector<const uint64_t*> words(nc);
-  std::vector<const uint32_t*> entries(nc);
-  std::vector<const ProjectionTable::TileRect*> rects(nc);
-  for (int c = 0; c < nc; ++c) {
-    words[c] = masks[c].Row(0);
-    entries[c] = t.entries(c);
-    rects[c] = t.rects(c);
-  }
-  constexpr int kB = ProjectionTable::kBlock;
-  tbb::parallel_for(0, nb.z(), [&](int bz) {
-    for (int by = 0; by < nb.y(); ++by) {
-      for (int bx = 0; bx < nb.x(); ++bx) {
-        const int64_t b = bx + int64_t{nb.x()} * (by + int64_t{nb.y()} * bz);
-        if (options_.coarse_to_fine) {
-          // Cameras that see the whole block and find no foreground near it.
-          int empty_views = 0;
-          for (int c = 0; c < nc && empty_views <= m; ++c) {
-            const auto& r = rects[c][b];
-            if (r.x0 <= r.x1 && !tiles[c].AnyIn(r)) ++empty_views;
-          }
-          if (empty_views > m) continue;
-        }
-        const int z1 = std::min(d.z(), (bz + 1) * kB), y1 = std::min(d.y(), (by + 1) * kB);
-        const int x1 = std::min(d.x(), (bx + 1) * kB);
-        for (int z = bz * kB; z < z1; ++z) {
-          for (int y = by * kB; y < y1; ++y) {
-            for (int x = bx * kB; x < x1; ++x) {
-              const int64_t v = vol.Index(x, y, z);
-              int seen = 0, background = 0;
-              for (int c = 0; c < nc; ++c) {
-                const uint32_t e = entries[c][v];
-                if (e == ProjectionTable::kOutside) continue;
-                ++seen;
-                if (!((words[c][e >> 6] >> (e & 63)) & 1) && ++background > m) break;
-              }
-              if (background <= m && seen >= min_views) {
-                std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),
-                                                                std::memory_order_relaxed);
-              }
-            }
-          }
-        }
-      }
-    }
-  });
+  for (int c = 0; c < nc; ++c) words[c] = masks[c].Row(0);
+  CarveBlocks(t, options_, options_.coarse_to_fine ? &tiles : nullptr,
+              [&](int c, uint32_t e) { return (words[c][e >> 6] >> (e & 63)) & 1; },
+              hull->occupancy.data());
   FinishHull(vol, hull);
   return OkStatus();
 }
@@ -285,48 +291,12 @@ Status Carver::CarveFromImages(const std::vector<ColourDistortionSegmenter*>& se
     if (!st[c].ok()) return st[c].WithPrefix("view " + std::to_string(c));
   }
   const Volume& vol = t.volume();
-  const Eigen::Vector3i d = vol.dims, nb = t.blocks();
-  const int m = options_.max_background_votes, min_views = options_.min_views;
   const bool dilate = options_.dilate_masks;
   hull->occupancy.assign((vol.NumVoxels() + 63) / 64, 0);
-  uint64_t* occ = hull->occupancy.data();
   auto foreground = [&](int c, uint32_t e) {
     return dilate ? segmenters[c]->DilatedForegroundAt(e) : segmenters[c]->ForegroundAt(e);
   };
-  constexpr int kB = ProjectionTable::kBlock;
-  tbb::parallel_for(0, nb.z(), [&](int bz) {
-    for (int by = 0; by < nb.y(); ++by) {
-      for (int bx = 0; bx < nb.x(); ++bx) {
-        const int64_t b = bx + int64_t{nb.x()} * (by + int64_t{nb.y()} * bz);
-        int empty_views = 0;
-        for (int c = 0; c < nc && empty_views <= m; ++c) {
-          const auto& r = t.rects(c)[b];
-          if (r.x0 <= r.x1 && !tiles[c].AnyIn(r)) ++empty_views;
-        }
-        if (empty_views > m) continue;
-        const int z1 = std::min(d.z(), (bz + 1) * kB), y1 = std::min(d.y(), (by + 1) * kB);
-        const int x1 = std::min(d.x(), (bx + 1) * kB);
-        for (int z = bz * kB; z < z1; ++z) {
-          for (int y = by * kB; y < y1; ++y) {
-            for (int x = bx * kB; x < x1; ++x) {
-              const int64_t v = vol.Index(x, y, z);
-              int seen = 0, background = 0;
-              for (int c = 0; c < nc; ++c) {
-                const uint32_t e = t.entries(c)[v];
-                if (e == ProjectionTable::kOutside) continue;
-                ++seen;
-                if (!foreground(c, e) && ++background > m) break;
-              }
-              if (background <= m && seen >= min_views) {
-                std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),
-                                                                std::memory_order_relaxed);
-              }
-            }
-          }
-        }
-      }
-    }
-  });
+  CarveBlocks(t, options_, &tiles, foreground, hull->occupancy.data());
   FinishHull(vol, hull);
   return OkStatus();
 }
