@@ -563,34 +563,13 @@ inline void AddBit(uint64_t b, uint64_t& c0, uint64_t& c1, uint64_t& c2, uint64_
 
 }  // namespace
 
-void MajorityFilter3x3(const BitMask& in, BitMask* out) {
-  const int w = in.width(), h = in.height(), nw = in.words_per_row();
-  out->Reset(w, h);
-  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
-  for (int y = 0; y < h; ++y) {
-    const uint64_t* rows[3] = {y > 0 ? in.Row(y - 1) : nullptr, in.Row(y),
-                               y + 1 < h ? in.Row(y + 1) : nullptr};
-    uint64_t* dst = out->Row(y);
-    for (int k = 0; k < nw; ++k) {
-      uint64_t c0 = 0, c1 = 0, c2 = 0, c3 = 0;
-      for (const uint64_t* r : rows) {
-        if (!r) continue;
-        const uint64_t mid = r[k];
-        const uint64_t prev = k > 0 ? r[k - 1] : 0;
-        const uint64_t next = k + 1 < nw ? r[k + 1] : 0;
-        AddBit(mid, c0, c1, c2, c3);
-        AddBit((mid << 1) | (prev >> 63), c0, c1, c2, c3);  // neighbour at x-1
-        AddBit((mid >> 1) | (next << 63), c0, c1, c2, c3);  // neighbour at x+1
-      }
-      // count >= 5  <=>  c3 | (c2 & (c1 | c0))
-      uint64_t v = c3 | (c2 & (c1 | c0));
-      if (k == nw - 1) v &= last_mask;
-      dst[k] = v;
-    }
-  }
-}
+namespace {
 
-void SpeckleFilter3x3(const BitMask& in, BitMask* out) {
+// Counts, for 64 pixels at a time, how many of the 3x3 neighbourhood (centre
+// included or not) are set, as a 4-bit bit-sliced counter, and lets `rule`
+// turn (centre, counter bits) into the output word.
+template <typename Rule>
+void Neighbourhood3x3(const BitMask& in, bool count_centre, Rule rule, BitMask* out) {
   const int w = in.width(), h = in.height(), nw = in.words_per_row();
   out->Reset(w, h);
   const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
@@ -605,18 +584,34 @@ void SpeckleFilter3x3(const BitMask& in, BitMask* out) {
         const uint64_t mid = rows[r][k];
         const uint64_t prev = k > 0 ? rows[r][k - 1] : 0;
         const uint64_t next = k + 1 < nw ? rows[r][k + 1] : 0;
-        if (r != 1) AddBit(mid, c0, c1, c2, c3);  // the centre itself is not a neighbour
-        AddBit((mid << 1) | (prev >> 63), c0, c1, c2, c3);
-        AddBit((mid >> 1) | (next << 63), c0, c1, c2, c3);
+        if (r != 1 || count_centre) AddBit(mid, c0, c1, c2, c3);
+        AddBit((mid << 1) | (prev >> 63), c0, c1, c2, c3);  // neighbour at x-1
+        AddBit((mid >> 1) | (next << 63), c0, c1, c2, c3);  // neighbour at x+1
       }
-      const uint64_t centre = rows[1][k];
-      const uint64_t ge2 = c1 | c2 | c3, ge6 = c3 | (c2 & c1);
-      uint64_t v = (centre & ge2) | (~centre & ge6);
+      uint64_t v = rule(rows[1][k], c0, c1, c2, c3);
       if (k == nw - 1) v &= last_mask;
       dst[k] = v;
     }
   }
 }
+
+}  // namespace
+
+void MajorityFilter3x3(const BitMask& in, BitMask* out) {
+  // count >= 5 of 9  <=>  c3 | (c2 & (c1 | c0))
+  Neighbourhood3x3(in, true, [](uint64_t, uint64_t c0, uint64_t c1, uint64_t c2,
+                                uint64_t c3) { return c3 | (c2 & (c1 | c0)); }, out);
+}
+
+void SpeckleFilter3x3(const BitMask& in, BitMask* out) {
+  // Keep set pixels with >= 2 of 8 neighbours set, set clear ones with >= 6.
+  Neighbourhood3x3(in, false, [](uint64_t centre, uint64_t, uint64_t c1, uint64_t c2,
+                                 uint64_t c3) {
+    const uint64_t ge2 = c1 | c2 | c3, ge6 = c3 | (c2 & c1);
+    return (centre & ge2) | (~centre & ge6);
+  }, out);
+}
+
 
 void Dilate3x3(const BitMask& in, BitMask* out) {
   const int w = in.width(), h = in.height(), nw = in.words_per_row();
