@@ -26,23 +26,36 @@ TEST(BitMask, RoundTripsAndCounts) {
   EXPECT_EQ(b.words_per_row(), 3);
 }
 
+// Random 0/255 mask with about 1 pixel in `one_in` set.
+cv::Mat RandomMask(std::mt19937& rng, int rows, int cols, int one_in) {
+  cv::Mat m(rows, cols, CV_8UC1);
+  for (int y = 0; y < rows; ++y)
+    for (int x = 0; x < cols; ++x) m.at<uint8_t>(y, x) = (rng() % one_in == 0) ? 255 : 0;
+  return m;
+}
+
+// Set pixels in the 3x3 neighbourhood of (x, y), outside the image counting 0.
+int CountNeighbourhood(const cv::Mat& m, int x, int y, bool with_centre) {
+  int n = 0;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      const int yy = y + dy, xx = x + dx;
+      if ((dx || dy || with_centre) && yy >= 0 && yy < m.rows && xx >= 0 && xx < m.cols) {
+        n += m.at<uint8_t>(yy, xx) != 0;
+      }
+    }
+  return n;
+}
+
 TEST(BitMask, MajorityFilterMatchesBruteForce) {
   std::mt19937 rng(2);
   for (int w : {63, 64, 65, 200}) {
-    cv::Mat m(23, w, CV_8UC1);
-    for (int y = 0; y < m.rows; ++y)
-      for (int x = 0; x < m.cols; ++x) m.at<uint8_t>(y, x) = (rng() % 3 == 0) ? 255 : 0;
+    const cv::Mat m = RandomMask(rng, 23, w, 3);
     BitMask out;
     MajorityFilter3x3(BitMask::FromMat(m), &out);
     for (int y = 0; y < m.rows; ++y) {
       for (int x = 0; x < m.cols; ++x) {
-        int n = 0;
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int yy = y + dy, xx = x + dx;
-            if (yy >= 0 && yy < m.rows && xx >= 0 && xx < m.cols) n += m.at<uint8_t>(yy, xx) != 0;
-          }
-        ASSERT_EQ(out.Get(x, y), n >= 5) << w << " " << x << "," << y;
+        ASSERT_EQ(out.Get(x, y), CountNeighbourhood(m, x, y, true) >= 5) << w << " " << x << "," << y;
       }
     }
     EXPECT_LE(out.Count(), out.width() * out.height());
@@ -243,9 +256,7 @@ namespace {
 TEST(BitMask, DilationMatchesBruteForce) {
   std::mt19937 rng(5);
   for (int w : {63, 64, 65, 130}) {
-    cv::Mat m(19, w, CV_8UC1);
-    for (int y = 0; y < m.rows; ++y)
-      for (int x = 0; x < m.cols; ++x) m.at<uint8_t>(y, x) = (rng() % 9 == 0) ? 255 : 0;
+    const cv::Mat m = RandomMask(rng, 19, w, 9);
     BitMask out;
     Dilate3x3(BitMask::FromMat(m), &out);
     cv::Mat ref;
@@ -261,21 +272,12 @@ namespace {
 TEST(BitMask, SpeckleFilterMatchesBruteForce) {
   std::mt19937 rng(7);
   for (int w : {63, 64, 65, 130}) {
-    cv::Mat m(21, w, CV_8UC1);
-    for (int y = 0; y < m.rows; ++y)
-      for (int x = 0; x < m.cols; ++x) m.at<uint8_t>(y, x) = (rng() % 2 == 0) ? 255 : 0;
+    const cv::Mat m = RandomMask(rng, 21, w, 2);
     BitMask out;
     SpeckleFilter3x3(BitMask::FromMat(m), &out);
     for (int y = 0; y < m.rows; ++y) {
       for (int x = 0; x < m.cols; ++x) {
-        int n = 0;
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int yy = y + dy, xx = x + dx;
-            if ((dx || dy) && yy >= 0 && yy < m.rows && xx >= 0 && xx < m.cols) {
-              n += m.at<uint8_t>(yy, xx) != 0;
-            }
-          }
+        const int n = CountNeighbourhood(m, x, y, false);
         const bool c = m.at<uint8_t>(y, x) != 0;
         ASSERT_EQ(out.Get(x, y), c ? n >= 2 : n >= 6) << w << " " << x << "," << y;
       }
