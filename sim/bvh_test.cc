@@ -263,11 +263,7 @@ TEST(Bvh, WholeDevelopmentSetLoads) {
               heights[heights.size() / 2], heights.back());
 }
 
-}  // namespace
-}  // namespace voxcap
 
-namespace voxcap {
-namespace {
 
 TEST(Mocap, JointMappingPerFamilyIsTheDocumentedOne) {
   // docs/skeleton.md: chest, neck, head, l_shoulder, l_elbow, l_wrist, l_hip,
@@ -315,11 +311,7 @@ TEST(Mocap, JointMappingPerFamilyIsTheDocumentedOne) {
   }
 }
 
-}  // namespace
-}  // namespace voxcap
 
-namespace voxcap {
-namespace {
 
 TEST(Bvh, CorruptedFilesNeverCrash) {
   std::mt19937 rng(99);

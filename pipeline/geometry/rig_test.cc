@@ -199,11 +199,7 @@ TEST(Rig, UuInfomcvCheckerboardReprojectsOntoHandClickedCorners) {
   }
 }
 
-}  // namespace
-}  // namespace voxcap
 
-namespace voxcap {
-namespace {
 
 // Corrupted rig documents must come back as errors, never crash or hang:
 // byte flips, truncations and insertions of a valid file, in every format.

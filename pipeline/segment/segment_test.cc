@@ -247,12 +247,7 @@ TEST(Segment, BadInputIsAnError) {
   EXPECT_FALSE(mask.Get(45, 15));
 }
 
-}  // namespace
-}  // namespace voxcap
 
-
-namespace voxcap {
-namespace {
 TEST(BitMask, DilationMatchesBruteForce) {
   std::mt19937 rng(5);
   for (int w : {63, 64, 65, 130}) {
@@ -264,11 +259,7 @@ TEST(BitMask, DilationMatchesBruteForce) {
     EXPECT_EQ(cv::countNonZero(out.ToMat() != ref), 0) << w;
   }
 }
-}  // namespace
-}  // namespace voxcap
 
-namespace voxcap {
-namespace {
 TEST(BitMask, SpeckleFilterMatchesBruteForce) {
   std::mt19937 rng(7);
   for (int w : {63, 64, 65, 130}) {
