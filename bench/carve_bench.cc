@@ -26,6 +26,11 @@ struct Setup {
   std::vector<BitMask> masks;                         // exact masks of one frame
   std::vector<std::vector<uint8_t>> jpegs;            // that frame's views, JPEG q85
   std::vector<std::unique_ptr<Segmenter>> segmenters;  // one per view
+  std::vector<std::unique_ptr<Segmenter>> frozen;      // the same, background update off
+  // A clip of consecutive frame sets (JPEG q85 and decoded) for the benchmarks
+  // that segment: an adapting background model must see changing frames.
+  std::vector<std::vector<std::vector<uint8_t>>> clip_jpegs;
+  std::vector<std::vector<cv::Mat>> clip_images;
 };
 
 // views, image width (640 or 1280), voxel size in mm.
@@ -68,8 +73,12 @@ const Setup& Get(int views, int width, int voxel_mm) {
       bgs.push_back(*DecodeJpeg(jpg.data(), jpg.size()));
     }
     auto seg = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
-    if (!seg.ok()) std::abort();
+    SegmentOptions frozen_opt;
+    frozen_opt.learning_rate = 0;
+    auto frozen = ColourDistortionSegmenter::FromEmptyFrames(bgs, frozen_opt);
+    if (!seg.ok() || !frozen.ok()) std::abort();
     slot->segmenters.push_back(std::move(*seg));
+    slot->frozen.push_back(std::move(*frozen));
     cv::Mat img, ids;
     slot->studio->RenderView(truth, v, &img, &ids);
     slot->masks.push_back(BitMask::FromMat(ids));
@@ -77,6 +86,30 @@ const Setup& Get(int views, int width, int voxel_mm) {
     slot->jpegs.push_back(jpg);
   }
   return *slot;
+}
+
+constexpr int kClipFrames = 12;
+
+// The 8-view VGA setup with its clip (frames 10..21).
+const Setup& GetClip() {
+  Setup& s = const_cast<Setup&>(Get(8, 640, 35));
+  if (!s.clip_jpegs.empty()) return s;
+  std::vector<uint8_t> jpg;
+  for (int f = 0; f < kClipFrames; ++f) {
+    const FrameTruth truth = s.studio->Truth(10 + f);
+    std::vector<std::vector<uint8_t>> jpegs;
+    std::vector<cv::Mat> images;
+    for (int v = 0; v < 8; ++v) {
+      cv::Mat img;
+      s.studio->RenderView(truth, v, &img, nullptr);
+      if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
+      jpegs.push_back(jpg);
+      images.push_back(*DecodeJpeg(jpg.data(), jpg.size()));
+    }
+    s.clip_jpegs.push_back(std::move(jpegs));
+    s.clip_images.push_back(std::move(images));
+  }
+  return s;
 }
 
 void OneThread() {
@@ -111,47 +144,53 @@ void BM_CarveNaive(benchmark::State& state) {
 }
 BENCHMARK(BM_CarveNaive)->Unit(benchmark::kMillisecond)->Iterations(3);
 
-// Segmentation + carving of one 8-view VGA frame set (decoded images in hand)...
+// Segmentation + carving of 8-view VGA frame sets (decoded images in hand,
+// the clip's frames in turn)...
 void BM_SegmentAndCarve8(benchmark::State& state) {
   OneThread();
-  const Setup& s = Get(8, 640, 35);
-  std::vector<cv::Mat> images;
-  for (const auto& j : s.jpegs) images.push_back(*DecodeJpeg(j.data(), j.size()));
+  const Setup& s = GetClip();
   std::vector<Segmenter*> segs;
   for (const auto& p : s.segmenters) segs.push_back(p.get());
   Carver carver(s.table.get(), {});
   std::vector<BitMask> masks;
   Hull hull;
+  size_t f = 0;
   for (auto _ : state) {
-    if (!SegmentViews(segs, images, &masks).ok()) std::abort();
+    if (!SegmentViews(segs, s.clip_images[f], &masks).ok()) std::abort();
     if (!carver.Carve(masks, &hull).ok()) std::abort();
+    f = (f + 1) % s.clip_images.size();
   }
 }
 BENCHMARK(BM_SegmentAndCarve8)->Unit(benchmark::kMillisecond);
 
-// The same work with lazy segmentation: only the pixels carving needs.
-void BM_LazySegmentAndCarve8(benchmark::State& state) {
+// The pipeline's path: sparse segmentation (only the tiles near people) then
+// carving; adapt:0 with the background update switched off.
+void BM_SparseSegmentAndCarve8(benchmark::State& state) {
   OneThread();
-  const Setup& s = Get(8, 640, 35);
-  std::vector<cv::Mat> images;
-  for (const auto& j : s.jpegs) images.push_back(*DecodeJpeg(j.data(), j.size()));
+  const Setup& s = GetClip();
   std::vector<ColourDistortionSegmenter*> segs;
-  for (const auto& p : s.segmenters) segs.push_back(static_cast<ColourDistortionSegmenter*>(p.get()));
+  for (const auto& p : state.range(0) ? s.segmenters : s.frozen) {
+    segs.push_back(static_cast<ColourDistortionSegmenter*>(p.get()));
+  }
   Carver carver(s.table.get(), {});
   Hull hull;
+  size_t f = 0;
   for (auto _ : state) {
-    if (!carver.CarveFromImages(segs, images, &hull).ok()) std::abort();
+    if (!carver.CarveFromImages(segs, s.clip_images[f], &hull).ok()) std::abort();
+    f = (f + 1) % s.clip_images.size();
   }
   state.counters["voxels"] = static_cast<double>(hull.voxels.size());
 }
-BENCHMARK(BM_LazySegmentAndCarve8)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SparseSegmentAndCarve8)->Arg(1)->Arg(0)->ArgName("adapt")->Unit(benchmark::kMillisecond);
 
 // ...against decoding the same 8 JPEGs.
 void BM_Decode8(benchmark::State& state) {
   OneThread();
-  const Setup& s = Get(8, 640, 35);
+  const Setup& s = GetClip();
+  size_t f = 0;
   for (auto _ : state) {
-    for (const auto& j : s.jpegs) benchmark::DoNotOptimize(DecodeJpeg(j.data(), j.size()));
+    for (const auto& j : s.clip_jpegs[f]) benchmark::DoNotOptimize(DecodeJpeg(j.data(), j.size()));
+    f = (f + 1) % s.clip_jpegs.size();
   }
 }
 BENCHMARK(BM_Decode8)->Unit(benchmark::kMillisecond);

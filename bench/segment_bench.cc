@@ -48,27 +48,41 @@ const Fixture& Data() {
   return *fx;
 }
 
-void Run(benchmark::State& state, Segmenter* seg) {
+void Run(benchmark::State& state, Segmenter* seg, bool sparse = false) {
   const Fixture& d = Data();
   BitMask mask;
   size_t i = 0;
+  auto* ours = dynamic_cast<ColourDistortionSegmenter*>(seg);
   for (auto _ : state) {
-    if (!seg->Segment(d.frames[i], &mask, nullptr).ok()) std::abort();
+    const Status s = sparse ? ours->SegmentSparse(d.frames[i], &mask)
+                            : seg->Segment(d.frames[i], &mask, nullptr);
+    if (!s.ok()) std::abort();
     i = (i + 1) % d.frames.size();
   }
   state.SetItemsProcessed(state.iterations());
 }
 
+// cleanup: 0 none, 1 speckle (default), 2 majority; adapt: background model
+// update on (default) or off; sparse: SegmentSparse (the carver's path).
 void BM_SegmentColourDistortion(benchmark::State& state) {
   cv::setNumThreads(1);
-  SegmentOptions opt;  // cleanup: 0 none, 1 speckle (default), 2 majority
+  SegmentOptions opt;
   opt.speckle_filter = state.range(0) == 1;
   opt.majority_filter = state.range(0) == 2;
+  if (state.range(1) == 0) opt.learning_rate = 0;
   auto seg = ColourDistortionSegmenter::FromEmptyFrames(Data().backgrounds, opt);
   if (!seg.ok()) std::abort();
-  Run(state, seg->get());
+  Run(state, seg->get(), state.range(2) != 0);
 }
-BENCHMARK(BM_SegmentColourDistortion)->Arg(1)->Arg(0)->Arg(2)->ArgName("cleanup")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SegmentColourDistortion)
+    ->ArgNames({"cleanup", "adapt", "sparse"})
+    ->Args({1, 1, 0})
+    ->Args({0, 1, 0})
+    ->Args({2, 1, 0})
+    ->Args({1, 0, 0})
+    ->Args({1, 1, 1})
+    ->Args({1, 0, 1})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_SegmentMog2(benchmark::State& state) {
   cv::setNumThreads(1);  // MOG2 parallelises internally; compare one core with one core

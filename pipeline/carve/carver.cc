@@ -141,23 +141,9 @@ void BuildTileSums(const BitMask& m, TileSums* t) {
   }
 }
 
-void BuildTileSums(const std::vector<uint8_t>& tiles, int tx, int ty, TileSums* t) {
-  t->tx = tx;
-  t->ty = ty;
-  const int w = tx + 1;
-  t->sat.assign(static_cast<size_t>(ty + 1) * w, 0);
-  for (int j = 0; j < ty; ++j) {
-    int32_t run = 0;
-    for (int i = 0; i < tx; ++i) {
-      run += tiles[static_cast<size_t>(j) * tx + i] != 0;
-      t->sat[(j + 1) * w + i + 1] = t->sat[j * w + i + 1] + run;
-    }
-  }
-}
-
-// The block loop both carving paths share: blocks that more than m fully
-// seeing cameras find empty (per `tiles`, when given) are skipped; every other
-// voxel takes the cameras' votes from `foreground(camera, table entry)`.
+// The block loop: blocks that more than m fully seeing cameras find empty
+// (per `tiles`, when given) are skipped; every other voxel takes the cameras'
+// votes from `foreground(camera, table entry)`.
 template <typename Foreground>
 void CarveBlocks(const ProjectionTable& t, const CarveOptions& options,
                  const std::vector<TileSums>* tiles, Foreground foreground, uint64_t* occ) {
@@ -271,34 +257,18 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const 
 
 Status Carver::CarveFromImages(const std::vector<ColourDistortionSegmenter*>& segmenters,
                                const std::vector<cv::Mat>& images, Hull* hull) const {
-  VOXCAP_RETURN_IF_ERROR(options_.Check());
-  const ProjectionTable& t = *table_;
-  const int nc = t.num_cameras();
+  const int nc = table_->num_cameras();
   if (static_cast<int>(segmenters.size()) != nc || static_cast<int>(images.size()) != nc) {
     return InvalidArgumentError("carve: " + std::to_string(images.size()) + " images for " +
                                 std::to_string(nc) + " cameras");
   }
+  std::vector<BitMask> masks(nc);
   std::vector<Status> st(nc);
-  std::vector<TileSums> tiles(nc);
-  tbb::parallel_for(0, nc, [&](int c) {
-    st[c] = segmenters[c]->BeginLazy(images[c]);
-    if (st[c].ok()) {
-      BuildTileSums(segmenters[c]->CoarseTiles(), segmenters[c]->tiles_x(),
-                    segmenters[c]->tiles_y(), &tiles[c]);
-    }
-  });
+  tbb::parallel_for(0, nc, [&](int c) { st[c] = segmenters[c]->SegmentSparse(images[c], &masks[c]); });
   for (int c = 0; c < nc; ++c) {
     if (!st[c].ok()) return st[c].WithPrefix("view " + std::to_string(c));
   }
-  const Volume& vol = t.volume();
-  const bool dilate = options_.dilate_masks;
-  hull->occupancy.assign((vol.NumVoxels() + 63) / 64, 0);
-  auto foreground = [&](int c, uint32_t e) {
-    return dilate ? segmenters[c]->DilatedForegroundAt(e) : segmenters[c]->ForegroundAt(e);
-  };
-  CarveBlocks(t, options_, &tiles, foreground, hull->occupancy.data());
-  FinishHull(vol, hull);
-  return OkStatus();
+  return Carve(masks, hull);
 }
 
 Status CarveNaive(const Rig& rig, const Volume& volume, const std::vector<BitMask>& input_masks,

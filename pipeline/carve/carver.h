@@ -82,11 +82,9 @@ class Carver {
       : table_(table), options_(options) {}
   // `masks[c]` must match camera c's image size.
   Status Carve(const std::vector<BitMask>& masks, Hull* hull) const;
-  // Segments lazily while carving: each view is sampled on a stride-4 grid for
-  // the block test, then only the pixels that voxels of surviving blocks
-  // project to (and their 8 neighbours, the dilation) are classified. Same
-  // rule per pixel as Segment() without clean-up; the masks are never built
-  // whole. `images[c]` must stay alive during the call.
+  // Segments and carves: each view with SegmentSparse() (only the tiles near
+  // a stride-4 foreground sample are classified), views in parallel, then
+  // Carve(). The pipeline's fast path; the segmenters' models adapt as usual.
   Status CarveFromImages(const std::vector<ColourDistortionSegmenter*>& segmenters,
                          const std::vector<cv::Mat>& images, Hull* hull) const;
 

@@ -1,9 +1,14 @@
 #include "pipeline/segment/segmenter.h"
 
 #include <algorithm>
+#include <array>
+#include <bit>
 #include <cmath>
-#include <atomic>
 #include <mutex>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
@@ -31,7 +36,68 @@ Status SegmentOptions::Check() const {
   return OkStatus();
 }
 
+namespace {
+
+// IEEE half <-> float, round to nearest even: the same results as the F16C
+// instructions the vector kernels use, so both paths read identical models.
+inline float HalfToFloat(uint16_t h) {
+  const uint32_t sign = static_cast<uint32_t>(h & 0x8000u) << 16;
+  const uint32_t exp = (h >> 10) & 0x1f, man = h & 0x3ffu;
+  uint32_t bits;
+  if (exp == 0) {
+    if (man == 0) {
+      bits = sign;
+    } else {  // subnormal: normalise
+      int e = -1;
+      uint32_t m = man;
+      do {
+        ++e;
+        m <<= 1;
+      } while (!(m & 0x400u));
+      bits = sign | ((112u - e) << 23) | ((m & 0x3ffu) << 13);
+    }
+  } else if (exp == 31) {
+    bits = sign | 0x7f800000u | (man << 13);
+  } else {
+    bits = sign | ((exp + 112u) << 23) | (man << 13);
+  }
+  return std::bit_cast<float>(bits);
+}
+
+inline uint16_t FloatToHalf(float f) {
+  const uint32_t x = std::bit_cast<uint32_t>(f);
+  const uint32_t sign = (x >> 16) & 0x8000u;
+  const uint32_t ax = x & 0x7fffffffu;
+  if (ax >= 0x7f800000u) return static_cast<uint16_t>(sign | 0x7c00u | (ax > 0x7f800000u ? 0x200u : 0));
+  if (ax >= 0x477ff000u) return static_cast<uint16_t>(sign | 0x7c00u);  // rounds to infinity
+  if (ax < 0x38800000u) {  // below the smallest normal half: subnormal or zero
+    if (ax < 0x33000000u) return static_cast<uint16_t>(sign);
+    const uint32_t e = ax >> 23, m = (ax & 0x7fffffu) | 0x800000u;
+    const uint32_t shift = 126 - e;  // 14..24
+    uint32_t h = m >> shift;
+    const uint32_t rem = m & ((1u << shift) - 1), half = 1u << (shift - 1);
+    if (rem > half || (rem == half && (h & 1))) ++h;
+    return static_cast<uint16_t>(sign | h);
+  }
+  uint32_t h = ((ax - 0x38000000u) >> 13);
+  const uint32_t rem = ax & 0x1fffu;
+  if (rem > 0x1000u || (rem == 0x1000u && (h & 1))) ++h;
+  return static_cast<uint16_t>(sign | h);
+}
+
+}  // namespace
+
 // Per-pixel model, structure of arrays so the classification loop vectorises.
+//
+// Horprasert's test in whitened coordinates: with J_c = I_c s_c (s_c = 1 /
+// (spread_c b), b the pixel's RMS chroma distortion) and u the unit direction
+// of the whitened mean, t = u . J gives the brightness factor alpha = k t and
+// the normalised chroma distortion CD / b = |J - t u|. The residual is
+// formed explicitly (no |J|^2 - t^2 cancellation), which is what lets the 8
+// planes the per-frame loop reads (s, u, k, 1/a) be stored as 16-bit floats:
+// 16 bytes a pixel, half the memory traffic of 32-bit planes, and the
+// segmentation of 8 views is bound by that traffic. Half precision moves
+// CD / b by < 0.1 and alpha by < 0.05 % (thresholds: 3 and a few %).
 struct ColourDistortionSegmenter::Model {
   size_t n = 0;
   std::vector<float> e[3];      // mean colour (B, G, R)
@@ -39,10 +105,40 @@ struct ColourDistortionSegmenter::Model {
   std::vector<float> w[3];      // alpha = w . I  (E_c / s_c^2 / sum E_k^2 / s_k^2)
   std::vector<float> inv_a;     // 1 / RMS of (alpha - 1) over training
   std::vector<float> inv_b;     // 1 / RMS of CD over training
-  // Packed form the per-frame loop reads (8 floats per pixel instead of 11):
-  // with t = v . I,  alpha = k t  and  CD^2 / b^2 = q . I^2 - t^2.
-  std::vector<float> q[3], v[3], k;
+  // The packed planes, half precision: s0 s1 s2 u0 u1 u2 k inv_a.
+  static constexpr int kPlanes = 8;
+  std::vector<uint16_t> packed[kPlanes];
   int frame_counter = 0;
+  int width = 0, height = 0;
+  // Contiguous copy of the packed planes at the stride-4 sample grid, pixels
+  // (2 + 4i, 2 + 4j): the sample pass that finds where people may be and the
+  // gain estimate read it with unit stride instead of one cache line a pixel.
+  int sw = 0, sh = 0;
+  std::vector<uint16_t> sample[kPlanes];
+
+  // The packed planes from pixel i on.
+  void Planes(size_t i, const uint16_t* out[kPlanes]) const {
+    for (int c = 0; c < kPlanes; ++c) out[c] = packed[c].data() + i;
+  }
+  void SamplePlanes(size_t i, const uint16_t* out[kPlanes]) const {
+    for (int c = 0; c < kPlanes; ++c) out[c] = sample[c].data() + i;
+  }
+  void CopySample(int x, int y) {
+    const size_t i = static_cast<size_t>(y) * width + x;
+    const size_t s = static_cast<size_t>(y / 4) * sw + x / 4;
+    for (int c = 0; c < kPlanes; ++c) sample[c][s] = packed[c][i];
+  }
+  void BuildSamples() {
+    sw = (width + 1) / 4;
+    sh = (height + 1) / 4;
+    for (auto& plane : sample) plane.assign(static_cast<size_t>(sw) * sh, 0);
+    for (int j = 0; j < sh; ++j)
+      for (int i = 0; i < sw; ++i) CopySample(2 + 4 * i, 2 + 4 * j);
+  }
+  // Keeps the sample copy in step after pixel (x, y) was re-packed.
+  void SyncSample(int x, int y) {
+    if ((x & 3) == 2 && (y & 3) == 2) CopySample(x, y);
+  }
 
   void Resize(size_t count) {
     n = count;
@@ -53,23 +149,21 @@ struct ColourDistortionSegmenter::Model {
     }
     inv_a.assign(n, 0);
     inv_b.assign(n, 0);
-    for (int c = 0; c < 3; ++c) {
-      q[c].assign(n, 0);
-      v[c].assign(n, 0);
-    }
-    k.assign(n, 0);
+    for (auto& plane : packed) plane.assign(n, 0);
   }
-  // (I - alpha E)^T S (I - alpha E) = I^T S I - (E^T S I)^2 / (E^T S E), S = diag(1/s^2).
   void Pack(size_t i) {
-    float d = 0;
-    for (int c = 0; c < 3; ++c) d += e[c][i] * e[c][i] * is[c][i] * is[c][i];
-    d = std::max(d, 1e-6f);
-    const float sd = std::sqrt(d), b = inv_b[i];
+    float m[3], d = 0;
     for (int c = 0; c < 3; ++c) {
-      q[c][i] = b * b * is[c][i] * is[c][i];
-      v[c][i] = b * is[c][i] * is[c][i] * e[c][i] / sd;
+      m[c] = e[c][i] * is[c][i];
+      d += m[c] * m[c];
     }
-    k[i] = 1.0f / (b * sd);
+    const float norm = std::sqrt(std::max(d, 1e-12f));
+    for (int c = 0; c < 3; ++c) {
+      packed[c][i] = FloatToHalf(is[c][i] * inv_b[i]);
+      packed[3 + c][i] = FloatToHalf(m[c] / norm);
+    }
+    packed[6][i] = FloatToHalf(std::min(1.0f / (norm * inv_b[i]), 60000.0f));
+    packed[7][i] = FloatToHalf(inv_a[i]);
   }
   void UpdateWeights(size_t i) {
     float denom = 0;
@@ -122,64 +216,316 @@ struct ClassifyParams {
   float inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed;
 };
 
-// The per-pixel hot loop, hand-written rather than a chain of cv:: calls: one
-// pass with every quantity in registers, branch-free so it vectorises; built
-// for AVX2 and for baseline x86-64, chosen at run time (binaries stay portable).
-template <bool kClasses>
-inline void ClassifyRowImpl(const uint8_t* __restrict b, const uint8_t* __restrict g,
-                            const uint8_t* __restrict r, const float* const* model, int n,
-                            const ClassifyParams& p, uint8_t* __restrict fg_out,
-                            uint8_t* __restrict cls) {
-  const float* __restrict q0 = model[0];
-  const float* __restrict q1 = model[1];
-  const float* __restrict q2 = model[2];
-  const float* __restrict v0 = model[3];
-  const float* __restrict v1 = model[4];
-  const float* __restrict v2 = model[5];
-  const float* __restrict kk = model[6];
-  const float* __restrict ia = model[7];
-  for (int x = 0; x < n; ++x) {
-    const float i0 = b[x], i1 = g[x], i2 = r[x];
-    const float t = v0[x] * i0 + v1[x] * i1 + v2[x] * i2;
-    const float cd2 = q0[x] * i0 * i0 + q1[x] * i1 * i1 + q2[x] * i2 * i2 - t * t;
-    const float ratio = kk[x] * t * p.inv_g;
-    const float an = (ratio - 1.0f) * ia[x];
-    const bool same = an > -p.bleed && an < p.bleed;
-    const float thr = same ? p.cd_strong2 : p.cd_t2;
-    const bool fg = (cd2 > thr) | (ratio < p.smin) | (ratio > p.hmax);
-    fg_out[x] = fg;
-    if constexpr (kClasses) {
-      cls[x] = fg ? kClassForeground
-                  : (an < p.lo ? kClassShadow : (an > p.hi ? kClassHighlight : kClassBackground));
+using Planes = const uint16_t* const*;  // the 8 packed half planes, see Model
+
+// The rule for one pixel. The vector kernel below evaluates the same
+// expressions in the same order on the same (exactly converted) inputs, with
+// no fused multiply-adds (the library builds with -ffp-contract=off), so both
+// give bit-identical answers.
+inline bool ClassifyOne(const uint8_t* px, Planes m, int x, const ClassifyParams& p,
+                        float* an_out) {
+  const float j0 = HalfToFloat(m[0][x]) * px[0], j1 = HalfToFloat(m[1][x]) * px[1];
+  const float j2 = HalfToFloat(m[2][x]) * px[2];
+  const float u0 = HalfToFloat(m[3][x]), u1 = HalfToFloat(m[4][x]), u2 = HalfToFloat(m[5][x]);
+  const float t = u0 * j0 + u1 * j1 + u2 * j2;
+  const float r0 = j0 - t * u0, r1 = j1 - t * u1, r2 = j2 - t * u2;
+  const float cd2 = r0 * r0 + r1 * r1 + r2 * r2;
+  const float ratio = HalfToFloat(m[6][x]) * t * p.inv_g;
+  const float an = (ratio - 1.0f) * HalfToFloat(m[7][x]);
+  const bool same = an > -p.bleed && an < p.bleed;
+  const float thr = same ? p.cd_strong2 : p.cd_t2;
+  if (an_out) *an_out = an;
+  return (cd2 > thr) | (ratio < p.smin) | (ratio > p.hmax);
+}
+
+// Classifies n interleaved BGR pixels into packed bits: byte k of `bits`
+// holds pixels 8k..8k+7 (the BitMask row layout, little-endian), a partial
+// last byte has its unused high bits clear.
+void ClassifySpanScalar(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
+                        uint8_t* bits) {
+  for (int x0 = 0; x0 < n; x0 += 8) {
+    unsigned byte = 0;
+    const int x1 = std::min(n, x0 + 8);
+    for (int x = x0; x < x1; ++x) {
+      byte |= static_cast<unsigned>(ClassifyOne(bgr + 3 * x, m, x, p, nullptr)) << (x - x0);
     }
+    bits[x0 / 8] = static_cast<uint8_t>(byte);
+  }
+}
+
+// Brightness factors alpha = k t of n pixels (the gain estimate's input).
+void AlphaSpanScalar(const uint8_t* bgr, Planes m, int n, float* out) {
+  for (int x = 0; x < n; ++x) {
+    const uint8_t* px = bgr + 3 * x;
+    const float j0 = HalfToFloat(m[0][x]) * px[0], j1 = HalfToFloat(m[1][x]) * px[1];
+    const float j2 = HalfToFloat(m[2][x]) * px[2];
+    const float t = HalfToFloat(m[3][x]) * j0 + HalfToFloat(m[4][x]) * j1 + HalfToFloat(m[5][x]) * j2;
+    out[x] = HalfToFloat(m[6][x]) * t;
+  }
+}
+
+// Median of values that cluster near 1 (brightness factors): a histogram over
+// [0, 4) finds the median's bin, nth_element within that bin the exact value.
+// Three times cheaper than nth_element over all of them.
+float MedianNearOne(std::vector<float>* v) {
+  if (v->empty()) return 1.0f;
+  constexpr int kBins = 4096;
+  constexpr float kScale = kBins / 4.0f;
+  std::vector<uint32_t> hist(kBins + 1, 0);
+  for (float a : *v) {
+    const float c = std::clamp(a * kScale, 0.0f, static_cast<float>(kBins));
+    ++hist[static_cast<int>(c)];
+  }
+  const size_t rank = v->size() / 2;
+  size_t below = 0;
+  int bin = 0;
+  while (below + hist[bin] <= rank) below += hist[bin++];
+  if (bin == kBins) return Median(v);  // the median is above 4: rare, do it the slow way
+  std::vector<float> in_bin;
+  in_bin.reserve(hist[bin]);
+  for (float a : *v) {
+    if (static_cast<int>(std::clamp(a * kScale, 0.0f, static_cast<float>(kBins))) == bin) {
+      in_bin.push_back(a);
+    }
+  }
+  auto mid = in_bin.begin() + (rank - below);
+  std::nth_element(in_bin.begin(), mid, in_bin.end());
+  return *mid;
+}
+
+// The background update of one row: pixels that are background (not in
+// `fg_bits`, brightness within [lo, hi]) move their mean a step rho towards
+// the gain-corrected colour, and their packed u and k are recomputed (s and
+// 1/a depend on the spreads only). Same formulas as Model::Pack.
+struct UpdatePlanes {
+  float* e[3];
+  const float* is[3];
+  const float* inv_b;
+  const uint16_t* packed[8];
+  uint16_t* u[3];
+  uint16_t* k;
+};
+
+struct UpdateParams {
+  float rho, inv_g, lo, hi;
+};
+
+void UpdateRowScalar(const uint8_t* bgr, const uint8_t* fg_bits, int n, const UpdatePlanes& m,
+                     const UpdateParams& p) {
+  ClassifyParams cp{};
+  cp.inv_g = p.inv_g;
+  for (int x = 0; x < n; ++x) {
+    if ((fg_bits[x >> 3] >> (x & 7)) & 1) continue;
+    const uint8_t* px = bgr + 3 * x;
+    float an = 0;
+    ClassifyOne(px, m.packed, x, cp, &an);
+    if (an < p.lo || an > p.hi) continue;
+    float mm[3], d = 0;
+    for (int c = 0; c < 3; ++c) {
+      m.e[c][x] += p.rho * (px[c] * p.inv_g - m.e[c][x]);
+      mm[c] = m.e[c][x] * m.is[c][x];
+      d += mm[c] * mm[c];
+    }
+    const float norm = std::sqrt(std::max(d, 1e-12f));
+    for (int c = 0; c < 3; ++c) m.u[c][x] = FloatToHalf(mm[c] / norm);
+    *(m.k + x) = FloatToHalf(std::min(1.0f / (norm * m.inv_b[x]), 60000.0f));
   }
 }
 
 #if defined(__x86_64__) && defined(__GNUC__)
-__attribute__((target_clones("avx2", "default")))
-#endif
-void ClassifyRowFast(const uint8_t* b, const uint8_t* g, const uint8_t* r, const float* const* model,
-                     int n, const ClassifyParams& p, uint8_t* fg_out) {
-  ClassifyRowImpl<false>(b, g, r, model, n, p, fg_out, nullptr);
+#define VOXCAP_AVX2 __attribute__((target("avx2,f16c")))
+
+VOXCAP_AVX2 inline __m256 BytesToFloats(__m128i v) {
+  return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(v));
+}
+VOXCAP_AVX2 inline __m256 LoadHalves(const uint16_t* p) {
+  return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+}
+VOXCAP_AVX2 inline void StoreHalves(uint16_t* p, __m256 v) {
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(p), _mm256_cvtps_ph(v, _MM_FROUND_TO_NEAREST_INT));
 }
 
-void ClassifyRow(const uint8_t* b, const uint8_t* g, const uint8_t* r, const float* const* model,
-                 int n, const ClassifyParams& p, uint8_t* fg_out, uint8_t* cls) {
-  if (cls) {
-    ClassifyRowImpl<true>(b, g, r, model, n, p, fg_out, cls);
-  } else {
-    ClassifyRowFast(b, g, r, model, n, p, fg_out);
+// B, G and R of 8 interleaved pixels (24 bytes, read as 16 + 8) as floats.
+VOXCAP_AVX2 inline void LoadBgr8(const uint8_t* s, __m256 out[3]) {
+  const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s));
+  const __m128i hi = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(s + 16));
+  const __m128i b_lo = _mm_setr_epi8(0, 3, 6, 9, 12, 15, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+  const __m128i b_hi = _mm_setr_epi8(-1, -1, -1, -1, -1, -1, 2, 5, -1, -1, -1, -1, -1, -1, -1, -1);
+  const __m128i g_lo = _mm_setr_epi8(1, 4, 7, 10, 13, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+  const __m128i g_hi = _mm_setr_epi8(-1, -1, -1, -1, -1, 0, 3, 6, -1, -1, -1, -1, -1, -1, -1, -1);
+  const __m128i r_lo = _mm_setr_epi8(2, 5, 8, 11, 14, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+  const __m128i r_hi = _mm_setr_epi8(-1, -1, -1, -1, -1, 1, 4, 7, -1, -1, -1, -1, -1, -1, -1, -1);
+  out[0] = BytesToFloats(_mm_or_si128(_mm_shuffle_epi8(lo, b_lo), _mm_shuffle_epi8(hi, b_hi)));
+  out[1] = BytesToFloats(_mm_or_si128(_mm_shuffle_epi8(lo, g_lo), _mm_shuffle_epi8(hi, g_hi)));
+  out[2] = BytesToFloats(_mm_or_si128(_mm_shuffle_epi8(lo, r_lo), _mm_shuffle_epi8(hi, r_hi)));
+}
+
+// t, the chroma distortion^2 and the normalised brightness of 8 pixels (as ClassifyOne).
+VOXCAP_AVX2 inline void Distortions8(const uint8_t* bgr, Planes m, int x, __m256 inv_g,
+                                     __m256* t_out, __m256* cd2_out, __m256* ratio_out,
+                                     __m256* an_out) {
+  __m256 in[3];
+  LoadBgr8(bgr + 3 * x, in);
+  const __m256 j0 = _mm256_mul_ps(LoadHalves(m[0] + x), in[0]);
+  const __m256 j1 = _mm256_mul_ps(LoadHalves(m[1] + x), in[1]);
+  const __m256 j2 = _mm256_mul_ps(LoadHalves(m[2] + x), in[2]);
+  const __m256 u0 = LoadHalves(m[3] + x), u1 = LoadHalves(m[4] + x), u2 = LoadHalves(m[5] + x);
+  const __m256 t = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(u0, j0), _mm256_mul_ps(u1, j1)),
+                                 _mm256_mul_ps(u2, j2));
+  const __m256 r0 = _mm256_sub_ps(j0, _mm256_mul_ps(t, u0));
+  const __m256 r1 = _mm256_sub_ps(j1, _mm256_mul_ps(t, u1));
+  const __m256 r2 = _mm256_sub_ps(j2, _mm256_mul_ps(t, u2));
+  *cd2_out = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(r0, r0), _mm256_mul_ps(r1, r1)),
+                           _mm256_mul_ps(r2, r2));
+  const __m256 ratio = _mm256_mul_ps(_mm256_mul_ps(LoadHalves(m[6] + x), t), inv_g);
+  *ratio_out = ratio;
+  *an_out = _mm256_mul_ps(_mm256_sub_ps(ratio, _mm256_set1_ps(1.0f)), LoadHalves(m[7] + x));
+  *t_out = t;
+}
+
+VOXCAP_AVX2 void AlphaSpanAvx2(const uint8_t* bgr, Planes m, int n, float* out) {
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    __m256 t, cd2, ratio, an;
+    Distortions8(bgr, m, x, _mm256_set1_ps(1.0f), &t, &cd2, &ratio, &an);
+    _mm256_storeu_ps(out + x, ratio);
+  }
+  if (x < n) {
+    const uint16_t* rest[8];
+    for (int c = 0; c < 8; ++c) rest[c] = m[c] + x;
+    AlphaSpanScalar(bgr + 3 * x, rest, n - x, out + x);
   }
 }
 
-// 0/1 bytes -> bits, 64 pixels per word.
-void PackRow(const uint8_t* fg, int n, uint64_t* bits) {
-  const int words = (n + 63) / 64;
-  for (int k = 0; k < words; ++k) {
-    uint64_t w = 0;
-    const int x0 = k * 64, x1 = std::min(n, x0 + 64);
-    for (int x = x0; x < x1; ++x) w |= static_cast<uint64_t>(fg[x]) << (x - x0);
-    bits[k] = w;
+// Hand-written AVX2 rather than left to the auto-vectoriser: gcc 12 turned the
+// scalar rule into branchy scalar code (the ternary and the bool ORs), at
+// ~5 ns a pixel. Here 8 pixels go through at once, straight from the
+// interleaved decoder output, and come out as one mask byte.
+VOXCAP_AVX2 void ClassifySpanAvx2(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
+                                  uint8_t* bits) {
+  const __m256 inv_g = _mm256_set1_ps(p.inv_g);
+  const __m256 bleed = _mm256_set1_ps(p.bleed), nbleed = _mm256_set1_ps(-p.bleed);
+  const __m256 cd_t2 = _mm256_set1_ps(p.cd_t2), cd_strong2 = _mm256_set1_ps(p.cd_strong2);
+  const __m256 smin = _mm256_set1_ps(p.smin), hmax = _mm256_set1_ps(p.hmax);
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    __m256 t, cd2, ratio, an;
+    Distortions8(bgr, m, x, inv_g, &t, &cd2, &ratio, &an);
+    const __m256 same = _mm256_and_ps(_mm256_cmp_ps(an, nbleed, _CMP_GT_OQ),
+                                      _mm256_cmp_ps(an, bleed, _CMP_LT_OQ));
+    const __m256 thr = _mm256_blendv_ps(cd_t2, cd_strong2, same);
+    const __m256 fg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(cd2, thr, _CMP_GT_OQ),
+                                                _mm256_cmp_ps(ratio, smin, _CMP_LT_OQ)),
+                                   _mm256_cmp_ps(ratio, hmax, _CMP_GT_OQ));
+    bits[x / 8] = static_cast<uint8_t>(_mm256_movemask_ps(fg));
+  }
+  if (x < n) {
+    const uint16_t* rest[8];
+    for (int c = 0; c < 8; ++c) rest[c] = m[c] + x;
+    ClassifySpanScalar(bgr + 3 * x, rest, n - x, p, bits + x / 8);
+  }
+}
+
+// The update, 8 pixels at a time, masked: scalar it cost more than
+// classifying the whole frame (a square root and divisions a pixel).
+VOXCAP_AVX2 void UpdateRowAvx2(const uint8_t* bgr, const uint8_t* fg_bits, int n,
+                               const UpdatePlanes& m, const UpdateParams& p) {
+  const __m256 rho = _mm256_set1_ps(p.rho), inv_g = _mm256_set1_ps(p.inv_g);
+  const __m256 lo = _mm256_set1_ps(p.lo), hi = _mm256_set1_ps(p.hi);
+  const __m256 one = _mm256_set1_ps(1.0f), tiny = _mm256_set1_ps(1e-12f);
+  const __m256 kmax = _mm256_set1_ps(60000.0f);
+  const __m256i bit_of_lane = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+  int x = 0;
+  for (; x + 8 <= n; x += 8) {
+    const unsigned fg = fg_bits[x / 8];
+    if (fg == 0xff) continue;
+    __m256 t, cd2, ratio, an;
+    Distortions8(bgr, m.packed, x, inv_g, &t, &cd2, &ratio, &an);
+    const __m256i fg_lanes = _mm256_cmpeq_epi32(
+        _mm256_and_si256(_mm256_set1_epi32(static_cast<int>(fg)), bit_of_lane), bit_of_lane);
+    const __m256 upd = _mm256_andnot_ps(
+        _mm256_castsi256_ps(fg_lanes),
+        _mm256_and_ps(_mm256_cmp_ps(an, lo, _CMP_GE_OQ), _mm256_cmp_ps(an, hi, _CMP_LE_OQ)));
+    if (_mm256_movemask_ps(upd) == 0) continue;
+    __m256 in[3], mm[3];
+    LoadBgr8(bgr + 3 * x, in);
+    __m256 d = _mm256_setzero_ps();
+    for (int c = 0; c < 3; ++c) {
+      __m256 e = _mm256_loadu_ps(m.e[c] + x);
+      const __m256 step = _mm256_mul_ps(rho, _mm256_sub_ps(_mm256_mul_ps(in[c], inv_g), e));
+      e = _mm256_blendv_ps(e, _mm256_add_ps(e, step), upd);
+      _mm256_storeu_ps(m.e[c] + x, e);
+      mm[c] = _mm256_mul_ps(e, _mm256_loadu_ps(m.is[c] + x));
+      d = _mm256_add_ps(d, _mm256_mul_ps(mm[c], mm[c]));
+    }
+    const __m256 norm = _mm256_sqrt_ps(_mm256_max_ps(d, tiny));
+    for (int c = 0; c < 3; ++c) {
+      const __m256 old = LoadHalves(m.u[c] + x);
+      StoreHalves(m.u[c] + x, _mm256_blendv_ps(old, _mm256_div_ps(mm[c], norm), upd));
+    }
+    const __m256 k = _mm256_min_ps(
+        _mm256_div_ps(one, _mm256_mul_ps(norm, _mm256_loadu_ps(m.inv_b + x))), kmax);
+    StoreHalves(m.k + x, _mm256_blendv_ps(LoadHalves(m.k + x), k, upd));
+  }
+  if (x < n) {
+    UpdatePlanes rest = m;
+    for (int c = 0; c < 3; ++c) rest.e[c] += x, rest.is[c] += x, rest.u[c] += x;
+    for (auto& plane : rest.packed) plane += x;
+    rest.inv_b += x, rest.k += x;
+    UpdateRowScalar(bgr + 3 * x, fg_bits + x / 8, n - x, rest, p);
+  }
+}
+#endif
+
+bool HasAvx2() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("f16c");
+  return yes;
+#else
+  return false;
+#endif
+}
+
+using SpanKernel = void (*)(const uint8_t*, Planes, int, const ClassifyParams&, uint8_t*);
+using AlphaKernel = void (*)(const uint8_t*, Planes, int, float*);
+using UpdateKernel = void (*)(const uint8_t*, const uint8_t*, int, const UpdatePlanes&,
+                              const UpdateParams&);
+
+// Chosen once at run time, so binaries stay portable to CPUs without AVX2.
+SpanKernel ClassifySpan() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (HasAvx2()) return &ClassifySpanAvx2;
+#endif
+  return &ClassifySpanScalar;
+}
+
+AlphaKernel AlphaSpan() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (HasAvx2()) return &AlphaSpanAvx2;
+#endif
+  return &AlphaSpanScalar;
+}
+
+UpdateKernel UpdateRow() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (HasAvx2()) return &UpdateRowAvx2;
+#endif
+  return &UpdateRowScalar;
+}
+
+// The slow path that also reports each pixel's class (tests, evaluation).
+void ClassifyRowClasses(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
+                        uint8_t* bits, uint8_t* cls) {
+  for (int x0 = 0; x0 < n; x0 += 8) {
+    unsigned byte = 0;
+    for (int x = x0; x < std::min(n, x0 + 8); ++x) {
+      float an = 0;
+      const bool fg = ClassifyOne(bgr + 3 * x, m, x, p, &an);
+      byte |= static_cast<unsigned>(fg) << (x - x0);
+      cls[x] = fg ? kClassForeground
+                  : (an < p.lo ? kClassShadow : (an > p.hi ? kClassHighlight : kClassBackground));
+    }
+    bits[x0 / 8] = static_cast<uint8_t>(byte);
   }
 }
 
@@ -211,6 +557,8 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
   const size_t nf = frames.size();
   auto model = std::make_shared<Model>();
   model->Resize(n);
+  model->width = seg->width_;
+  model->height = seg->height_;
   auto px = [&](size_t f, size_t i, int c) {
     return static_cast<float>(frames[f].data[frames[f].step[0] * (i / seg->width_) +
                                               3 * (i % seg->width_) + c]);
@@ -248,6 +596,7 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
       }
     }, tbb::simple_partitioner());
     if (pass == 1 || nf == 1) break;
+    model->BuildSamples();
     seg->model_ = model;
     for (size_t f = 0; f < nf; ++f) gains[f] = seg->EstimateGain(frames[f]);
   }
@@ -285,29 +634,92 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
       model->Pack(i);
     }
   }, tbb::simple_partitioner());
+  model->BuildSamples();
   seg->model_ = model;
   return seg;
 }
 
-float ColourDistortionSegmenter::EstimateGain(const cv::Mat& bgr) const {
-  // Median brightness factor over a sparse grid: the global lighting change.
-  // People and shadows cover a small share of the view, so the median is the room's.
+void ColourDistortionSegmenter::GatherSamples(const cv::Mat& bgr, std::vector<uint8_t>* out) const {
   const Model& m = *model_;
-  std::vector<float> alphas;
-  alphas.reserve(static_cast<size_t>(width_ / 8 + 1) * (height_ / 8 + 1));
-  for (int y = 4; y < height_; y += 8) {
-    const uint8_t* row = bgr.ptr<uint8_t>(y);
-    for (int x = 4; x < width_; x += 8) {
-      const size_t i = static_cast<size_t>(y) * width_ + x;
-      const float t = m.v[0][i] * row[3 * x] + m.v[1][i] * row[3 * x + 1] + m.v[2][i] * row[3 * x + 2];
-      alphas.push_back(m.k[i] * t);
+  out->resize(3 * static_cast<size_t>(m.sw) * m.sh);
+  uint8_t* d = out->data();
+  for (int j = 0; j < m.sh; ++j) {
+    const uint8_t* px = bgr.ptr<uint8_t>(2 + 4 * j) + 6;
+    for (int i = 0; i < m.sw; ++i, px += 12, d += 3) {
+      d[0] = px[0];
+      d[1] = px[1];
+      d[2] = px[2];
     }
   }
-  const float g = Median(&alphas);
+}
+
+float ColourDistortionSegmenter::EstimateGain(const cv::Mat& bgr) const {
+  std::vector<uint8_t> samples;
+  GatherSamples(bgr, &samples);
+  return EstimateGain(samples);
+}
+
+float ColourDistortionSegmenter::EstimateGain(const std::vector<uint8_t>& samples) const {
+  // Median brightness factor over the samples of every other sample row: the
+  // global lighting change. People and shadows cover a small share of the
+  // view, so the median is the room's.
+  const Model& m = *model_;
+  thread_local std::vector<float> alphas;
+  alphas.resize(static_cast<size_t>(m.sw) * ((m.sh + 1) / 2));
+  const AlphaKernel alpha = AlphaSpan();
+  for (int j = 0; j < m.sh; j += 2) {
+    const size_t base = static_cast<size_t>(j) * m.sw;
+    const uint16_t* planes[8];
+    m.SamplePlanes(base, planes);
+    alpha(samples.data() + 3 * base, planes, m.sw, &alphas[static_cast<size_t>(j / 2) * m.sw]);
+  }
+  const float g = MedianNearOne(&alphas);
   return std::clamp(g, 0.05f, 20.0f);
 }
 
+struct ColourDistortionSegmenter::Thresholds : ClassifyParams {};
+
+void ColourDistortionSegmenter::SampleTiles(const std::vector<uint8_t>& samples,
+                                            const Thresholds& prm,
+                                            std::vector<uint8_t>* tiles) const {
+  const Model& m = *model_;
+  const int tx = (width_ + 7) / 8, ty = (height_ + 7) / 8;
+  // The sample planes are contiguous over rows: one kernel call classifies all.
+  const size_t ns = static_cast<size_t>(m.sw) * m.sh;
+  thread_local std::vector<uint8_t> bits;
+  bits.assign((ns + 7) / 8, 0);
+  const uint16_t* planes[8];
+  m.SamplePlanes(0, planes);
+  ClassifySpan()(samples.data(), planes, static_cast<int>(ns), prm, bits.data());
+  // A foreground sample says "foreground near here": it may reach up to 3
+  // pixels towards each neighbouring sample, so every tile holding the sample
+  // or one of its 8 neighbours is classified (only the tile edges a person
+  // touches grow; a blanket one-tile ring would classify ~40 % more).
+  tiles->assign(static_cast<size_t>(tx) * ty, 0);
+  for (size_t k = 0; k < bits.size(); ++k) {
+    for (unsigned b = bits[k]; b; b &= b - 1) {
+      const size_t s = 8 * k + std::countr_zero(b);
+      const int i = static_cast<int>(s % m.sw), j = static_cast<int>(s / m.sw);
+      // sample (2 + 4i, 2 + 4j) lies in tile (i / 2, j / 2)
+      // (a neighbour index one past the last sample covers the image's edge)
+      for (int jj = std::max(0, j - 1); jj <= j + 1 && jj / 2 < ty; ++jj) {
+        uint8_t* row = &(*tiles)[static_cast<size_t>(jj / 2) * tx];
+        for (int ii = std::max(0, i - 1); ii <= i + 1 && ii / 2 < tx; ++ii) row[ii / 2] = 1;
+      }
+    }
+  }
+}
+
 Status ColourDistortionSegmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) {
+  return Run(bgr, mask, classes, /*sparse=*/false);
+}
+
+Status ColourDistortionSegmenter::SegmentSparse(const cv::Mat& bgr, BitMask* mask) {
+  return Run(bgr, mask, nullptr, /*sparse=*/true);
+}
+
+Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes,
+                                      bool sparse) {
   if (bgr.type() != CV_8UC3) return InvalidArgumentError("segment: image is not 8-bit BGR");
   if (bgr.cols != width_ || bgr.rows != height_) {
     return InvalidArgumentError("segment: image is " + std::to_string(bgr.cols) + "x" +
@@ -315,174 +727,82 @@ Status ColourDistortionSegmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv:
                                 std::to_string(width_) + "x" + std::to_string(height_));
   }
   Model& m = *model_;
-  gain_ = options_.compensate_gain ? EstimateGain(bgr) : 1.0f;
-  const float inv_g = 1.0f / gain_;
+  thread_local std::vector<uint8_t> samples;
+  GatherSamples(bgr, &samples);
+  gain_ = options_.compensate_gain ? EstimateGain(samples) : 1.0f;
   const float cd_t2 = options_.chroma_threshold * options_.chroma_threshold;
-  const float lo = options_.brightness_low, hi = options_.brightness_high;
-  const float smin = options_.shadow_min_ratio, hmax = options_.highlight_max_ratio;
-  const float bleed = options_.bleed_brightness;
-  const float cd_strong2 = cd_t2 * options_.chroma_strong_factor * options_.chroma_strong_factor;
-
-  BitMask raw(width_, height_);
-  if (classes) classes->create(height_, width_, CV_8UC1);
-  ClassifyParams prm{inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed};
-  thread_local std::vector<uint8_t> planes, fg_row;
-  planes.resize(3 * static_cast<size_t>(width_));
-  fg_row.resize(static_cast<size_t>(width_) + 64);
-  for (int y = 0; y < height_; ++y) {
-    const uint8_t* p = bgr.ptr<uint8_t>(y);
-    uint8_t* pb = planes.data();
-    uint8_t* pg = pb + width_;
-    uint8_t* pr = pg + width_;
-    for (int x = 0; x < width_; ++x) {
-      pb[x] = p[3 * x];
-      pg[x] = p[3 * x + 1];
-      pr[x] = p[3 * x + 2];
-    }
-    const size_t base = static_cast<size_t>(y) * width_;
-    const float* model[8] = {&m.q[0][base], &m.q[1][base], &m.q[2][base], &m.v[0][base],
-                             &m.v[1][base], &m.v[2][base], &m.k[base], &m.inv_a[base]};
-    ClassifyRow(pb, pg, pr, model, width_, prm, fg_row.data(),
-                classes ? classes->ptr<uint8_t>(y) : nullptr);
-    PackRow(fg_row.data(), width_, raw.Row(y));
-  }
-
+  Thresholds prm;
+  prm.inv_g = 1.0f / gain_;
+  prm.cd_t2 = cd_t2;
+  prm.cd_strong2 = cd_t2 * options_.chroma_strong_factor * options_.chroma_strong_factor;
+  prm.lo = options_.brightness_low;
+  prm.hi = options_.brightness_high;
+  prm.smin = options_.shadow_min_ratio;
+  prm.hmax = options_.highlight_max_ratio;
+  prm.bleed = options_.bleed_brightness;
   // Slow adaptation of pixels that are plain background (not shadow, not
   // person). Each frame updates every 32nd row, in turn, with up to 32x the
   // rate: re-packing a pixel costs a square root and divisions, so updating
   // every pixel every frame would cost as much as classifying it.
-  if (options_.learning_rate > 0) {
-    constexpr int kStride = 32;
-    const int phase = m.frame_counter++ % kStride;
-    const float rho = std::min(0.5f, kStride * options_.learning_rate);
+  constexpr int kStride = 32;
+  const bool adapt = options_.learning_rate > 0;
+  const int phase = adapt ? m.frame_counter++ % kStride : -1;
+
+  std::vector<uint8_t> tiles;
+  if (sparse) SampleTiles(samples, prm, &tiles);
+  const int tx = (width_ + 7) / 8;
+  BitMask raw(width_, height_);
+  if (classes) classes->create(height_, width_, CV_8UC1);
+  const SpanKernel classify = ClassifySpan();
+  for (int y = 0; y < height_; ++y) {
+    const uint8_t* px = bgr.ptr<uint8_t>(y);
+    uint8_t* bits = reinterpret_cast<uint8_t*>(raw.Row(y));
+    const uint16_t* planes[8];
+    m.Planes(static_cast<size_t>(y) * width_, planes);
+    if (classes) {
+      ClassifyRowClasses(px, planes, width_, prm, bits, classes->ptr<uint8_t>(y));
+    } else if (!sparse || y % kStride == phase) {
+      classify(px, planes, width_, prm, bits);  // rows the update reads are classified whole
+    } else {
+      const uint8_t* tile_row = &tiles[static_cast<size_t>(y / 8) * tx];
+      for (int a = 0; a < tx;) {
+        if (!tile_row[a]) {
+          ++a;
+          continue;
+        }
+        int b = a;
+        while (b < tx && tile_row[b]) ++b;
+        const int x0 = 8 * a, x1 = std::min(width_, 8 * b);
+        const uint16_t* span[8];
+        for (int c = 0; c < 8; ++c) span[c] = planes[c] + x0;
+        classify(px + 3 * x0, span, x1 - x0, prm, bits + a);
+        a = b;
+      }
+    }
+  }
+
+  if (adapt) {
+    const UpdateParams up{std::min(0.5f, kStride * options_.learning_rate), prm.inv_g, prm.lo,
+                          prm.hi};
+    const UpdateKernel update = UpdateRow();
     for (int y = phase; y < height_; y += kStride) {
-      const uint8_t* p = bgr.ptr<uint8_t>(y);
-      const uint64_t* bits = raw.Row(y);
-      for (int x = 0; x < width_; ++x) {
-        if ((bits[x >> 6] >> (x & 63)) & 1) continue;
-        const size_t i = static_cast<size_t>(y) * width_ + x;
-        const float t = m.v[0][i] * p[3 * x] + m.v[1][i] * p[3 * x + 1] + m.v[2][i] * p[3 * x + 2];
-        const float an = (m.k[i] * t * inv_g - 1.0f) * m.inv_a[i];
-        if (an < lo || an > hi) continue;
-        for (int c = 0; c < 3; ++c) m.e[c][i] += rho * (p[3 * x + c] * inv_g - m.e[c][i]);
-        m.Pack(i);
+      const size_t i = static_cast<size_t>(y) * width_;
+      UpdatePlanes pl{{&m.e[0][i], &m.e[1][i], &m.e[2][i]},
+                      {&m.is[0][i], &m.is[1][i], &m.is[2][i]},
+                      &m.inv_b[i],
+                      {},
+                      {&m.packed[3][i], &m.packed[4][i], &m.packed[5][i]},
+                      &m.packed[6][i]};
+      m.Planes(i, pl.packed);
+      update(bgr.ptr<uint8_t>(y), reinterpret_cast<const uint8_t*>(raw.Row(y)), width_, pl, up);
+      if ((y & 3) == 2) {
+        for (int x = 2; x < width_; x += 4) m.SyncSample(x, y);
       }
     }
   }
 
   ApplyCleanUp(options_, &raw, mask);
   return OkStatus();
-}
-
-bool ColourDistortionSegmenter::ClassifyPixel(int x, int y) const {
-  const Model& m = *model_;
-  const size_t i = static_cast<size_t>(y) * width_ + x;
-  const uint8_t* p = lazy_image_->ptr<uint8_t>(y) + 3 * x;
-  const float i0 = p[0], i1 = p[1], i2 = p[2];
-  const float t = m.v[0][i] * i0 + m.v[1][i] * i1 + m.v[2][i] * i2;
-  const float cd2 = m.q[0][i] * i0 * i0 + m.q[1][i] * i1 * i1 + m.q[2][i] * i2 * i2 - t * t;
-  const float ratio = m.k[i] * t / gain_;
-  const float an = (ratio - 1.0f) * m.inv_a[i];
-  const float cd_t2 = options_.chroma_threshold * options_.chroma_threshold;
-  const float strong = cd_t2 * options_.chroma_strong_factor * options_.chroma_strong_factor;
-  const bool same = an > -options_.bleed_brightness && an < options_.bleed_brightness;
-  return cd2 > (same ? strong : cd_t2) || ratio < options_.shadow_min_ratio ||
-         ratio > options_.highlight_max_ratio;
-}
-
-Status ColourDistortionSegmenter::BeginLazy(const cv::Mat& bgr) {
-  if (bgr.type() != CV_8UC3 || bgr.cols != width_ || bgr.rows != height_) {
-    return InvalidArgumentError("segment: image does not match the background model");
-  }
-  lazy_image_ = &bgr;
-  gain_ = options_.compensate_gain ? EstimateGain(bgr) : 1.0f;
-  lazy_done_.Reset(width_, height_);
-  lazy_fg_.Reset(width_, height_);
-  lazy_done3_.Reset(width_, height_);
-  lazy_fg3_.Reset(width_, height_);
-  // Stride-4 samples: 4 per 8x8 tile; a tile with a foreground sample, and its
-  // 8 neighbours, may hold foreground.
-  const int tx = tiles_x(), ty = tiles_y();
-  std::vector<uint8_t> hit(static_cast<size_t>(tx) * ty, 0);
-  for (int y = 2; y < height_; y += 4) {
-    for (int x = 2; x < width_; x += 4) {
-      if (Foreground(x, y)) hit[(y / 8) * tx + x / 8] = 1;
-    }
-  }
-  coarse_tiles_.assign(hit.size(), 0);
-  for (int j = 0; j < ty; ++j) {
-    for (int i = 0; i < tx; ++i) {
-      if (!hit[j * tx + i]) continue;
-      for (int dj = -1; dj <= 1; ++dj)
-        for (int di = -1; di <= 1; ++di) {
-          const int a = i + di, b = j + dj;
-          if (a >= 0 && b >= 0 && a < tx && b < ty) coarse_tiles_[b * tx + a] = 1;
-        }
-    }
-  }
-  return OkStatus();
-}
-
-bool ColourDistortionSegmenter::Foreground(int x, int y) {
-  uint64_t* done = lazy_done_.Row(y) + (x >> 6);
-  uint64_t* fg = lazy_fg_.Row(y) + (x >> 6);
-  const uint64_t bit = uint64_t{1} << (x & 63);
-  if (std::atomic_ref<uint64_t>(*done).load(std::memory_order_acquire) & bit) {
-    return std::atomic_ref<uint64_t>(*fg).load(std::memory_order_relaxed) & bit;
-  }
-  const bool f = ClassifyPixel(x, y);
-  if (f) std::atomic_ref<uint64_t>(*fg).fetch_or(bit, std::memory_order_relaxed);
-  std::atomic_ref<uint64_t>(*done).fetch_or(bit, std::memory_order_release);
-  return f;
-}
-
-namespace {
-
-// Memo lookup: 1 = foreground, 0 = background, -1 = not yet known.
-inline int MemoGet(const BitMask& done, const BitMask& fg, uint32_t word, uint64_t bit) {
-  uint64_t* d = const_cast<uint64_t*>(done.Row(0)) + word;
-  if (!(std::atomic_ref<uint64_t>(*d).load(std::memory_order_acquire) & bit)) return -1;
-  uint64_t* f = const_cast<uint64_t*>(fg.Row(0)) + word;
-  return (std::atomic_ref<uint64_t>(*f).load(std::memory_order_relaxed) & bit) ? 1 : 0;
-}
-
-inline void MemoSet(BitMask& done, BitMask& fg, uint32_t word, uint64_t bit, bool value) {
-  if (value) std::atomic_ref<uint64_t>(fg.Row(0)[word]).fetch_or(bit, std::memory_order_relaxed);
-  std::atomic_ref<uint64_t>(done.Row(0)[word]).fetch_or(bit, std::memory_order_release);
-}
-
-}  // namespace
-
-bool ColourDistortionSegmenter::ForegroundAt(uint32_t entry) {
-  const uint32_t word = entry >> 6;
-  const uint64_t bit = uint64_t{1} << (entry & 63);
-  const int known = MemoGet(lazy_done_, lazy_fg_, word, bit);
-  if (known >= 0) return known;
-  const uint32_t wpr = static_cast<uint32_t>(lazy_done_.words_per_row());
-  const int y = static_cast<int>(word / wpr);
-  const int x = static_cast<int>((word - y * wpr) * 64 + (entry & 63));
-  const bool f = ClassifyPixel(x, y);
-  MemoSet(lazy_done_, lazy_fg_, word, bit, f);
-  return f;
-}
-
-bool ColourDistortionSegmenter::DilatedForegroundAt(uint32_t entry) {
-  const uint32_t word = entry >> 6;
-  const uint64_t bit = uint64_t{1} << (entry & 63);
-  const int known = MemoGet(lazy_done3_, lazy_fg3_, word, bit);
-  if (known >= 0) return known;
-  const uint32_t wpr = static_cast<uint32_t>(lazy_done_.words_per_row());
-  const int y = static_cast<int>(word / wpr);
-  const int x = static_cast<int>((word - y * wpr) * 64 + (entry & 63));
-  bool f = Foreground(x, y);
-  for (int dy = -1; dy <= 1 && !f; ++dy) {
-    for (int dx = -1; dx <= 1 && !f; ++dx) {
-      const int xx = x + dx, yy = y + dy;
-      if ((dx || dy) && xx >= 0 && yy >= 0 && xx < width_ && yy < height_) f = Foreground(xx, yy);
-    }
-  }
-  MemoSet(lazy_done3_, lazy_fg3_, word, bit, f);
-  return f;
 }
 
 cv::Mat ColourDistortionSegmenter::MeanImage() const {
@@ -573,11 +893,21 @@ void Neighbourhood3x3(const BitMask& in, bool count_centre, Rule rule, BitMask* 
   const int w = in.width(), h = in.height(), nw = in.words_per_row();
   out->Reset(w, h);
   const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
+  const bool empty_is_empty = rule(0, 0, 0, 0, 0) == 0;
   for (int y = 0; y < h; ++y) {
     const uint64_t* rows[3] = {y > 0 ? in.Row(y - 1) : nullptr, in.Row(y),
                                y + 1 < h ? in.Row(y + 1) : nullptr};
     uint64_t* dst = out->Row(y);
     for (int k = 0; k < nw; ++k) {
+      uint64_t any = 0;
+      for (int r = 0; r < 3; ++r) {
+        if (!rows[r]) continue;
+        any |= rows[r][k] | (k > 0 ? rows[r][k - 1] >> 63 : 0) | (k + 1 < nw ? rows[r][k + 1] << 63 : 0);
+      }
+      if (!any && empty_is_empty) {  // masks are mostly empty: skip the counting
+        dst[k] = 0;
+        continue;
+      }
       uint64_t c0 = 0, c1 = 0, c2 = 0, c3 = 0;
       for (int r = 0; r < 3; ++r) {
         if (!rows[r]) continue;

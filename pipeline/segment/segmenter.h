@@ -79,21 +79,12 @@ class ColourDistortionSegmenter : public Segmenter {
   std::string name() const override { return "colour_distortion"; }
   float last_gain() const { return gain_; }
 
-  // Lazy segmentation, for the carver: after BeginLazy(image), Foreground(x, y)
-  // classifies single pixels on demand with the same rule as Segment() (no
-  // clean-up, no model update), memoised and safe to call from many threads.
-  // CoarseTiles() says which 8x8 tiles may hold foreground, from a stride-4
-  // sample grid, grown by one tile. The image must outlive the lazy frame.
-  Status BeginLazy(const cv::Mat& bgr);
-  bool Foreground(int x, int y);
-  // The same, addressed as a BitMask entry (row word index << 6 | bit), and
-  // the 3x3-dilated answer; both memoised per pixel, so the carver's many
-  // voxels per pixel cost one lookup each after the first.
-  bool ForegroundAt(uint32_t entry);
-  bool DilatedForegroundAt(uint32_t entry);
-  const std::vector<uint8_t>& CoarseTiles() const { return coarse_tiles_; }
-  int tiles_x() const { return (width_ + 7) / 8; }
-  int tiles_y() const { return (height_ + 7) / 8; }
+  // The same rule (and model update), but only where people may be: the
+  // view is first classified on a stride-4 sample grid, and only the 8x8
+  // tiles within one tile of a foreground sample are classified in full; the
+  // rest of the mask is background. Equal to Segment() wherever the
+  // foreground is at least 4 pixels across; the carver's fast path.
+  Status SegmentSparse(const cv::Mat& bgr, BitMask* mask);
   cv::Mat MeanImage() const;  // the current background (BGR, 8 bit)
 
  private:
@@ -101,18 +92,21 @@ class ColourDistortionSegmenter : public Segmenter {
   ColourDistortionSegmenter() = default;
   static StatusOr<std::unique_ptr<ColourDistortionSegmenter>> Build(
       const std::vector<cv::Mat>& frames, const SegmentOptions& options, bool robust);
+  // The stride-4 sample grid's pixels, interleaved BGR, row after row.
+  void GatherSamples(const cv::Mat& bgr, std::vector<uint8_t>* out) const;
   float EstimateGain(const cv::Mat& bgr) const;
+  float EstimateGain(const std::vector<uint8_t>& samples) const;
 
-  bool ClassifyPixel(int x, int y) const;
+  struct Thresholds;
+  Status Run(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes, bool sparse);
+  // Which 8x8 tiles to classify: those within one tile of a foreground sample.
+  void SampleTiles(const std::vector<uint8_t>& samples, const Thresholds& thresholds,
+                   std::vector<uint8_t>* tiles) const;
 
   SegmentOptions options_;
   int width_ = 0, height_ = 0;
   std::shared_ptr<Model> model_;
   float gain_ = 1.0f;
-  // Lazy frame state.
-  const cv::Mat* lazy_image_ = nullptr;
-  BitMask lazy_done_, lazy_fg_, lazy_done3_, lazy_fg3_;
-  std::vector<uint8_t> coarse_tiles_;
 };
 
 // OpenCV's MOG2 (detectShadows on; shadows count as background), trained on the
