@@ -62,7 +62,10 @@ int main(int argc, char** argv) {
 
   // Background models per view from the empty-room frames, through JPEG like
   // everything a client sends.
+  // `sparse`: a second set of our models for the pipeline's path
+  // (Carver::CarveFromImages, SegmentSparse), so each set sees every frame once.
   std::vector<std::unique_ptr<Segmenter>> ours, mog2;
+  std::vector<std::unique_ptr<ColourDistortionSegmenter>> sparse;
   {
     std::vector<uint8_t> buf;
     for (int v = 0; v < views; ++v) {
@@ -79,7 +82,9 @@ int main(int argc, char** argv) {
       }
       auto a = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
       auto b = Mog2Segmenter::Create(bgs, {});
-      if (!a.ok() || !b.ok()) return 1;
+      auto c = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+      if (!a.ok() || !b.ok() || !c.ok()) return 1;
+      sparse.push_back(std::move(*c));
       ours.push_back(std::move(*a));
       mog2.push_back(std::move(*b));
     }
@@ -99,6 +104,10 @@ int main(int argc, char** argv) {
   const Carver carver(&*table, {});
   Samples carve_ms, hull_voxels;
   int64_t hull_kept = 0, hull_truth = 0, hull_total = 0;
+  Samples sparse_ms;
+  int64_t sparse_kept = 0, sparse_total = 0;
+  std::vector<ColourDistortionSegmenter*> sparse_segs;
+  for (auto& p : sparse) sparse_segs.push_back(p.get());
 
   // Everything runs on this one thread, so the timings are per-core figures.
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
@@ -114,6 +123,7 @@ int main(int argc, char** argv) {
     voxel_ms.Add(MsSince(t0));
     for (const auto& list : vox.per_person) voxels_per_person.Add(static_cast<double>(list.size()));
     std::vector<BitMask> frame_masks(views);
+    std::vector<cv::Mat> decoded(views);
     for (int v = 0; v < views; ++v) {
       cv::Mat bgr, ids;
       t0 = Clock::now();
@@ -130,6 +140,7 @@ int main(int argc, char** argv) {
       StatusOr<cv::Mat> dec = DecodeJpeg(jpg.data(), jpg.size());
       if (!dec.ok()) return 1;
       if (f < 10) kept_jpegs.push_back(jpg);
+      decoded[v] = *dec;
       // Segmentation against the truth mask; shadow pixels are those the
       // people darken by > 10 % outside every mask (rendered without them).
       FrameTruth empty = truth;
@@ -184,6 +195,15 @@ int main(int argc, char** argv) {
     carve_ms.Add(MsSince(t0));
     hull_voxels.Add(static_cast<double>(hull.voxels.size()));
     hull_total += static_cast<int64_t>(hull.voxels.size());
+    // The pipeline's path: sparse segmentation + carving in one call.
+    Hull sparse_hull;
+    t0 = Clock::now();
+    if (!carver.CarveFromImages(sparse_segs, decoded, &sparse_hull).ok()) return 1;
+    sparse_ms.Add(MsSince(t0));
+    sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
+    for (const auto& list : vox.per_person) {
+      for (uint32_t idx : list) sparse_kept += sparse_hull.Get(idx);
+    }
     for (const auto& list : vox.per_person) {
       for (uint32_t idx : list) hull_kept += hull.Get(idx);
       hull_truth += static_cast<int64_t>(list.size());
@@ -268,6 +288,12 @@ int main(int argc, char** argv) {
     hull["table_build_ms"] = table->build_ms();
     hull["table_memory_mb"] = table->MemoryBytes() / 1e6;
     carve_ms.WriteMs(hull, "carve_frame");
+    // The same from the pipeline's path (SegmentSparse + carve, all views).
+    hull["sparse_recall_fraction"] =
+        static_cast<double>(sparse_kept) / std::max<int64_t>(1, hull_truth);
+    hull["sparse_precision_fraction"] =
+        static_cast<double>(sparse_kept) / std::max<int64_t>(1, sparse_total);
+    sparse_ms.WriteMs(hull, "sparse_segment_and_carve_frame");
     report["hull"] = hull;
   }
   report["labeling"] = nullptr;
@@ -311,6 +337,12 @@ int main(int argc, char** argv) {
               hj["recall_fraction"].get<double>(), hj["precision_fraction"].get<double>(),
               hj["voxels_median"].get<double>(), hj["carve_frame_median_ms"].get<double>(),
               hj["table_memory_mb"].get<double>(), hj["table_build_ms"].get<double>());
+  std::printf("hull (pipeline path, sparse segmentation): recall %.4f precision %.4f, segment + "
+              "carve %.2f ms per frame set = %.2fx its JPEG decode\n",
+              hj["sparse_recall_fraction"].get<double>(), hj["sparse_precision_fraction"].get<double>(),
+              hj["sparse_segment_and_carve_frame_median_ms"].get<double>(),
+              hj["sparse_segment_and_carve_frame_median_ms"].get<double>() /
+                  (decode_ms.Median() * views));
   for (const char* stage : {"labeling", "pose"}) {
     std::printf("%s: %s\n", stage, report[stage].is_null() ? "not built yet" : report[stage].dump().c_str());
   }

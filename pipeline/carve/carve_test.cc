@@ -184,9 +184,9 @@ TEST(Carve, HullFromSegmentedImagesKeepsTheBody) {
       ASSERT_TRUE(s.ok());
       segs.push_back(std::move(*s));
     }
-    int64_t kept = 0, truth_total = 0, hull_total = 0, lazy_kept = 0, lazy_total = 0;
-    std::vector<ColourDistortionSegmenter*> lazy;
-    for (auto& s : segs) lazy.push_back(static_cast<ColourDistortionSegmenter*>(s.get()));
+    int64_t kept = 0, truth_total = 0, hull_total = 0, sparse_kept = 0, sparse_total = 0;
+    std::vector<ColourDistortionSegmenter*> sparse;
+    for (auto& s : segs) sparse.push_back(static_cast<ColourDistortionSegmenter*>(s.get()));
     for (int f = 0; f < 30; f += 3) {
       const FrameTruth t = studio->Truth(f);
       std::vector<BitMask> masks(cams);
@@ -197,25 +197,25 @@ TEST(Carve, HullFromSegmentedImagesKeepsTheBody) {
         images[v] = through_jpeg(img);
         ASSERT_TRUE(segs[v]->Segment(images[v], &masks[v], nullptr).ok());
       }
-      Hull hull, lazy_hull;
+      Hull hull, sparse_hull;
       ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &hull).ok());
-      ASSERT_TRUE(Carver(&*table, {}).CarveFromImages(lazy, images, &lazy_hull).ok());
+      ASSERT_TRUE(Carver(&*table, {}).CarveFromImages(sparse, images, &sparse_hull).ok());
       const VoxelTruth vt = studio->Voxels(t);
       for (const auto& list : vt.per_person) {
-        for (uint32_t v : list) kept += hull.Get(v), lazy_kept += lazy_hull.Get(v);
+        for (uint32_t v : list) kept += hull.Get(v), sparse_kept += sparse_hull.Get(v);
         truth_total += static_cast<int64_t>(list.size());
       }
       hull_total += static_cast<int64_t>(hull.voxels.size());
-      lazy_total += static_cast<int64_t>(lazy_hull.voxels.size());
+      sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
     }
     const double recall = static_cast<double>(kept) / truth_total;
     const double precision = static_cast<double>(kept) / hull_total;
-    const double lazy_recall = static_cast<double>(lazy_kept) / truth_total;
-    std::printf("%d cameras, segmented images: hull recall %.4f precision %.4f; lazy segmentation "
-                "recall %.4f precision %.4f\n", cams, recall, precision, lazy_recall,
-                static_cast<double>(lazy_kept) / lazy_total);
+    const double sparse_recall = static_cast<double>(sparse_kept) / truth_total;
+    std::printf("%d cameras, segmented images: hull recall %.4f precision %.4f; sparse segmentation "
+                "recall %.4f precision %.4f\n", cams, recall, precision, sparse_recall,
+                static_cast<double>(sparse_kept) / sparse_total);
     EXPECT_GE(recall, 0.995) << cams << " cameras";
-    EXPECT_GE(lazy_recall, 0.995) << cams << " cameras, lazy";
+    EXPECT_GE(sparse_recall, 0.995) << cams << " cameras, sparse";
   }
 }
 

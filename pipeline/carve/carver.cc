@@ -31,22 +31,18 @@ StatusOr<ProjectionTable> ProjectionTable::Build(const Rig& rig, const Volume& v
   t.volume_ = volume;
   const Eigen::Vector3i d = volume.dims;
   t.blocks_ = (d.array() + kBlock - 1) / kBlock;
-  const int64_t nv = volume.NumVoxels();
   const int64_t nb = int64_t{t.blocks_.x()} * t.blocks_.y() * t.blocks_.z();
   for (const Camera& cam : rig.cameras) {
     t.sizes_.emplace_back(cam.width, cam.height);
     const uint32_t wpr = static_cast<uint32_t>((cam.width + 63) / 64);
     const double fold = cam.FoldRadius2();
-    std::vector<uint32_t> e(nv);
+    std::vector<uint32_t> e(static_cast<size_t>(nb) * kBlockVoxels, kOutside);
     tbb::parallel_for(0, d.z(), [&](int z) {
       for (int y = 0; y < d.y(); ++y) {
         for (int x = 0; x < d.x(); ++x) {
-          const int64_t v = volume.Index(x, y, z);
+          const size_t v = t.Slot(x, y, z);
           Eigen::Vector2d px;
-          if (!cam.ProjectInView(volume.Center(Eigen::Vector3i(x, y, z)), fold, &px)) {
-            e[v] = kOutside;
-            continue;
-          }
+          if (!cam.ProjectInView(volume.Center(Eigen::Vector3i(x, y, z)), fold, &px)) continue;
           const uint32_t ix = static_cast<uint32_t>(std::clamp<long>(std::lround(px.x()), 0, cam.width - 1));
           const uint32_t iy = static_cast<uint32_t>(std::clamp<long>(std::lround(px.y()), 0, cam.height - 1));
           e[v] = ((iy * wpr + (ix >> 6)) << 6) | (ix & 63);
@@ -141,12 +137,41 @@ void BuildTileSums(const BitMask& m, TileSums* t) {
   }
 }
 
-// The block loop: blocks that more than m fully seeing cameras find empty
-// (per `tiles`, when given) are skipped; every other voxel takes the cameras'
-// votes from `foreground(camera, table entry)`.
-template <typename Foreground>
+// Bit-sliced counters: 64 voxels at once, plane i holds bit i of each count.
+constexpr int kCountPlanes = 8;  // counts up to 255 cameras
+
+inline void CountUp(uint64_t add, uint64_t* planes) {
+  for (int i = 0; i < kCountPlanes && add; ++i) {
+    const uint64_t carry = planes[i] & add;
+    planes[i] ^= add;
+    add = carry;
+  }
+}
+
+// Which of the 64 counts are >= k.
+inline uint64_t AtLeast(const uint64_t* planes, int k) {
+  if (k <= 0) return ~uint64_t{0};
+  if (k >= (1 << kCountPlanes)) return 0;
+  uint64_t gt = 0, eq = ~uint64_t{0};
+  for (int i = kCountPlanes - 1; i >= 0; --i) {
+    if ((k >> i) & 1) {
+      eq &= planes[i];
+    } else {
+      gt |= eq & planes[i];
+      eq &= ~planes[i];
+    }
+  }
+  return gt | eq;
+}
+
+// The block loop. Blocks that more than m fully seeing cameras find empty
+// (per the tile sums) are skipped. In the others, each camera turns its 64
+// table entries (contiguous: the table is block-major) into a "sees" and a
+// "background" bit per voxel; counters of both decide. Voxels already carved
+// are not looked up again, and a block stops as soon as none is left.
 void CarveBlocks(const ProjectionTable& t, const CarveOptions& options,
-                 const std::vector<TileSums>* tiles, Foreground foreground, uint64_t* occ) {
+                 const std::vector<TileSums>* tiles, const std::vector<const uint64_t*>& words,
+                 uint64_t* occ) {
   const Volume& vol = t.volume();
   const Eigen::Vector3i d = vol.dims, nb = t.blocks();
   const int nc = t.num_cameras();
@@ -164,25 +189,31 @@ void CarveBlocks(const ProjectionTable& t, const CarveOptions& options,
           }
           if (empty_views > m) continue;
         }
-        const int z1 = std::min(d.z(), (bz + 1) * kB), y1 = std::min(d.y(), (by + 1) * kB);
-        const int x1 = std::min(d.x(), (bx + 1) * kB);
-        for (int z = bz * kB; z < z1; ++z) {
-          for (int y = by * kB; y < y1; ++y) {
-            for (int x = bx * kB; x < x1; ++x) {
-              const int64_t v = vol.Index(x, y, z);
-              int seen = 0, background = 0;
-              for (int c = 0; c < nc; ++c) {
-                const uint32_t e = t.entries(c)[v];
-                if (e == ProjectionTable::kOutside) continue;
-                ++seen;
-                if (!foreground(c, e) && ++background > m) break;
-              }
-              if (background <= m && seen >= min_views) {
-                std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),
-                                                                std::memory_order_relaxed);
-              }
-            }
+        uint64_t alive = ~uint64_t{0};
+        uint64_t seen[kCountPlanes] = {}, background[kCountPlanes] = {};
+        for (int c = 0; c < nc && alive; ++c) {
+          const uint32_t* e = t.entries(c) + b * ProjectionTable::kBlockVoxels;
+          const uint64_t* w = words[c];
+          uint64_t in = 0, fg = 0;
+          for (uint64_t rest = alive; rest; rest &= rest - 1) {
+            const int l = std::countr_zero(rest);
+            const uint32_t entry = e[l];
+            if (entry == ProjectionTable::kOutside) continue;
+            in |= uint64_t{1} << l;
+            fg |= ((w[entry >> 6] >> (entry & 63)) & 1) << l;
           }
+          CountUp(in, seen);
+          CountUp(in & ~fg, background);
+          alive &= ~AtLeast(background, m + 1);
+        }
+        alive &= AtLeast(seen, min_views);
+        for (; alive; alive &= alive - 1) {
+          const int l = std::countr_zero(alive);
+          const int x = bx * kB + (l & 3), y = by * kB + ((l >> 2) & 3), z = bz * kB + (l >> 4);
+          if (x >= d.x() || y >= d.y() || z >= d.z()) continue;  // padding of an edge block
+          const int64_t v = vol.Index(x, y, z);
+          std::atomic_ref<uint64_t>(occ[v >> 6]).fetch_or(uint64_t{1} << (v & 63),
+                                                          std::memory_order_relaxed);
         }
       }
     }
@@ -248,8 +279,7 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const 
   hull->occupancy.assign((vol.NumVoxels() + 63) / 64, 0);
   std::vector<const uint64_t*> words(nc);
   for (int c = 0; c < nc; ++c) words[c] = masks[c].Row(0);
-  CarveBlocks(t, options_, options_.coarse_to_fine ? &tiles : nullptr,
-              [&](int c, uint32_t e) { return (words[c][e >> 6] >> (e & 63)) & 1; },
+  CarveBlocks(t, options_, options_.coarse_to_fine ? &tiles : nullptr, words,
               hull->occupancy.data());
   FinishHull(vol, hull);
   return OkStatus();

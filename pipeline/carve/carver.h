@@ -44,6 +44,8 @@ class ProjectionTable {
   static constexpr uint32_t kOutside = 0xffffffffu;
   static constexpr int kBlock = 4;  // voxels per block edge
   static constexpr int kTile = 8;   // pixels per tile edge in the coarse map
+  static constexpr int kBlockVoxels = kBlock * kBlock * kBlock;  // one bit each in a word
+  static_assert(kBlockVoxels == 64);
 
   static StatusOr<ProjectionTable> Build(const Rig& rig, const Volume& volume);
 
@@ -51,7 +53,14 @@ class ProjectionTable {
   int num_cameras() const { return static_cast<int>(entries_.size()); }
   int width(int cam) const { return sizes_[cam].first; }
   int height(int cam) const { return sizes_[cam].second; }
+  // Block-major: block b's 64 entries start at entries(cam) + 64 b, voxel
+  // (x, y, z) of the block at (z % 4) * 16 + (y % 4) * 4 + x % 4; padding
+  // voxels of edge blocks are kOutside.
   const uint32_t* entries(int cam) const { return entries_[cam].data(); }
+  size_t Slot(int x, int y, int z) const {
+    const int64_t b = x / kBlock + int64_t{blocks_.x()} * (y / kBlock + int64_t{blocks_.y()} * (z / kBlock));
+    return static_cast<size_t>(b) * kBlockVoxels + (z % kBlock) * 16 + (y % kBlock) * 4 + x % kBlock;
+  }
   Eigen::Vector3i blocks() const { return blocks_; }
   struct TileRect {
     uint16_t x0, y0, x1, y1;  // inclusive tile range; x0 > x1 = block not fully in view

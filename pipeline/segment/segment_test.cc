@@ -218,6 +218,54 @@ TEST_F(SegmentAccuracy, BackgroundFromABusyClip) {
   EXPECT_GE(s.F1(), 0.8);
 }
 
+// The AVX2 kernels (the fast path) and the scalar rule (the path that also
+// reports classes) must agree bit for bit, and SegmentSparse must match the
+// full classification wherever people are.
+TEST_F(SegmentAccuracy, FastScalarAndSparsePathsAgree) {
+  SegmentOptions frozen;
+  frozen.learning_rate = 0;  // the same model for every call
+  auto seg = ColourDistortionSegmenter::FromEmptyFrames(Backgrounds(3), frozen);
+  ASSERT_TRUE(seg.ok());
+  for (int f : {0, 11, 23, 37}) {
+    cv::Mat img;
+    studio_->RenderView(studio_->Truth(f), 3, &img, nullptr);
+    img = ThroughJpeg(img, 85);
+    BitMask fast, slow, sparse;
+    cv::Mat classes;
+    ASSERT_TRUE((*seg)->Segment(img, &fast, nullptr).ok());
+    ASSERT_TRUE((*seg)->Segment(img, &slow, &classes).ok());
+    ASSERT_TRUE((*seg)->SegmentSparse(img, &sparse).ok());
+    EXPECT_EQ(cv::countNonZero(fast.ToMat() != slow.ToMat()), 0) << "frame " << f;
+    const int missing = cv::countNonZero(fast.ToMat() & ~sparse.ToMat());
+    const int extra = cv::countNonZero(sparse.ToMat() & ~fast.ToMat());
+    std::printf("frame %d: %lld foreground px, sparse misses %d, adds %d\n", f,
+                static_cast<long long>(fast.Count()), missing, extra);
+    EXPECT_LE(missing, 0.002 * fast.Count()) << "frame " << f;
+    EXPECT_LE(extra, 0.001 * fast.Count()) << "frame " << f;
+  }
+  // Odd sizes exercise the kernels' scalar tails: a flat model, a noisy image.
+  for (const cv::Size size : {cv::Size(61, 37), cv::Size(8, 9), cv::Size(130, 3)}) {
+    std::vector<cv::Mat> bgs;
+    std::mt19937 rng(size.width);
+    for (int k = 0; k < 4; ++k) {
+      cv::Mat b(size, CV_8UC3);
+      cv::randn(b, cv::Scalar(90, 110, 130), cv::Scalar(3, 3, 3));
+      bgs.push_back(b);
+    }
+    auto small = ColourDistortionSegmenter::FromEmptyFrames(bgs, frozen);
+    ASSERT_TRUE(small.ok());
+    cv::Mat img(size, CV_8UC3);
+    cv::randn(img, cv::Scalar(90, 110, 130), cv::Scalar(40, 40, 40));
+    BitMask fast, slow, sparse;
+    cv::Mat classes;
+    ASSERT_TRUE((*small)->Segment(img, &fast, nullptr).ok());
+    ASSERT_TRUE((*small)->Segment(img, &slow, &classes).ok());
+    ASSERT_TRUE((*small)->SegmentSparse(img, &sparse).ok());
+    EXPECT_EQ(cv::countNonZero(fast.ToMat() != slow.ToMat()), 0) << size;
+    EXPECT_GT(fast.Count(), 0) << size;
+  }
+}
+
 TEST(Segment, BadInputIsAnError) {
   std::vector<cv::Mat> frames(3, cv::Mat(48, 64, CV_8UC3, cv::Scalar(100, 120, 140)));
   auto seg = ColourDistortionSegmenter::FromEmptyFrames(frames, {});
@@ -226,6 +274,8 @@ TEST(Segment, BadInputIsAnError) {
   EXPECT_EQ((*seg)->Segment(cv::Mat(48, 65, CV_8UC3), &mask, nullptr).code(),
             StatusCode::kInvalidArgument);
   EXPECT_EQ((*seg)->Segment(cv::Mat(48, 64, CV_8UC1), &mask, nullptr).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ((*seg)->SegmentSparse(cv::Mat(47, 64, CV_8UC3), &mask).code(),
             StatusCode::kInvalidArgument);
   EXPECT_FALSE(ColourDistortionSegmenter::FromEmptyFrames({}, {}).ok());
   frames.push_back(cv::Mat(10, 10, CV_8UC3));
@@ -262,8 +312,8 @@ TEST(BitMask, DilationMatchesBruteForce) {
 
 TEST(BitMask, SpeckleFilterMatchesBruteForce) {
   std::mt19937 rng(7);
-  for (int w : {63, 64, 65, 130}) {
-    const cv::Mat m = RandomMask(rng, 21, w, 2);
+  for (int w : {63, 64, 65, 130, 200, 300}) {
+    const cv::Mat m = RandomMask(rng, 21, w, w < 200 ? 2 : 40);  // sparse: the empty-word path
     BitMask out;
     SpeckleFilter3x3(BitMask::FromMat(m), &out);
     for (int y = 0; y < m.rows; ++y) {

@@ -40,7 +40,7 @@ struct SegmentOptions {
   // whose brightness is within this many RMS of the background's needs a
   // chroma distortion `chroma_strong_factor` times the threshold (0 = off).
   float bleed_brightness = 3.0f;
-  float chroma_strong_factor = 3.0f;
+  float chroma_strong_factor = 2.5f;
   float min_sigma = 2.5f;            // grey levels: floor on the learned spread
   float learning_rate = 0.02f;       // background pixels follow slow changes (0 = frozen)
   bool compensate_gain = true;       // estimate and remove a global gain per frame
