@@ -257,6 +257,7 @@ StatusOr<SceneSpec> ParseScene(const std::string& text, const std::string& name,
     VOXCAP_RETURN_IF_ERROR(r.Get(n, "speed", f + "speed", &p.speed));
     if (!(p.speed > 0 && p.speed < 100)) return r.Error(n["speed"], f + "speed", "must be > 0");
     VOXCAP_RETURN_IF_ERROR(r.Get(n, "loop", f + "loop", &p.loop));
+    VOXCAP_RETURN_IF_ERROR(r.Get(n, "keep_world", f + "keep_world", &p.keep_world));
     std::string build = "average";
     VOXCAP_RETURN_IF_ERROR(r.Get(n, "build", f + "build", &build));
     StatusOr<Build> b = ParseBuild(build);

@@ -30,6 +30,10 @@ struct PersonSpec {
   Build build = Build::kAverage;
   double height_m = 0;               // 0 = the clip's own height
   Clothing clothing;
+  // Keep the clip's own floor placement (takes of several people that share
+  // one world frame): `position` then shifts it and `heading_deg` turns it
+  // about the world origin, instead of placing the first pelvis position.
+  bool keep_world = false;
   double enter_s = -1e9;             // present in the room from ...
   double leave_s = 1e9;              // ... until (seconds of scene time)
 };

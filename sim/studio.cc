@@ -150,12 +150,22 @@ StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
     const BodyPoints b0 = clip.Sample(t0);
     const Eigen::Vector3d f0 = FacingDirection(b0);
     const double scale = p.height_m > 0 ? p.height_m / clip.height_m : 1.0;
-    const double yaw = p.heading_deg * M_PI / 180 - std::atan2(f0.y(), f0.x());
     Eigen::Affine3d t = Eigen::Affine3d::Identity();
-    t.translate(Eigen::Vector3d(p.position.x(), p.position.y(), 0));
-    t.rotate(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
-    t.scale(scale);
-    t.translate(Eigen::Vector3d(-b0[kPelvis].x(), -b0[kPelvis].y(), 0));
+    if (p.keep_world) {
+      // Shift, turn about the origin, rescale about the first pelvis position.
+      const Eigen::Vector3d pelvis(b0[kPelvis].x(), b0[kPelvis].y(), 0);
+      t.translate(Eigen::Vector3d(p.position.x(), p.position.y(), 0));
+      t.rotate(Eigen::AngleAxisd(p.heading_deg * M_PI / 180, Eigen::Vector3d::UnitZ()));
+      t.translate(pelvis);
+      t.scale(scale);
+      t.translate(-pelvis);
+    } else {
+      const double yaw = p.heading_deg * M_PI / 180 - std::atan2(f0.y(), f0.x());
+      t.translate(Eigen::Vector3d(p.position.x(), p.position.y(), 0));
+      t.rotate(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+      t.scale(scale);
+      t.translate(Eigen::Vector3d(-b0[kPelvis].x(), -b0[kPelvis].y(), 0));
+    }
     s->placement_.push_back(t);
     s->scale_.push_back(scale);
   }

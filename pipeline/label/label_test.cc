@@ -202,27 +202,37 @@ TEST(Labeler, ReappearingPersonGetsTheIdBackAndPhantomsNeverBecomeTracks) {
 }
 
 TEST(Labeler, SmallFragmentsGoToTheirNeighbourOrNobody) {
-  const Volume vol = SmallVolume({60, 40, 50});
+  const Volume vol = SmallVolume({80, 40, 50});
   VolumeLabeler labeler(vol, {});
-  auto person = Ball(vol, Eigen::Vector3d(0, 0, 0.8), 0.35);
+  auto sorted = [](std::vector<int64_t> v) {
+    std::sort(v.begin(), v.end());
+    v.erase(std::unique(v.begin(), v.end()), v.end());
+    return v;
+  };
+  // A wide person: the search will label whatever is left inside this later.
+  auto wide = Ball(vol, Eigen::Vector3d(0, 0, 0.8), 0.6);
   for (int f = 0; f < 3; ++f) {
     LabeledFrame out;
-    ASSERT_TRUE(labeler.Label(HullOf(vol, person), f, f * 33333, &out).ok());
+    ASSERT_TRUE(labeler.Label(HullOf(vol, wide), f, f * 33333, &out).ok());
   }
-  // The person shrinks away from a piece of it that stays behind, 4 voxels
-  // away (within T_v, so the search labels it), and a lone blob appears far off.
-  std::vector<int64_t> v = Ball(vol, Eigen::Vector3d(0.1, 0, 0.8), 0.3);
-  const auto piece = Ball(vol, Eigen::Vector3d(-0.31, 0, 0.8), 0.05);
-  v.insert(v.end(), piece.begin(), piece.end());
-  std::sort(v.begin(), v.end());
-  const Hull h = HullOf(vol, v);
+  // Now the person is a small ball on the right; a piece stays behind at the
+  // far left (> T_v from the body: an outlier), and a piece of a limb sits
+  // 3 voxels off the body (cut off by the carving: kept).
+  std::vector<int64_t> body = Ball(vol, Eigen::Vector3d(0.3, 0, 0.8), 0.25);
+  const auto stray = Ball(vol, Eigen::Vector3d(-0.5, 0, 0.8), 0.05);
+  const auto limb = Ball(vol, Eigen::Vector3d(0.3, 0, 0.8 + 0.25 + 0.1 + 0.05), 0.05);
+  std::vector<int64_t> all = body;
+  all.insert(all.end(), stray.begin(), stray.end());
+  all.insert(all.end(), limb.begin(), limb.end());
+  const Hull h = HullOf(vol, sorted(all));
   LabeledFrame out;
   ASSERT_TRUE(labeler.Label(h, 3, 3 * 33333, &out).ok());
   ASSERT_EQ(out.tracks.size(), 1u);
-  for (int64_t p : piece) {
-    const size_t i = std::lower_bound(h.voxels.begin(), h.voxels.end(), p) - h.voxels.begin();
-    EXPECT_EQ(out.voxel_track[i], 0) << "a cut-off fragment touching nobody is unlabeled";
-  }
+  auto label_of = [&](int64_t v) {
+    return out.voxel_track[std::lower_bound(h.voxels.begin(), h.voxels.end(), v) - h.voxels.begin()];
+  };
+  for (int64_t p : stray) EXPECT_EQ(label_of(p), 0) << "a stray piece far from the body is dropped";
+  for (int64_t p : limb) EXPECT_EQ(label_of(p), out.tracks[0].id) << "a cut-off limb near it is kept";
 }
 
 TEST(Labeler, BadInputIsAnError) {

@@ -122,17 +122,42 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
     w.domain[k] = hull.occupancy[k] | w.prev_occupancy[k];
   }
   auto in_domain = [&](int64_t v) { return (w.domain[v >> 6] >> (v & 63)) & 1; };
+  // Predictions for this frame (every live track, seen or not). With motion
+  // compensation the previous frame's voxels of a track seen last frame are
+  // moved by its predicted floor motion (whole voxels) before the search, so
+  // two people passing each other are compared where they are now.
+  std::unordered_map<int, Eigen::Vector2i> shift;
+  for (auto& t : tracks_) {
+    if (t->id == 0) continue;
+    t->kf.Predict(dt, options_.accel_sigma);
+    if (options_.motion_compensation && t->missing == 0) {
+      const Eigen::Vector2d d = t->kf.s.tail<2>() * dt / volume_.voxel_size;
+      shift[t->label] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())),
+                                        static_cast<int>(std::lround(d.y())));
+    }
+  }
   w.frontier.clear();
   w.touched.clear();
   for (size_t i = 0; i < w.prev_voxels.size(); ++i) {
-    if (w.prev_labels[i] == 0) continue;
-    w.grid[w.prev_voxels[i]] = w.prev_labels[i];
-    w.frontier.push_back(w.prev_voxels[i]);
-    w.touched.push_back(w.prev_voxels[i]);
+    const int32_t l = w.prev_labels[i];
+    if (l == 0) continue;
+    int64_t v = w.prev_voxels[i];
+    if (auto it = shift.find(l); it != shift.end() && it->second != Eigen::Vector2i::Zero()) {
+      const int x = static_cast<int>(v % nx) + it->second.x();
+      const int y = static_cast<int>((v / nx) % ny) + it->second.y();
+      if (x < 0 || y < 0 || x >= nx || y >= ny) continue;
+      v = volume_.Index(x, y, static_cast<int>(v / sz));
+      w.domain[v >> 6] |= uint64_t{1} << (v & 63);
+    }
+    if (w.grid[v] != 0) continue;
+    w.grid[v] = l;
+    w.frontier.push_back(static_cast<uint32_t>(v));
+    w.touched.push_back(static_cast<uint32_t>(v));
   }
   for (int depth = 0; depth < tv_ && !w.frontier.empty(); ++depth) {
     w.next.clear();
-    for (uint32_t v : w.frontier) {
+    for (const uint32_t v32 : w.frontier) {
+      const int64_t v = v32;  // signed: the "no neighbour" marker below is -1
       const int32_t l = w.grid[v];
       const int x = static_cast<int>(v % nx), y = static_cast<int>((v / nx) % ny);
       const int z = static_cast<int>(v / sz);
@@ -170,6 +195,15 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
       int& m = main_part[lab[i]];
       if (m == 0 || parts.size[parts.label[i]] > parts.size[m]) m = parts.label[i];
     }
+    // Bounding boxes of the parts, to tell a limb the carving cut off (near its
+    // body: kept) from a stray piece far from it (dropped).
+    std::vector<Eigen::Vector3i> lo(parts.count + 1, volume_.dims), hi(parts.count + 1, Eigen::Vector3i(-1, -1, -1));
+    for (size_t i = 0; i < n; ++i) {
+      if (lab[i] == 0) continue;
+      const Eigen::Vector3i c = volume_.Coord(vox[i]);
+      lo[parts.label[i]] = lo[parts.label[i]].cwiseMin(c);
+      hi[parts.label[i]] = hi[parts.label[i]].cwiseMax(c);
+    }
     std::vector<std::vector<uint32_t>> members(parts.count + 1);
     for (size_t i = 0; i < n; ++i) {
       if (lab[i] == 0) continue;
@@ -198,16 +232,19 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
       for (const auto& [l, count] : touching) {
         if (count > best_count || (count == best_count && l < best)) best = l, best_count = count;
       }
+      if (best == 0) {
+        // Touching nobody: within T_v of its main body's box it is a limb the
+        // carving cut off (kept), farther away an outlier.
+        const int m = main_part[own];
+        const bool near = ((lo[c].array() - tv_) <= hi[m].array()).all() &&
+                          ((hi[c].array() + tv_) >= lo[m].array()).all();
+        if (near) continue;
+      }
       for (uint32_t i : members[c]) {
         lab[i] = best;
         w.grid[vox[i]] = best;
       }
     }
-  }
-
-  // Predictions for this frame (every live track, seen or not).
-  for (auto& t : tracks_) {
-    if (t->id != 0) t->kf.Predict(dt, options_.accel_sigma);
   }
 
   // 3. Detection: unlabeled components. A big one inside the gate of a track

@@ -48,6 +48,9 @@ struct LabelOptions {
   // A track below the minimum volume (or gone) this many frames ends; until
   // then a new component inside its gate takes its id back.
   int max_missing_frames = 30;
+  // Move the previous frame's voxels of each track by its predicted floor
+  // motion before the search (people passing each other).
+  bool motion_compensation = true;
   double gate_chi2 = 9.21;           // 99 % gate of the 2-D floor-position prediction
   double accel_sigma = 3.0;          // m/s^2, Kalman process noise (walking, turning)
   double position_sigma_m = 0.05;    // floor-position measurement noise

@@ -1,0 +1,134 @@
+// Labeling accuracy on studio scenes, through the whole front end: render ->
+// JPEG q85 -> decode -> sparse segmentation + carving -> search type volume
+// labeling, scored against the studio's per-person voxels (bench/label_score.h).
+#include <cstdio>
+
+#include <gtest/gtest.h>
+#include <tbb/parallel_for.h>
+
+#include "bench/label_score.h"
+#include "pipeline/carve/carver.h"
+#include "pipeline/label/labeler.h"
+#include "pipeline/segment/segmenter.h"
+#include "sim/jpeg.h"
+#include "sim/scene.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+namespace {
+
+cv::Mat ThroughJpeg(const cv::Mat& img, int quality) {
+  std::vector<uint8_t> jpg;
+  if (!EncodeJpeg(img, quality, &jpg).ok()) return {};
+  return *DecodeJpeg(jpg.data(), jpg.size());
+}
+
+struct SceneRun {
+  LabelScore score;
+  double min_pelvis_distance_m = 1e9;
+};
+
+SceneRun RunScene(const std::string& file) {
+  SceneRun run;
+  StatusOr<SceneSpec> scene = LoadScene(std::string(VOXCAP_SOURCE_DIR) + "/tests/data/scenes/" + file);
+  EXPECT_TRUE(scene.ok()) << scene.status().ToString();
+  if (!scene.ok()) return run;
+  StatusOr<std::unique_ptr<Studio>> studio_or = Studio::Create(*scene);
+  EXPECT_TRUE(studio_or.ok()) << studio_or.status().ToString();
+  if (!studio_or.ok()) return run;
+  const Studio& studio = **studio_or;
+  const int views = studio.num_views();
+  std::vector<std::unique_ptr<ColourDistortionSegmenter>> segs(views);
+  tbb::parallel_for(0, views, [&](int v) {
+    std::vector<cv::Mat> bgs;
+    for (int k = 0; k < scene->num_background_frames; ++k) {
+      cv::Mat img;
+      studio.RenderBackground(k, v, &img);
+      bgs.push_back(ThroughJpeg(img, scene->jpeg_quality));
+    }
+    auto s = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+    if (s.ok()) segs[v] = std::move(*s);
+  });
+  std::vector<ColourDistortionSegmenter*> seg_ptrs;
+  for (auto& s : segs) {
+    EXPECT_TRUE(s);
+    if (!s) return run;
+    seg_ptrs.push_back(s.get());
+  }
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio.rig(), studio.volume());
+  EXPECT_TRUE(table.ok());
+  if (!table.ok()) return run;
+  const Carver carver(&*table, {});
+  const LabelOptions options;
+  VolumeLabeler labeler(studio.volume(), options);
+  LabelScorer scorer(studio.volume(), labeler.min_person_voxels(), options.birth_frames);
+  for (int f = 0; f < studio.num_frames(); ++f) {
+    const FrameTruth truth = studio.Truth(f);
+    for (size_t a = 0; a < truth.people.size(); ++a) {
+      for (size_t b = a + 1; b < truth.people.size(); ++b) {
+        run.min_pelvis_distance_m = std::min(
+            run.min_pelvis_distance_m,
+            (truth.people[a].points[kPelvis] - truth.people[b].points[kPelvis]).head<2>().norm());
+      }
+    }
+    if (std::getenv("VOXCAP_TRACE") && f % 6 == 0) {
+      for (const auto& p : truth.people) {
+        std::printf("f %d person %d pelvis %.2f %.2f\n", f, p.id, p.points[kPelvis].x(), p.points[kPelvis].y());
+      }
+    }
+    std::vector<cv::Mat> images(views);
+    tbb::parallel_for(0, views, [&](int v) {
+      cv::Mat img;
+      studio.RenderView(truth, v, &img, nullptr);
+      images[v] = ThroughJpeg(img, scene->jpeg_quality);
+    });
+    Hull hull;
+    EXPECT_TRUE(carver.CarveFromImages(seg_ptrs, images, &hull).ok());
+    LabeledFrame out;
+    EXPECT_TRUE(labeler.Label(hull, f, static_cast<int64_t>(f * 1e6 / scene->fps), &out).ok());
+    scorer.AddFrame(hull, studio.Voxels(truth), out.voxel_track);
+  }
+  run.score = scorer.Finish();
+  std::printf("%s: %s, closest pelvis distance %.2f m\n", file.c_str(),
+              run.score.ToJson().dump().c_str(), run.min_pelvis_distance_m);
+  return run;
+}
+
+void ExpectTargets(const SceneRun& r, const char* scene) {
+  const LabelScore& s = r.score;
+  EXPECT_EQ(s.id_switches, 0) << scene;
+  EXPECT_GE(s.accuracy, 0.98) << scene;
+  if (s.contact_frames > 0) {
+    EXPECT_GE(s.contact_accuracy, 0.95) << scene;
+  }
+  for (size_t p = 0; p < s.birth_delay.size(); ++p) {
+    EXPECT_GE(s.birth_delay[p], 0) << scene << ": person " << p + 1 << " never got an id";
+    EXPECT_LE(s.birth_delay[p], 3) << scene << ": person " << p + 1;
+  }
+  EXPECT_LE(s.longest_phantom_frames, 3) << scene;
+}
+
+TEST(LabelAccuracy, TwoPeoplePassShoulderToShoulder) {
+  const SceneRun r = RunScene("label_cross_two.yaml");
+  EXPECT_GT(r.score.contact_frames, 5) << "the scene must bring the two into contact";
+  ExpectTargets(r, "cross_two");
+}
+
+TEST(LabelAccuracy, FourPeopleCross) {
+  const SceneRun r = RunScene("label_cross_four.yaml");
+  EXPECT_GT(r.score.contact_frames, 5);
+  ExpectTargets(r, "cross_four");
+}
+
+TEST(LabelAccuracy, PeopleEnterAndLeave) {
+  const SceneRun r = RunScene("label_enter_leave.yaml");
+  ExpectTargets(r, "enter_leave");
+}
+
+TEST(LabelAccuracy, PerfumeThreeDancers) {
+  const SceneRun r = RunScene("label_perfume.yaml");
+  ExpectTargets(r, "perfume");
+}
+
+}  // namespace
+}  // namespace voxcap
