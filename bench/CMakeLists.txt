@@ -13,3 +13,5 @@ voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc
   DEPS voxcap_segment voxcap_sim benchmark::benchmark)
 voxcap_add_executable(NAME carve_bench SRCS carve_bench.cc
   DEPS voxcap_carve voxcap_segment voxcap_sim benchmark::benchmark)
+voxcap_add_executable(NAME label_bench SRCS label_bench.cc
+  DEPS voxcap_label voxcap_carve voxcap_sim benchmark::benchmark TBB::tbb)

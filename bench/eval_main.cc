@@ -12,7 +12,10 @@
 #include <tbb/global_control.h>
 
 #include "bench/eval_report.h"
+#include "bench/label_score.h"
 #include "pipeline/carve/carver.h"
+#include "pipeline/label/components.h"
+#include "pipeline/label/labeler.h"
 #include "pipeline/segment/segmenter.h"
 #include "sim/jpeg.h"
 #include "sim/progress.h"
@@ -106,6 +109,13 @@ int main(int argc, char** argv) {
   int64_t hull_kept = 0, hull_truth = 0, hull_total = 0;
   Samples sparse_ms;
   int64_t sparse_kept = 0, sparse_total = 0;
+  // Labeling runs on the pipeline path's hull, scored against the truth voxels.
+  const LabelOptions label_options;
+  VolumeLabeler labeler(studio.volume(), label_options);
+  LabelScorer label_scorer(studio.volume(), static_cast<int>(scene->people.size()),
+                           labeler.min_person_voxels(), label_options.birth_frames);
+  Samples label_ms, cc_ms, label_voxels;
+  int label_events[4] = {0, 0, 0, 0};
   std::vector<ColourDistortionSegmenter*> sparse_segs;
   for (auto& p : sparse) sparse_segs.push_back(p.get());
 
@@ -201,6 +211,21 @@ int main(int argc, char** argv) {
     if (!carver.CarveFromImages(sparse_segs, decoded, &sparse_hull).ok()) return 1;
     sparse_ms.Add(MsSince(t0));
     sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
+    {
+      LabeledFrame labeled;
+      t0 = Clock::now();
+      if (!labeler.Label(sparse_hull, f, static_cast<int64_t>(f * 1e6 / scene->fps), &labeled).ok()) {
+        return 1;
+      }
+      label_ms.Add(MsSince(t0));
+      Components cc;
+      t0 = Clock::now();
+      ConnectedComponents6(studio.volume(), sparse_hull.voxels, nullptr, &cc);
+      cc_ms.Add(MsSince(t0));
+      label_voxels.Add(static_cast<double>(sparse_hull.voxels.size()));
+      label_scorer.AddFrame(sparse_hull, vox, labeled.voxel_track);
+      for (const LabelEvent& e : labeled.events) ++label_events[e.kind];
+    }
     for (const auto& list : vox.per_person) {
       for (uint32_t idx : list) sparse_kept += sparse_hull.Get(idx);
     }
@@ -296,7 +321,21 @@ int main(int argc, char** argv) {
     sparse_ms.WriteMs(hull, "sparse_segment_and_carve_frame");
     report["hull"] = hull;
   }
-  report["labeling"] = nullptr;
+  {
+    nlohmann::json lj = label_scorer.Finish().ToJson();
+    lj["method"] = "search_type_volume_labeling";
+    lj["search_distance_voxels"] = labeler.search_distance_voxels();
+    lj["min_person_voxels"] = labeler.min_person_voxels();
+    lj["events"] = {{"enter", label_events[LabelEvent::kEnter]},
+                    {"leave", label_events[LabelEvent::kLeave]},
+                    {"contact_start", label_events[LabelEvent::kContactStart]},
+                    {"contact_end", label_events[LabelEvent::kContactEnd]}};
+    lj["hull_voxels_median"] = label_voxels.Median();
+    label_ms.WriteMs(lj, "label_frame");
+    cc_ms.WriteMs(lj, "plain_components_frame");
+    lj["label_to_plain_components_ratio"] = label_ms.Median() / std::max(1e-9, cc_ms.Median());
+    report["labeling"] = lj;
+  }
   report["pose"] = nullptr;
   nlohmann::json timings;
   render_ms.WriteMs(timings, "studio_render_view");
@@ -343,7 +382,17 @@ int main(int argc, char** argv) {
               hj["sparse_segment_and_carve_frame_median_ms"].get<double>(),
               hj["sparse_segment_and_carve_frame_median_ms"].get<double>() /
                   (decode_ms.Median() * views));
-  for (const char* stage : {"labeling", "pose"}) {
+  const nlohmann::json& lj = report["labeling"];
+  std::printf("labeling: voxel accuracy %.4f (plain components %.4f), %lld contact frames: %s "
+              "(plain %s), %d id switches, %d tracks, %d phantom; %.2f ms per frame = %.2fx plain "
+              "components\n",
+              lj["voxel_accuracy"].get<double>(), lj["plain_components_voxel_accuracy"].get<double>(),
+              static_cast<long long>(lj["contact_frames"].get<int64_t>()),
+              lj["contact_voxel_accuracy"].dump().c_str(),
+              lj["plain_components_contact_voxel_accuracy"].dump().c_str(),
+              lj["id_switches"].get<int>(), lj["tracks"].get<int>(), lj["phantom_tracks"].get<int>(),
+              lj["label_frame_median_ms"].get<double>(), lj["label_to_plain_components_ratio"].get<double>());
+  for (const char* stage : {"pose"}) {
     std::printf("%s: %s\n", stage, report[stage].is_null() ? "not built yet" : report[stage].dump().c_str());
   }
   std::printf("report: %s\n", report_path.c_str());

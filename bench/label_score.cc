@@ -6,19 +6,24 @@
 
 namespace voxcap {
 
-LabelScorer::LabelScorer(const Volume& volume, int min_person_voxels, int birth_frames)
-    : volume_(volume), min_voxels_(min_person_voxels), birth_frames_(birth_frames) {}
+LabelScorer::LabelScorer(const Volume& volume, int num_people, int min_person_voxels,
+                         int birth_frames)
+    : volume_(volume), num_people_(num_people), min_voxels_(min_person_voxels),
+      birth_frames_(birth_frames) {}
 
 void LabelScorer::AddFrame(const Hull& hull, const VoxelTruth& truth,
                            const std::vector<int32_t>& labels) {
-  const size_t np = truth.per_person.size();
+  const size_t np = static_cast<size_t>(num_people_);
   Frame fr;
   fr.counts.resize(np);
   fr.body.assign(np, 0);
   fr.cc_right.assign(np, 0);
   // Owner of each hull voxel (0 = none: phantom volume).
   std::vector<int> owner(hull.voxels.size(), 0);
-  for (size_t i = 0; i < hull.voxels.size(); ++i) owner[i] = truth.labels[hull.voxels[i]];
+  for (size_t i = 0; i < hull.voxels.size(); ++i) {
+    owner[i] = truth.labels[hull.voxels[i]];  // the person's 1-based id in the scene
+    if (owner[i] > num_people_) owner[i] = 0;
+  }
   std::map<int, int> seen;
   for (size_t i = 0; i < hull.voxels.size(); ++i) {
     if (labels[i] != 0) seen[labels[i]] = 1;
@@ -51,7 +56,7 @@ void LabelScorer::AddFrame(const Hull& hull, const VoxelTruth& truth,
 
 LabelScore LabelScorer::Finish() const {
   LabelScore s;
-  const size_t np = frames_.empty() ? 0 : frames_[0].body.size();
+  const size_t np = static_cast<size_t>(num_people_);
   s.people = static_cast<int>(np);
   s.frames = static_cast<int64_t>(frames_.size());
   // Which frames are scored for each person: from entering + birth latency on.

@@ -7,7 +7,7 @@
 // Plain 6-connected components are scored beside, with the most generous
 // mapping (each frame's components to people by majority, an oracle identity).
 //
-//   LabelScorer scorer(volume, labeler.min_person_voxels(), birth_frames);
+//   LabelScorer scorer(volume, people, labeler.min_person_voxels(), birth_frames);
 //   scorer.AddFrame(hull, studio.Voxels(truth), labeled.voxel_track);
 //   LabelScore s = scorer.Finish();
 #pragma once
@@ -45,7 +45,8 @@ class LabelScorer {
   // A person "is in" the volume from the first frame with at least
   // `min_person_voxels` of their body carved; the first `birth_frames - 1`
   // frames after that (the designed birth latency) are not scored.
-  LabelScorer(const Volume& volume, int min_person_voxels, int birth_frames);
+  // `num_people`: the scene's people (truth ids 1..num_people).
+  LabelScorer(const Volume& volume, int num_people, int min_person_voxels, int birth_frames);
   void AddFrame(const Hull& hull, const VoxelTruth& truth, const std::vector<int32_t>& labels);
   LabelScore Finish() const;
 
@@ -57,7 +58,7 @@ class LabelScorer {
     bool contact = false;
   };
   Volume volume_;
-  int min_voxels_, birth_frames_;
+  int num_people_, min_voxels_, birth_frames_;
   std::vector<Frame> frames_;
   std::map<int, int> id_life_;  // id -> frames seen
 };

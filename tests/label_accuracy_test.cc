@@ -25,6 +25,7 @@ cv::Mat ThroughJpeg(const cv::Mat& img, int quality) {
 
 struct SceneRun {
   LabelScore score;
+  int enters = 0, leaves = 0, contact_starts = 0;
   double min_pelvis_distance_m = 1e9;
 };
 
@@ -61,7 +62,8 @@ SceneRun RunScene(const std::string& file) {
   const Carver carver(&*table, {});
   const LabelOptions options;
   VolumeLabeler labeler(studio.volume(), options);
-  LabelScorer scorer(studio.volume(), labeler.min_person_voxels(), options.birth_frames);
+  LabelScorer scorer(studio.volume(), static_cast<int>(scene->people.size()),
+                     labeler.min_person_voxels(), options.birth_frames);
   for (int f = 0; f < studio.num_frames(); ++f) {
     const FrameTruth truth = studio.Truth(f);
     for (size_t a = 0; a < truth.people.size(); ++a) {
@@ -87,10 +89,16 @@ SceneRun RunScene(const std::string& file) {
     LabeledFrame out;
     EXPECT_TRUE(labeler.Label(hull, f, static_cast<int64_t>(f * 1e6 / scene->fps), &out).ok());
     scorer.AddFrame(hull, studio.Voxels(truth), out.voxel_track);
+    for (const LabelEvent& e : out.events) {
+      run.enters += e.kind == LabelEvent::kEnter;
+      run.leaves += e.kind == LabelEvent::kLeave;
+      run.contact_starts += e.kind == LabelEvent::kContactStart;
+    }
   }
   run.score = scorer.Finish();
-  std::printf("%s: %s, closest pelvis distance %.2f m\n", file.c_str(),
-              run.score.ToJson().dump().c_str(), run.min_pelvis_distance_m);
+  std::printf("%s: %s, closest pelvis distance %.2f m, events: %d enter, %d leave, %d contact\n",
+              file.c_str(), run.score.ToJson().dump().c_str(), run.min_pelvis_distance_m,
+              run.enters, run.leaves, run.contact_starts);
   return run;
 }
 
@@ -111,6 +119,7 @@ void ExpectTargets(const SceneRun& r, const char* scene) {
 TEST(LabelAccuracy, TwoPeoplePassShoulderToShoulder) {
   const SceneRun r = RunScene("label_cross_two.yaml");
   EXPECT_GT(r.score.contact_frames, 5) << "the scene must bring the two into contact";
+  EXPECT_GE(r.contact_starts, 1);
   ExpectTargets(r, "cross_two");
 }
 
@@ -123,6 +132,8 @@ TEST(LabelAccuracy, FourPeopleCross) {
 TEST(LabelAccuracy, PeopleEnterAndLeave) {
   const SceneRun r = RunScene("label_enter_leave.yaml");
   ExpectTargets(r, "enter_leave");
+  EXPECT_EQ(r.enters, 3);
+  EXPECT_EQ(r.leaves, 2) << "the one who walks out and the one who vanishes";
 }
 
 TEST(LabelAccuracy, PerfumeThreeDancers) {

@@ -1,5 +1,5 @@
 # Labeling: one person walks in from outside the volume and stops, another
-# walks out of it; a third appears in the middle of the room for 2 s.
+# walks out of it; a third appears in the room for 1.7 s.
 name: label_enter_leave
 seed: 24
 fps: 30
@@ -10,11 +10,11 @@ rig:
          hfov_deg: 68, distortion: [-0.12, 0.03, 0, 0, 0], yaw_jitter_deg: 2}
 volume: {min_corner: [-2.1, -2.1, 0], voxel_size_m: 0.035, dims: [120, 120, 56]}
 people:
-  - {name: comer, bvh: mocap/cmu/002_01.bvh, position: [-3.3, 0.6], heading_deg: 0, height_m: 1.75,
+  - {name: comer, bvh: mocap/cmu/002_01.bvh, position: [-3.3, 0.6], heading_deg: -11, height_m: 1.75,
      clothing: {shirt: [0.75, 0.18, 0.15], pants: [0.15, 0.18, 0.35]}}
-  - {name: goer, bvh: mocap/cmu/002_01.bvh, position: [0.2, -0.7], heading_deg: 0, height_m: 1.7,
+  - {name: goer, bvh: mocap/cmu/002_01.bvh, position: [0.2, -0.7], heading_deg: -11, height_m: 1.7,
      build: heavy, clothing: {shirt: [0.2, 0.6, 0.3], pants: [0.3, 0.3, 0.3]}}
-  - {name: visitor, bvh: mocap/cmu/131_03.bvh, position: [0.3, 1.2], height_m: 1.6, present: [1.0, 3.0],
+  - {name: visitor, bvh: mocap/cmu/131_03.bvh, position: [0.3, 1.2], height_m: 1.6, present: [0.8, 2.5],
      clothing: {shirt: [0.9, 0.8, 0.2], pants: [0.2, 0.2, 0.2]}}
 lighting: {drift: 0.25, period_s: 3.0}
 shadows: {strength: 0.45, softness_m: 0.25}
