@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
-#include <unordered_map>
 
 #include <Eigen/Dense>
 
@@ -75,13 +74,30 @@ struct VolumeLabeler::Track {
   Eigen::Vector3i lo, hi;
 };
 
+namespace {
+
+struct Node {  // a breadth-first frontier entry: voxel index and its coordinates
+  uint32_t v;
+  uint16_t x, y, z;
+};
+
+constexpr int32_t kUnlabeledClass = 0x7fffffff;
+
+}  // namespace
+
 struct VolumeLabeler::Workspace {
   std::vector<int32_t> grid;            // dense: label of a voxel, 0 = none
   std::vector<uint64_t> domain;         // occupied at t - 1 or t
   std::vector<uint64_t> prev_occupancy;
   std::vector<uint32_t> prev_voxels;
   std::vector<int32_t> prev_labels;
-  std::vector<uint32_t> frontier, next, touched;
+  std::vector<Eigen::Matrix<uint16_t, 3, 1>> coord, prev_coord;  // voxel coordinates
+  std::vector<int32_t> lab, cls;
+  std::vector<Track*> by_label;
+  Components parts;
+  std::vector<Node> frontier, next;
+  std::vector<uint32_t> touched;
+  std::vector<int32_t> scratch;
   std::set<std::pair<int, int>> contacts;  // public ids, first < second
 };
 
@@ -115,18 +131,33 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   const std::vector<uint32_t>& vox = hull.voxels;
   const size_t n = vox.size();
 
-  // 1. Search type volume labeling: breadth-first from every labeled voxel of
-  // t - 1 through voxels occupied at t - 1 or t, at most tv_ steps.
-  w.domain.resize(hull.occupancy.size());
-  for (size_t k = 0; k < hull.occupancy.size(); ++k) {
-    w.domain[k] = hull.occupancy[k] | w.prev_occupancy[k];
+  // Coordinates of this frame's voxels, one division per row (the list ascends).
+  std::vector<Eigen::Matrix<uint16_t, 3, 1>>& coord = w.coord;
+  coord.resize(n);
+  {
+    int64_t row_start = -1;
+    uint16_t y = 0, z = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const int64_t v = vox[i];
+      if (row_start < 0 || v >= row_start + nx) {
+        const int64_t row = v / nx;
+        row_start = row * nx;
+        y = static_cast<uint16_t>(row % ny);
+        z = static_cast<uint16_t>(row / ny);
+      }
+      coord[i] = {static_cast<uint16_t>(v - row_start), y, z};
+    }
   }
-  auto in_domain = [&](int64_t v) { return (w.domain[v >> 6] >> (v & 63)) & 1; };
+  // Labels -> tracks (labels are small integers handed out in order).
+  std::vector<Track*>& by_label = w.by_label;
+  by_label.assign(static_cast<size_t>(next_label_), nullptr);
+  for (auto& t : tracks_) by_label[t->label] = t.get();
+
   // Predictions for this frame (every live track, seen or not). With motion
   // compensation the previous frame's voxels of a track seen last frame are
   // moved by its predicted floor motion (whole voxels) before the search, so
   // two people passing each other are compared where they are now.
-  std::unordered_map<int, Eigen::Vector2i> shift;
+  std::vector<Eigen::Vector2i> shift(static_cast<size_t>(next_label_), Eigen::Vector2i::Zero());
   for (auto& t : tracks_) {
     if (t->id == 0) continue;
     t->kf.Predict(dt, options_.accel_sigma);
@@ -136,113 +167,189 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
                                         static_cast<int>(std::lround(d.y())));
     }
   }
-  w.frontier.clear();
+
+  // 1. Search type volume labeling: breadth-first from every labeled voxel of
+  // t - 1 through voxels occupied at t - 1 or t, at most tv_ steps.
+  w.domain.resize(hull.occupancy.size());
+  for (size_t k = 0; k < hull.occupancy.size(); ++k) {
+    w.domain[k] = hull.occupancy[k] | w.prev_occupancy[k];
+  }
+  std::vector<Node>& frontier = w.frontier;
+  std::vector<Node>& next = w.next;
+  frontier.clear();
   w.touched.clear();
   for (size_t i = 0; i < w.prev_voxels.size(); ++i) {
     const int32_t l = w.prev_labels[i];
-    if (l == 0) continue;
+    if (l == 0 || !by_label[l]) continue;
+    Eigen::Matrix<uint16_t, 3, 1> c = w.prev_coord[i];
+    const Eigen::Vector2i d = shift[l];
     int64_t v = w.prev_voxels[i];
-    if (auto it = shift.find(l); it != shift.end() && it->second != Eigen::Vector2i::Zero()) {
-      const int x = static_cast<int>(v % nx) + it->second.x();
-      const int y = static_cast<int>((v / nx) % ny) + it->second.y();
+    if (d != Eigen::Vector2i::Zero()) {
+      const int x = c.x() + d.x(), y = c.y() + d.y();
       if (x < 0 || y < 0 || x >= nx || y >= ny) continue;
-      v = volume_.Index(x, y, static_cast<int>(v / sz));
+      c.x() = static_cast<uint16_t>(x);
+      c.y() = static_cast<uint16_t>(y);
+      v = volume_.Index(x, y, c.z());
       w.domain[v >> 6] |= uint64_t{1} << (v & 63);
     }
     if (w.grid[v] != 0) continue;
     w.grid[v] = l;
-    w.frontier.push_back(static_cast<uint32_t>(v));
     w.touched.push_back(static_cast<uint32_t>(v));
   }
-  for (int depth = 0; depth < tv_ && !w.frontier.empty(); ++depth) {
-    w.next.clear();
-    for (const uint32_t v32 : w.frontier) {
-      const int64_t v = v32;  // signed: the "no neighbour" marker below is -1
-      const int32_t l = w.grid[v];
-      const int x = static_cast<int>(v % nx), y = static_cast<int>((v / nx) % ny);
-      const int z = static_cast<int>(v / sz);
-      const int64_t nb[6] = {x > 0 ? v - 1 : -1,      x + 1 < nx ? v + 1 : -1,
-                             y > 0 ? v - sy : -1,     y + 1 < ny ? v + sy : -1,
-                             z > 0 ? v - sz : -1,     z + 1 < nz ? v + sz : -1};
-      for (int64_t u : nb) {
-        if (u < 0 || w.grid[u] != 0 || !in_domain(u)) continue;
-        w.grid[u] = l;
-        w.next.push_back(static_cast<uint32_t>(u));
-        w.touched.push_back(static_cast<uint32_t>(u));
-      }
+  const uint64_t* domain = w.domain.data();
+  int32_t* grid = w.grid.data();
+  auto visit = [&](int64_t u, int x, int y, int z, int32_t l) {
+    if (grid[u] != 0 || !((domain[u >> 6] >> (u & 63)) & 1)) return;
+    grid[u] = l;
+    next.push_back({static_cast<uint32_t>(u), static_cast<uint16_t>(x), static_cast<uint16_t>(y),
+                    static_cast<uint16_t>(z)});
+    w.touched.push_back(static_cast<uint32_t>(u));
+  };
+  // The search proper starts one step out: voxels of the domain that are not
+  // seeds but touch one take its label (distance 1). Seeds deep inside a body
+  // are never expanded; most voxels of a frame are seeds, so this visits the
+  // new voxels and their faces only (the plain multi-source search gives the
+  // same distances; ties between two labels may break the other way).
+  auto first_step = [&](int64_t v, int x, int y, int z) {
+    if (grid[v] != 0) return;
+    int32_t l = 0;
+    if (x > 0 && grid[v - 1] > 0) l = grid[v - 1];
+    else if (x + 1 < nx && grid[v + 1] > 0) l = grid[v + 1];
+    else if (y > 0 && grid[v - sy] > 0) l = grid[v - sy];
+    else if (y + 1 < ny && grid[v + sy] > 0) l = grid[v + sy];
+    else if (z > 0 && grid[v - sz] > 0) l = grid[v - sz];
+    else if (z + 1 < nz && grid[v + sz] > 0) l = grid[v + sz];
+    if (l == 0) return;
+    frontier.push_back({static_cast<uint32_t>(v), static_cast<uint16_t>(x), static_cast<uint16_t>(y),
+                        static_cast<uint16_t>(z)});
+  };
+  if (tv_ > 0) {
+    for (size_t i = 0; i < n; ++i) first_step(vox[i], coord[i].x(), coord[i].y(), coord[i].z());
+    for (size_t i = 0; i < w.prev_voxels.size(); ++i) {
+      const Eigen::Matrix<uint16_t, 3, 1>& c = w.prev_coord[i];
+      first_step(w.prev_voxels[i], c.x(), c.y(), c.z());
     }
-    w.frontier.swap(w.next);
   }
-  std::vector<int32_t> lab(n);
-  for (size_t i = 0; i < n; ++i) lab[i] = w.grid[vox[i]];
-  for (uint32_t v : w.touched) w.grid[v] = 0;
-
-  std::unordered_map<int, Track*> by_label;
-  for (auto& t : tracks_) by_label[t->label] = t.get();
-  for (size_t i = 0; i < n; ++i) {
-    if (lab[i] != 0 && !by_label.count(lab[i])) lab[i] = 0;  // a label that has ended
+  // Label the first step only now, so it did not depend on the scan order.
+  for (const Node& nd : frontier) {
+    const int64_t v = nd.v;
+    const int x = nd.x, y = nd.y, z = nd.z;
+    int32_t l = 0;
+    if (x > 0 && grid[v - 1] > 0) l = grid[v - 1];
+    else if (x + 1 < nx && grid[v + 1] > 0) l = grid[v + 1];
+    else if (y > 0 && grid[v - sy] > 0) l = grid[v - sy];
+    else if (y + 1 < ny && grid[v + sy] > 0) l = grid[v + sy];
+    else if (z > 0 && grid[v - sz] > 0) l = grid[v - sz];
+    else if (z + 1 < nz && grid[v + sz] > 0) l = grid[v + sz];
+    w.scratch.push_back(l);
   }
+  for (size_t k = 0; k < frontier.size(); ++k) {
+    grid[frontier[k].v] = w.scratch[k];
+    w.touched.push_back(frontier[k].v);
+  }
+  w.scratch.clear();
+  for (int depth = 1; depth < tv_ && !frontier.empty(); ++depth) {
+    next.clear();
+    for (const Node& nd : frontier) {
+      const int64_t v = nd.v;
+      const int x = nd.x, y = nd.y, z = nd.z;
+      const int32_t l = grid[v];
+      if (x > 0) visit(v - 1, x - 1, y, z, l);
+      if (x + 1 < nx) visit(v + 1, x + 1, y, z, l);
+      if (y > 0) visit(v - sy, x, y - 1, z, l);
+      if (y + 1 < ny) visit(v + sy, x, y + 1, z, l);
+      if (z > 0) visit(v - sz, x, y, z - 1, l);
+      if (z + 1 < nz) visit(v + sz, x, y, z + 1, l);
+    }
+    frontier.swap(next);
+  }
+  std::vector<int32_t>& lab = w.lab;
+  lab.resize(n);
+  for (size_t i = 0; i < n; ++i) lab[i] = grid[vox[i]];
+  for (uint32_t v : w.touched) grid[v] = 0;
 
-  // 2. Outlier elimination: fragments of a label cut off from its main body.
+  // 2. One component pass over this frame: the parts of every label (for
+  // outlier elimination) and the components of unlabeled voxels (detection).
   // The dense grid holds this frame's labels while neighbours are looked up.
-  for (size_t i = 0; i < n; ++i) w.grid[vox[i]] = lab[i];
+  for (size_t i = 0; i < n; ++i) grid[vox[i]] = lab[i];
+  std::vector<int32_t>& cls = w.cls;
+  cls.resize(n);
+  for (size_t i = 0; i < n; ++i) cls[i] = lab[i] ? lab[i] : kUnlabeledClass;
+  Components& parts = w.parts;
+  ConnectedComponents6(volume_, vox, cls.data(), &parts);
   {
-    Components parts;
-    ConnectedComponents6(volume_, vox, lab.data(), &parts);
-    std::unordered_map<int, int> main_part;  // label -> its largest component
-    for (size_t i = 0; i < n; ++i) {
-      if (lab[i] == 0) continue;
-      int& m = main_part[lab[i]];
-      if (m == 0 || parts.size[parts.label[i]] > parts.size[m]) m = parts.label[i];
-    }
-    // Bounding boxes of the parts, to tell a limb the carving cut off (near its
-    // body: kept) from a stray piece far from it (dropped).
-    std::vector<Eigen::Vector3i> lo(parts.count + 1, volume_.dims), hi(parts.count + 1, Eigen::Vector3i(-1, -1, -1));
-    for (size_t i = 0; i < n; ++i) {
-      if (lab[i] == 0) continue;
-      const Eigen::Vector3i c = volume_.Coord(vox[i]);
-      lo[parts.label[i]] = lo[parts.label[i]].cwiseMin(c);
-      hi[parts.label[i]] = hi[parts.label[i]].cwiseMax(c);
-    }
-    std::vector<std::vector<uint32_t>> members(parts.count + 1);
+    std::vector<int> main_part(static_cast<size_t>(next_label_), 0);  // label -> largest part
+    std::vector<int32_t> part_label(parts.count + 1, 0);
     for (size_t i = 0; i < n; ++i) {
       if (lab[i] == 0) continue;
       const int c = parts.label[i];
-      const int m = main_part[lab[i]];
-      if (c == m) continue;
-      const double limit = std::min<double>(min_voxels_, options_.fragment_fraction * parts.size[m]);
-      if (parts.size[c] < limit) members[c].push_back(static_cast<uint32_t>(i));
+      part_label[c] = lab[i];
+      int& m = main_part[lab[i]];
+      if (m == 0 || parts.size[c] > parts.size[m]) m = c;
     }
+    // Bounding boxes of the parts, to tell a limb the carving cut off (near its
+    // body: kept) from a stray piece far from it (dropped).
+    std::vector<Eigen::Matrix<uint16_t, 3, 1>> lo(parts.count + 1), hi(parts.count + 1);
     for (int c = 1; c <= parts.count; ++c) {
-      if (members[c].empty()) continue;
-      const int own = lab[members[c][0]];
-      std::unordered_map<int, int> touching;
-      for (uint32_t i : members[c]) {
-        const int64_t v = vox[i];
-        const int x = static_cast<int>(v % nx), y = static_cast<int>((v / nx) % ny);
-        const int z = static_cast<int>(v / sz);
-        const int64_t nb[6] = {x > 0 ? v - 1 : -1,  x + 1 < nx ? v + 1 : -1,
-                               y > 0 ? v - sy : -1, y + 1 < ny ? v + sy : -1,
-                               z > 0 ? v - sz : -1, z + 1 < nz ? v + sz : -1};
-        for (int64_t u : nb) {
-          if (u >= 0 && w.grid[u] != 0 && w.grid[u] != own) ++touching[w.grid[u]];
+      lo[c].setConstant(0xffff);
+      hi[c].setZero();
+    }
+    for (size_t i = 0; i < n; ++i) {
+      const int c = parts.label[i];
+      lo[c] = lo[c].cwiseMin(coord[i]);
+      hi[c] = hi[c].cwiseMax(coord[i]);
+    }
+    std::vector<uint8_t> fragment(parts.count + 1, 0);
+    bool any = false;
+    for (int c = 1; c <= parts.count; ++c) {
+      const int l = part_label[c];
+      if (l == 0 || main_part[l] == c) continue;
+      const double limit =
+          std::min<double>(min_voxels_, options_.fragment_fraction * parts.size[main_part[l]]);
+      if (parts.size[c] < limit) fragment[c] = 1, any = true;
+    }
+    if (any) {
+      std::vector<std::vector<uint32_t>> members(parts.count + 1);
+      for (size_t i = 0; i < n; ++i) {
+        if (fragment[parts.label[i]]) members[parts.label[i]].push_back(static_cast<uint32_t>(i));
+      }
+      for (int c = 1; c <= parts.count; ++c) {
+        if (members[c].empty()) continue;
+        const int own = part_label[c];
+        std::vector<std::pair<int, int>> touching;  // label, faces
+        for (uint32_t i : members[c]) {
+          const int64_t v = vox[i];
+          const int x = coord[i].x(), y = coord[i].y(), z = coord[i].z();
+          const int64_t nb[6] = {x > 0 ? v - 1 : -1,  x + 1 < nx ? v + 1 : -1,
+                                 y > 0 ? v - sy : -1, y + 1 < ny ? v + sy : -1,
+                                 z > 0 ? v - sz : -1, z + 1 < nz ? v + sz : -1};
+          for (int64_t u : nb) {
+            if (u < 0 || grid[u] == 0 || grid[u] == own) continue;
+            auto it = std::find_if(touching.begin(), touching.end(),
+                                   [&](const auto& p) { return p.first == grid[u]; });
+            if (it == touching.end()) {
+              touching.push_back({grid[u], 1});
+            } else {
+              ++it->second;
+            }
+          }
         }
-      }
-      int best = 0, best_count = 0;
-      for (const auto& [l, count] : touching) {
-        if (count > best_count || (count == best_count && l < best)) best = l, best_count = count;
-      }
-      if (best == 0) {
-        // Touching nobody: within T_v of its main body's box it is a limb the
-        // carving cut off (kept), farther away an outlier.
-        const int m = main_part[own];
-        const bool near = ((lo[c].array() - tv_) <= hi[m].array()).all() &&
-                          ((hi[c].array() + tv_) >= lo[m].array()).all();
-        if (near) continue;
-      }
-      for (uint32_t i : members[c]) {
-        lab[i] = best;
-        w.grid[vox[i]] = best;
+        int best = 0, best_count = 0;
+        for (const auto& [l, count] : touching) {
+          if (count > best_count || (count == best_count && l < best)) best = l, best_count = count;
+        }
+        if (best == 0) {
+          // Touching nobody: within T_v of its main body's box it is a limb the
+          // carving cut off (kept), farther away an outlier.
+          const int m = main_part[own];
+          const bool near = ((lo[c].cast<int>().array() - tv_) <= hi[m].cast<int>().array()).all() &&
+                            ((hi[c].cast<int>().array() + tv_) >= lo[m].cast<int>().array()).all();
+          if (near) continue;
+        }
+        for (uint32_t i : members[c]) {
+          lab[i] = best;
+          grid[vox[i]] = best;
+        }
       }
     }
   }
@@ -250,40 +357,47 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   // 3. Detection: unlabeled components. A big one inside the gate of a track
   // that lost its voxels takes that track back; otherwise it is a candidate.
   {
-    std::vector<int32_t> unl(n);
-    for (size_t i = 0; i < n; ++i) unl[i] = lab[i] == 0 ? 1 : 0;
-    Components cc;
-    ConnectedComponents6(volume_, vox, unl.data(), &cc);
-    std::vector<Eigen::Vector2d> centre(cc.count + 1, Eigen::Vector2d::Zero());
-    for (size_t i = 0; i < n; ++i) {
-      if (cc.label[i]) centre[cc.label[i]] += volume_.Center(static_cast<int64_t>(vox[i])).head<2>();
-    }
-    std::vector<int> assign(cc.count + 1, 0);
-    std::set<int> taken;
-    for (int c = 1; c <= cc.count; ++c) {
-      if (cc.size[c] < min_voxels_) continue;
-      centre[c] /= cc.size[c];
-      Track* best = nullptr;
-      double best_d2 = options_.gate_chi2;
-      for (auto& t : tracks_) {
-        if (t->id == 0 || t->missing == 0 || taken.count(t->label)) continue;
-        const double d2 = t->kf.Distance2(centre[c], options_.position_sigma_m);
-        if (d2 <= best_d2) best = t.get(), best_d2 = d2;
+    std::vector<Eigen::Vector2d> centre(parts.count + 1, Eigen::Vector2d::Zero());
+    bool any = false;
+    for (int c = 1; c <= parts.count; ++c) any |= parts.size[c] >= min_voxels_;
+    std::vector<int> assign(parts.count + 1, 0);
+    if (any) {
+      for (size_t i = 0; i < n; ++i) {
+        if (cls[i] != kUnlabeledClass || lab[i] != 0) continue;
+        centre[parts.label[i]] += Eigen::Vector2d(coord[i].x() + 0.5, coord[i].y() + 0.5);
       }
-      if (best) {
-        taken.insert(best->label);
-        assign[c] = best->label;
-      } else {
-        auto t = std::make_unique<Track>();
-        t->label = next_label_++;
-        t->first_seen = frame;
-        assign[c] = t->label;
-        by_label[t->label] = t.get();
-        tracks_.push_back(std::move(t));
+      std::vector<int> taken;
+      for (int c = 1; c <= parts.count; ++c) {
+        if (parts.size[c] < min_voxels_ || centre[c] == Eigen::Vector2d::Zero()) continue;
+        const Eigen::Vector2d floor =
+            volume_.min_corner.head<2>() + volume_.voxel_size * centre[c] / parts.size[c];
+        Track* best = nullptr;
+        double best_d2 = options_.gate_chi2;
+        for (auto& t : tracks_) {
+          if (t->id == 0 || t->missing == 0 ||
+              std::find(taken.begin(), taken.end(), t->label) != taken.end()) {
+            continue;
+          }
+          const double d2 = t->kf.Distance2(floor, options_.position_sigma_m);
+          if (d2 <= best_d2) best = t.get(), best_d2 = d2;
+        }
+        if (best) {
+          taken.push_back(best->label);
+          assign[c] = best->label;
+        } else {
+          auto t = std::make_unique<Track>();
+          t->label = next_label_++;
+          t->first_seen = frame;
+          assign[c] = t->label;
+          by_label.push_back(t.get());
+          tracks_.push_back(std::move(t));
+        }
       }
-    }
-    for (size_t i = 0; i < n; ++i) {
-      if (cc.label[i] && assign[cc.label[i]]) lab[i] = assign[cc.label[i]];
+      for (size_t i = 0; i < n; ++i) {
+        if (lab[i] == 0 && cls[i] == kUnlabeledClass && assign[parts.label[i]]) {
+          lab[i] = assign[parts.label[i]];
+        }
+      }
     }
   }
 
@@ -297,11 +411,18 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   for (size_t i = 0; i < n; ++i) {
     if (lab[i] == 0) continue;
     Track* t = by_label[lab[i]];
-    const Eigen::Vector3i c = volume_.Coord(vox[i]);
+    const Eigen::Vector3i c = coord[i].cast<int>();
     ++t->voxels;
-    t->sum += volume_.Center(c);
+    t->sum += c.cast<double>();
     t->lo = t->lo.cwiseMin(c);
     t->hi = t->hi.cwiseMax(c);
+  }
+  for (auto& t : tracks_) {
+    // Voxel-index sums to world centres.
+    if (t->voxels) {
+      t->sum = t->voxels * volume_.min_corner +
+               volume_.voxel_size * (t->sum.array() + 0.5 * t->voxels).matrix();
+    }
   }
   out->frame = frame;
   out->events.clear();
@@ -331,19 +452,17 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   for (int l : ended) {
     Track* t = by_label[l];
     if (t->id != 0) out->events.push_back({LabelEvent::kLeave, t->last_seen, t->id, 0});
+    by_label[l] = nullptr;
   }
   if (!ended.empty()) {
-    std::set<int> gone(ended.begin(), ended.end());
     for (size_t i = 0; i < n; ++i) {
-      if (lab[i] && gone.count(lab[i])) lab[i] = 0;
+      if (lab[i] && !by_label[lab[i]]) lab[i] = 0;
     }
-    std::erase_if(tracks_, [&](const std::unique_ptr<Track>& t) { return gone.count(t->label) > 0; });
-    by_label.clear();
-    for (auto& t : tracks_) by_label[t->label] = t.get();
+    std::erase_if(tracks_, [&](const std::unique_ptr<Track>& t) { return by_label[t->label] == nullptr; });
   }
 
   // 5. Output, contact events, and the state the next frame starts from.
-  for (uint32_t v : vox) w.grid[v] = 0;
+  for (uint32_t v : vox) grid[v] = 0;
   out->voxel_track.assign(n, 0);
   out->candidates = 0;
   for (auto& t : tracks_) out->candidates += t->id == 0;
@@ -351,29 +470,33 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
     if (lab[i] == 0) continue;
     const int id = by_label[lab[i]]->id;
     out->voxel_track[i] = id;
-    w.grid[vox[i]] = id;
+    grid[vox[i]] = id;
   }
-  std::set<std::pair<int, int>> contacts;
+  std::vector<std::pair<int, int>> contacts;
   for (size_t i = 0; i < n; ++i) {
     const int a = out->voxel_track[i];
     if (a == 0) continue;
     const int64_t v = vox[i];
-    const int x = static_cast<int>(v % nx), y = static_cast<int>((v / nx) % ny);
-    const int z = static_cast<int>(v / sz);
-    const int64_t nb[3] = {x + 1 < nx ? v + 1 : -1, y + 1 < ny ? v + sy : -1, z + 1 < nz ? v + sz : -1};
-    for (int64_t u : nb) {
-      const int b = u >= 0 ? w.grid[u] : 0;
-      if (b != 0 && b != a) contacts.insert({std::min(a, b), std::max(a, b)});
+    const int x = coord[i].x(), y = coord[i].y(), z = coord[i].z();
+    const int b[3] = {x + 1 < nx ? grid[v + 1] : 0, y + 1 < ny ? grid[v + sy] : 0,
+                      z + 1 < nz ? grid[v + sz] : 0};
+    for (int k = 0; k < 3; ++k) {
+      if (b[k] == 0 || b[k] == a) continue;
+      const std::pair<int, int> c{std::min(a, b[k]), std::max(a, b[k])};
+      if (std::find(contacts.begin(), contacts.end(), c) == contacts.end()) contacts.push_back(c);
     }
   }
-  for (uint32_t v : vox) w.grid[v] = 0;
+  for (uint32_t v : vox) grid[v] = 0;
+  std::sort(contacts.begin(), contacts.end());
   for (const auto& c : contacts) {
     if (!w.contacts.count(c)) out->events.push_back({LabelEvent::kContactStart, frame, c.first, c.second});
   }
   for (const auto& c : w.contacts) {
-    if (!contacts.count(c)) out->events.push_back({LabelEvent::kContactEnd, frame, c.first, c.second});
+    if (!std::binary_search(contacts.begin(), contacts.end(), c)) {
+      out->events.push_back({LabelEvent::kContactEnd, frame, c.first, c.second});
+    }
   }
-  w.contacts = std::move(contacts);
+  w.contacts = std::set<std::pair<int, int>>(contacts.begin(), contacts.end());
   for (auto& t : tracks_) {
     if (t->id == 0 || t->voxels == 0) continue;
     TrackState s;
@@ -391,7 +514,8 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   std::sort(out->tracks.begin(), out->tracks.end(),
             [](const TrackState& a, const TrackState& b) { return a.id < b.id; });
   w.prev_voxels = vox;
-  w.prev_labels = std::move(lab);
+  w.prev_coord.swap(w.coord);
+  w.prev_labels.swap(lab);
   w.prev_occupancy = hull.occupancy;
   have_prev_ = true;
   prev_time_us_ = timestamp_us;
