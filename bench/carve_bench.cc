@@ -4,6 +4,7 @@
 //   - segmentation + carving of an 8-view frame set against decoding its 8 JPEGs;
 //   - scaling with views (4, 8, 16), resolution (VGA, 720p) and voxel size.
 // Run: build/bench/carve_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
+#include <chrono>
 #include <map>
 #include <tuple>
 
@@ -216,6 +217,38 @@ BENCHMARK(BM_CarveScaling)
     ->Args({8, 1280, 35})
     ->Args({8, 640, 30})
     ->Args({8, 640, 20})
+    ->Unit(benchmark::kMillisecond);
+
+// Scaling of the pipeline's path (sparse segmentation + carving) with views and
+// resolution, against decoding the same JPEGs, one frame set (background
+// update off, so repeating the frame does not drift the model).
+void BM_SparseScaling(benchmark::State& state) {
+  OneThread();
+  const Setup& s = Get(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), 35);
+  std::vector<cv::Mat> images;
+  for (const auto& j : s.jpegs) images.push_back(*DecodeJpeg(j.data(), j.size()));
+  std::vector<ColourDistortionSegmenter*> segs;
+  for (const auto& p : s.frozen) segs.push_back(static_cast<ColourDistortionSegmenter*>(p.get()));
+  Carver carver(s.table.get(), {});
+  Hull hull;
+  for (auto _ : state) {
+    if (!carver.CarveFromImages(segs, images, &hull).ok()) std::abort();
+  }
+  // The decode of the same views, timed here so the ratio is from this run.
+  const auto t0 = std::chrono::steady_clock::now();
+  constexpr int kReps = 20;
+  for (int r = 0; r < kReps; ++r) {
+    for (const auto& j : s.jpegs) benchmark::DoNotOptimize(DecodeJpeg(j.data(), j.size()));
+  }
+  state.counters["decode_ms"] =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / kReps;
+}
+BENCHMARK(BM_SparseScaling)
+    ->ArgNames({"views", "width"})
+    ->Args({4, 640})
+    ->Args({8, 640})
+    ->Args({16, 640})
+    ->Args({8, 1280})
     ->Unit(benchmark::kMillisecond);
 
 void BM_CarveTwoThreads(benchmark::State& state) {

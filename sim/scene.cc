@@ -258,6 +258,10 @@ StatusOr<SceneSpec> ParseScene(const std::string& text, const std::string& name,
     if (!(p.speed > 0 && p.speed < 100)) return r.Error(n["speed"], f + "speed", "must be > 0");
     VOXCAP_RETURN_IF_ERROR(r.Get(n, "loop", f + "loop", &p.loop));
     VOXCAP_RETURN_IF_ERROR(r.Get(n, "keep_world", f + "keep_world", &p.keep_world));
+    VOXCAP_RETURN_IF_ERROR(r.Get(n, "elevation_m", f + "elevation_m", &p.elevation_m));
+    if (!(std::abs(p.elevation_m) <= 3)) {
+      return r.Error(n["elevation_m"], f + "elevation_m", "must be within +-3 m");
+    }
     std::string build = "average";
     VOXCAP_RETURN_IF_ERROR(r.Get(n, "build", f + "build", &build));
     StatusOr<Build> b = ParseBuild(build);

@@ -34,6 +34,7 @@ struct PersonSpec {
   // one world frame): `position` then shifts it and `heading_deg` turns it
   // about the world origin, instead of placing the first pelvis position.
   bool keep_world = false;
+  double elevation_m = 0;            // raise (or lower) the whole motion, e.g. a seat without a chair
   double enter_s = -1e9;             // present in the room from ...
   double leave_s = 1e9;              // ... until (seconds of scene time)
 };

@@ -151,6 +151,7 @@ StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
     const Eigen::Vector3d f0 = FacingDirection(b0);
     const double scale = p.height_m > 0 ? p.height_m / clip.height_m : 1.0;
     Eigen::Affine3d t = Eigen::Affine3d::Identity();
+    t.translate(Eigen::Vector3d(0, 0, p.elevation_m));
     if (p.keep_world) {
       // Shift, turn about the origin, rescale about the first pelvis position.
       const Eigen::Vector3d pelvis(b0[kPelvis].x(), b0[kPelvis].y(), 0);

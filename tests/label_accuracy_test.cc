@@ -136,6 +136,11 @@ TEST(LabelAccuracy, PeopleEnterAndLeave) {
   EXPECT_EQ(r.leaves, 2) << "the one who walks out and the one who vanishes";
 }
 
+TEST(LabelAccuracy, WalkingPastASeatedPerson) {
+  const SceneRun r = RunScene("label_walk_past_seated.yaml");
+  ExpectTargets(r, "walk_past_seated");
+}
+
 TEST(LabelAccuracy, PerfumeThreeDancers) {
   const SceneRun r = RunScene("label_perfume.yaml");
   ExpectTargets(r, "perfume");
