@@ -86,7 +86,9 @@ constexpr int32_t kUnlabeledClass = 0x7fffffff;
 }  // namespace
 
 struct VolumeLabeler::Workspace {
-  std::vector<int32_t> grid;            // dense: label of a voxel, 0 = none
+  // Dense label of a voxel (0 = none), 16 bits (labels are recycled): half
+  // the memory of 32 per session (2.5 MB at 30 mm); no speed change measured.
+  std::vector<uint16_t> grid;
   std::vector<uint64_t> domain;         // occupied at t - 1 or t
   std::vector<uint64_t> prev_occupancy;
   std::vector<uint32_t> prev_voxels;
@@ -111,6 +113,16 @@ VolumeLabeler::VolumeLabeler(const Volume& volume, const LabelOptions& options)
 }
 
 VolumeLabeler::~VolumeLabeler() = default;
+
+int VolumeLabeler::NewLabel() {
+  if (!free_labels_.empty()) {
+    const int l = free_labels_.back();
+    free_labels_.pop_back();
+    return l;
+  }
+  if (next_label_ > 0xffff) return 0;  // 65535 live tracks and candidates: no more
+  return next_label_++;
+}
 
 Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_us,
                             LabeledFrame* out) {
@@ -193,14 +205,14 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
       w.domain[v >> 6] |= uint64_t{1} << (v & 63);
     }
     if (w.grid[v] != 0) continue;
-    w.grid[v] = l;
+    w.grid[v] = static_cast<uint16_t>(l);
     w.touched.push_back(static_cast<uint32_t>(v));
   }
   const uint64_t* domain = w.domain.data();
-  int32_t* grid = w.grid.data();
+  uint16_t* grid = w.grid.data();
   auto visit = [&](int64_t u, int x, int y, int z, int32_t l) {
     if (grid[u] != 0 || !((domain[u >> 6] >> (u & 63)) & 1)) return;
-    grid[u] = l;
+    grid[u] = static_cast<uint16_t>(l);
     next.push_back({static_cast<uint32_t>(u), static_cast<uint16_t>(x), static_cast<uint16_t>(y),
                     static_cast<uint16_t>(z)});
     w.touched.push_back(static_cast<uint32_t>(u));
@@ -244,7 +256,7 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
     w.scratch.push_back(l);
   }
   for (size_t k = 0; k < frontier.size(); ++k) {
-    grid[frontier[k].v] = w.scratch[k];
+    grid[frontier[k].v] = static_cast<uint16_t>(w.scratch[k]);
     w.touched.push_back(frontier[k].v);
   }
   w.scratch.clear();
@@ -271,7 +283,7 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   // 2. One component pass over this frame: the parts of every label (for
   // outlier elimination) and the components of unlabeled voxels (detection).
   // The dense grid holds this frame's labels while neighbours are looked up.
-  for (size_t i = 0; i < n; ++i) grid[vox[i]] = lab[i];
+  for (size_t i = 0; i < n; ++i) grid[vox[i]] = static_cast<uint16_t>(lab[i]);
   std::vector<int32_t>& cls = w.cls;
   cls.resize(n);
   for (size_t i = 0; i < n; ++i) cls[i] = lab[i] ? lab[i] : kUnlabeledClass;
@@ -348,7 +360,7 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
         }
         for (uint32_t i : members[c]) {
           lab[i] = best;
-          grid[vox[i]] = best;
+          grid[vox[i]] = static_cast<uint16_t>(best);
         }
       }
     }
@@ -384,12 +396,13 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
         if (best) {
           taken.push_back(best->label);
           assign[c] = best->label;
-        } else {
+        } else if (const int l = NewLabel(); l != 0) {
           auto t = std::make_unique<Track>();
-          t->label = next_label_++;
+          t->label = l;
           t->first_seen = frame;
-          assign[c] = t->label;
-          by_label.push_back(t.get());
+          assign[c] = l;
+          if (static_cast<size_t>(l) >= by_label.size()) by_label.resize(l + 1, nullptr);
+          by_label[l] = t.get();
           tracks_.push_back(std::move(t));
         }
       }
@@ -459,6 +472,7 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
       if (lab[i] && !by_label[lab[i]]) lab[i] = 0;
     }
     std::erase_if(tracks_, [&](const std::unique_ptr<Track>& t) { return by_label[t->label] == nullptr; });
+    free_labels_.insert(free_labels_.end(), ended.begin(), ended.end());
   }
 
   // 5. Output, contact events, and the state the next frame starts from.
@@ -470,11 +484,11 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
     if (lab[i] == 0) continue;
     const int id = by_label[lab[i]]->id;
     out->voxel_track[i] = id;
-    grid[vox[i]] = id;
+    if (id != 0) grid[vox[i]] = static_cast<uint16_t>(lab[i]);  // people only
   }
-  std::vector<std::pair<int, int>> contacts;
+  std::vector<std::pair<int, int>> contacts;  // internal labels first, ids below
   for (size_t i = 0; i < n; ++i) {
-    const int a = out->voxel_track[i];
+    const int a = grid[vox[i]];
     if (a == 0) continue;
     const int64_t v = vox[i];
     const int x = coord[i].x(), y = coord[i].y(), z = coord[i].z();
@@ -485,6 +499,10 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
       const std::pair<int, int> c{std::min(a, b[k]), std::max(a, b[k])};
       if (std::find(contacts.begin(), contacts.end(), c) == contacts.end()) contacts.push_back(c);
     }
+  }
+  for (auto& c : contacts) {
+    const int ia = by_label[c.first]->id, ib = by_label[c.second]->id;
+    c = {std::min(ia, ib), std::max(ia, ib)};
   }
   for (uint32_t v : vox) grid[v] = 0;
   std::sort(contacts.begin(), contacts.end());

@@ -101,7 +101,9 @@ class VolumeLabeler {
   LabelOptions options_;
   int tv_ = 7, min_voxels_ = 1000;
   int next_id_ = 1;
-  int next_label_ = 1;  // internal labels: tracks and candidates alike
+  int NewLabel();       // 0 when all 65535 are in use
+  int next_label_ = 1;  // internal labels (16 bit): tracks and candidates alike
+  std::vector<int> free_labels_;
   std::vector<std::unique_ptr<Track>> tracks_;
   std::unique_ptr<Workspace> ws_;
   bool have_prev_ = false;
