@@ -1,0 +1,508 @@
+#include "storage/sqlite_store.h"
+
+#include <sqlite3.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstring>
+#include <deque>
+#include <mutex>
+#include <thread>
+
+namespace voxcap {
+
+Status SqliteOptions::Check() const {
+  if (batch_frames < 1) return InvalidArgumentError("sqlite: batch_frames must be >= 1");
+  if (batch_ms < 0) return InvalidArgumentError("sqlite: batch_ms must be >= 0");
+  if (queue_limit < 1) return InvalidArgumentError("sqlite: queue_limit must be >= 1");
+  return OkStatus();
+}
+
+namespace {
+
+// Version 1 of the schema. Later versions add migration steps after it.
+const char* kSchemaV1 = R"sql(
+CREATE TABLE sessions (
+  id INTEGER PRIMARY KEY,
+  name TEXT NOT NULL,
+  created_us INTEGER NOT NULL,
+  rig TEXT NOT NULL,
+  options TEXT NOT NULL,
+  closed INTEGER NOT NULL DEFAULT 0
+);
+CREATE TABLE frames (
+  session INTEGER NOT NULL REFERENCES sessions(id),
+  frame INTEGER NOT NULL,
+  timestamp_us INTEGER NOT NULL,
+  people INTEGER NOT NULL,
+  timings TEXT NOT NULL,
+  PRIMARY KEY (session, frame)
+) WITHOUT ROWID;
+CREATE TABLE tracks (
+  session INTEGER NOT NULL REFERENCES sessions(id),
+  track INTEGER NOT NULL,
+  first_frame INTEGER NOT NULL, last_frame INTEGER NOT NULL,
+  first_us INTEGER NOT NULL, last_us INTEGER NOT NULL,
+  frames INTEGER NOT NULL,
+  height_m REAL NOT NULL,
+  PRIMARY KEY (session, track)
+) WITHOUT ROWID;
+CREATE TABLE poses (
+  session INTEGER NOT NULL REFERENCES sessions(id),
+  track INTEGER NOT NULL,
+  frame INTEGER NOT NULL,
+  timestamp_us INTEGER NOT NULL,
+  joints BLOB NOT NULL,       -- float32 x y z per joint
+  confidence BLOB NOT NULL,   -- float32 per joint
+  cx REAL NOT NULL, cy REAL NOT NULL, cz REAL NOT NULL,
+  voxels INTEGER NOT NULL,
+  PRIMARY KEY (session, track, frame)
+) WITHOUT ROWID;
+CREATE INDEX poses_by_time ON poses (session, track, timestamp_us);
+CREATE TABLE events (
+  id INTEGER PRIMARY KEY,
+  session INTEGER NOT NULL REFERENCES sessions(id),
+  frame INTEGER NOT NULL,
+  timestamp_us INTEGER NOT NULL,
+  kind TEXT NOT NULL,
+  track INTEGER NOT NULL,
+  other INTEGER NOT NULL
+);
+CREATE INDEX events_by_time ON events (session, timestamp_us);
+)sql";
+
+Status SqlError(sqlite3* db, const std::string& what) {
+  return InternalError("sqlite: " + what + ": " + (db ? sqlite3_errmsg(db) : "no connection"));
+}
+
+// A prepared statement, finalized on destruction.
+class Stmt {
+ public:
+  Stmt() = default;
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  ~Stmt() { sqlite3_finalize(s_); }
+  Status Prepare(sqlite3* db, const char* sql) {
+    sqlite3_finalize(s_);
+    s_ = nullptr;
+    if (sqlite3_prepare_v2(db, sql, -1, &s_, nullptr) != SQLITE_OK) return SqlError(db, sql);
+    return OkStatus();
+  }
+  sqlite3_stmt* get() { return s_; }
+  void Reset() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
+
+ private:
+  sqlite3_stmt* s_ = nullptr;
+};
+
+Status Exec(sqlite3* db, const char* sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+    const std::string m = err ? err : "?";
+    sqlite3_free(err);
+    return InternalError(std::string("sqlite: ") + m);
+  }
+  return OkStatus();
+}
+
+StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(db, sql));
+  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(db, sql);
+  return sqlite3_column_int64(st.get(), 0);
+}
+
+std::string ColumnText(sqlite3_stmt* s, int i) {
+  const unsigned char* t = sqlite3_column_text(s, i);
+  return t ? reinterpret_cast<const char*>(t) : "";
+}
+
+std::vector<float> ColumnFloats(sqlite3_stmt* s, int i) {
+  const int bytes = sqlite3_column_bytes(s, i);
+  std::vector<float> out(static_cast<size_t>(bytes) / sizeof(float));
+  if (!out.empty()) std::memcpy(out.data(), sqlite3_column_blob(s, i), out.size() * sizeof(float));
+  return out;
+}
+
+}  // namespace
+
+struct SqliteStore::Impl {
+  std::string path;
+  SqliteOptions options;
+  sqlite3* writer = nullptr;
+  sqlite3* reader = nullptr;
+  std::mutex write_mu;  // the writer connection
+  std::mutex read_mu;   // the reader connection
+  Stmt ins_frame, ins_pose, upsert_track, ins_event;
+
+  std::mutex mu;  // queue state
+  std::condition_variable cv, space, done;
+  std::deque<FrameRecord> queue;
+  int64_t appended = 0, committed = 0, batches = 0;
+  bool stop = false;
+  Status error;  // first commit failure; every later write returns it
+  std::thread thread;
+
+  ~Impl() {
+    {
+      std::lock_guard<std::mutex> l(mu);
+      stop = true;
+    }
+    cv.notify_all();
+    if (thread.joinable()) thread.join();
+    sqlite3_close_v2(writer);
+    sqlite3_close_v2(reader);
+  }
+
+  Status PrepareWriter() {
+    VOXCAP_RETURN_IF_ERROR(ins_frame.Prepare(
+        writer, "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5)"));
+    VOXCAP_RETURN_IF_ERROR(ins_pose.Prepare(
+        writer, "INSERT OR REPLACE INTO poses VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"));
+    VOXCAP_RETURN_IF_ERROR(upsert_track.Prepare(
+        writer,
+        "INSERT INTO tracks VALUES (?1, ?2, ?3, ?3, ?4, ?4, 1, ?5) "
+        "ON CONFLICT (session, track) DO UPDATE SET "
+        "first_frame = min(first_frame, excluded.first_frame), "
+        "last_frame = max(last_frame, excluded.last_frame), "
+        "first_us = min(first_us, excluded.first_us), last_us = max(last_us, excluded.last_us), "
+        "frames = frames + 1, height_m = max(height_m, excluded.height_m)"));
+    VOXCAP_RETURN_IF_ERROR(ins_event.Prepare(
+        writer, "INSERT INTO events (session, frame, timestamp_us, kind, track, other) "
+                "VALUES (?1, ?2, ?3, ?4, ?5, ?6)"));
+    return OkStatus();
+  }
+
+  Status WriteOne(const FrameRecord& f) {
+    sqlite3_stmt* s = ins_frame.get();
+    sqlite3_bind_int64(s, 1, f.session);
+    sqlite3_bind_int64(s, 2, f.frame);
+    sqlite3_bind_int64(s, 3, f.timestamp_us);
+    sqlite3_bind_int(s, 4, static_cast<int>(f.poses.size()));
+    sqlite3_bind_text(s, 5, f.timings_json.empty() ? "{}" : f.timings_json.c_str(), -1, SQLITE_TRANSIENT);
+    const int rc = sqlite3_step(s);
+    ins_frame.Reset();
+    if (rc != SQLITE_DONE) return SqlError(writer, "insert frame");
+    for (const PoseRecord& p : f.poses) {
+      s = ins_pose.get();
+      sqlite3_bind_int64(s, 1, f.session);
+      sqlite3_bind_int(s, 2, p.track);
+      sqlite3_bind_int64(s, 3, f.frame);
+      sqlite3_bind_int64(s, 4, f.timestamp_us);
+      sqlite3_bind_blob(s, 5, p.joints.data(), static_cast<int>(p.joints.size() * sizeof(float)), SQLITE_STATIC);
+      sqlite3_bind_blob(s, 6, p.confidence.data(), static_cast<int>(p.confidence.size() * sizeof(float)),
+                        SQLITE_STATIC);
+      for (int k = 0; k < 3; ++k) sqlite3_bind_double(s, 7 + k, p.centroid[k]);
+      sqlite3_bind_int(s, 10, p.voxels);
+      const int prc = sqlite3_step(s);
+      ins_pose.Reset();
+      if (prc != SQLITE_DONE) return SqlError(writer, "insert pose");
+      s = upsert_track.get();
+      sqlite3_bind_int64(s, 1, f.session);
+      sqlite3_bind_int(s, 2, p.track);
+      sqlite3_bind_int64(s, 3, f.frame);
+      sqlite3_bind_int64(s, 4, f.timestamp_us);
+      // Height: the highest joint (head top) above the floor.
+      float top = 0;
+      for (size_t j = 2; j < p.joints.size(); j += 3) top = std::max(top, p.joints[j]);
+      sqlite3_bind_double(s, 5, top);
+      const int trc = sqlite3_step(s);
+      upsert_track.Reset();
+      if (trc != SQLITE_DONE) return SqlError(writer, "update track");
+    }
+    for (const EventRecord& e : f.events) {
+      s = ins_event.get();
+      sqlite3_bind_int64(s, 1, f.session);
+      sqlite3_bind_int64(s, 2, e.frame);
+      sqlite3_bind_int64(s, 3, e.timestamp_us);
+      sqlite3_bind_text(s, 4, e.kind.c_str(), -1, SQLITE_TRANSIENT);
+      sqlite3_bind_int(s, 5, e.track);
+      sqlite3_bind_int(s, 6, e.other);
+      const int erc = sqlite3_step(s);
+      ins_event.Reset();
+      if (erc != SQLITE_DONE) return SqlError(writer, "insert event");
+    }
+    return OkStatus();
+  }
+
+  Status Commit(const std::vector<FrameRecord>& batch) {
+    std::lock_guard<std::mutex> l(write_mu);
+    VOXCAP_RETURN_IF_ERROR(Exec(writer, "BEGIN IMMEDIATE"));
+    for (const FrameRecord& f : batch) {
+      Status s = WriteOne(f);
+      if (!s.ok()) {
+        static_cast<void>(Exec(writer, "ROLLBACK"));
+        return s;
+      }
+    }
+    return Exec(writer, "COMMIT");
+  }
+
+  void Run() {
+    using Clock = std::chrono::steady_clock;
+    std::unique_lock<std::mutex> l(mu);
+    while (true) {
+      cv.wait(l, [&] { return stop || !queue.empty(); });
+      if (queue.empty() && stop) return;
+      // Wait for a full batch, the batch deadline, a flush or the stop.
+      const auto deadline = Clock::now() + std::chrono::milliseconds(options.batch_ms);
+      cv.wait_until(l, deadline, [&] {
+        return stop || flush_requested || static_cast<int>(queue.size()) >= options.batch_frames;
+      });
+      std::vector<FrameRecord> batch;
+      while (!queue.empty() && static_cast<int>(batch.size()) < options.batch_frames) {
+        batch.push_back(std::move(queue.front()));
+        queue.pop_front();
+      }
+      space.notify_all();
+      l.unlock();
+      Status s = error.ok() ? Commit(batch) : error;
+      l.lock();
+      if (!s.ok() && error.ok()) error = s;
+      committed += static_cast<int64_t>(batch.size());
+      ++batches;
+      if (queue.empty()) flush_requested = false;
+      done.notify_all();
+    }
+  }
+  bool flush_requested = false;
+};
+
+SqliteStore::SqliteStore(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+SqliteStore::~SqliteStore() = default;
+
+StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path,
+                                                         const SqliteOptions& options) {
+  VOXCAP_RETURN_IF_ERROR(options.Check());
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
+  impl->options = options;
+  if (sqlite3_open_v2(path.c_str(), &impl->writer, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE,
+                      nullptr) != SQLITE_OK) {
+    return UnavailableError("sqlite: cannot open " + path + ": " + sqlite3_errmsg(impl->writer));
+  }
+  sqlite3_busy_timeout(impl->writer, 5000);
+  // A file that is not a database fails on its first read.
+  StatusOr<int64_t> version = QueryInt(impl->writer, "PRAGMA user_version");
+  if (!version.ok()) {
+    return DataLossError(path + " is not a voxcap database (" + version.status().message() + ")");
+  }
+  StatusOr<int64_t> ok_check = QueryInt(impl->writer, "SELECT quick_check = 'ok' FROM pragma_quick_check");
+  if (!ok_check.ok() || *ok_check != 1) {
+    return DataLossError(path + ": PRAGMA quick_check failed; the file is damaged");
+  }
+  if (*version > kSchemaVersion) {
+    return FailedPreconditionError(path + ": schema version " + std::to_string(*version) +
+                                   " was written by a newer voxcap (this one knows " +
+                                   std::to_string(kSchemaVersion) + ")");
+  }
+  VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA journal_mode = WAL"));
+  VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA synchronous = NORMAL"));
+  VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA foreign_keys = ON"));
+  if (*version < 1) {
+    VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "BEGIN IMMEDIATE"));
+    Status s = Exec(impl->writer, kSchemaV1);
+    if (s.ok()) s = Exec(impl->writer, "PRAGMA user_version = 1");
+    if (!s.ok()) {
+      static_cast<void>(Exec(impl->writer, "ROLLBACK"));
+      return s.WithPrefix(path + ": creating the schema");
+    }
+    VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "COMMIT"));
+  }
+  VOXCAP_RETURN_IF_ERROR(impl->PrepareWriter());
+  if (sqlite3_open_v2(path.c_str(), &impl->reader, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+    return UnavailableError("sqlite: cannot open " + path + " for reading: " + sqlite3_errmsg(impl->reader));
+  }
+  sqlite3_busy_timeout(impl->reader, 5000);
+  Impl* raw = impl.get();
+  impl->thread = std::thread([raw] { raw->Run(); });
+  return std::unique_ptr<SqliteStore>(new SqliteStore(std::move(impl)));
+}
+
+StatusOr<int64_t> SqliteStore::CreateSession(const SessionRecord& r) {
+  std::lock_guard<std::mutex> l(impl_->write_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->writer,
+                                    "INSERT INTO sessions (name, created_us, rig, options, closed) "
+                                    "VALUES (?1, ?2, ?3, ?4, 0)"));
+  sqlite3_bind_text(st.get(), 1, r.name.c_str(), -1, SQLITE_TRANSIENT);
+  const int64_t now = r.created_us ? r.created_us
+                                   : std::chrono::duration_cast<std::chrono::microseconds>(
+                                         std::chrono::system_clock::now().time_since_epoch())
+                                         .count();
+  sqlite3_bind_int64(st.get(), 2, now);
+  sqlite3_bind_text(st.get(), 3, r.rig.c_str(), -1, SQLITE_TRANSIENT);
+  sqlite3_bind_text(st.get(), 4, r.options_json.empty() ? "{}" : r.options_json.c_str(), -1, SQLITE_TRANSIENT);
+  if (sqlite3_step(st.get()) != SQLITE_DONE) return SqlError(impl_->writer, "create session");
+  return sqlite3_last_insert_rowid(impl_->writer);
+}
+
+namespace {
+SessionRecord ReadSession(sqlite3_stmt* s) {
+  SessionRecord r;
+  r.id = sqlite3_column_int64(s, 0);
+  r.name = ColumnText(s, 1);
+  r.created_us = sqlite3_column_int64(s, 2);
+  r.rig = ColumnText(s, 3);
+  r.options_json = ColumnText(s, 4);
+  r.closed = sqlite3_column_int(s, 5) != 0;
+  return r;
+}
+}  // namespace
+
+StatusOr<SessionRecord> SqliteStore::GetSession(int64_t id) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions WHERE id = ?1"));
+  sqlite3_bind_int64(st.get(), 1, id);
+  const int rc = sqlite3_step(st.get());
+  if (rc == SQLITE_DONE) return NotFoundError("session " + std::to_string(id) + " does not exist");
+  if (rc != SQLITE_ROW) return SqlError(impl_->reader, "get session");
+  return ReadSession(st.get());
+}
+
+StatusOr<std::vector<SessionRecord>> SqliteStore::ListSessions() {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions ORDER BY id"));
+  std::vector<SessionRecord> out;
+  int rc;
+  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) out.push_back(ReadSession(st.get()));
+  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "list sessions");
+  return out;
+}
+
+Status SqliteStore::CloseSession(int64_t id) {
+  VOXCAP_RETURN_IF_ERROR(Flush());
+  std::lock_guard<std::mutex> l(impl_->write_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->writer, "UPDATE sessions SET closed = 1 WHERE id = ?1"));
+  sqlite3_bind_int64(st.get(), 1, id);
+  if (sqlite3_step(st.get()) != SQLITE_DONE) return SqlError(impl_->writer, "close session");
+  if (sqlite3_changes(impl_->writer) == 0) {
+    return NotFoundError("session " + std::to_string(id) + " does not exist");
+  }
+  return OkStatus();
+}
+
+Status SqliteStore::Append(FrameRecord frame) {
+  std::unique_lock<std::mutex> l(impl_->mu);
+  if (!impl_->error.ok()) return impl_->error;
+  impl_->space.wait(l, [&] {
+    return static_cast<int>(impl_->queue.size()) < impl_->options.queue_limit;
+  });
+  impl_->queue.push_back(std::move(frame));
+  ++impl_->appended;
+  impl_->cv.notify_all();
+  return OkStatus();
+}
+
+Status SqliteStore::Flush() {
+  std::unique_lock<std::mutex> l(impl_->mu);
+  const int64_t target = impl_->appended;
+  impl_->flush_requested = true;
+  impl_->cv.notify_all();
+  impl_->done.wait(l, [&] { return impl_->committed >= target; });
+  return impl_->error;
+}
+
+int64_t SqliteStore::batches_committed() const {
+  std::lock_guard<std::mutex> l(impl_->mu);
+  return impl_->batches;
+}
+
+StatusOr<std::vector<TrackRecord>> SqliteStore::Tracks(int64_t session) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM tracks WHERE session = ?1 ORDER BY track"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  std::vector<TrackRecord> out;
+  int rc;
+  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+    TrackRecord t;
+    t.session = sqlite3_column_int64(st.get(), 0);
+    t.track = sqlite3_column_int(st.get(), 1);
+    t.first_frame = sqlite3_column_int64(st.get(), 2);
+    t.last_frame = sqlite3_column_int64(st.get(), 3);
+    t.first_us = sqlite3_column_int64(st.get(), 4);
+    t.last_us = sqlite3_column_int64(st.get(), 5);
+    t.frames = sqlite3_column_int64(st.get(), 6);
+    t.height_m = static_cast<float>(sqlite3_column_double(st.get(), 7));
+    out.push_back(t);
+  }
+  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "tracks");
+  return out;
+}
+
+StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track, int64_t from_us,
+                                                     int64_t to_us, int64_t after_frame, int limit) {
+  if (limit <= 0) return InvalidArgumentError("poses: limit must be > 0");
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(
+      impl_->reader,
+      "SELECT frame, timestamp_us, joints, confidence, cx, cy, cz, voxels FROM poses "
+      "WHERE session = ?1 AND track = ?2 AND timestamp_us BETWEEN ?3 AND ?4 AND frame > ?5 "
+      "ORDER BY frame LIMIT ?6"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  sqlite3_bind_int(st.get(), 2, track);
+  sqlite3_bind_int64(st.get(), 3, from_us);
+  sqlite3_bind_int64(st.get(), 4, to_us);
+  sqlite3_bind_int64(st.get(), 5, after_frame);
+  sqlite3_bind_int(st.get(), 6, limit);
+  std::vector<StoredPose> out;
+  int rc;
+  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+    StoredPose p;
+    p.frame = sqlite3_column_int64(st.get(), 0);
+    p.timestamp_us = sqlite3_column_int64(st.get(), 1);
+    p.pose.track = track;
+    p.pose.joints = ColumnFloats(st.get(), 2);
+    p.pose.confidence = ColumnFloats(st.get(), 3);
+    for (int k = 0; k < 3; ++k) p.pose.centroid[k] = static_cast<float>(sqlite3_column_double(st.get(), 4 + k));
+    p.pose.voxels = sqlite3_column_int(st.get(), 7);
+    out.push_back(std::move(p));
+  }
+  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "poses");
+  return out;
+}
+
+StatusOr<std::vector<EventRecord>> SqliteStore::Events(int64_t session, int64_t from_us,
+                                                       int64_t to_us) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(
+      impl_->reader,
+      "SELECT frame, timestamp_us, kind, track, other FROM events "
+      "WHERE session = ?1 AND timestamp_us BETWEEN ?2 AND ?3 ORDER BY timestamp_us, id"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  sqlite3_bind_int64(st.get(), 2, from_us);
+  sqlite3_bind_int64(st.get(), 3, to_us);
+  std::vector<EventRecord> out;
+  int rc;
+  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+    EventRecord e;
+    e.frame = sqlite3_column_int64(st.get(), 0);
+    e.timestamp_us = sqlite3_column_int64(st.get(), 1);
+    e.kind = ColumnText(st.get(), 2);
+    e.track = sqlite3_column_int(st.get(), 3);
+    e.other = sqlite3_column_int(st.get(), 4);
+    out.push_back(std::move(e));
+  }
+  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "events");
+  return out;
+}
+
+StatusOr<int64_t> SqliteStore::FrameCount(int64_t session) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT count(*) FROM frames WHERE session = ?1"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "frame count");
+  return sqlite3_column_int64(st.get(), 0);
+}
+
+}  // namespace voxcap

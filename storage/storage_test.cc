@@ -1,0 +1,160 @@
+// Storage against a real SQLite file in a temporary directory.
+#include "storage/sqlite_store.h"
+
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+namespace voxcap {
+namespace {
+
+namespace fs = std::filesystem;
+
+class StorageTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("voxcap_storage_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Path() const { return (dir_ / "voxcap.db").string(); }
+  fs::path dir_;
+};
+
+FrameRecord Frame(int64_t session, int64_t f, int people) {
+  FrameRecord r;
+  r.session = session;
+  r.frame = f;
+  r.timestamp_us = 1000000 + f * 33333;
+  r.timings_json = R"({"segment_ms": 1.5})";
+  for (int p = 1; p <= people; ++p) {
+    PoseRecord pose;
+    pose.track = p;
+    for (int j = 0; j < 17; ++j) {
+      pose.joints.insert(pose.joints.end(), {0.1f * p, 0.01f * f, 0.1f * j});
+      pose.confidence.push_back(0.5f + 0.01f * j);
+    }
+    pose.centroid[0] = static_cast<float>(p);
+    pose.voxels = 1000 + p;
+    r.poses.push_back(pose);
+  }
+  if (f == 2) r.events.push_back({f, r.timestamp_us, "enter", 1, 0});
+  if (f == 50) r.events.push_back({f, r.timestamp_us, "contact_start", 1, 2});
+  return r;
+}
+
+TEST_F(StorageTest, FramesPosesTracksAndEventsRoundTrip) {
+  int64_t session = 0;
+  {
+    auto store = SqliteStore::Open(Path(), {});
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    SessionRecord s;
+    s.name = "demo";
+    s.rig = "%YAML:1.0\ncameras: []\n";
+    auto id = (*store)->CreateSession(s);
+    ASSERT_TRUE(id.ok());
+    session = *id;
+    for (int f = 0; f < 200; ++f) ASSERT_TRUE((*store)->Append(Frame(session, f, f < 100 ? 2 : 1)).ok());
+    ASSERT_TRUE((*store)->Flush().ok());
+    EXPECT_LE((*store)->batches_committed(), 200 / 30 + 3) << "frames are committed in batches";
+    EXPECT_EQ(*(*store)->FrameCount(session), 200);
+  }
+  // Reopened: everything is there, and the queries page and filter.
+  auto store = SqliteStore::Open(Path(), {});
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  auto sessions = (*store)->ListSessions();
+  ASSERT_TRUE(sessions.ok());
+  ASSERT_EQ(sessions->size(), 1u);
+  EXPECT_EQ((*sessions)[0].name, "demo");
+  EXPECT_EQ((*sessions)[0].rig, "%YAML:1.0\ncameras: []\n");
+  auto tracks = (*store)->Tracks(session);
+  ASSERT_TRUE(tracks.ok());
+  ASSERT_EQ(tracks->size(), 2u);
+  EXPECT_EQ((*tracks)[0].frames, 200);
+  EXPECT_EQ((*tracks)[1].frames, 100);
+  EXPECT_EQ((*tracks)[1].last_frame, 99);
+  EXPECT_NEAR((*tracks)[0].height_m, 1.6f, 1e-5);
+  std::vector<StoredPose> all;
+  int64_t after = -1;
+  while (true) {
+    auto page = (*store)->Poses(session, 1, 0, INT64_MAX, after, 64);
+    ASSERT_TRUE(page.ok());
+    if (page->empty()) break;
+    after = page->back().frame;
+    all.insert(all.end(), page->begin(), page->end());
+  }
+  ASSERT_EQ(all.size(), 200u);
+  const FrameRecord f37 = Frame(session, 37, 2);
+  EXPECT_EQ(all[37].pose.joints, f37.poses[0].joints);
+  EXPECT_EQ(all[37].pose.confidence, f37.poses[0].confidence);
+  EXPECT_EQ(all[37].timestamp_us, f37.timestamp_us);
+  auto window = (*store)->Poses(session, 2, Frame(session, 10, 2).timestamp_us,
+                                Frame(session, 19, 2).timestamp_us, -1, 1000);
+  ASSERT_TRUE(window.ok());
+  EXPECT_EQ(window->size(), 10u);
+  auto events = (*store)->Events(session, 0, INT64_MAX);
+  ASSERT_TRUE(events.ok());
+  ASSERT_EQ(events->size(), 2u);
+  EXPECT_EQ((*events)[1].kind, "contact_start");
+  EXPECT_EQ((*events)[1].other, 2);
+  EXPECT_TRUE((*store)->CloseSession(session).ok());
+  EXPECT_TRUE((*store)->GetSession(session)->closed);
+}
+
+TEST_F(StorageTest, ReadsWhileTheWriterCommits) {
+  auto store = SqliteStore::Open(Path(), {});
+  ASSERT_TRUE(store.ok());
+  const int64_t session = *(*store)->CreateSession({});
+  std::thread writer([&] {
+    for (int f = 0; f < 600; ++f) ASSERT_TRUE((*store)->Append(Frame(session, f, 2)).ok());
+  });
+  int64_t last = 0;
+  for (int k = 0; k < 50; ++k) {
+    auto n = (*store)->FrameCount(session);
+    ASSERT_TRUE(n.ok()) << n.status().ToString();
+    EXPECT_GE(*n, last) << "a reader never sees rows disappear";
+    last = *n;
+  }
+  writer.join();
+  ASSERT_TRUE((*store)->Flush().ok());
+  EXPECT_EQ(*(*store)->FrameCount(session), 600);
+}
+
+TEST_F(StorageTest, BadFilesAndBadRequestsAreClearErrors) {
+  {
+    std::ofstream(Path()) << "this is not a database, just some text that is long enough";
+  }
+  auto bad = SqliteStore::Open(Path(), {});
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(bad.status().message().find(Path()), std::string::npos);
+  fs::remove(Path());
+  {
+    auto store = SqliteStore::Open(Path(), {});
+    ASSERT_TRUE(store.ok());
+    EXPECT_EQ((*store)->GetSession(42).status().code(), StatusCode::kNotFound);
+    EXPECT_EQ((*store)->CloseSession(42).code(), StatusCode::kNotFound);
+    EXPECT_EQ((*store)->Poses(1, 1, 0, 1, -1, 0).status().code(), StatusCode::kInvalidArgument);
+  }
+  // A file from a newer schema is refused, not migrated backwards.
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(Path().c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 99", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  auto newer = SqliteStore::Open(Path(), {});
+  ASSERT_FALSE(newer.ok());
+  EXPECT_EQ(newer.status().code(), StatusCode::kFailedPrecondition);
+  SqliteOptions opt;
+  opt.batch_frames = 0;
+  EXPECT_EQ(SqliteStore::Open(Path(), opt).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace voxcap

@@ -1,0 +1,90 @@
+// Storage of capture sessions: every frame's result, the tracks (people) and
+// their poses, and events, behind an interface; SQLite is the embedded
+// default (sqlite_store.h), PostgreSQL can sit behind the same interface.
+//
+// Writes are queued and committed in batches by one writer (Append returns at
+// once); reads see everything committed. Flush() waits until everything
+// queued so far is committed.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/util/status.h"
+
+namespace voxcap {
+
+struct SessionRecord {
+  int64_t id = 0;
+  std::string name;
+  int64_t created_us = 0;     // wall clock of creation (not a capture time)
+  std::string rig;            // rig file contents (YAML/JSON) as sent
+  std::string options_json;
+  bool closed = false;
+};
+
+struct PoseRecord {
+  int track = 0;
+  std::vector<float> joints;      // x y z per joint, metres, world frame
+  std::vector<float> confidence;  // per joint, [0, 1]
+  float centroid[3] = {0, 0, 0};
+  int voxels = 0;
+};
+
+struct EventRecord {
+  int64_t frame = 0;
+  int64_t timestamp_us = 0;
+  std::string kind;  // enter, leave, contact_start, contact_end
+  int track = 0;
+  int other = 0;
+};
+
+// One frame's result: what the pipeline produced for a FrameSet.
+struct FrameRecord {
+  int64_t session = 0;
+  int64_t frame = 0;
+  int64_t timestamp_us = 0;   // the client's capture time
+  std::string timings_json;   // per-stage milliseconds
+  std::vector<PoseRecord> poses;
+  std::vector<EventRecord> events;
+};
+
+struct TrackRecord {
+  int64_t session = 0;
+  int track = 0;
+  int64_t first_frame = 0, last_frame = 0;
+  int64_t first_us = 0, last_us = 0;
+  int64_t frames = 0;
+  float height_m = 0;  // the tallest the person stood
+};
+
+struct StoredPose {
+  int64_t frame = 0;
+  int64_t timestamp_us = 0;
+  PoseRecord pose;
+};
+
+class Store {
+ public:
+  virtual ~Store() = default;
+  virtual StatusOr<int64_t> CreateSession(const SessionRecord& s) = 0;
+  virtual StatusOr<SessionRecord> GetSession(int64_t id) = 0;
+  virtual StatusOr<std::vector<SessionRecord>> ListSessions() = 0;
+  virtual Status CloseSession(int64_t id) = 0;
+  // Queues one frame's result; the writer commits it with the next batch.
+  virtual Status Append(FrameRecord frame) = 0;
+  virtual Status Flush() = 0;
+  virtual StatusOr<std::vector<TrackRecord>> Tracks(int64_t session) = 0;
+  // Poses of one track in [from_us, to_us], in frame order, at most `limit`,
+  // starting after frame `after_frame` (paging: pass the last frame seen).
+  virtual StatusOr<std::vector<StoredPose>> Poses(int64_t session, int track, int64_t from_us,
+                                                  int64_t to_us, int64_t after_frame,
+                                                  int limit) = 0;
+  virtual StatusOr<std::vector<EventRecord>> Events(int64_t session, int64_t from_us,
+                                                    int64_t to_us) = 0;
+  virtual StatusOr<int64_t> FrameCount(int64_t session) = 0;
+};
+
+}  // namespace voxcap
