@@ -15,3 +15,5 @@ voxcap_add_executable(NAME carve_bench SRCS carve_bench.cc
   DEPS voxcap_carve voxcap_segment voxcap_sim benchmark::benchmark)
 voxcap_add_executable(NAME label_bench SRCS label_bench.cc
   DEPS voxcap_label voxcap_carve voxcap_sim benchmark::benchmark TBB::tbb)
+voxcap_add_executable(NAME storage_bench SRCS storage_bench.cc
+  DEPS voxcap_storage benchmark::benchmark)
