@@ -59,7 +59,8 @@ class ProjectionTable {
   const uint32_t* entries(int cam) const { return entries_[cam].data(); }
   size_t Slot(int x, int y, int z) const {
     const int64_t b = x / kBlock + int64_t{blocks_.x()} * (y / kBlock + int64_t{blocks_.y()} * (z / kBlock));
-    return static_cast<size_t>(b) * kBlockVoxels + (z % kBlock) * 16 + (y % kBlock) * 4 + x % kBlock;
+    const int local = (z % kBlock) * 16 + (y % kBlock) * 4 + x % kBlock;
+    return static_cast<size_t>(b) * kBlockVoxels + static_cast<size_t>(local);
   }
   Eigen::Vector3i blocks() const { return blocks_; }
   struct TileRect {
