@@ -1,6 +1,8 @@
 // Labeling accuracy on studio scenes, through the whole front end: render ->
 // JPEG q85 -> decode -> sparse segmentation + carving -> search type volume
 // labeling, scored against the studio's per-person voxels (bench/label_score.h).
+// VOXCAP_TRACE=1 prints the people's floor positions every 6 frames (for
+// designing scenes where people pass close without walking through each other).
 #include <cstdio>
 
 #include <gtest/gtest.h>
