@@ -1,6 +1,7 @@
 #include "bench/label_score.h"
 
 #include <algorithm>
+#include <set>
 
 #include "pipeline/label/components.h"
 
@@ -24,15 +25,15 @@ void LabelScorer::AddFrame(const Hull& hull, const VoxelTruth& truth,
     owner[i] = truth.labels[hull.voxels[i]];  // the person's 1-based id in the scene
     if (owner[i] > num_people_) owner[i] = 0;
   }
-  std::map<int, int> seen;
+  std::set<int> seen;
   for (size_t i = 0; i < hull.voxels.size(); ++i) {
-    if (labels[i] != 0) seen[labels[i]] = 1;
+    if (labels[i] != 0) seen.insert(labels[i]);
     const int p = owner[i];
     if (p == 0) continue;
     ++fr.body[p - 1];
     ++fr.counts[p - 1][labels[i]];
   }
-  for (const auto& [id, one] : seen) id_life_[id] += one;
+  for (int id : seen) ++id_life_[id];
   Components cc;
   ConnectedComponents6(volume_, hull.voxels, nullptr, &cc);
   // Per component: body voxels per person; the majority person owns it.
@@ -91,7 +92,7 @@ LabelScore LabelScorer::Finish() const {
   }
   int64_t right = 0, total = 0, c_right = 0, c_total = 0, cc_right = 0, cc_c_right = 0;
   std::vector<int> dominant_prev(np, 0);
-  std::map<int, int> dominant_ever;
+  std::set<int> dominant_ever;
   s.birth_delay.assign(np, -1);
   for (size_t f = 0; f < frames_.size(); ++f) {
     const Frame& fr = frames_[f];
@@ -103,7 +104,7 @@ LabelScore LabelScorer::Finish() const {
         if (id != 0 && 2 * n > fr.body[p]) dom = id;
       }
       if (dom) {
-        dominant_ever[dom] = 1;
+        dominant_ever.insert(dom);
         if (s.birth_delay[p] < 0 && enter[p] >= 0) {
           s.birth_delay[p] = static_cast<int>(static_cast<int64_t>(f) - enter[p]);
         }
@@ -122,7 +123,7 @@ LabelScore LabelScorer::Finish() const {
         c_right += ok;
         c_total += fr.body[p];
         cc_c_right += fr.cc_right[p];
-        }
+      }
     }
     s.contact_frames += fr.contact;
   }

@@ -39,6 +39,12 @@ Status EncodeJpeg(const cv::Mat& bgr, int quality, std::vector<uint8_t>* out) {
   return OkStatus();
 }
 
+StatusOr<cv::Mat> JpegRoundTrip(const cv::Mat& bgr, int quality) {
+  thread_local std::vector<uint8_t> jpg;
+  VOXCAP_RETURN_IF_ERROR(EncodeJpeg(bgr, quality, &jpg));
+  return DecodeJpeg(jpg.data(), jpg.size());
+}
+
 StatusOr<cv::Mat> DecodeJpeg(const uint8_t* data, size_t size) {
   thread_local Handle handle(false);
   if (!handle.h) return InternalError("tjInitDecompress failed");

@@ -17,6 +17,8 @@ namespace voxcap {
 
 Status EncodeJpeg(const cv::Mat& bgr, int quality, std::vector<uint8_t>* out);
 StatusOr<cv::Mat> DecodeJpeg(const uint8_t* data, size_t size);
+// Encode then decode: the image as a client's JPEG delivers it.
+StatusOr<cv::Mat> JpegRoundTrip(const cv::Mat& bgr, int quality);
 Status WriteFileAtomic(const std::string& path, const void* data, size_t size);
 StatusOr<std::vector<uint8_t>> ReadFileBytes(const std::string& path);
 

@@ -143,6 +143,7 @@ struct SqliteStore::Impl {
   std::deque<FrameRecord> queue;
   int64_t appended = 0, committed = 0, batches = 0;
   bool stop = false;
+  bool flush_requested = false;  // commit without waiting for a full batch
   Status error;  // first commit failure; every later write returns it
   std::thread thread;
 
@@ -268,7 +269,6 @@ struct SqliteStore::Impl {
       done.notify_all();
     }
   }
-  bool flush_requested = false;
 };
 
 SqliteStore::SqliteStore(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}

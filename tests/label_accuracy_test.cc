@@ -4,6 +4,7 @@
 // VOXCAP_TRACE=1 prints the people's floor positions every 6 frames (for
 // designing scenes where people pass close without walking through each other).
 #include <cstdio>
+#include <cstdlib>
 
 #include <gtest/gtest.h>
 #include <tbb/parallel_for.h>
@@ -20,9 +21,8 @@ namespace voxcap {
 namespace {
 
 cv::Mat ThroughJpeg(const cv::Mat& img, int quality) {
-  std::vector<uint8_t> jpg;
-  if (!EncodeJpeg(img, quality, &jpg).ok()) return {};
-  return *DecodeJpeg(jpg.data(), jpg.size());
+  StatusOr<cv::Mat> out = JpegRoundTrip(img, quality);
+  return out.ok() ? *out : cv::Mat();
 }
 
 struct SceneRun {
@@ -62,7 +62,12 @@ SceneRun RunScene(const std::string& file) {
   EXPECT_TRUE(table.ok());
   if (!table.ok()) return run;
   const Carver carver(&*table, {});
-  const LabelOptions options;
+  LabelOptions options;
+  // VOXCAP_LABEL_MOTION_COMPENSATION=0 measures the labeler without it
+  // (docs/labeling.md; the four-person scene then misses its targets).
+  if (const char* e = std::getenv("VOXCAP_LABEL_MOTION_COMPENSATION")) {
+    options.motion_compensation = std::string(e) != "0";
+  }
   VolumeLabeler labeler(studio.volume(), options);
   LabelScorer scorer(studio.volume(), static_cast<int>(scene->people.size()),
                      labeler.min_person_voxels(), options.birth_frames);

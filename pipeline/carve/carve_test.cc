@@ -168,11 +168,7 @@ TEST(Carve, HullFromSegmentedImagesKeepsTheBody) {
     StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
     ASSERT_TRUE(table.ok());
     std::vector<std::unique_ptr<Segmenter>> segs;
-    std::vector<uint8_t> jpg;
-    auto through_jpeg = [&](const cv::Mat& img) {
-      EXPECT_TRUE(EncodeJpeg(img, 85, &jpg).ok());
-      return *DecodeJpeg(jpg.data(), jpg.size());
-    };
+    auto through_jpeg = [](const cv::Mat& img) { return *JpegRoundTrip(img, 85); };
     for (int v = 0; v < cams; ++v) {
       std::vector<cv::Mat> bgs;
       for (int k = 0; k < studio->scene().num_background_frames; ++k) {

@@ -222,6 +222,8 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   // are never expanded; most voxels of a frame are seeds, so this visits the
   // new voxels and their faces only (the plain multi-source search gives the
   // same distances; ties between two labels may break the other way).
+  // The labels are written only after the scan, so a voxel's first-step label
+  // comes from seeds alone and does not depend on the scan order.
   auto first_step = [&](int64_t v, int x, int y, int z) {
     if (grid[v] != 0) return;
     int32_t l = 0;
@@ -234,26 +236,16 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
     if (l == 0) return;
     frontier.push_back({static_cast<uint32_t>(v), static_cast<uint16_t>(x), static_cast<uint16_t>(y),
                         static_cast<uint16_t>(z)});
+    w.scratch.push_back(l);
   };
   if (tv_ > 0) {
     for (size_t i = 0; i < n; ++i) first_step(vox[i], coord[i].x(), coord[i].y(), coord[i].z());
     for (size_t i = 0; i < w.prev_voxels.size(); ++i) {
+      const int64_t v = w.prev_voxels[i];
+      if (hull.Get(v)) continue;  // occupied now too: already scanned above
       const Eigen::Matrix<uint16_t, 3, 1>& c = w.prev_coord[i];
-      first_step(w.prev_voxels[i], c.x(), c.y(), c.z());
+      first_step(v, c.x(), c.y(), c.z());
     }
-  }
-  // Label the first step only now, so it did not depend on the scan order.
-  for (const Node& nd : frontier) {
-    const int64_t v = nd.v;
-    const int x = nd.x, y = nd.y, z = nd.z;
-    int32_t l = 0;
-    if (x > 0 && grid[v - 1] > 0) l = grid[v - 1];
-    else if (x + 1 < nx && grid[v + 1] > 0) l = grid[v + 1];
-    else if (y > 0 && grid[v - sy] > 0) l = grid[v - sy];
-    else if (y + 1 < ny && grid[v + sy] > 0) l = grid[v + sy];
-    else if (z > 0 && grid[v - sz] > 0) l = grid[v - sz];
-    else if (z + 1 < nz && grid[v + sz] > 0) l = grid[v + sz];
-    w.scratch.push_back(l);
   }
   for (size_t k = 0; k < frontier.size(); ++k) {
     grid[frontier[k].v] = static_cast<uint16_t>(w.scratch[k]);

@@ -24,7 +24,6 @@
 //   labeler.Label(hull, frame_index, timestamp_us, &out);
 #pragma once
 
-#include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>

@@ -94,9 +94,9 @@ jpeg_quality: 85
 )";
 
 cv::Mat ThroughJpeg(const cv::Mat& bgr, int quality) {
-  std::vector<uint8_t> jpg;
-  EXPECT_TRUE(EncodeJpeg(bgr, quality, &jpg).ok());
-  return *DecodeJpeg(jpg.data(), jpg.size());
+  StatusOr<cv::Mat> out = JpegRoundTrip(bgr, quality);
+  EXPECT_TRUE(out.ok()) << out.status().ToString();
+  return out.ok() ? *out : cv::Mat();
 }
 
 struct Score {

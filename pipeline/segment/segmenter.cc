@@ -271,7 +271,8 @@ float MedianNearOne(std::vector<float>* v) {
   if (v->empty()) return 1.0f;
   constexpr int kBins = 4096;
   constexpr float kScale = kBins / 4.0f;
-  std::vector<uint32_t> hist(kBins + 1, 0);
+  thread_local std::vector<uint32_t> hist;  // per frame and view: no allocation
+  hist.assign(kBins + 1, 0);
   for (float a : *v) {
     const float c = std::clamp(a * kScale, 0.0f, static_cast<float>(kBins));
     ++hist[static_cast<int>(c)];
