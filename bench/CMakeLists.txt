@@ -17,3 +17,9 @@ voxcap_add_executable(NAME label_bench SRCS label_bench.cc
   DEPS voxcap_label voxcap_carve voxcap_sim benchmark::benchmark TBB::tbb)
 voxcap_add_executable(NAME storage_bench SRCS storage_bench.cc
   DEPS voxcap_storage benchmark::benchmark)
+# Scoring of skeletons against studio truth, and the scene runner behind the
+# pose accuracy tests and voxcap-eval.
+voxcap_add_library(NAME voxcap_pose_score SRCS pose_score.cc
+  DEPS voxcap_pipeline voxcap_sim nlohmann_json::nlohmann_json TBB::tbb)
+voxcap_add_executable(NAME pose_eval SRCS pose_eval_main.cc
+  DEPS voxcap_pose_score voxcap_sim CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -9,6 +9,7 @@ packages=(
   libyaml-cpp-dev libspdlog-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libturbojpeg0-dev libtinyxml2-dev libsqlite3-dev
+  libceres-dev libhnswlib-dev
   opencv-doc   # ships vtest.avi (PETS 2009 S2L1 View_001), a real-data test fixture
 )
 

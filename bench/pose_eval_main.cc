@@ -1,0 +1,55 @@
+// pose_eval: skeleton accuracy of studio scenes through the whole pipeline
+// (docs/pose.md). Prints one JSON object per scene.
+//
+//   build/bench/pose_eval --codebook cb.vxcb --cameras 8 tests/data/scenes/pose_walk.yaml
+#include <cstdio>
+#include <memory>
+
+#include <CLI/CLI.hpp>
+
+#include "bench/pose_score.h"
+
+using namespace voxcap;
+
+int main(int argc, char** argv) {
+  CLI::App app{"pose_eval: skeleton accuracy on studio scenes"};
+  std::vector<std::string> scenes;
+  std::string codebook_path;
+  PoseRunOptions o;
+  double voxel_mm = 30;
+  bool no_refine = false;
+  app.add_option("scenes", scenes, "scene files")->required();
+  app.add_option("--codebook", codebook_path, "codebook file")->required();
+  app.add_option("--cameras", o.cameras, "ring of this many cameras (0: the scene's)");
+  app.add_option("--voxel-mm", voxel_mm, "voxel size (0: the scene's)")->capture_default_str();
+  app.add_option("--frames", o.max_frames, "first frames only (0: all)");
+  app.add_option("--lag", o.pipeline.pose.decode.lag, "decoder lag (frames)")->capture_default_str();
+  app.add_option("--k", o.pipeline.pose.query.k, "candidates per frame")->capture_default_str();
+  app.add_option("--ann-k", o.pipeline.pose.query.ann_k, "neighbours from the index")->capture_default_str();
+  app.add_option("--emission", o.pipeline.pose.decode.emission_scale, "emission scale")->capture_default_str();
+  app.add_option("--jump", o.pipeline.pose.decode.jump_penalty, "jump penalty")->capture_default_str();
+  app.add_flag("--no-refine", no_refine, "codebook pose only");
+  CLI11_PARSE(app, argc, argv);
+  o.voxel_size_m = voxel_mm * 1e-3;
+  o.pipeline.pose.refine_enabled = !no_refine;
+  StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(codebook_path);
+  if (!cb.ok()) {
+    std::fprintf(stderr, "pose_eval: %s\n", cb.status().ToString().c_str());
+    return 1;
+  }
+  std::shared_ptr<const Codebook> shared(std::move(*cb));
+  for (const std::string& s : scenes) {
+    StatusOr<PoseRun> run = RunPoseScene(s, shared, o);
+    if (!run.ok()) {
+      std::fprintf(stderr, "pose_eval: %s: %s\n", s.c_str(), run.status().ToString().c_str());
+      return 1;
+    }
+    nlohmann::json j = run->score.ToJson();
+    j["scene"] = s;
+    j["people"] = run->people;
+    j["frames"] = run->frames;
+    j["seconds"] = run->seconds;
+    std::printf("%s\n", j.dump().c_str());
+  }
+  return 0;
+}

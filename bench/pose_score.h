@@ -1,0 +1,84 @@
+// Scores skeletons against the studio's true joints, and runs a studio scene
+// through the whole pipeline (render -> JPEG -> segmentation + carving ->
+// labeling -> pose) for the pose accuracy tests and voxcap-eval.
+//
+// Each estimated pose is matched to the true person whose pelvis is nearest
+// on the floor at the pose's frame (identity is the labeler's business and is
+// scored there). Errors are Euclidean, per joint, in millimetres.
+//
+//   PoseScorer scorer;
+//   scorer.AddFrame(truth, poses);   // any order; poses carry their frame
+//   PoseScore s = scorer.Finish();
+#pragma once
+
+#include <array>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/pipeline.h"
+#include "pipeline/pose/estimator.h"
+#include "sim/studio.h"
+
+namespace voxcap {
+
+struct PoseErrors {
+  std::array<double, kNumJoints> joint_mm{};  // mean error per joint
+  double mpjpe_mm = 0;                        // mean over joints and poses
+  double wrist_mm = 0;                        // mean over both wrists
+  double pck100 = 0;                          // share of joints within 100 mm
+  double median_mm = 0, p95_mm = 0;
+  nlohmann::json ToJson() const;
+};
+
+struct PoseScore {
+  int64_t poses = 0;           // person-frames scored
+  int64_t truth_poses = 0;     // person-frames with the person in the volume
+  PoseErrors refined, decoded; // after refinement / codebook only
+  double max_jump_m = 0;       // largest joint move between consecutive frames of a track
+  std::array<double, 4> median_ms{};  // feature, retrieval, decoding, refinement
+  std::array<double, 4> p99_ms{};
+  nlohmann::json ToJson() const;
+};
+
+class PoseScorer {
+ public:
+  // `truth` is the frame the poses were made for; poses of other frames (lag)
+  // are matched against the truth remembered for their frame.
+  void AddFrame(const FrameTruth& truth, const std::vector<PersonPose>& poses);
+  PoseScore Finish() const;
+
+ private:
+  struct Sample {
+    std::array<float, kNumJoints> refined_err, decoded_err;
+  };
+  std::map<int64_t, std::vector<PersonTruth>> truth_;  // by frame
+  std::vector<Sample> samples_;
+  std::map<int, std::pair<int64_t, JointPositions>> last_;  // per track
+  double max_jump_m_ = 0;
+  int64_t truth_poses_ = 0;
+  std::array<std::vector<double>, 4> ms_;
+};
+
+struct PoseRunOptions {
+  int cameras = 0;            // 0: the scene's ring as written; else a ring of this many
+  double voxel_size_m = 0;    // 0: the scene's volume; else re-gridded to this size
+  int max_frames = 0;         // 0: all
+  PipelineOptions pipeline;
+};
+
+struct PoseRun {
+  PoseScore score;
+  int people = 0;
+  int64_t frames = 0;
+  double seconds = 0;
+};
+
+StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
+                               std::shared_ptr<const Codebook> codebook,
+                               const PoseRunOptions& options);
+
+}  // namespace voxcap

@@ -1,0 +1,199 @@
+#include "pipeline/pose/estimator.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <numbers>
+
+#include <tbb/parallel_for.h>
+
+namespace voxcap {
+
+Status PoseOptions::Check() const {
+  VOXCAP_RETURN_IF_ERROR(decode.Check());
+  VOXCAP_RETURN_IF_ERROR(refine.Check());
+  if (query.k < 1 || query.ann_k < 1) return InvalidArgumentError("pose: query k >= 1");
+  if (height_window < 1 || !(height_percentile > 0 && height_percentile <= 1) || min_voxels < 1)
+    return InvalidArgumentError(
+        "pose: height_window >= 1, 0 < height_percentile <= 1, min_voxels >= 1");
+  return OkStatus();
+}
+
+JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float height_m,
+                          const Eigen::Vector2f& axis, float floor_z_m) {
+  const float yaw = c.shift * (2 * std::numbers::pi_v<float> / kAngleBins);
+  const Eigen::Matrix3f r = Eigen::AngleAxisf(yaw, Eigen::Vector3f::UnitZ()).toRotationMatrix();
+  const Eigen::Vector3f origin(axis.x(), axis.y(), floor_z_m);
+  JointPositions out;
+  const CanonicalJoints& j = cb.Joints(c.entry);
+  for (int k = 0; k < kNumJoints; ++k) out[k] = origin + r * (height_m * j[k]);
+  return out;
+}
+
+namespace {
+
+double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
+struct PoseEstimator::Person {
+  Person(const Codebook* cb, const DecodeOptions& o) : decoder(cb, o) {}
+  struct Pending {
+    int64_t frame = 0, timestamp_us = 0;
+    std::vector<Eigen::Vector3f> voxels;
+    Eigen::Vector2f axis{0, 0};
+    float height_m = 0;
+    PoseTimings timings;
+  };
+  PoseDecoder decoder;
+  std::deque<float> heights;
+  std::deque<Pending> pending;  // frames the decoder has not decided yet (oldest first)
+  // Bone lengths as fractions of the standing height: a running mean over
+  // the decoded poses (refined over frames), the codebook mean at first.
+  std::array<double, kNumJoints> bone_sum{};
+  int bone_frames = 0;
+  bool have_previous = false;
+  JointPositions previous{};
+  int64_t previous_us = 0;
+  int64_t last_frame = 0;
+  // Work of this frame.
+  std::vector<Eigen::Vector3f> voxels;
+  double frame_height = 0;
+  bool present = false;
+  bool produced = false;
+  PersonPose result;
+  Status status;
+
+  float StandingHeight(int window, float pct) {
+    std::vector<float> h(heights.begin(), heights.end());
+    if (h.empty()) return 1.7f;
+    const size_t k = std::min(h.size() - 1, static_cast<size_t>(pct * (h.size() - 1) + 0.5));
+    std::nth_element(h.begin(), h.begin() + k, h.end());
+    return std::clamp(h[k], 0.8f, 2.3f);
+  }
+};
+
+PoseEstimator::PoseEstimator(const Codebook* codebook, const Volume& volume,
+                             const PoseOptions& options)
+    : cb_(codebook), volume_(volume), options_(options) {}
+PoseEstimator::~PoseEstimator() = default;
+
+Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
+                               int64_t timestamp_us, std::vector<PersonPose>* out) {
+  VOXCAP_RETURN_IF_ERROR(options_.Check());
+  if (cb_ == nullptr || !cb_->finalized()) return FailedPreconditionError("pose: no codebook");
+  if (labels.voxel_track.size() != hull.voxels.size())
+    return InvalidArgumentError("pose: labels do not belong to this hull (" +
+                                std::to_string(labels.voxel_track.size()) + " labels, " +
+                                std::to_string(hull.voxels.size()) + " voxels)");
+  for (auto& [id, p] : people_) {
+    p->present = false;
+    p->produced = false;
+    p->voxels.clear();
+  }
+  for (const TrackState& t : labels.tracks) {
+    auto& p = people_[t.id];
+    if (!p) p = std::make_unique<Person>(cb_, options_.decode);
+    p->present = true;
+    p->frame_height = t.height_m;
+    p->last_frame = labels.frame;
+  }
+  for (size_t i = 0; i < hull.voxels.size(); ++i) {
+    const int id = labels.voxel_track[i];
+    if (id == 0) continue;
+    auto it = people_.find(id);
+    if (it == people_.end() || !it->second->present) continue;
+    it->second->voxels.push_back(volume_.Center(static_cast<int64_t>(hull.voxels[i])).cast<float>());
+  }
+  // People gone for longer than the labeler keeps tracks are forgotten.
+  for (auto it = people_.begin(); it != people_.end();) {
+    if (!it->second->present && labels.frame - it->second->last_frame > 120) it = people_.erase(it);
+    else ++it;
+  }
+  std::vector<Person*> work;
+  std::vector<int> ids;
+  for (auto& [id, p] : people_)
+    if (p->present && static_cast<int>(p->voxels.size()) >= options_.min_voxels) {
+      work.push_back(p.get());
+      ids.push_back(id);
+    }
+  const float voxel = static_cast<float>(volume_.voxel_size);
+  tbb::parallel_for(0, static_cast<int>(work.size()), [&](int w) {
+    Person& p = *work[w];
+    using Clock = std::chrono::steady_clock;
+    const auto t0 = Clock::now();
+    p.heights.push_back(static_cast<float>(p.frame_height));
+    while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
+    const float height = p.StandingHeight(options_.height_window, options_.height_percentile);
+    CylinderFeature f;
+    ComputeCylinderFeature(p.voxels, options_.floor_z_m, height, &f);
+    const auto t1 = Clock::now();
+    std::vector<PoseCandidate> cands;
+    cb_->Query(f.values.data(), options_.query, &cands);
+    const auto t2 = Clock::now();
+    p.decoder.Push(f.values.data(), cands);
+    Person::Pending pend;
+    pend.frame = labels.frame;
+    pend.timestamp_us = timestamp_us;
+    pend.voxels = std::move(p.voxels);
+    pend.axis = f.axis;
+    pend.height_m = height;
+    p.pending.push_back(std::move(pend));
+    PoseCandidate decided;
+    const bool ready = p.decoder.Decided(&decided);
+    const auto t3 = Clock::now();
+    while (static_cast<int>(p.pending.size()) > options_.decode.lag + 1) p.pending.pop_front();
+    if (!ready) return;
+    Person::Pending& use = p.pending.front();
+    PersonPose& r = p.result;
+    r = PersonPose{};
+    r.track = ids[w];
+    r.frame = use.frame;
+    r.timestamp_us = use.timestamp_us;
+    r.entry = decided.entry;
+    r.bc = decided.bc;
+    r.height_m = use.height_m;
+    r.heading_rad = decided.shift * (2 * std::numbers::pi_v<float> / kAngleBins);
+    r.decoded = PlaceEntry(*cb_, decided, use.height_m, use.axis, options_.floor_z_m);
+    r.joints = r.decoded;
+    r.confidence.fill(0);
+    const auto t4 = Clock::now();
+    if (options_.refine_enabled) {
+      const CanonicalJoints& cj = cb_->Joints(decided.entry);
+      for (int j = 1; j < kNumJoints; ++j) p.bone_sum[j] += (cj[j] - cj[JointParent(j)]).norm();
+      ++p.bone_frames;
+      BodyModel model;
+      model.height_m = use.height_m;
+      for (int j = 1; j < kNumJoints; ++j)
+        model.bone_m[j] = static_cast<float>(p.bone_sum[j] / p.bone_frames) * use.height_m;
+      RefineResult rr;
+      const float dt = p.have_previous ? (use.timestamp_us - p.previous_us) * 1e-6f : 1.0f;
+      PoseRefiner refiner(options_.refine);
+      p.status = refiner.Refine(use.voxels, voxel, model, r.decoded,
+                                p.have_previous && dt < 0.5f ? &p.previous : nullptr, dt, &rr);
+      if (p.status.ok()) {
+        r.joints = rr.joints;
+        r.confidence = rr.confidence;
+      }
+    }
+    const auto t5 = Clock::now();
+    r.timings.feature_ms = Ms(t0, t1);
+    r.timings.retrieval_ms = Ms(t1, t2);
+    r.timings.decoding_ms = Ms(t2, t3);
+    r.timings.refinement_ms = Ms(t4, t5);
+    p.previous = r.joints;
+    p.previous_us = r.timestamp_us;
+    p.have_previous = true;
+    p.produced = true;
+  });
+  for (Person* p : work) {
+    VOXCAP_RETURN_IF_ERROR(p->status);
+    if (p->produced) out->push_back(p->result);
+  }
+  return OkStatus();
+}
+
+}  // namespace voxcap

@@ -1,0 +1,85 @@
+// Stage 3 of the pipeline (DESIGN.md): every tracked person's skeleton, per
+// frame, people in parallel. Per person: cylindrical feature of the person's
+// voxels -> codebook retrieval (rotation-invariant ANN + shift re-ranking) ->
+// Viterbi decoding with a fixed lag -> articulated refinement on the voxels.
+//
+// With lag L > 0 the pose of frame t is produced with frame t + L (the
+// decoder's decision needs L more frames); PersonPose::frame says which frame
+// a pose belongs to.
+//
+//   PoseEstimator est(&codebook, volume, {});
+//   std::vector<PersonPose> poses;
+//   est.Estimate(hull, labeled, timestamp_us, &poses);
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "pipeline/carve/carver.h"
+#include "pipeline/geometry/volume.h"
+#include "pipeline/label/labeler.h"
+#include "pipeline/pose/codebook.h"
+#include "pipeline/pose/decoder.h"
+#include "pipeline/pose/refine.h"
+
+namespace voxcap {
+
+struct PoseOptions {
+  QueryOptions query;
+  DecodeOptions decode;
+  RefineOptions refine;
+  bool refine_enabled = true;
+  float floor_z_m = 0;            // the floor's height in world coordinates
+  int height_window = 150;        // frames of per-frame heights the standing height is taken from
+  float height_percentile = 0.75f;
+  int min_voxels = 50;            // fewer voxels: no pose this frame
+  Status Check() const;
+};
+
+struct PoseTimings {
+  double feature_ms = 0, retrieval_ms = 0, decoding_ms = 0, refinement_ms = 0;
+};
+
+struct PersonPose {
+  int track = 0;
+  int64_t frame = 0;
+  int64_t timestamp_us = 0;
+  JointPositions joints{};                     // world, metres
+  std::array<float, kNumJoints> confidence{};  // 0..1
+  JointPositions decoded{};                    // the codebook pose before refinement
+  int entry = -1;                              // codebook entry decoded
+  float bc = 0;                                // its Bhattacharyya coefficient
+  float heading_rad = 0;                       // facing, counter-clockwise from +x
+  float height_m = 0;                          // standing height used
+  PoseTimings timings;
+};
+
+class PoseEstimator {
+ public:
+  PoseEstimator(const Codebook* codebook, const Volume& volume, const PoseOptions& options);
+  ~PoseEstimator();
+
+  // Frames in order, with the labeler's output for the same hull. Appends one
+  // pose per person whose pose became final (lag 0: every person of this frame).
+  Status Estimate(const Hull& hull, const LabeledFrame& labels, int64_t timestamp_us,
+                  std::vector<PersonPose>* out);
+
+  const PoseOptions& options() const { return options_; }
+
+ private:
+  struct Person;
+  const Codebook* cb_;
+  Volume volume_;
+  PoseOptions options_;
+  std::map<int, std::unique_ptr<Person>> people_;
+};
+
+// Codebook entry `c` placed in the world: turned by its shift, scaled to
+// `height_m`, standing on the vertical axis `axis`.
+JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float height_m,
+                          const Eigen::Vector2f& axis, float floor_z_m);
+
+}  // namespace voxcap

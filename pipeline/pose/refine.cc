@@ -1,0 +1,527 @@
+#include "pipeline/pose/refine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+
+#include <ceres/ceres.h>
+
+namespace voxcap {
+
+BodyModel BodyModel::FromJoints(const JointPositions& j, float height_m) {
+  BodyModel m;
+  m.height_m = height_m;
+  for (int k = 1; k < kNumJoints; ++k) m.bone_m[k] = (j[k] - j[JointParent(k)]).norm();
+  return m;
+}
+
+Status RefineOptions::Check() const {
+  if (max_voxels < 10 || icp_rounds < 1 || iterations < 1 || !(robust_scale_m > 0))
+    return InvalidArgumentError(
+        "refine: max_voxels >= 10, icp_rounds >= 1, iterations >= 1, robust_scale_m > 0");
+  if (coverage_weight < 0 || support_weight < 0 || prior_weight < 0 || smooth_weight < 0 ||
+      limit_weight < 0)
+    return InvalidArgumentError("refine: weights must be non-negative");
+  return OkStatus();
+}
+
+namespace {
+
+inline double Scalar(double x) { return x; }
+template <typename J, int N>
+inline double Scalar(const ceres::Jet<J, N>& x) {
+  return x.a;
+}
+
+// c * asinh(r / c): quadratic cost near 0, growing like log^2 for outliers
+// (ghost voxels of the hull, a neighbour's limb).
+template <typename T>
+T Robust(const T& r, double c) {
+  const T x = r / c;
+  const T ax = x < T(0) ? -x : x;
+  const T v = c * log(ax + sqrt(ax * ax + T(1)));
+  return x < T(0) ? -v : v;
+}
+
+// A dense distance field over the person's box: metres from each grid point
+// to the nearest occupied voxel centre (0 on occupied voxels).
+struct DistanceField {
+  Eigen::Vector3f origin;
+  float voxel = 0;
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<float> d;
+  std::vector<uint8_t> occ;
+
+  float At(int x, int y, int z) const {
+    x = std::clamp(x, 0, nx - 1);
+    y = std::clamp(y, 0, ny - 1);
+    z = std::clamp(z, 0, nz - 1);
+    return d[(size_t(z) * ny + y) * nx + x];
+  }
+  template <typename T>
+  T Sample(const T* p) const {
+    T g[3];
+    int i[3];
+    T f[3];
+    double outside = 0;
+    const int n[3] = {nx, ny, nz};
+    for (int a = 0; a < 3; ++a) {
+      g[a] = (p[a] - double(origin[a])) / double(voxel);
+      const double s = Scalar(g[a]);
+      int k = static_cast<int>(std::floor(s));
+      if (k < 0) {
+        outside += (0 - s) * voxel;
+        k = 0;
+        g[a] = T(0);
+      } else if (k > n[a] - 2) {
+        outside += std::max(0.0, s - (n[a] - 1)) * voxel;
+        k = n[a] - 2;
+        if (s > n[a] - 1) g[a] = T(n[a] - 1);
+      }
+      i[a] = k;
+      f[a] = g[a] - double(k);
+    }
+    T v = T(0);
+    for (int c = 0; c < 8; ++c) {
+      const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
+      const T w = (dx ? f[0] : T(1) - f[0]) * (dy ? f[1] : T(1) - f[1]) *
+                  (dz ? f[2] : T(1) - f[2]);
+      v += w * double(At(i[0] + dx, i[1] + dy, i[2] + dz));
+    }
+    return v + outside;
+  }
+};
+
+// Exact squared Euclidean distance transform, one axis at a time
+// (Felzenszwalb & Huttenlocher's lower envelope of parabolas).
+void Edt1d(const float* f, int n, int stride, float* out, std::vector<int>* v_buf,
+           std::vector<float>* z_buf, std::vector<float>* tmp) {
+  std::vector<int>& v = *v_buf;
+  std::vector<float>& z = *z_buf;
+  v.resize(n);
+  z.resize(n + 1);
+  tmp->resize(n);
+  for (int q = 0; q < n; ++q) (*tmp)[q] = f[q * stride];
+  const float* g = tmp->data();
+  constexpr float kInf = 1e20f;
+  int k = 0;
+  v[0] = 0;
+  z[0] = -kInf;
+  z[1] = kInf;
+  for (int q = 1; q < n; ++q) {
+    float s;
+    while (true) {
+      s = ((g[q] + q * q) - (g[v[k]] + v[k] * v[k])) / (2.0f * (q - v[k]));
+      if (s <= z[k] && k > 0) --k;
+      else break;
+    }
+    if (s <= z[k]) {  // k == 0 and the new parabola dominates
+      v[0] = q;
+      z[0] = -kInf;
+      z[1] = kInf;
+      continue;
+    }
+    ++k;
+    v[k] = q;
+    z[k] = s;
+    z[k + 1] = kInf;
+  }
+  k = 0;
+  for (int q = 0; q < n; ++q) {
+    while (z[k + 1] < q) ++k;
+    const float dq = static_cast<float>(q - v[k]);
+    out[q * stride] = dq * dq + g[v[k]];
+  }
+}
+
+DistanceField BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float margin) {
+  DistanceField df;
+  df.voxel = voxel;
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e9f), hi = -lo;
+  for (const Eigen::Vector3f& p : voxels) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  lo -= Eigen::Vector3f::Constant(margin);
+  hi += Eigen::Vector3f::Constant(margin);
+  df.origin = lo;
+  df.nx = static_cast<int>(std::lround((hi.x() - lo.x()) / voxel)) + 1;
+  df.ny = static_cast<int>(std::lround((hi.y() - lo.y()) / voxel)) + 1;
+  df.nz = static_cast<int>(std::lround((hi.z() - lo.z()) / voxel)) + 1;
+  const size_t n = size_t(df.nx) * df.ny * df.nz;
+  df.occ.assign(n, 0);
+  constexpr float kFar = 1e10f;
+  df.d.assign(n, kFar);
+  for (const Eigen::Vector3f& p : voxels) {
+    const Eigen::Vector3i g = ((p - lo) / voxel).array().round().cast<int>();
+    const size_t i = (size_t(g.z()) * df.ny + g.y()) * df.nx + g.x();
+    df.occ[i] = 1;
+    df.d[i] = 0;
+  }
+  std::vector<int> v;
+  std::vector<float> z, tmp;
+  for (int zz = 0; zz < df.nz; ++zz)
+    for (int y = 0; y < df.ny; ++y) {
+      float* row = &df.d[(size_t(zz) * df.ny + y) * df.nx];
+      Edt1d(row, df.nx, 1, row, &v, &z, &tmp);
+    }
+  for (int zz = 0; zz < df.nz; ++zz)
+    for (int x = 0; x < df.nx; ++x) {
+      float* col = &df.d[size_t(zz) * df.ny * df.nx + x];
+      Edt1d(col, df.ny, df.nx, col, &v, &z, &tmp);
+    }
+  for (int y = 0; y < df.ny; ++y)
+    for (int x = 0; x < df.nx; ++x) {
+      float* col = &df.d[size_t(y) * df.nx + x];
+      Edt1d(col, df.nz, df.nx * df.ny, col, &v, &z, &tmp);
+    }
+  for (float& d : df.d) d = std::sqrt(d) * voxel;
+  return df;
+}
+
+// ---- the capsule body ----
+
+enum class Kind { kBone, kFlank, kHand, kFoot, kHead };
+struct CapsuleDef {
+  Kind kind;
+  int a, b;        // joints (kFlank: hip, shoulder; kHand: elbow, wrist; kFoot: ankle)
+  float radius;    // fraction of 1.75 m body (scaled by height / 1.75)
+};
+
+const std::vector<CapsuleDef>& Capsules() {
+  static const std::vector<CapsuleDef> k = {
+      {Kind::kHead, kNeck, kHeadTop, 0.095f},     {Kind::kBone, kNeck, kHead, 0.05f},
+      {Kind::kBone, kPelvis, kChest, 0.125f},     {Kind::kBone, kChest, kNeck, 0.115f},
+      {Kind::kBone, kLShoulder, kRShoulder, 0.065f},
+      {Kind::kFlank, kLHip, kLShoulder, 0.075f},  {Kind::kFlank, kRHip, kRShoulder, 0.075f},
+      {Kind::kBone, kLHip, kRHip, 0.095f},
+      {Kind::kBone, kLShoulder, kLElbow, 0.048f}, {Kind::kBone, kRShoulder, kRElbow, 0.048f},
+      {Kind::kBone, kLElbow, kLWrist, 0.038f},    {Kind::kBone, kRElbow, kRWrist, 0.038f},
+      {Kind::kHand, kLElbow, kLWrist, 0.033f},    {Kind::kHand, kRElbow, kRWrist, 0.033f},
+      {Kind::kBone, kLHip, kLKnee, 0.072f},       {Kind::kBone, kRHip, kRKnee, 0.072f},
+      {Kind::kBone, kLKnee, kLAnkle, 0.052f},     {Kind::kBone, kRKnee, kRAnkle, 0.052f},
+      {Kind::kFoot, kLAnkle, -1, 0.042f},         {Kind::kFoot, kRAnkle, -1, 0.042f},
+  };
+  return k;
+}
+
+uint32_t NeededJoints(const CapsuleDef& c) {
+  uint32_t m = 0;
+  auto add = [&](int j) {
+    for (; j >= 0; j = JointParent(j)) m |= 1u << j;
+  };
+  add(c.a);
+  if (c.b >= 0) add(c.b);
+  if (c.kind == Kind::kFoot) {
+    add(kLHip);
+    add(kRHip);
+  }
+  return m;
+}
+
+template <typename T>
+void Endpoints(const CapsuleDef& c, const T (*pos)[3], double s, T* A, T* B) {
+  switch (c.kind) {
+    case Kind::kBone:
+      for (int k = 0; k < 3; ++k) A[k] = pos[c.a][k], B[k] = pos[c.b][k];
+      break;
+    case Kind::kFlank:
+      for (int k = 0; k < 3; ++k) {
+        A[k] = pos[c.a][k];
+        B[k] = 0.35 * pos[c.a][k] + 0.65 * pos[c.b][k];
+      }
+      break;
+    case Kind::kHand: {
+      T d[3], n2 = T(1e-12);
+      for (int k = 0; k < 3; ++k) d[k] = pos[c.b][k] - pos[c.a][k], n2 += d[k] * d[k];
+      const T inv = 1.0 / sqrt(n2);
+      for (int k = 0; k < 3; ++k) {
+        A[k] = pos[c.b][k];
+        B[k] = pos[c.b][k] + (0.14 * s) * d[k] * inv;
+      }
+      break;
+    }
+    case Kind::kHead: {
+      // A sphere just under the head top (the studio's and most people's
+      // shape): centre 0.8 radius below it, towards the neck.
+      T d[3], n2 = T(1e-12);
+      for (int k = 0; k < 3; ++k) d[k] = pos[c.b][k] - pos[c.a][k], n2 += d[k] * d[k];
+      const T inv = 1.0 / sqrt(n2);
+      for (int k = 0; k < 3; ++k) A[k] = B[k] = pos[c.b][k] - (0.8 * c.radius * s) * d[k] * inv;
+      break;
+    }
+    case Kind::kFoot: {
+      // Forward = left-hip direction x up, on the floor plane.
+      const T lx = pos[kLHip][0] - pos[kRHip][0], ly = pos[kLHip][1] - pos[kRHip][1];
+      const T n = sqrt(lx * lx + ly * ly + 1e-12);
+      const T fx = ly / n, fy = -lx / n;
+      A[0] = pos[c.a][0];
+      A[1] = pos[c.a][1];
+      A[2] = pos[c.a][2];
+      B[0] = A[0] + (0.13 * s) * fx;
+      B[1] = A[1] + (0.13 * s) * fy;
+      B[2] = A[2] - 0.04 * s;
+      break;
+    }
+  }
+}
+
+template <typename T>
+T SegmentDistance(const T* A, const T* B, const double* v) {
+  T ab[3], av[3], ab2 = T(1e-12), dot = T(0);
+  for (int k = 0; k < 3; ++k) {
+    ab[k] = B[k] - A[k];
+    av[k] = v[k] - A[k];
+    ab2 += ab[k] * ab[k];
+    dot += ab[k] * av[k];
+  }
+  T t = dot / ab2;
+  if (t < T(0)) t = T(0);
+  if (t > T(1)) t = T(1);
+  T d2 = T(1e-12);
+  for (int k = 0; k < 3; ++k) {
+    const T e = av[k] - t * ab[k];
+    d2 += e * e;
+  }
+  return sqrt(d2);
+}
+
+// Forward kinematics of the joints in `mask` (ascending order has parents
+// first) from the parameter blocks: block 0 is the root, then one unit
+// direction per non-root joint of the mask, in joint order.
+template <typename T>
+void Forward(uint32_t mask, const std::array<float, kNumJoints>& bone, T const* const* p,
+             T (*pos)[3]) {
+  int slot = 1;
+  for (int j = 0; j < kNumJoints; ++j) {
+    if (!(mask >> j & 1)) continue;
+    if (j == 0) {
+      for (int k = 0; k < 3; ++k) pos[0][k] = p[0][k];
+      continue;
+    }
+    const int par = JointParent(j);
+    for (int k = 0; k < 3; ++k) pos[j][k] = pos[par][k] + double(bone[j]) * p[slot][k];
+    ++slot;
+  }
+}
+
+struct Problem {
+  const BodyModel* model;
+  const DistanceField* df;
+  const RefineOptions* o;
+  double scale;  // height / 1.75
+};
+
+struct CapsuleCost {
+  const Problem* pb;
+  CapsuleDef def;
+  uint32_t mask;
+  std::vector<Eigen::Vector3d> voxels;  // assigned surface voxels
+  static constexpr int kSupport = 3;
+
+  int NumResiduals() const { return static_cast<int>(voxels.size()) + kSupport; }
+
+  template <typename T>
+  bool operator()(T const* const* p, T* r) const {
+    T pos[kNumJoints][3];
+    Forward(mask, pb->model->bone_m, p, pos);
+    T A[3], B[3];
+    Endpoints(def, pos, pb->scale, A, B);
+    const double rad = def.radius * pb->scale;
+    const double c = pb->o->robust_scale_m;
+    int i = 0;
+    for (const Eigen::Vector3d& v : voxels) {
+      T e = SegmentDistance(A, B, v.data()) - rad;
+      if (e < T(0)) e = T(0);
+      r[i++] = double(pb->o->coverage_weight) * Robust(e, c);
+    }
+    for (int s = 0; s < kSupport; ++s) {
+      const double t = (s + 0.5) / kSupport;
+      T q[3];
+      for (int k = 0; k < 3; ++k) q[k] = A[k] + t * (B[k] - A[k]);
+      r[i++] = double(pb->o->support_weight) * Robust(pb->df->Sample(q), c);
+    }
+    return true;
+  }
+};
+
+struct PriorCost {
+  const Problem* pb;
+  JointPositions init;
+  const JointPositions* previous;
+  double smooth;  // weight after the frame-interval scaling
+
+  int NumResiduals() const { return 3 * kNumJoints * (previous ? 2 : 1) + 2; }
+
+  template <typename T>
+  bool operator()(T const* const* p, T* r) const {
+    T pos[kNumJoints][3];
+    Forward((1u << kNumJoints) - 1, pb->model->bone_m, p, pos);
+    int i = 0;
+    for (int j = 0; j < kNumJoints; ++j)
+      for (int k = 0; k < 3; ++k) r[i++] = double(pb->o->prior_weight) * (pos[j][k] - double(init[j][k]));
+    if (previous)
+      for (int j = 0; j < kNumJoints; ++j)
+        for (int k = 0; k < 3; ++k) r[i++] = smooth * (pos[j][k] - double((*previous)[j][k]));
+    // Knees flex backwards only: (thigh x shin) . left >= 0.
+    T left[3];
+    for (int k = 0; k < 3; ++k) left[k] = pos[kLHip][k] - pos[kRHip][k];
+    for (int side = 0; side < 2; ++side) {
+      const int hip = side ? kRHip : kLHip, knee = side ? kRKnee : kLKnee,
+                ank = side ? kRAnkle : kLAnkle;
+      T a[3], b[3];
+      for (int k = 0; k < 3; ++k) a[k] = pos[knee][k] - pos[hip][k], b[k] = pos[ank][k] - pos[knee][k];
+      const T cx = a[1] * b[2] - a[2] * b[1], cy = a[2] * b[0] - a[0] * b[2],
+              cz = a[0] * b[1] - a[1] * b[0];
+      T flex = cx * left[0] + cy * left[1] + cz * left[2];
+      r[i++] = flex < T(0) ? -double(pb->o->limit_weight) * flex / (pb->scale * pb->scale * pb->scale)
+                           : T(0);
+    }
+    return true;
+  }
+};
+
+template <typename Cost>
+ceres::CostFunction* MakeCost(Cost* cost, uint32_t mask) {
+  auto* f = new ceres::DynamicAutoDiffCostFunction<Cost, 8>(cost, ceres::TAKE_OWNERSHIP);
+  for (int j = 0; j < kNumJoints; ++j)
+    if (mask >> j & 1) f->AddParameterBlock(3);
+  f->SetNumResiduals(cost->NumResiduals());
+  return f;
+}
+
+std::vector<double*> Blocks(uint32_t mask, double* root, double (*dir)[3]) {
+  std::vector<double*> b;
+  for (int j = 0; j < kNumJoints; ++j)
+    if (mask >> j & 1) b.push_back(j == 0 ? root : dir[j]);
+  return b;
+}
+
+void Positions(const BodyModel& m, const double* root, const double (*dir)[3],
+               JointPositions* out) {
+  double pos[kNumJoints][3];
+  for (int k = 0; k < 3; ++k) pos[0][k] = root[k];
+  for (int j = 1; j < kNumJoints; ++j)
+    for (int k = 0; k < 3; ++k) pos[j][k] = pos[JointParent(j)][k] + m.bone_m[j] * dir[j][k];
+  for (int j = 0; j < kNumJoints; ++j)
+    (*out)[j] = Eigen::Vector3f(float(pos[j][0]), float(pos[j][1]), float(pos[j][2]));
+}
+
+}  // namespace
+
+Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
+                           const BodyModel& model, const JointPositions& init,
+                           const JointPositions* previous, float dt_s, RefineResult* out) const {
+  VOXCAP_RETURN_IF_ERROR(o_.Check());
+  if (voxels.empty()) return InvalidArgumentError("refine: no voxels");
+  if (!(voxel_size_m > 0)) return InvalidArgumentError("refine: voxel size must be positive");
+  for (int j = 1; j < kNumJoints; ++j)
+    if (!(model.bone_m[j] > 0)) return InvalidArgumentError("refine: bone lengths must be set");
+  const DistanceField df = BuildField(voxels, voxel_size_m, 0.25f);
+
+  // Surface voxels (an empty 6-neighbour), evenly subsampled.
+  std::vector<Eigen::Vector3d> surface;
+  {
+    const int nx = df.nx, ny = df.ny;
+    const size_t sx = 1, sy = nx, sz = size_t(nx) * ny;
+    for (size_t i = 0; i < df.occ.size(); ++i) {
+      if (!df.occ[i]) continue;
+      if (df.occ[i - sx] && df.occ[i + sx] && df.occ[i - sy] && df.occ[i + sy] &&
+          df.occ[i - sz] && df.occ[i + sz])
+        continue;  // the margin keeps the neighbours in range
+      const int x = static_cast<int>(i % nx), y = static_cast<int>(i / nx % ny),
+                z = static_cast<int>(i / sz);
+      surface.push_back((df.origin + voxel_size_m * Eigen::Vector3f(x, y, z)).cast<double>());
+    }
+    if (static_cast<int>(surface.size()) > o_.max_voxels) {
+      std::vector<Eigen::Vector3d> sub;
+      sub.reserve(o_.max_voxels);
+      const double step = double(surface.size()) / o_.max_voxels;
+      for (int k = 0; k < o_.max_voxels; ++k) sub.push_back(surface[size_t(k * step)]);
+      surface.swap(sub);
+    }
+  }
+
+  Problem pb{&model, &df, &o_, model.height_m / 1.75};
+  double root[3] = {init[0].x(), init[0].y(), init[0].z()};
+  double dir[kNumJoints][3] = {};
+  for (int j = 1; j < kNumJoints; ++j) {
+    Eigen::Vector3d d = (init[j] - init[JointParent(j)]).cast<double>();
+    if (d.norm() < 1e-6) d = Eigen::Vector3d::UnitZ();
+    d.normalize();
+    for (int k = 0; k < 3; ++k) dir[j][k] = d[k];
+  }
+  const std::vector<CapsuleDef>& caps = Capsules();
+  std::vector<uint32_t> masks(caps.size());
+  for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
+  const double smooth =
+      o_.smooth_weight * std::min(1.0, (1.0 / 30) / std::max(1e-3f, dt_s));
+
+  out->iterations = 0;
+  for (int round = 0; round < o_.icp_rounds; ++round) {
+    // Assign every surface voxel to the capsule whose surface is nearest.
+    JointPositions cur;
+    Positions(model, root, dir, &cur);
+    double pos[kNumJoints][3];
+    for (int j = 0; j < kNumJoints; ++j)
+      for (int k = 0; k < 3; ++k) pos[j][k] = cur[j][k];
+    std::vector<std::array<double, 6>> seg(caps.size());
+    for (size_t c = 0; c < caps.size(); ++c)
+      Endpoints(caps[c], pos, pb.scale, seg[c].data(), seg[c].data() + 3);
+    std::vector<std::vector<Eigen::Vector3d>> assigned(caps.size());
+    for (const Eigen::Vector3d& v : surface) {
+      double best = std::numeric_limits<double>::infinity();
+      size_t arg = 0;
+      for (size_t c = 0; c < caps.size(); ++c) {
+        const double e =
+            SegmentDistance(seg[c].data(), seg[c].data() + 3, v.data()) - caps[c].radius * pb.scale;
+        if (e < best) best = e, arg = c;
+      }
+      assigned[arg].push_back(v);
+    }
+
+    ceres::Problem problem;
+    auto* sphere = new ceres::SphereManifold<3>();
+    problem.AddParameterBlock(root, 3);
+    for (int j = 1; j < kNumJoints; ++j) problem.AddParameterBlock(dir[j], 3, sphere);
+    for (size_t c = 0; c < caps.size(); ++c) {
+      auto* cost = new CapsuleCost{&pb, caps[c], masks[c], std::move(assigned[c])};
+      problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir));
+    }
+    const uint32_t all = (1u << kNumJoints) - 1;
+    auto* prior = new PriorCost{&pb, init, previous, smooth};
+    problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir));
+
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_QR;
+    so.max_num_iterations = o_.iterations;
+    so.num_threads = 1;
+    so.logging_type = ceres::SILENT;
+    so.minimizer_progress_to_stdout = false;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    if (round == 0) out->initial_cost = summary.initial_cost;
+    out->final_cost = summary.final_cost;
+    out->iterations += static_cast<int>(summary.iterations.size());
+    // Ceres owns the manifold through the problem (one instance, shared).
+  }
+  Positions(model, root, dir, &out->joints);
+
+  // Confidence: how much of each joint's bone (to its parent; the pelvis uses
+  // the spine) lies inside the hull.
+  for (int j = 0; j < kNumJoints; ++j) {
+    const int a = j == 0 ? kPelvis : JointParent(j), b = j == 0 ? kChest : j;
+    constexpr int kSamples = 6;
+    int inside = 0;
+    for (int s = 0; s <= kSamples; ++s) {
+      const Eigen::Vector3f q = out->joints[a] + (out->joints[b] - out->joints[a]) * (float(s) / kSamples);
+      const double qd[3] = {q.x(), q.y(), q.z()};
+      if (df.Sample(qd) <= 1.0 * voxel_size_m) ++inside;
+    }
+    out->confidence[j] = static_cast<float>(inside) / (kSamples + 1);
+  }
+  return OkStatus();
+}
+
+}  // namespace voxcap

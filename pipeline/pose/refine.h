@@ -1,0 +1,76 @@
+// Articulated refinement (papers/001 §ICP): the skeleton's root position and
+// bone directions (ball joints; bone lengths are the person's, held fixed)
+// fitted to the person's voxels with Ceres Levenberg-Marquardt, starting from
+// the decoded codebook pose.
+//
+// The body is a set of capsules hung on the joints (trunk, head, limbs, hands,
+// feet; radii scale with height). Residuals, each robust (c * asinh(r / c)):
+//  - coverage: every surface voxel of the person must lie inside some capsule
+//    (distance beyond the nearest capsule's surface; ICP: voxels are assigned
+//    to capsules, re-assigned between rounds);
+//  - support: points along every bone must lie inside the hull (trilinear
+//    distance field of the person's voxels);
+//  - prior: joints stay near the decoded pose (weak);
+//  - smoothness: joints stay near the previous frame's refined pose;
+//  - joint limits: knees do not hyperextend.
+//
+//   PoseRefiner refiner({});
+//   RefineResult r;
+//   refiner.Refine(voxels, voxel_size, model, decoded, previous, &r);
+#pragma once
+
+#include <array>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pipeline/pose/joints.h"
+#include "pipeline/util/status.h"
+
+namespace voxcap {
+
+using JointPositions = std::array<Eigen::Vector3f, kNumJoints>;
+
+// The person's skeleton: bone lengths (joint to parent) and standing height.
+struct BodyModel {
+  float height_m = 1.75f;
+  std::array<float, kNumJoints> bone_m{};  // bone_m[j] = |joint j - parent(j)|; [0] unused
+  // Bone lengths of `joints`, with the height.
+  static BodyModel FromJoints(const JointPositions& joints, float height_m);
+};
+
+struct RefineOptions {
+  int max_voxels = 500;       // surface voxels used (evenly subsampled)
+  int icp_rounds = 2;         // assignment rounds
+  int iterations = 6;         // LM iterations per round
+  float robust_scale_m = 0.04f;
+  float coverage_weight = 1.0f;
+  float support_weight = 1.5f;
+  float prior_weight = 0.15f;
+  float smooth_weight = 0.35f;  // per frame at 30 fps; scaled by the frame interval
+  float limit_weight = 4.0f;
+  Status Check() const;
+};
+
+struct RefineResult {
+  JointPositions joints{};
+  std::array<float, kNumJoints> confidence{};  // 0..1: support of the joint's bones by voxels
+  double initial_cost = 0, final_cost = 0;
+  int iterations = 0;
+};
+
+class PoseRefiner {
+ public:
+  explicit PoseRefiner(const RefineOptions& options) : o_(options) {}
+  // `voxels`: the person's voxel centres (m). `previous` may be null; `dt_s`
+  // is the time since it.
+  Status Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
+                const BodyModel& model, const JointPositions& init,
+                const JointPositions* previous, float dt_s, RefineResult* out) const;
+
+ private:
+  RefineOptions o_;
+};
+
+}  // namespace voxcap
