@@ -20,6 +20,6 @@ voxcap_add_executable(NAME storage_bench SRCS storage_bench.cc
 # Scoring of skeletons against studio truth, and the scene runner behind the
 # pose accuracy tests and voxcap-eval.
 voxcap_add_library(NAME voxcap_pose_score SRCS pose_score.cc
-  DEPS voxcap_pipeline voxcap_sim nlohmann_json::nlohmann_json TBB::tbb)
+  DEPS voxcap_pipeline voxcap_sim nlohmann_json::nlohmann_json TBB::tbb opencv_imgproc opencv_imgcodecs)
 voxcap_add_executable(NAME pose_eval SRCS pose_eval_main.cc
   DEPS voxcap_pose_score voxcap_sim CLI11::CLI11 nlohmann_json::nlohmann_json)

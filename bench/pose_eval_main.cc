@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> scenes;
   std::string codebook_path;
   PoseRunOptions o;
+  o.dump_dir = ".";
   double voxel_mm = 30;
   bool no_refine = false;
   app.add_option("scenes", scenes, "scene files")->required();
@@ -29,6 +30,12 @@ int main(int argc, char** argv) {
   app.add_option("--emission", o.pipeline.pose.decode.emission_scale, "emission scale")->capture_default_str();
   app.add_option("--jump", o.pipeline.pose.decode.jump_penalty, "jump penalty")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "codebook pose only");
+  app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
+  app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();
+  app.add_option("--rounds", o.pipeline.pose.refine.icp_rounds, "ICP rounds")->capture_default_str();
+  app.add_option("--recombine", o.pipeline.pose.recombine_candidates, "decoder states for limb recombination")->capture_default_str();
+  app.add_option("--dump-frames", o.dump_frames, "write view 0 of these frames with skeletons drawn");
+  app.add_option("--dump-dir", o.dump_dir, "where --dump-frames go")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   o.voxel_size_m = voxel_mm * 1e-3;
   o.pipeline.pose.refine_enabled = !no_refine;

@@ -4,9 +4,12 @@
 #include <chrono>
 #include <cmath>
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
 #include "sim/jpeg.h"
+#include "sim/mocap.h"
 #include "sim/scene.h"
 
 namespace voxcap {
@@ -68,6 +71,10 @@ nlohmann::json PoseScore::ToJson() const {
   j["refined"] = refined.ToJson();
   j["codebook_only"] = decoded.ToJson();
   j["max_joint_jump_m"] = max_jump_m;
+  j["left_right_swapped_arms"] = arm_swaps;
+  for (int k = 0; k < kNumJoints; ++k)
+    j["bias_mm"][std::string(JointName(k))] = {bias_mm[k].x(), bias_mm[k].y(), bias_mm[k].z()};
+  j["left_right_swapped_legs"] = leg_swaps;
   const char* names[4] = {"feature", "retrieval", "decoding", "refinement"};
   for (int k = 0; k < 4; ++k) {
     j["median_ms"][names[k]] = median_ms[k];
@@ -93,6 +100,28 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
       const Eigen::Vector3f t = best->points[j].cast<float>();
       s.refined_err[j] = 1e3f * (p.joints[j] - t).norm();
       s.decoded_err[j] = 1e3f * (p.decoded[j] - t).norm();
+    }
+    // Left-right confusions: the limb error would be lower with sides swapped.
+    for (int limb = 0; limb < 2; ++limb) {
+      const int l[3] = {limb ? kLHip : kLShoulder, limb ? kLKnee : kLElbow, limb ? kLAnkle : kLWrist};
+      double same = 0, swapped = 0;
+      for (int k = 0; k < 3; ++k) {
+        const int a = l[k], b = JointMirror(l[k]);
+        same += (p.joints[a] - best->points[a].cast<float>()).norm() +
+                (p.joints[b] - best->points[b].cast<float>()).norm();
+        swapped += (p.joints[a] - best->points[b].cast<float>()).norm() +
+                   (p.joints[b] - best->points[a].cast<float>()).norm();
+      }
+      if (swapped < 0.7 * same) ++(limb ? leg_swaps_ : arm_swaps_);
+    }
+    {
+      // Signed error in the true body frame (x forward, y left, z up).
+      const Eigen::Vector3d f = FacingDirection(best->points);
+      const Eigen::Vector3d l = Eigen::Vector3d::UnitZ().cross(f);
+      for (int j = 0; j < kNumJoints; ++j) {
+        const Eigen::Vector3d e = p.joints[j].cast<double>() - best->points[j];
+        bias_[j] += Eigen::Vector3d(e.dot(f), e.dot(l), e.z());
+      }
     }
     samples_.push_back(s);
     auto& last = last_[p.track];
@@ -121,11 +150,30 @@ PoseScore PoseScorer::Finish() const {
   s.refined = Summarise(r, 0);
   s.decoded = Summarise(d, 0);
   s.max_jump_m = max_jump_m_;
+  s.arm_swaps = arm_swaps_;
+  for (int j = 0; j < kNumJoints; ++j)
+    s.bias_mm[j] = samples_.empty() ? Eigen::Vector3d::Zero() : Eigen::Vector3d(1e3 * bias_[j] / double(samples_.size()));
+  s.leg_swaps = leg_swaps_;
   for (int k = 0; k < 4; ++k) {
     s.median_ms[k] = Percentile(ms_[k], 0.5);
     s.p99_ms[k] = Percentile(ms_[k], 0.99);
   }
   return s;
+}
+
+void DrawSkeleton(const Camera& camera, const JointPositions& joints, const cv::Scalar& colour,
+                  cv::Mat* bgr) {
+  std::array<Eigen::Vector2d, kNumJoints> px;
+  std::array<bool, kNumJoints> ok{};
+  for (int j = 0; j < kNumJoints; ++j) ok[j] = camera.Project(joints[j].cast<double>(), &px[j]);
+  for (int j = 1; j < kNumJoints; ++j) {
+    const int p = JointParent(j);
+    if (ok[j] && ok[p])
+      cv::line(*bgr, cv::Point2d(px[j].x(), px[j].y()), cv::Point2d(px[p].x(), px[p].y()), colour, 2,
+               cv::LINE_AA);
+  }
+  for (int j = 0; j < kNumJoints; ++j)
+    if (ok[j]) cv::circle(*bgr, cv::Point2d(px[j].x(), px[j].y()), 3, colour, cv::FILLED, cv::LINE_AA);
 }
 
 StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
@@ -181,6 +229,32 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
     FrameOutput out;
     VOXCAP_RETURN_IF_ERROR(pipe->Process(images, f, truth.timestamp_us, &out));
     scorer.AddFrame(truth, out.poses);
+    if (std::find(o.dump_frames.begin(), o.dump_frames.end(), f) != o.dump_frames.end()) {
+      cv::Mat img = images[0].clone();
+      for (const PersonTruth& t : truth.people) {
+        JointPositions tj;
+        for (int j = 0; j < kNumJoints; ++j) tj[j] = t.points[j].cast<float>();
+        DrawSkeleton(studio->rig().cameras[0], tj, cv::Scalar(0, 200, 0), &img);
+      }
+      for (const PersonPose& p : out.poses) {
+        DrawSkeleton(studio->rig().cameras[0], p.decoded, cv::Scalar(255, 80, 0), &img);
+        DrawSkeleton(studio->rig().cameras[0], p.joints, cv::Scalar(0, 0, 255), &img);
+      }
+      // Zoomed on the first person (3x), for looking at limbs.
+      if (!truth.people.empty()) {
+        cv::Rect box;
+        for (int j = 0; j < kNumJoints; ++j) {
+          Eigen::Vector2d px;
+          if (!studio->rig().cameras[0].Project(truth.people[0].points[j], &px)) continue;
+          const cv::Rect pt(static_cast<int>(px.x()), static_cast<int>(px.y()), 1, 1);
+          box = box.area() == 0 ? pt : (box | pt);
+        }
+        box = cv::Rect(box.x - 40, box.y - 40, box.width + 80, box.height + 80) &
+              cv::Rect(0, 0, img.cols, img.rows);
+        if (box.area() > 0) cv::resize(img(box).clone(), img, cv::Size(), 3, 3, cv::INTER_NEAREST);
+      }
+      cv::imwrite(o.dump_dir + "/" + scene.name + "_" + std::to_string(f) + ".png", img);
+    }
   }
   PoseRun run;
   run.score = scorer.Finish();

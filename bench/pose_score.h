@@ -39,6 +39,8 @@ struct PoseScore {
   int64_t truth_poses = 0;     // person-frames with the person in the volume
   PoseErrors refined, decoded; // after refinement / codebook only
   double max_jump_m = 0;       // largest joint move between consecutive frames of a track
+  std::array<Eigen::Vector3d, kNumJoints> bias_mm{};  // mean signed error, body frame (fwd, left, up)
+  int64_t arm_swaps = 0, leg_swaps = 0;  // poses whose arms (legs) fit better with sides swapped
   std::array<double, 4> median_ms{};  // feature, retrieval, decoding, refinement
   std::array<double, 4> p99_ms{};
   nlohmann::json ToJson() const;
@@ -59,11 +61,21 @@ class PoseScorer {
   std::vector<Sample> samples_;
   std::map<int, std::pair<int64_t, JointPositions>> last_;  // per track
   double max_jump_m_ = 0;
+  int64_t arm_swaps_ = 0, leg_swaps_ = 0;
+  std::array<Eigen::Vector3d, kNumJoints> bias_{};
   int64_t truth_poses_ = 0;
   std::array<std::vector<double>, 4> ms_;
 };
 
+// Draws a skeleton (bones as lines, joints as dots) projected by `camera`.
+void DrawSkeleton(const Camera& camera, const JointPositions& joints, const cv::Scalar& colour,
+                  cv::Mat* bgr);
+
 struct PoseRunOptions {
+  // Frames whose view-0 image is written with the true (green), codebook
+  // (blue) and refined (red) skeletons drawn, as <dump_dir>/<scene>_<frame>.png.
+  std::vector<int> dump_frames;
+  std::string dump_dir;
   int cameras = 0;            // 0: the scene's ring as written; else a ring of this many
   double voxel_size_m = 0;    // 0: the scene's volume; else re-gridded to this size
   int max_frames = 0;         // 0: all

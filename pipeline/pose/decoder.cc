@@ -92,6 +92,16 @@ PoseCandidate PoseDecoder::Best() const {
       ->c;
 }
 
+void PoseDecoder::RunnersUp(int n, std::vector<PoseCandidate>* out) const {
+  out->clear();
+  if (layers_.empty()) return;
+  std::vector<State> l = layers_.front();
+  n = std::min<int>(n, static_cast<int>(l.size()));
+  std::partial_sort(l.begin(), l.begin() + n, l.end(),
+                    [](const State& a, const State& b) { return a.score > b.score; });
+  for (int i = 0; i < n; ++i) out->push_back(l[i].c);
+}
+
 bool PoseDecoder::Decided(PoseCandidate* out) const {
   if (frames_ <= o_.lag || layers_.empty() || layers_.back().empty()) return false;
   const std::vector<State>& l = layers_.back();

@@ -41,6 +41,9 @@ class PoseDecoder {
   void Push(const float* sqrt_hist, const std::vector<PoseCandidate>& candidates);
   // The best state of the newest frame (lag 0).
   PoseCandidate Best() const;
+  // The `n` best states of the frame Decided() answers for, best first
+  // (their own scores, not the path's), for limb recombination.
+  void RunnersUp(int n, std::vector<PoseCandidate>* out) const;
   // The final state of frame (newest - lag), once that many frames were pushed.
   bool Decided(PoseCandidate* out) const;
   void Reset() { layers_.clear(); }

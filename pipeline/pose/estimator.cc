@@ -171,9 +171,18 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
         model.bone_m[j] = static_cast<float>(p.bone_sum[j] / p.bone_frames) * use.height_m;
       RefineResult rr;
       const float dt = p.have_previous ? (use.timestamp_us - p.previous_us) * 1e-6f : 1.0f;
+      // Alternatives for limb recombination: the frame's runners-up in the
+      // decoder (placed like the decoded pose) and the previous refined pose.
+      std::vector<PoseCandidate> runners;
+      p.decoder.RunnersUp(options_.recombine_candidates, &runners);
+      std::vector<JointPositions> alts;
+      for (const PoseCandidate& c : runners)
+        alts.push_back(PlaceEntry(*cb_, c, use.height_m, use.axis, options_.floor_z_m));
+      const bool recent = p.have_previous && dt < 0.5f;
+      if (recent) alts.push_back(p.previous);
       PoseRefiner refiner(options_.refine);
-      p.status = refiner.Refine(use.voxels, voxel, model, r.decoded,
-                                p.have_previous && dt < 0.5f ? &p.previous : nullptr, dt, &rr);
+      p.status = refiner.Refine(use.voxels, voxel, model, r.decoded, alts,
+                                recent ? &p.previous : nullptr, dt, &rr);
       if (p.status.ok()) {
         r.joints = rr.joints;
         r.confidence = rr.confidence;

@@ -36,6 +36,7 @@ struct PoseOptions {
   int height_window = 150;        // frames of per-frame heights the standing height is taken from
   float height_percentile = 0.75f;
   int min_voxels = 50;            // fewer voxels: no pose this frame
+  int recombine_candidates = 48;  // decoder states offered to limb recombination
   Status Check() const;
 };
 

@@ -408,17 +408,117 @@ void Positions(const BodyModel& m, const double* root, const double (*dir)[3],
     (*out)[j] = Eigen::Vector3f(float(pos[j][0]), float(pos[j][1]), float(pos[j][2]));
 }
 
+// Limb recombination. Voxels the trunk does not explain belong to limbs; for
+// each limb, the alternative whose limb (its bone directions, hung on the
+// current trunk with the person's bone lengths) covers most of them, with
+// its bones inside the hull, replaces the current limb.
+int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& surface,
+                   const BodyModel& model, double scale,
+                   std::span<const JointPositions> alternatives, float support_voxels,
+                   const double* root, double (*dir)[3]) {
+  JointPositions cur;
+  Positions(model, root, dir, &cur);
+  double pos[kNumJoints][3];
+  for (int j = 0; j < kNumJoints; ++j)
+    for (int k = 0; k < 3; ++k) pos[j][k] = cur[j][k];
+  const double voxel = df.voxel;
+  std::vector<Eigen::Vector3d> free;  // surface voxels outside the trunk
+  {
+    std::vector<std::array<double, 7>> trunk;
+    for (const CapsuleDef& c : Capsules()) {
+      const bool limb = c.kind == Kind::kHand || c.kind == Kind::kFoot ||
+                        (c.kind == Kind::kBone && (c.b == kLElbow || c.b == kRElbow ||
+                                                   c.b == kLWrist || c.b == kRWrist ||
+                                                   c.b == kLKnee || c.b == kRKnee ||
+                                                   c.b == kLAnkle || c.b == kRAnkle));
+      if (limb) continue;
+      std::array<double, 7> t;
+      Endpoints(c, pos, scale, t.data(), t.data() + 3);
+      t[6] = c.radius * scale;
+      trunk.push_back(t);
+    }
+    for (const Eigen::Vector3d& v : surface) {
+      bool inside = false;
+      for (const auto& t : trunk)
+        if (SegmentDistance(t.data(), t.data() + 3, v.data()) < t[6] + voxel) {
+          inside = true;
+          break;
+        }
+      if (!inside) free.push_back(v);
+    }
+  }
+  struct Limb {
+    int root, mid, end;
+    float r1, r2;
+  };
+  const Limb limbs[4] = {{kLShoulder, kLElbow, kLWrist, 0.048f, 0.038f},
+                         {kRShoulder, kRElbow, kRWrist, 0.048f, 0.038f},
+                         {kLHip, kLKnee, kLAnkle, 0.072f, 0.052f},
+                         {kRHip, kRKnee, kRAnkle, 0.072f, 0.052f}};
+  int replaced = 0;
+  for (const Limb& l : limbs) {
+    const Eigen::Vector3d pr = cur[l.root].cast<double>();
+    auto score = [&](const Eigen::Vector3d& d1, const Eigen::Vector3d& d2) {
+      const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
+      const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
+      // The hand / foot continues the lower bone by ~0.13 of 1.75 m.
+      const Eigen::Vector3d tip = pe + 0.13 * scale * d2;
+      const double r1 = l.r1 * scale + 1.5 * voxel, r2 = l.r2 * scale + 1.5 * voxel;
+      int covered = 0;
+      for (const Eigen::Vector3d& v : free)
+        covered += SegmentDistance(pr.data(), pm.data(), v.data()) < r1 ||
+                   SegmentDistance(pm.data(), tip.data(), v.data()) < r2;
+      double unsupported = 0;
+      for (int s = 1; s <= 4; ++s) {
+        const double t = s / 4.0;
+        const Eigen::Vector3d a = pr + t * (pm - pr), b = pm + t * (tip - pm);
+        unsupported += df.Sample(a.data()) / voxel + df.Sample(b.data()) / voxel;
+      }
+      return covered - support_voxels * unsupported;
+    };
+    auto dirs = [&](const JointPositions& p, Eigen::Vector3d* d1, Eigen::Vector3d* d2) {
+      *d1 = (p[l.mid] - p[l.root]).cast<double>();
+      *d2 = (p[l.end] - p[l.mid]).cast<double>();
+      if (d1->norm() < 1e-6 || d2->norm() < 1e-6) return false;
+      d1->normalize();
+      d2->normalize();
+      return true;
+    };
+    Eigen::Vector3d b1(dir[l.mid][0], dir[l.mid][1], dir[l.mid][2]);
+    Eigen::Vector3d b2(dir[l.end][0], dir[l.end][1], dir[l.end][2]);
+    double best = score(b1, b2);
+    bool changed = false;
+    for (const JointPositions& alt : alternatives) {
+      Eigen::Vector3d d1, d2;
+      if (!dirs(alt, &d1, &d2)) continue;
+      const double sc = score(d1, d2);
+      if (sc > best + 1e-9) {
+        best = sc;
+        b1 = d1;
+        b2 = d2;
+        changed = true;
+      }
+    }
+    if (changed) {
+      for (int k = 0; k < 3; ++k) dir[l.mid][k] = b1[k], dir[l.end][k] = b2[k];
+      ++replaced;
+    }
+  }
+  return replaced;
+}
+
 }  // namespace
 
 Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                            const BodyModel& model, const JointPositions& init,
+                           std::span<const JointPositions> alternatives,
                            const JointPositions* previous, float dt_s, RefineResult* out) const {
   VOXCAP_RETURN_IF_ERROR(o_.Check());
   if (voxels.empty()) return InvalidArgumentError("refine: no voxels");
   if (!(voxel_size_m > 0)) return InvalidArgumentError("refine: voxel size must be positive");
   for (int j = 1; j < kNumJoints; ++j)
     if (!(model.bone_m[j] > 0)) return InvalidArgumentError("refine: bone lengths must be set");
-  const DistanceField df = BuildField(voxels, voxel_size_m, 0.25f);
+  const DistanceField df = BuildField(voxels, voxel_size_m, 0.12f);
 
   // Surface voxels (an empty 6-neighbour), evenly subsampled.
   std::vector<Eigen::Vector3d> surface;
@@ -453,6 +553,10 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     for (int k = 0; k < 3; ++k) dir[j][k] = d[k];
   }
   const std::vector<CapsuleDef>& caps = Capsules();
+  out->limbs_replaced = 0;
+  if (o_.recombine_limbs && !alternatives.empty())
+    out->limbs_replaced = RecombineLimbs(df, surface, model, pb.scale, alternatives,
+                                         o_.recombine_support_voxels, root, dir);
   std::vector<uint32_t> masks(caps.size());
   for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
   const double smooth =
@@ -494,7 +598,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir));
 
     ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_QR;
+    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
     so.max_num_iterations = o_.iterations;
     so.num_threads = 1;
     so.logging_type = ceres::SILENT;

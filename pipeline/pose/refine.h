@@ -50,6 +50,8 @@ struct RefineOptions {
   float prior_weight = 0.15f;
   float smooth_weight = 0.35f;  // per frame at 30 fps; scaled by the frame interval
   float limit_weight = 4.0f;
+  bool recombine_limbs = true;
+  float recombine_support_voxels = 3.0f;  // voxels of coverage one voxel of unsupported bone costs
   Status Check() const;
 };
 
@@ -58,16 +60,22 @@ struct RefineResult {
   std::array<float, kNumJoints> confidence{};  // 0..1: support of the joint's bones by voxels
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;
+  int limbs_replaced = 0;  // by recombination
 };
 
 class PoseRefiner {
  public:
   explicit PoseRefiner(const RefineOptions& options) : o_(options) {}
-  // `voxels`: the person's voxel centres (m). `previous` may be null; `dt_s`
-  // is the time since it.
+  // `voxels`: the person's voxel centres (m). `alternatives`: other
+  // candidate poses (the decoder's runners-up, the previous frame): before
+  // fitting, each limb of `init` is replaced by the alternative's limb that
+  // best explains the voxels the trunk leaves unexplained (limb
+  // recombination; a global step the local fit cannot take). `previous` may
+  // be null; `dt_s` is the time since it.
   Status Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                 const BodyModel& model, const JointPositions& init,
-                const JointPositions* previous, float dt_s, RefineResult* out) const;
+                std::span<const JointPositions> alternatives, const JointPositions* previous,
+                float dt_s, RefineResult* out) const;
 
  private:
   RefineOptions o_;
