@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   app.add_option("--emission", o.pipeline.pose.decode.emission_scale, "emission scale")->capture_default_str();
   app.add_option("--jump", o.pipeline.pose.decode.jump_penalty, "jump penalty")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "codebook pose only");
+  app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
   app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();
   app.add_option("--rounds", o.pipeline.pose.refine.icp_rounds, "ICP rounds")->capture_default_str();

@@ -71,6 +71,7 @@ nlohmann::json PoseScore::ToJson() const {
   j["refined"] = refined.ToJson();
   j["codebook_only"] = decoded.ToJson();
   j["max_joint_jump_m"] = max_jump_m;
+  j["max_joint_jump_at"] = {{"joint", std::string(JointName(max_jump_joint))}, {"frame", max_jump_frame}};
   j["left_right_swapped_arms"] = arm_swaps;
   for (int k = 0; k < kNumJoints; ++k)
     j["bias_mm"][std::string(JointName(k))] = {bias_mm[k].x(), bias_mm[k].y(), bias_mm[k].z()};
@@ -123,11 +124,29 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
         bias_[j] += Eigen::Vector3d(e.dot(f), e.dot(l), e.z());
       }
     }
+    if (trace_) {
+      int worst = 0;
+      double mean = 0;
+      for (int j = 0; j < kNumJoints; ++j) {
+        mean += s.refined_err[j] / static_cast<double>(kNumJoints);
+        if (s.refined_err[j] > s.refined_err[worst]) worst = j;
+      }
+      std::printf("frame %lld track %d: mean %.0f mm, worst %s %.0f mm (codebook %.0f), entry %d shift %d bc %.3f\n",
+                  static_cast<long long>(p.frame), p.track, mean, std::string(JointName(worst)).c_str(),
+                  s.refined_err[worst], s.decoded_err[worst], p.entry,
+                  static_cast<int>(std::lround(p.heading_rad * kAngleBins / (2 * M_PI))), p.bc);
+    }
     samples_.push_back(s);
     auto& last = last_[p.track];
     if (last.first == p.frame - 1)
-      for (int j = 0; j < kNumJoints; ++j)
-        max_jump_m_ = std::max(max_jump_m_, double((p.joints[j] - last.second[j]).norm()));
+      for (int j = 0; j < kNumJoints; ++j) {
+        const double d = (p.joints[j] - last.second[j]).norm();
+        if (d > max_jump_m_) {
+          max_jump_m_ = d;
+          max_jump_joint_ = j;
+          max_jump_frame_ = p.frame;
+        }
+      }
     last = {p.frame, p.joints};
     ms_[0].push_back(p.timings.feature_ms);
     ms_[1].push_back(p.timings.retrieval_ms);
@@ -150,6 +169,8 @@ PoseScore PoseScorer::Finish() const {
   s.refined = Summarise(r, 0);
   s.decoded = Summarise(d, 0);
   s.max_jump_m = max_jump_m_;
+  s.max_jump_joint = max_jump_joint_;
+  s.max_jump_frame = max_jump_frame_;
   s.arm_swaps = arm_swaps_;
   for (int j = 0; j < kNumJoints; ++j)
     s.bias_mm[j] = samples_.empty() ? Eigen::Vector3d::Zero() : Eigen::Vector3d(1e3 * bias_[j] / double(samples_.size()));
@@ -212,6 +233,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
   });
   VOXCAP_RETURN_IF_ERROR(pipe->SetBackground(bgs));
   PoseScorer scorer;
+  scorer.set_trace(o.trace);
   const int frames = o.max_frames > 0 ? std::min(o.max_frames, studio->num_frames())
                                       : studio->num_frames();
   std::vector<Status> errors(views);

@@ -39,6 +39,8 @@ struct PoseScore {
   int64_t truth_poses = 0;     // person-frames with the person in the volume
   PoseErrors refined, decoded; // after refinement / codebook only
   double max_jump_m = 0;       // largest joint move between consecutive frames of a track
+  int max_jump_joint = 0;
+  int64_t max_jump_frame = 0;
   std::array<Eigen::Vector3d, kNumJoints> bias_mm{};  // mean signed error, body frame (fwd, left, up)
   int64_t arm_swaps = 0, leg_swaps = 0;  // poses whose arms (legs) fit better with sides swapped
   std::array<double, 4> median_ms{};  // feature, retrieval, decoding, refinement
@@ -52,8 +54,10 @@ class PoseScorer {
   // are matched against the truth remembered for their frame.
   void AddFrame(const FrameTruth& truth, const std::vector<PersonPose>& poses);
   PoseScore Finish() const;
+  void set_trace(bool t) { trace_ = t; }  // print every scored pose
 
  private:
+  bool trace_ = false;
   struct Sample {
     std::array<float, kNumJoints> refined_err, decoded_err;
   };
@@ -61,6 +65,8 @@ class PoseScorer {
   std::vector<Sample> samples_;
   std::map<int, std::pair<int64_t, JointPositions>> last_;  // per track
   double max_jump_m_ = 0;
+  int max_jump_joint_ = 0;
+  int64_t max_jump_frame_ = 0;
   int64_t arm_swaps_ = 0, leg_swaps_ = 0;
   std::array<Eigen::Vector3d, kNumJoints> bias_{};
   int64_t truth_poses_ = 0;
@@ -76,6 +82,7 @@ struct PoseRunOptions {
   // (blue) and refined (red) skeletons drawn, as <dump_dir>/<scene>_<frame>.png.
   std::vector<int> dump_frames;
   std::string dump_dir;
+  bool trace = false;  // per pose: its error, worst joint and decoded entry
   int cameras = 0;            // 0: the scene's ring as written; else a ring of this many
   double voxel_size_m = 0;    // 0: the scene's volume; else re-gridded to this size
   int max_frames = 0;         // 0: all

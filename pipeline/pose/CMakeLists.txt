@@ -4,3 +4,4 @@ voxcap_add_library(NAME voxcap_pose
   PRIVATE_DEPS Ceres::ceres)
 target_compile_options(voxcap_pose PRIVATE -O3)
 voxcap_add_test(NAME joints_test SRCS joints_test.cc DEPS voxcap_pose)
+voxcap_add_test(NAME pose_test SRCS pose_test.cc DEPS voxcap_pose)

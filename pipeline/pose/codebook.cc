@@ -227,6 +227,13 @@ StatusOr<std::unique_ptr<Codebook>> Codebook::Load(const std::string& path,
   std::vector<char> data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (data.size() < sizeof(kMagic) + 8 || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0)
     return InvalidArgumentError(path + ": not a voxcap codebook (bad magic)");
+  // The version first, so a file from a newer build is named as such.
+  uint32_t file_version;
+  std::memcpy(&file_version, data.data() + sizeof(kMagic), sizeof(file_version));
+  if (file_version != kCodebookVersion)
+    return FailedPreconditionError(path + ": codebook version " + std::to_string(file_version) +
+                                   ", this build reads version " +
+                                   std::to_string(kCodebookVersion) + " (rebuild it)");
   uint64_t stored_hash;
   std::memcpy(&stored_hash, data.data() + data.size() - 8, 8);
   if (Fnv1a(data.data() + sizeof(kMagic), data.size() - sizeof(kMagic) - 8,
@@ -239,10 +246,6 @@ StatusOr<std::unique_ptr<Codebook>> Codebook::Load(const std::string& path,
   float e0, e1;
   CodebookInfo info;
   VOXCAP_RETURN_IF_ERROR(r.Pod(&version, "header"));
-  if (version != kCodebookVersion)
-    return FailedPreconditionError(path + ": codebook version " + std::to_string(version) +
-                                   ", this build reads version " +
-                                   std::to_string(kCodebookVersion) + " (rebuild it)");
   VOXCAP_RETURN_IF_ERROR(r.Pod(&dims, "header"));
   VOXCAP_RETURN_IF_ERROR(r.Pod(&angle, "header"));
   VOXCAP_RETURN_IF_ERROR(r.Pod(&height, "header"));

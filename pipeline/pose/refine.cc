@@ -352,7 +352,7 @@ struct PriorCost {
   const JointPositions* previous;
   double smooth;  // weight after the frame-interval scaling
 
-  int NumResiduals() const { return 3 * kNumJoints * (previous ? 2 : 1) + 2; }
+  int NumResiduals() const { return 3 * kNumJoints * (previous ? 2 : 1) + 2 + 3; }
 
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
@@ -378,6 +378,12 @@ struct PriorCost {
       r[i++] = flex < T(0) ? -double(pb->o->limit_weight) * flex / (pb->scale * pb->scale * pb->scale)
                            : T(0);
     }
+    // The head joint is not visible in a hull (it sits inside the head): it
+    // stays on the neck - head-top line, at its bone-length fraction.
+    const double f = pb->model->bone_m[kHead] / (pb->model->bone_m[kHead] + pb->model->bone_m[kHeadTop]);
+    for (int k = 0; k < 3; ++k)
+      r[i++] = double(pb->o->limit_weight) *
+               (pos[kHead][k] - (pos[kNeck][k] + f * (pos[kHeadTop][k] - pos[kNeck][k])));
     return true;
   }
 };
@@ -415,7 +421,8 @@ void Positions(const BodyModel& m, const double* root, const double (*dir)[3],
 int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& surface,
                    const BodyModel& model, double scale,
                    std::span<const JointPositions> alternatives, float support_voxels,
-                   const double* root, double (*dir)[3]) {
+                   const JointPositions* previous, double move_allowance_m,
+                   float temporal_voxels, const double* root, double (*dir)[3]) {
   JointPositions cur;
   Positions(model, root, dir, &cur);
   double pos[kNumJoints][3];
@@ -455,54 +462,78 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
                          {kRShoulder, kRElbow, kRWrist, 0.048f, 0.038f},
                          {kLHip, kLKnee, kLAnkle, 0.072f, 0.052f},
                          {kRHip, kRKnee, kRAnkle, 0.072f, 0.052f}};
-  int replaced = 0;
-  for (const Limb& l : limbs) {
+  // Greedy over limbs: the limb with the best option is settled first and
+  // the voxels it explains are taken out, so two limbs never both claim the
+  // same foot or hand (legs passing each other).
+  auto covers = [&](const Limb& l, const Eigen::Vector3d& d1, const Eigen::Vector3d& d2,
+                    const Eigen::Vector3d& v) {
     const Eigen::Vector3d pr = cur[l.root].cast<double>();
-    auto score = [&](const Eigen::Vector3d& d1, const Eigen::Vector3d& d2) {
-      const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
-      const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
-      // The hand / foot continues the lower bone by ~0.13 of 1.75 m.
-      const Eigen::Vector3d tip = pe + 0.13 * scale * d2;
-      const double r1 = l.r1 * scale + 1.5 * voxel, r2 = l.r2 * scale + 1.5 * voxel;
-      int covered = 0;
-      for (const Eigen::Vector3d& v : free)
-        covered += SegmentDistance(pr.data(), pm.data(), v.data()) < r1 ||
-                   SegmentDistance(pm.data(), tip.data(), v.data()) < r2;
-      double unsupported = 0;
-      for (int s = 1; s <= 4; ++s) {
-        const double t = s / 4.0;
-        const Eigen::Vector3d a = pr + t * (pm - pr), b = pm + t * (tip - pm);
-        unsupported += df.Sample(a.data()) / voxel + df.Sample(b.data()) / voxel;
-      }
-      return covered - support_voxels * unsupported;
-    };
-    auto dirs = [&](const JointPositions& p, Eigen::Vector3d* d1, Eigen::Vector3d* d2) {
-      *d1 = (p[l.mid] - p[l.root]).cast<double>();
-      *d2 = (p[l.end] - p[l.mid]).cast<double>();
-      if (d1->norm() < 1e-6 || d2->norm() < 1e-6) return false;
-      d1->normalize();
-      d2->normalize();
-      return true;
-    };
-    Eigen::Vector3d b1(dir[l.mid][0], dir[l.mid][1], dir[l.mid][2]);
-    Eigen::Vector3d b2(dir[l.end][0], dir[l.end][1], dir[l.end][2]);
-    double best = score(b1, b2);
-    bool changed = false;
-    for (const JointPositions& alt : alternatives) {
-      Eigen::Vector3d d1, d2;
-      if (!dirs(alt, &d1, &d2)) continue;
-      const double sc = score(d1, d2);
-      if (sc > best + 1e-9) {
-        best = sc;
-        b1 = d1;
-        b2 = d2;
-        changed = true;
-      }
+    const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
+    const Eigen::Vector3d tip = pm + (model.bone_m[l.end] + 0.13 * scale) * d2;  // hand / foot
+    return SegmentDistance(pr.data(), pm.data(), v.data()) < l.r1 * scale + 1.5 * voxel ||
+           SegmentDistance(pm.data(), tip.data(), v.data()) < l.r2 * scale + 1.5 * voxel;
+  };
+  auto score = [&](const Limb& l, const Eigen::Vector3d& d1, const Eigen::Vector3d& d2) {
+    const Eigen::Vector3d pr = cur[l.root].cast<double>();
+    const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
+    const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
+    const Eigen::Vector3d tip = pe + 0.13 * scale * d2;
+    int covered = 0;
+    for (const Eigen::Vector3d& v : free) covered += covers(l, d1, d2, v);
+    double unsupported = 0;
+    for (int s = 1; s <= 4; ++s) {
+      const double t = s / 4.0;
+      const Eigen::Vector3d a = pr + t * (pm - pr), b = pm + t * (tip - pm);
+      unsupported += df.Sample(a.data()) / voxel + df.Sample(b.data()) / voxel;
     }
-    if (changed) {
-      for (int k = 0; k < 3; ++k) dir[l.mid][k] = b1[k], dir[l.end][k] = b2[k];
+    // Limbs do not teleport: moving the elbow and wrist (knee and ankle)
+    // further than the allowance since the previous frame costs coverage.
+    double jump = 0;
+    if (previous) {
+      const double moved = (pm - (*previous)[l.mid].cast<double>()).norm() +
+                           (pe - (*previous)[l.end].cast<double>()).norm();
+      jump = std::max(0.0, moved - move_allowance_m) / voxel;
+    }
+    return covered - support_voxels * unsupported - temporal_voxels * jump;
+  };
+  struct Choice {
+    double score = -1e300;
+    Eigen::Vector3d d1, d2;
+    bool changed = false;
+  };
+  auto best_of = [&](const Limb& l) {
+    Choice c;
+    c.d1 = Eigen::Vector3d(dir[l.mid][0], dir[l.mid][1], dir[l.mid][2]);
+    c.d2 = Eigen::Vector3d(dir[l.end][0], dir[l.end][1], dir[l.end][2]);
+    c.score = score(l, c.d1, c.d2);
+    for (const JointPositions& alt : alternatives) {
+      Eigen::Vector3d d1 = (alt[l.mid] - alt[l.root]).cast<double>();
+      Eigen::Vector3d d2 = (alt[l.end] - alt[l.mid]).cast<double>();
+      if (d1.norm() < 1e-6 || d2.norm() < 1e-6) continue;
+      d1.normalize();
+      d2.normalize();
+      const double sc = score(l, d1, d2);
+      if (sc > c.score + 1e-9) c = {sc, d1, d2, true};
+    }
+    return c;
+  };
+  int replaced = 0;
+  bool done[4] = {false, false, false, false};
+  for (int round = 0; round < 4; ++round) {
+    int pick = -1;
+    Choice chosen;
+    for (int k = 0; k < 4; ++k) {
+      if (done[k]) continue;
+      const Choice c = best_of(limbs[k]);
+      if (pick < 0 || c.score > chosen.score) pick = k, chosen = c;
+    }
+    const Limb& l = limbs[pick];
+    done[pick] = true;
+    if (chosen.changed) {
+      for (int k = 0; k < 3; ++k) dir[l.mid][k] = chosen.d1[k], dir[l.end][k] = chosen.d2[k];
       ++replaced;
     }
+    std::erase_if(free, [&](const Eigen::Vector3d& v) { return covers(l, chosen.d1, chosen.d2, v); });
   }
   return replaced;
 }
@@ -555,8 +586,9 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   const std::vector<CapsuleDef>& caps = Capsules();
   out->limbs_replaced = 0;
   if (o_.recombine_limbs && !alternatives.empty())
-    out->limbs_replaced = RecombineLimbs(df, surface, model, pb.scale, alternatives,
-                                         o_.recombine_support_voxels, root, dir);
+    out->limbs_replaced = RecombineLimbs(
+        df, surface, model, pb.scale, alternatives, o_.recombine_support_voxels, previous,
+        o_.limb_speed_m_s * std::max(dt_s, 1.0f / 120), o_.recombine_temporal_voxels, root, dir);
   std::vector<uint32_t> masks(caps.size());
   for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
   const double smooth =

@@ -52,6 +52,9 @@ struct RefineOptions {
   float limit_weight = 4.0f;
   bool recombine_limbs = true;
   float recombine_support_voxels = 3.0f;  // voxels of coverage one voxel of unsupported bone costs
+  // Voxels of coverage one voxel of limb movement beyond limb_speed costs.
+  float recombine_temporal_voxels = 1.0f;
+  float limb_speed_m_s = 4.0f;
   Status Check() const;
 };
 

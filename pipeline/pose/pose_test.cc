@@ -1,0 +1,279 @@
+// Unit tests of the pose stage's parts: the cylindrical feature, the codebook
+// file and index, the Viterbi decoder. (The refinement and the builder are
+// tested against studio bodies in codebook_test and refine_test.)
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "pipeline/pose/codebook.h"
+#include "pipeline/pose/decoder.h"
+#include "pipeline/pose/feature.h"
+
+namespace voxcap {
+namespace {
+
+constexpr float kPi = std::numbers::pi_v<float>;
+
+// Points at angle-bin centres (+-4 degrees), so turning by whole bins moves
+// every point exactly one bin per 20 degrees.
+std::vector<Eigen::Vector3f> RandomBody(std::mt19937* rng, float turn_rad) {
+  std::uniform_int_distribution<int> bin(0, kAngleBins - 1);
+  std::uniform_real_distribution<float> jitter(-4 * kPi / 180, 4 * kPi / 180), r(0.02f, 0.6f),
+      z(0.01f, 1.74f);
+  std::vector<Eigen::Vector3f> pts;
+  for (int i = 0; i < 3000; ++i) {
+    const float a = (bin(*rng) + 0.5f) * 2 * kPi / kAngleBins + jitter(*rng) + turn_rad;
+    const float rr = r(*rng);
+    pts.emplace_back(1.0f + rr * std::cos(a), -2.0f + rr * std::sin(a), z(*rng));
+  }
+  return pts;
+}
+
+TEST(Feature, NormalisedSquareRootedHistogram) {
+  std::mt19937 rng(1);
+  CylinderFeature f;
+  ComputeCylinderFeature(RandomBody(&rng, 0), 0, 1.75f, &f);
+  double sum = 0;
+  for (float v : f.values) sum += double(v) * v;
+  EXPECT_NEAR(sum, 1.0, 1e-5);
+  EXPECT_EQ(f.voxels, 3000);
+  // Self Bhattacharyya coefficient is 1.
+  EXPECT_NEAR(ShiftedBc(f.values.data(), f.values.data(), 0), 1.0f, 1e-5f);
+  CylinderFeature empty;
+  ComputeCylinderFeature({}, 0, 1.75f, &empty);
+  for (float v : empty.values) EXPECT_EQ(v, 0.0f);
+}
+
+TEST(Feature, TurningThePersonShiftsTheAngleBins) {
+  for (int k : {1, 3, 9, 17}) {
+    std::mt19937 a(7), b(7);
+    CylinderFeature f0, fk;
+    ComputeCylinderFeature(RandomBody(&a, 0), 0, 1.75f, &f0);
+    ComputeCylinderFeature(RandomBody(&b, k * 2 * kPi / kAngleBins), 0, 1.75f, &fk);
+    // fk's bin (n + k) holds what f0's bin n held.
+    EXPECT_NEAR(ShiftedBc(fk.values.data(), f0.values.data(), k), 1.0f, 2e-3f) << k;
+    std::vector<uint8_t> q(kFeatureDims);
+    for (int i = 0; i < kFeatureDims; ++i) q[i] = static_cast<uint8_t>(std::lround(f0.values[i] * 255));
+    int shift = -1;
+    const float bc = BestShift(fk.values.data(), q.data(), &shift);
+    EXPECT_EQ(shift, k);
+    EXPECT_NEAR(bc, ShiftedBc(fk.values.data(), q.data(), k), 1e-5f);
+  }
+}
+
+TEST(Feature, InvariantDistanceIsALowerBoundAtEveryShift) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0, 1);
+  for (int trial = 0; trial < 50; ++trial) {
+    float a[kFeatureDims], b[kFeatureDims];
+    double sa = 0, sb = 0;
+    for (int i = 0; i < kFeatureDims; ++i) {
+      a[i] = u(rng) * u(rng);
+      b[i] = u(rng) * u(rng);
+      sa += a[i] * a[i];
+      sb += b[i] * b[i];
+    }
+    for (int i = 0; i < kFeatureDims; ++i) {
+      a[i] /= std::sqrt(sa);
+      b[i] /= std::sqrt(sb);
+    }
+    float ia[kInvariantDims], ib[kInvariantDims];
+    InvariantFeature(a, ia);
+    InvariantFeature(b, ib);
+    double inv = 0;
+    for (int i = 0; i < kInvariantDims; ++i) inv += (ia[i] - ib[i]) * (ia[i] - ib[i]);
+    for (int s = 0; s < kAngleBins; ++s) {
+      // ||a - shift(b)||^2 = 2 - 2 BC.
+      const double full = 2 - 2 * ShiftedBc(a, b, s);
+      EXPECT_LE(inv, full + 1e-4) << "trial " << trial << " shift " << s;
+    }
+  }
+}
+
+// A codebook of random "poses": entry i has a random histogram and joints
+// encoding i; transitions form chains.
+std::unique_ptr<Codebook> RandomCodebook(int n, std::vector<CylinderFeature>* features) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0, 1);
+  CodebookInfo info;
+  info.clips = {"a.bvh", "b.bvh"};
+  auto cb = std::make_unique<Codebook>(info);
+  for (int i = 0; i < n; ++i) {
+    CylinderFeature f;
+    double s = 0;
+    for (float& v : f.values) {
+      v = u(rng) < 0.3f ? u(rng) : 0.0f;
+      s += v * v;
+    }
+    for (float& v : f.values) v /= static_cast<float>(std::sqrt(s));
+    CanonicalJoints j;
+    for (int k = 0; k < kNumJoints; ++k) j[k] = Eigen::Vector3f(i, k, 0.5f);
+    cb->Add(f, j, i % 2, i / 2);
+    if (features) features->push_back(f);
+    if (i > 0 && i % 10 != 0) cb->AddTransition(i - 1, i);
+  }
+  return cb;
+}
+
+TEST(Codebook, QueryFindsTheEntryAndItsTurn) {
+  std::vector<CylinderFeature> fs;
+  auto cb = RandomCodebook(3000, &fs);
+  ASSERT_TRUE(cb->Finalize({}).ok());
+  int found = 0;
+  for (int e = 0; e < 3000; e += 37) {
+    // The entry turned by 5 bins.
+    float q[kFeatureDims];
+    for (int ring = 0; ring < kRings; ++ring)
+      for (int k = 0; k < kAngleBins; ++k)
+        q[ring * kAngleBins + (k + 5) % kAngleBins] = fs[e].values[ring * kAngleBins + k];
+    std::vector<PoseCandidate> hits;
+    cb->Query(q, {}, &hits);
+    ASSERT_FALSE(hits.empty());
+    if (hits[0].entry == e) {
+      ++found;
+      EXPECT_EQ(hits[0].shift, 5);
+      EXPECT_GT(hits[0].bc, 0.99f);
+    }
+    std::vector<PoseCandidate> exact;
+    cb->QueryExact(q, 1, &exact);
+    EXPECT_EQ(exact[0].entry, e);
+  }
+  EXPECT_GE(found, 80 * 82 / 100);  // >= 80 % of the 82 queries at rank 1 through the index
+  EXPECT_TRUE(cb->HasTransition(4, 5));
+  EXPECT_TRUE(cb->HasTransition(5, 5));  // every entry may follow itself
+  EXPECT_FALSE(cb->HasTransition(9, 10));
+  EXPECT_FALSE(cb->HasTransition(5, 4));
+}
+
+class CodebookFile : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("voxcap_cb_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::create_directories(dir_);
+    path_ = (dir_ / "cb.vxcb").string();
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::filesystem::path dir_;
+  std::string path_;
+};
+
+TEST_F(CodebookFile, RoundTrip) {
+  auto cb = RandomCodebook(500, nullptr);
+  ASSERT_TRUE(cb->Finalize({}).ok());
+  ASSERT_TRUE(cb->Save(path_).ok());
+  StatusOr<std::unique_ptr<Codebook>> back = Codebook::Load(path_);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  const Codebook& b = **back;
+  ASSERT_EQ(b.size(), 500);
+  EXPECT_EQ(b.info().clips, cb->info().clips);
+  for (int i = 0; i < 500; ++i) {
+    EXPECT_EQ(0, std::memcmp(b.Feature(i), cb->Feature(i), kFeatureDims));
+    EXPECT_EQ(b.Joints(i)[3], cb->Joints(i)[3]);
+    EXPECT_EQ(b.Clip(i), cb->Clip(i));
+    EXPECT_EQ(b.Frame(i), cb->Frame(i));
+    ASSERT_EQ(b.Successors(i).size(), cb->Successors(i).size());
+  }
+  std::vector<PoseCandidate> h1, h2;
+  float q[kFeatureDims];
+  for (int i = 0; i < kFeatureDims; ++i) q[i] = cb->Feature(42)[i] / 255.0f;
+  cb->Query(q, {}, &h1);
+  b.Query(q, {}, &h2);
+  ASSERT_FALSE(h1.empty());
+  EXPECT_EQ(h1[0].entry, h2[0].entry);
+  // A missing sidecar is rebuilt.
+  std::filesystem::remove(path_ + ".hnsw");
+  StatusOr<std::unique_ptr<Codebook>> rebuilt = Codebook::Load(path_);
+  ASSERT_TRUE(rebuilt.ok());
+  EXPECT_TRUE(std::filesystem::exists(path_ + ".hnsw"));
+  (*rebuilt)->Query(q, {}, &h2);
+  EXPECT_EQ(h2[0].entry, 42);
+}
+
+TEST_F(CodebookFile, DamagedFilesAreRefusedWithTheReason) {
+  auto cb = RandomCodebook(200, nullptr);
+  ASSERT_TRUE(cb->Finalize({}).ok());
+  ASSERT_TRUE(cb->Save(path_).ok());
+  std::string bytes;
+  {
+    std::ifstream in(path_, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  auto write = [&](const std::string& b) {
+    std::ofstream out(path_, std::ios::binary | std::ios::trunc);
+    out << b;
+  };
+  std::string flipped = bytes;
+  flipped[flipped.size() / 2] ^= 0x40;
+  write(flipped);
+  StatusOr<std::unique_ptr<Codebook>> r = Codebook::Load(path_);
+  EXPECT_EQ(r.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(r.status().message().find("checksum"), std::string::npos);
+  write(bytes.substr(0, bytes.size() / 3));
+  EXPECT_EQ(Codebook::Load(path_).status().code(), StatusCode::kDataLoss);
+  write("not a codebook at all, just text");
+  EXPECT_EQ(Codebook::Load(path_).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(Codebook::Load((dir_ / "missing.vxcb").string()).status().code(),
+            StatusCode::kNotFound);
+  // A newer version: refused as a precondition, not as damage.
+  std::string newer = bytes;
+  newer[8] = 9;  // version field follows the 8-byte magic
+  write(newer);
+  r = Codebook::Load(path_);
+  EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(r.status().message().find("version 9"), std::string::npos) << r.status().ToString();
+}
+
+TEST(Decoder, ChainsBeatANoisyPerFrameArgmax) {
+  // Two chains 0..19 and 100..119. The truth walks chain A; every 4th frame
+  // an entry of chain B scores slightly higher on its own.
+  CodebookInfo info;
+  Codebook cb(info);
+  CylinderFeature f;
+  f.values[0] = 1;
+  CanonicalJoints j{};
+  for (int i = 0; i < 200; ++i) cb.Add(f, j, 0, i);
+  for (int i = 0; i < 19; ++i) {
+    cb.AddTransition(i, i + 1);
+    cb.AddTransition(100 + i, 101 + i);
+  }
+  ASSERT_TRUE(cb.Finalize({}).ok());
+  DecodeOptions o;
+  o.lag = 2;
+  o.successor_sources = 0;
+  PoseDecoder dec(&cb, o);
+  std::vector<int> decided;
+  for (int t = 0; t < 20; ++t) {
+    std::vector<PoseCandidate> c = {{t, 0, 0.90f}, {100 + (t * 7) % 20, 0, 0.90f}};
+    if (t % 4 == 1) c[1].bc = 0.905f;
+    dec.Push(f.values.data(), c);
+    PoseCandidate out;
+    if (dec.Decided(&out)) decided.push_back(out.entry);
+  }
+  ASSERT_EQ(decided.size(), 18u);
+  for (size_t t = 0; t < decided.size(); ++t) EXPECT_EQ(decided[t], static_cast<int>(t)) << t;
+}
+
+TEST(Decoder, HeadingChangesArePenalised) {
+  CodebookInfo info;
+  Codebook cb(info);
+  CylinderFeature f;
+  f.values[0] = 1;
+  CanonicalJoints j{};
+  cb.Add(f, j, 0, 0);
+  ASSERT_TRUE(cb.Finalize({}).ok());
+  PoseDecoder dec(&cb, {});
+  dec.Push(f.values.data(), {{0, 3, 0.95f}});
+  // Front-back flip (9 bins) scores a hair better on its own: the path keeps the heading.
+  dec.Push(f.values.data(), {{0, 12, 0.951f}, {0, 4, 0.95f}});
+  EXPECT_EQ(dec.Best().shift, 4);
+  EXPECT_FALSE(DecodeOptions{.lag = -1}.Check().ok());
+}
+
+}  // namespace
+}  // namespace voxcap

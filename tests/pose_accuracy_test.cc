@@ -1,0 +1,92 @@
+// Skeleton accuracy through the whole pipeline on studio scenes (render ->
+// JPEG q85 -> decode -> segmentation + carving -> labeling -> pose), 30 mm
+// voxels, against the studio's true joints (bench/pose_score.h).
+//
+// The codebook is built here from the project's clips minus the held-out
+// ones: CMU 02_01 (walk), 18_01 (walk, shake hands), 05_20 (modern dance),
+// 01_08 (sitting) and the three Perfume dancers. Every scene's motion is one
+// of those, so no scene's clip is in the codebook. docs/pose.md has the
+// figures with the development-set codebook (../shared/data/mocap).
+#include <cstdio>
+
+#include <gtest/gtest.h>
+
+#include "bench/pose_score.h"
+#include "sim/codebook_builder.h"
+
+namespace voxcap {
+namespace {
+
+const std::string kRoot = VOXCAP_SOURCE_DIR;
+
+std::shared_ptr<const Codebook> HeldOutCodebook() {
+  static std::shared_ptr<const Codebook> cb = [] {
+    CodebookBuildOptions o;
+    for (const char* c : {"data/mocap/cmu/002_03.bvh", "data/mocap/cmu/002_04.bvh",
+                          "data/mocap/cmu/01_01.bvh", "data/mocap/cmu/131_01.bvh",
+                          "data/mocap/cmu/131_03.bvh", "tests/data/mocap/dataset-1_walk_normal_001.bvh",
+                          "tests/data/mocap/pirouette.bvh"})
+      o.clips.push_back(kRoot + "/" + c);
+    o.sample_fps = 120;
+    StatusOr<std::unique_ptr<Codebook>> built = BuildCodebook(o, {});
+    EXPECT_TRUE(built.ok()) << built.status().ToString();
+    std::printf("held-out codebook: %d entries\n", built.ok() ? (*built)->size() : 0);
+    return built.ok() ? std::shared_ptr<const Codebook>(std::move(*built)) : nullptr;
+  }();
+  return cb;
+}
+
+PoseScore RunScene(const std::string& scene, int cameras = 0) {
+  auto cb = HeldOutCodebook();
+  EXPECT_TRUE(cb);
+  if (!cb) return {};
+  PoseRunOptions o;
+  o.cameras = cameras;
+  o.voxel_size_m = 0.03;
+  StatusOr<PoseRun> run = RunPoseScene(kRoot + "/tests/data/scenes/" + scene, cb, o);
+  EXPECT_TRUE(run.ok()) << run.status().ToString();
+  if (!run.ok()) return {};
+  const PoseScore& s = run->score;
+  std::printf("%s, %d cameras: MPJPE %.1f mm (codebook only %.1f), wrists %.1f (%.1f), "
+              "PCK@100 %.3f (%.3f), largest jump %.3f m, %lld of %lld person-frames\n",
+              scene.c_str(), cameras ? cameras : 8, s.refined.mpjpe_mm, s.decoded.mpjpe_mm,
+              s.refined.wrist_mm, s.decoded.wrist_mm, s.refined.pck100, s.decoded.pck100,
+              s.max_jump_m, static_cast<long long>(s.poses),
+              static_cast<long long>(s.truth_poses));
+  // Every person-frame gets a pose once the person is tracked (3 frames of birth).
+  EXPECT_GE(s.poses, s.truth_poses - 3 * 4) << scene;
+  return s;
+}
+
+TEST(PoseAccuracy, WalkEightCameras) {
+  const PoseScore s = RunScene("pose_walk.yaml");
+  EXPECT_LE(s.refined.mpjpe_mm, 40);
+  EXPECT_LE(s.refined.wrist_mm, 80);
+  EXPECT_GE(s.refined.pck100, 0.95);
+  EXPECT_LT(s.max_jump_m, 0.3);
+  EXPECT_LT(s.refined.mpjpe_mm, s.decoded.mpjpe_mm);  // refinement helps
+}
+
+TEST(PoseAccuracy, WalkFourCameras) {
+  const PoseScore s = RunScene("pose_walk.yaml", 4);
+  EXPECT_LE(s.refined.mpjpe_mm, 60);
+  EXPECT_LT(s.refined.mpjpe_mm, s.decoded.mpjpe_mm);
+}
+
+TEST(PoseAccuracy, HandshakeRefinementBeatsTheCodebook) {
+  // Not at the single-person target (docs/pose.md): a regression bound.
+  const PoseScore s = RunScene("pose_handshake.yaml");
+  EXPECT_LE(s.refined.mpjpe_mm, 90);
+  EXPECT_LT(s.refined.mpjpe_mm, s.decoded.mpjpe_mm);
+  EXPECT_LT(s.refined.wrist_mm, s.decoded.wrist_mm);
+}
+
+TEST(PoseAccuracy, TwoPeoplePassingWithinOnePointThreeOfOne) {
+  const PoseScore one = RunScene("pose_walk.yaml");
+  const PoseScore two = RunScene("label_cross_two.yaml");
+  EXPECT_LE(two.refined.mpjpe_mm, 1.3 * one.refined.mpjpe_mm);
+  EXPECT_LT(two.max_jump_m, 0.3);
+}
+
+}  // namespace
+}  // namespace voxcap

@@ -1,0 +1,167 @@
+// The codebook builder and the articulated refinement, against bodies of the
+// studio's body model whose joints are known exactly.
+#include <cmath>
+#include <numbers>
+
+#include <gtest/gtest.h>
+
+#include "pipeline/pose/estimator.h"
+#include "pipeline/pose/refine.h"
+#include "sim/codebook_builder.h"
+
+namespace voxcap {
+namespace {
+
+const std::string kClip = std::string(VOXCAP_SOURCE_DIR) + "/data/mocap/cmu/131_01.bvh";
+
+// A clip pose scaled to `height`, turned by `yaw` and standing at `at`.
+BodyPoints Placed(const MocapClip& clip, double t, double yaw, const Eigen::Vector2d& at,
+                  double height = 1.75) {
+  BodyPoints p = CanonicalPose(clip.Sample(t), clip.height_m, height);
+  const Eigen::Matrix3d r = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  for (auto& q : p) q = r * q + Eigen::Vector3d(at.x(), at.y(), 0);
+  return p;
+}
+
+JointPositions Joints(const BodyPoints& p) {
+  JointPositions j;
+  for (int k = 0; k < kNumJoints; ++k) j[k] = p[k].cast<float>();
+  return j;
+}
+
+double MeanErrorMm(const JointPositions& a, const JointPositions& b) {
+  double s = 0;
+  for (int k = 0; k < kNumJoints; ++k) s += static_cast<double>((a[k] - b[k]).norm());
+  return 1e3 * s / static_cast<double>(kNumJoints);
+}
+
+TEST(CodebookBuilder, CanonicalAndMirroredPoses) {
+  StatusOr<MocapClip> clip = LoadMocapClip(kClip, {});
+  ASSERT_TRUE(clip.ok());
+  const BodyPoints c = CanonicalPose(clip->Sample(3.0), clip->height_m, 1.75);
+  EXPECT_NEAR(FacingDirection(c).x(), 1.0, 1e-9);
+  EXPECT_NEAR(c[kPelvis].x(), 0, 1e-9);
+  EXPECT_NEAR(c[kPelvis].y(), 0, 1e-9);
+  const BodyPoints m = MirrorPose(c);
+  EXPECT_NEAR(m[kLWrist].y(), -c[kRWrist].y(), 1e-12);
+  EXPECT_NEAR(FacingDirection(m).x(), 1.0, 1e-9);  // still facing +x
+  const BodyPoints mm = MirrorPose(m);
+  for (int k = 0; k < kNumBodyPoints; ++k) EXPECT_NEAR((mm[k] - c[k]).norm(), 0, 1e-12);
+}
+
+TEST(CodebookBuilder, HullContainsTheSolidBody) {
+  StatusOr<MocapClip> clip = LoadMocapClip(kClip, {});
+  ASSERT_TRUE(clip.ok());
+  const auto body = BuildBody(CanonicalPose(clip->Sample(2.0), clip->height_m, 1.75), {});
+  const Eigen::Vector3f off(0.01f, 0.02f, 0.005f);
+  const auto solid = VoxelizeBody(body, 0.03f, off);
+  const auto hull = VoxelizeBodyHull(body, 0.03f, off, 8);
+  EXPECT_GT(solid.size(), 1500u);
+  EXPECT_GT(hull.size(), solid.size());
+  EXPECT_LT(hull.size(), 2 * solid.size());
+  // Every solid voxel centre is inside the body.
+  for (const auto& p : solid) EXPECT_GT(BodyDepth(body, p), 0);
+}
+
+TEST(CodebookBuilder, RetrievesATurnedPoseOfItsClipWithItsHeading) {
+  CodebookBuildOptions o;
+  o.clips = {kClip};
+  StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(o, {});
+  ASSERT_TRUE(cb.ok()) << cb.status().ToString();
+  StatusOr<MocapClip> clip = LoadMocapClip(kClip, {});
+  ASSERT_TRUE(clip.ok());
+  int good = 0, n = 0;
+  for (double t : {1.52, 3.07, 4.61, 6.13, 7.4}) {
+    const double yaw = 3 * 2 * std::numbers::pi / kAngleBins + 0.03;  // 3 bins + 1.7 degrees
+    const BodyPoints truth = Placed(*clip, t, yaw, {0.8, -0.5});
+    const auto body = BuildBody(truth, {});
+    const auto pts = VoxelizeBody(body, 0.03f, Eigen::Vector3f(0.004f, 0.011f, 0.02f));
+    CylinderFeature f;
+    ComputeCylinderFeature(pts, 0, 1.75f, &f);
+    std::vector<PoseCandidate> hits;
+    (*cb)->Query(f.values.data(), {}, &hits);
+    ASSERT_FALSE(hits.empty());
+    const JointPositions placed = PlaceEntry(**cb, hits[0], 1.75f, f.axis, 0);
+    const double err = MeanErrorMm(placed, Joints(truth));
+    ++n;
+    good += err < 45;
+    EXPECT_NEAR(hits[0].shift, 3, 1) << "t " << t;
+    EXPECT_LT(err, 80) << "t " << t;
+  }
+  EXPECT_GE(good, n - 1);
+  EXPECT_FALSE(BuildCodebook({}, {}).ok());
+}
+
+class Refine : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    StatusOr<MocapClip> clip = LoadMocapClip(kClip, {});
+    ASSERT_TRUE(clip.ok());
+    truth_ = Placed(*clip, 5.0, 0.7, {0.4, 0.3});
+    other_ = Placed(*clip, 5.75, 0.7, {0.4, 0.3});  // later in the walk: arms and legs elsewhere
+    voxels_ = VoxelizeBody(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f));
+    model_ = BodyModel::FromJoints(Joints(truth_), 1.75f);
+  }
+  BodyPoints truth_, other_;
+  std::vector<Eigen::Vector3f> voxels_;
+  BodyModel model_;
+};
+
+TEST_F(Refine, RecoversJointsFromAPerturbedStart) {
+  JointPositions init = Joints(truth_);
+  // Shifted root, left forearm and right shin swung by ~30 degrees.
+  for (auto& j : init) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
+  const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
+  init[kLWrist] = init[kLElbow] + r * (init[kLWrist] - init[kLElbow]);
+  init[kRAnkle] = init[kRKnee] + r * (init[kRAnkle] - init[kRKnee]);
+  const double before = MeanErrorMm(init, Joints(truth_));
+  PoseRefiner refiner({});
+  RefineResult out;
+  ASSERT_TRUE(refiner.Refine(voxels_, 0.03f, model_, init, {}, nullptr, 0, &out).ok());
+  const double after = MeanErrorMm(out.joints, Joints(truth_));
+  std::printf("refine: %.1f mm -> %.1f mm in %d iterations\n", before, after, out.iterations);
+  EXPECT_LT(after, 25);
+  EXPECT_LT(after, 0.5 * before);
+  for (float c : out.confidence) EXPECT_GT(c, 0.5f);
+  // Bone lengths are the model's.
+  for (int j = 1; j < kNumJoints; ++j)
+    EXPECT_NEAR((out.joints[j] - out.joints[JointParent(j)]).norm(), model_.bone_m[j], 1e-4);
+}
+
+TEST_F(Refine, RecombinationTakesTheLimbThatExplainsTheVoxels) {
+  // Start from another pose of the clip; the true pose is one of the alternatives.
+  const JointPositions init = Joints(other_);
+  const std::vector<JointPositions> alts = {Joints(other_), Joints(truth_)};
+  PoseRefiner refiner({});
+  RefineResult with, without;
+  ASSERT_TRUE(refiner.Refine(voxels_, 0.03f, model_, init, alts, nullptr, 0, &with).ok());
+  ASSERT_TRUE(refiner.Refine(voxels_, 0.03f, model_, init, {}, nullptr, 0, &without).ok());
+  const double e_with = MeanErrorMm(with.joints, Joints(truth_));
+  const double e_without = MeanErrorMm(without.joints, Joints(truth_));
+  std::printf("init %.1f mm; ", MeanErrorMm(init, Joints(truth_)));
+  for (int k = 0; k < kNumJoints; ++k) std::printf("%d:%.0f ", k, 1e3 * (with.joints[k] - Joints(truth_)[k]).norm());
+  std::printf("\nfrom another pose: %.1f mm with recombination (%d limbs), %.1f mm without\n",
+              e_with, with.limbs_replaced, e_without);
+  EXPECT_GE(with.limbs_replaced, 1);
+  EXPECT_LT(e_with, 40);
+  EXPECT_LE(e_with, e_without + 1);
+}
+
+TEST_F(Refine, BadInputIsRefused) {
+  PoseRefiner refiner({});
+  RefineResult out;
+  EXPECT_EQ(refiner.Refine({}, 0.03f, model_, Joints(truth_), {}, nullptr, 0, &out).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(refiner.Refine(voxels_, 0, model_, Joints(truth_), {}, nullptr, 0, &out).code(),
+            StatusCode::kInvalidArgument);
+  BodyModel zero;
+  EXPECT_EQ(refiner.Refine(voxels_, 0.03f, zero, Joints(truth_), {}, nullptr, 0, &out).code(),
+            StatusCode::kInvalidArgument);
+  RefineOptions bad;
+  bad.iterations = 0;
+  EXPECT_EQ(PoseRefiner(bad).Refine(voxels_, 0.03f, model_, Joints(truth_), {}, nullptr, 0, &out).code(),
+            StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace voxcap
