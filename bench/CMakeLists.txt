@@ -2,7 +2,7 @@
 voxcap_add_library(NAME voxcap_label_score SRCS label_score.cc
   DEPS voxcap_label voxcap_sim nlohmann_json::nlohmann_json)
 voxcap_add_executable(NAME voxcap-eval SRCS eval_main.cc
-  DEPS voxcap_sim voxcap_segment voxcap_carve voxcap_label voxcap_label_score CLI11::CLI11
+  DEPS voxcap_sim voxcap_segment voxcap_carve voxcap_label voxcap_label_score voxcap_pose_score CLI11::CLI11
        nlohmann_json::nlohmann_json)
 voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim benchmark::benchmark)
 # The evaluation harness is itself tested: a short scene must give a sane report.
@@ -23,3 +23,5 @@ voxcap_add_library(NAME voxcap_pose_score SRCS pose_score.cc
   DEPS voxcap_pipeline voxcap_sim nlohmann_json::nlohmann_json TBB::tbb opencv_imgproc opencv_imgcodecs)
 voxcap_add_executable(NAME pose_eval SRCS pose_eval_main.cc
   DEPS voxcap_pose_score voxcap_sim CLI11::CLI11 nlohmann_json::nlohmann_json)
+voxcap_add_executable(NAME pose_bench SRCS pose_bench.cc
+  DEPS voxcap_pose_score voxcap_sim benchmark::benchmark TBB::tbb)

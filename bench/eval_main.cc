@@ -5,14 +5,17 @@
 //   voxcap-eval --scene scenes/two_people.yaml --report out/report.json
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core/utility.hpp>
 #include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include "bench/eval_report.h"
 #include "bench/label_score.h"
+#include "bench/pose_score.h"
 #include "pipeline/carve/carver.h"
 #include "pipeline/label/components.h"
 #include "pipeline/label/labeler.h"
@@ -42,6 +45,10 @@ int main(int argc, char** argv) {
   app.add_option("--scene", scene_path, "scene file (YAML)")->required();
   app.add_option("--report", report_path, "JSON report to write")->required();
   app.add_option("--frames", frames, "evaluate only the first N frames");
+  // The default codebook sits next to the build's bench/ folder.
+  std::string codebook_path =
+      (std::filesystem::path(argv[0]).parent_path() / ".." / "codebook" / "default.vxcb").string();
+  app.add_option("--codebook", codebook_path, "pose codebook (default: the build's default codebook)");
   CLI11_PARSE(app, argc, argv);
   // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
   cv::setNumThreads(1);
@@ -336,7 +343,39 @@ int main(int argc, char** argv) {
     lj["label_to_plain_components_ratio"] = label_ms.Median() / std::max(1e-9, cc_ms.Median());
     report["labeling"] = lj;
   }
-  report["pose"] = nullptr;
+  {
+    // Skeletons: the whole pipeline again (its own segmenters and tracks),
+    // scored against the true joints at 30 mm voxels as the scene gives.
+    StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(codebook_path);
+    if (!cb.ok()) {
+      std::fprintf(stderr, "voxcap-eval: %s\n", cb.status().ToString().c_str());
+      return 1;
+    }
+    nlohmann::json pj;
+    pj["codebook"] = {{"path", codebook_path}, {"entries", (*cb)->size()},
+                      {"memory_mb", (*cb)->MemoryBytes() / 1e6}};
+    // Whether the scene's motions are in the codebook (then this is not a
+    // held-out figure; docs/pose.md has the held-out ones).
+    nlohmann::json inside = nlohmann::json::array();
+    for (const PersonSpec& p : scene->people) {
+      const std::string clip = std::filesystem::path(p.bvh).filename().string();
+      for (const std::string& c : (*cb)->info().clips)
+        if (c == clip) inside.push_back(clip);
+    }
+    pj["scene_clips_in_codebook"] = inside;
+    std::shared_ptr<const Codebook> shared(std::move(*cb));
+    PoseRunOptions po;
+    po.max_frames = frames > 0 ? frames : 0;
+    tbb::global_control all_threads(tbb::global_control::max_allowed_parallelism,
+                                    tbb::this_task_arena::max_concurrency());
+    StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
+    if (!run.ok()) {
+      std::fprintf(stderr, "voxcap-eval: pose: %s\n", run.status().ToString().c_str());
+      return 1;
+    }
+    pj["score"] = run->score.ToJson();
+    report["pose"] = pj;
+  }
   nlohmann::json timings;
   render_ms.WriteMs(timings, "studio_render_view");
   decode_ms.WriteMs(timings, "jpeg_decode_view");
@@ -393,7 +432,20 @@ int main(int argc, char** argv) {
               lj["id_switches"].get<int>(), lj["tracks"].get<int>(), lj["phantom_tracks"].get<int>(),
               lj["label_frame_median_ms"].get<double>(), lj["label_to_plain_components_ratio"].get<double>());
   for (const char* stage : {"pose"}) {
-    std::printf("%s: %s\n", stage, report[stage].is_null() ? "not built yet" : report[stage].dump().c_str());
+    const nlohmann::json& pj = report[stage];
+    if (pj.is_null()) {
+      std::printf("%s: not built yet\n", stage);
+      continue;
+    }
+    const nlohmann::json& sc = pj["score"];
+    std::printf("pose: MPJPE %.1f mm (codebook only %.1f), wrists %.1f mm, PCK@100 %.3f, "
+                "largest joint jump %.3f m; per person median ms: feature %.2f, retrieval %.2f, "
+                "decoding %.2f, refinement %.2f\n",
+                sc["refined"]["mpjpe_mm"].get<double>(), sc["codebook_only"]["mpjpe_mm"].get<double>(),
+                sc["refined"]["wrist_mm"].get<double>(), sc["refined"]["pck100"].get<double>(),
+                sc["max_joint_jump_m"].get<double>(), sc["median_ms"]["feature"].get<double>(),
+                sc["median_ms"]["retrieval"].get<double>(), sc["median_ms"]["decoding"].get<double>(),
+                sc["median_ms"]["refinement"].get<double>());
   }
   std::printf("report: %s\n", report_path.c_str());
   return 0;

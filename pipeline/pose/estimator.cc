@@ -55,6 +55,7 @@ struct PoseEstimator::Person {
   // the decoded poses (refined over frames), the codebook mean at first.
   std::array<double, kNumJoints> bone_sum{};
   int bone_frames = 0;
+  float trunk_scale = 1.0f;
   bool have_previous = false;
   JointPositions previous{};
   int64_t previous_us = 0;
@@ -167,6 +168,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       ++p.bone_frames;
       BodyModel model;
       model.height_m = use.height_m;
+      model.trunk_scale = p.trunk_scale;
       for (int j = 1; j < kNumJoints; ++j)
         model.bone_m[j] = static_cast<float>(p.bone_sum[j] / p.bone_frames) * use.height_m;
       RefineResult rr;
@@ -186,6 +188,12 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       if (p.status.ok()) {
         r.joints = rr.joints;
         r.confidence = rr.confidence;
+        // Trunk thickness, refined over frames: the hull of an average build
+        // shows trunk_excess_voxels of excess (studio walk, 8 cameras); more
+        // means a heavier trunk.
+        const float r_ref = 0.11f * use.height_m / 1.75f;
+        const float err = rr.trunk_excess_m - options_.trunk_excess_voxels * voxel;
+        p.trunk_scale = std::clamp(p.trunk_scale + options_.trunk_rate * err / r_ref, 0.8f, 1.5f);
       }
     }
     const auto t5 = Clock::now();

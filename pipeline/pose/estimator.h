@@ -37,6 +37,10 @@ struct PoseOptions {
   float height_percentile = 0.75f;
   int min_voxels = 50;            // fewer voxels: no pose this frame
   int recombine_candidates = 48;  // decoder states offered to limb recombination
+  // Per-person trunk thickness: the excess (in voxels) an average build
+  // shows in the hull, and the rate the scale follows the measured excess.
+  float trunk_excess_voxels = 0.48f;
+  float trunk_rate = 0.2f;
   Status Check() const;
 };
 

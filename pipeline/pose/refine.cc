@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <bit>
 #include <memory>
 
 #include <ceres/ceres.h>
@@ -102,7 +103,12 @@ void Edt1d(const float* f, int n, int stride, float* out, std::vector<int>* v_bu
   v.resize(n);
   z.resize(n + 1);
   tmp->resize(n);
-  for (int q = 0; q < n; ++q) (*tmp)[q] = f[q * stride];
+  bool any = false;
+  for (int q = 0; q < n; ++q) {
+    (*tmp)[q] = f[q * stride];
+    any |= (*tmp)[q] < 1e9f;
+  }
+  if (!any) return;  // nothing within reach on this line: it stays "far"
   const float* g = tmp->data();
   constexpr float kInf = 1e20f;
   int k = 0;
@@ -204,6 +210,13 @@ const std::vector<CapsuleDef>& Capsules() {
       {Kind::kFoot, kLAnkle, -1, 0.042f},         {Kind::kFoot, kRAnkle, -1, 0.042f},
   };
   return k;
+}
+
+bool IsTrunk(const CapsuleDef& c) {
+  return c.kind == Kind::kFlank ||
+         (c.kind == Kind::kBone && ((c.a == kPelvis && c.b == kChest) || (c.a == kChest && c.b == kNeck) ||
+                                    (c.a == kLShoulder && c.b == kRShoulder) ||
+                                    (c.a == kLHip && c.b == kRHip)));
 }
 
 uint32_t NeededJoints(const CapsuleDef& c) {
@@ -328,7 +341,7 @@ struct CapsuleCost {
     Forward(mask, pb->model->bone_m, p, pos);
     T A[3], B[3];
     Endpoints(def, pos, pb->scale, A, B);
-    const double rad = def.radius * pb->scale;
+    const double rad = def.radius * pb->scale * (IsTrunk(def) ? pb->model->trunk_scale : 1.0);
     const double c = pb->o->robust_scale_m;
     int i = 0;
     for (const Eigen::Vector3d& v : voxels) {
@@ -441,7 +454,7 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
       if (limb) continue;
       std::array<double, 7> t;
       Endpoints(c, pos, scale, t.data(), t.data() + 3);
-      t[6] = c.radius * scale;
+      t[6] = c.radius * scale * (IsTrunk(c) ? model.trunk_scale : 1.0);
       trunk.push_back(t);
     }
     for (const Eigen::Vector3d& v : surface) {
@@ -464,76 +477,89 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
                          {kRHip, kRKnee, kRAnkle, 0.072f, 0.052f}};
   // Greedy over limbs: the limb with the best option is settled first and
   // the voxels it explains are taken out, so two limbs never both claim the
-  // same foot or hand (legs passing each other).
-  auto covers = [&](const Limb& l, const Eigen::Vector3d& d1, const Eigen::Vector3d& d2,
-                    const Eigen::Vector3d& v) {
-    const Eigen::Vector3d pr = cur[l.root].cast<double>();
-    const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
-    const Eigen::Vector3d tip = pm + (model.bone_m[l.end] + 0.13 * scale) * d2;  // hand / foot
-    return SegmentDistance(pr.data(), pm.data(), v.data()) < l.r1 * scale + 1.5 * voxel ||
-           SegmentDistance(pm.data(), tip.data(), v.data()) < l.r2 * scale + 1.5 * voxel;
-  };
-  auto score = [&](const Limb& l, const Eigen::Vector3d& d1, const Eigen::Vector3d& d2) {
-    const Eigen::Vector3d pr = cur[l.root].cast<double>();
-    const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
-    const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
-    const Eigen::Vector3d tip = pe + 0.13 * scale * d2;
-    int covered = 0;
-    for (const Eigen::Vector3d& v : free) covered += covers(l, d1, d2, v);
-    double unsupported = 0;
-    for (int s = 1; s <= 4; ++s) {
-      const double t = s / 4.0;
-      const Eigen::Vector3d a = pr + t * (pm - pr), b = pm + t * (tip - pm);
-      unsupported += df.Sample(a.data()) / voxel + df.Sample(b.data()) / voxel;
-    }
-    // Limbs do not teleport: moving the elbow and wrist (knee and ankle)
-    // further than the allowance since the previous frame costs coverage.
-    double jump = 0;
-    if (previous) {
-      const double moved = (pm - (*previous)[l.mid].cast<double>()).norm() +
-                           (pe - (*previous)[l.end].cast<double>()).norm();
-      jump = std::max(0.0, moved - move_allowance_m) / voxel;
-    }
-    return covered - support_voxels * unsupported - temporal_voxels * jump;
-  };
-  struct Choice {
-    double score = -1e300;
+  // same foot or hand (legs passing each other). Each option's covered
+  // voxels are computed once, as a bitset over the free voxels.
+  if (free.size() > 256) {  // evenly thinned: the counts only rank options
+    std::vector<Eigen::Vector3d> thin;
+    const double step = double(free.size()) / 256;
+    for (int k = 0; k < 256; ++k) thin.push_back(free[size_t(k * step)]);
+    free.swap(thin);
+  }
+  const size_t words = (free.size() + 63) / 64;
+  struct Option {
     Eigen::Vector3d d1, d2;
-    bool changed = false;
+    std::vector<uint64_t> covered;
+    double penalty = 0;  // support and temporal costs, in voxels
+    bool current = false;
   };
-  auto best_of = [&](const Limb& l) {
-    Choice c;
-    c.d1 = Eigen::Vector3d(dir[l.mid][0], dir[l.mid][1], dir[l.mid][2]);
-    c.d2 = Eigen::Vector3d(dir[l.end][0], dir[l.end][1], dir[l.end][2]);
-    c.score = score(l, c.d1, c.d2);
+  int replaced = 0;
+  std::vector<std::vector<Option>> options(4);
+  for (int k = 0; k < 4; ++k) {
+    const Limb& l = limbs[k];
+    const Eigen::Vector3d pr = cur[l.root].cast<double>();
+    auto add = [&](const Eigen::Vector3d& d1, const Eigen::Vector3d& d2, bool current) {
+      Option o{d1, d2, std::vector<uint64_t>(words, 0), 0, current};
+      const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
+      const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
+      const Eigen::Vector3d tip = pe + 0.13 * scale * d2;  // hand / foot
+      const double r1 = l.r1 * scale + 1.5 * voxel, r2 = l.r2 * scale + 1.5 * voxel;
+      const double reach = (tip - pr).norm() + r1;
+      for (size_t i = 0; i < free.size(); ++i) {
+        const Eigen::Vector3d& v = free[i];
+        if ((v - pr).squaredNorm() > reach * reach) continue;
+        if (SegmentDistance(pr.data(), pm.data(), v.data()) < r1 ||
+            SegmentDistance(pm.data(), tip.data(), v.data()) < r2)
+          o.covered[i >> 6] |= 1ull << (i & 63);
+      }
+      double unsupported = 0;
+      for (int s = 1; s <= 4; ++s) {
+        const double t = s / 4.0;
+        const Eigen::Vector3d a = pr + t * (pm - pr), b = pm + t * (tip - pm);
+        unsupported += df.Sample(a.data()) / voxel + df.Sample(b.data()) / voxel;
+      }
+      // Limbs do not teleport: moving the elbow and wrist (knee and ankle)
+      // further than the allowance since the previous frame costs coverage.
+      double jump = 0;
+      if (previous) {
+        const double moved = (pm - (*previous)[l.mid].cast<double>()).norm() +
+                             (pe - (*previous)[l.end].cast<double>()).norm();
+        jump = std::max(0.0, moved - move_allowance_m) / voxel;
+      }
+      o.penalty = support_voxels * unsupported + temporal_voxels * jump;
+      options[k].push_back(std::move(o));
+    };
+    add(Eigen::Vector3d(dir[l.mid][0], dir[l.mid][1], dir[l.mid][2]),
+        Eigen::Vector3d(dir[l.end][0], dir[l.end][1], dir[l.end][2]), true);
     for (const JointPositions& alt : alternatives) {
       Eigen::Vector3d d1 = (alt[l.mid] - alt[l.root]).cast<double>();
       Eigen::Vector3d d2 = (alt[l.end] - alt[l.mid]).cast<double>();
       if (d1.norm() < 1e-6 || d2.norm() < 1e-6) continue;
-      d1.normalize();
-      d2.normalize();
-      const double sc = score(l, d1, d2);
-      if (sc > c.score + 1e-9) c = {sc, d1, d2, true};
+      add(d1.normalized(), d2.normalized(), false);
     }
-    return c;
-  };
-  int replaced = 0;
+  }
+  std::vector<uint64_t> taken(words, 0);
   bool done[4] = {false, false, false, false};
   for (int round = 0; round < 4; ++round) {
     int pick = -1;
-    Choice chosen;
+    const Option* chosen = nullptr;
+    double best = -1e300;
     for (int k = 0; k < 4; ++k) {
       if (done[k]) continue;
-      const Choice c = best_of(limbs[k]);
-      if (pick < 0 || c.score > chosen.score) pick = k, chosen = c;
+      for (const Option& o : options[k]) {
+        int n = 0;
+        for (size_t w = 0; w < words; ++w) n += std::popcount(o.covered[w] & ~taken[w]);
+        const double sc = n - o.penalty;
+        // Ties keep the current limb (it is first in the list).
+        if (sc > best + 1e-9) best = sc, pick = k, chosen = &o;
+      }
     }
     const Limb& l = limbs[pick];
     done[pick] = true;
-    if (chosen.changed) {
-      for (int k = 0; k < 3; ++k) dir[l.mid][k] = chosen.d1[k], dir[l.end][k] = chosen.d2[k];
+    if (!chosen->current) {
+      for (int k = 0; k < 3; ++k) dir[l.mid][k] = chosen->d1[k], dir[l.end][k] = chosen->d2[k];
       ++replaced;
     }
-    std::erase_if(free, [&](const Eigen::Vector3d& v) { return covers(l, chosen.d1, chosen.d2, v); });
+    for (size_t w = 0; w < words; ++w) taken[w] |= chosen->covered[w];
   }
   return replaced;
 }
@@ -610,8 +636,8 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       double best = std::numeric_limits<double>::infinity();
       size_t arg = 0;
       for (size_t c = 0; c < caps.size(); ++c) {
-        const double e =
-            SegmentDistance(seg[c].data(), seg[c].data() + 3, v.data()) - caps[c].radius * pb.scale;
+        const double e = SegmentDistance(seg[c].data(), seg[c].data() + 3, v.data()) -
+                         caps[c].radius * pb.scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0);
         if (e < best) best = e, arg = c;
       }
       assigned[arg].push_back(v);
@@ -643,6 +669,30 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     // Ceres owns the manifold through the problem (one instance, shared).
   }
   Positions(model, root, dir, &out->joints);
+  {
+    // Trunk thickness: surface voxels whose nearest capsule is the trunk's.
+    double pos[kNumJoints][3];
+    for (int j = 0; j < kNumJoints; ++j)
+      for (int k = 0; k < 3; ++k) pos[j][k] = out->joints[j][k];
+    std::vector<float> excess;
+    for (const Eigen::Vector3d& v : surface) {
+      double best = std::numeric_limits<double>::infinity();
+      bool trunk = false;
+      for (const CapsuleDef& c : caps) {
+        double A[3], B[3];
+        Endpoints(c, pos, pb.scale, A, B);
+        const double e = SegmentDistance(A, B, v.data()) -
+                         c.radius * pb.scale * (IsTrunk(c) ? model.trunk_scale : 1.0);
+        if (e < best) best = e, trunk = IsTrunk(c);
+      }
+      if (trunk) excess.push_back(static_cast<float>(best));
+    }
+    out->trunk_excess_m = 0;
+    if (!excess.empty()) {
+      std::nth_element(excess.begin(), excess.begin() + excess.size() / 2, excess.end());
+      out->trunk_excess_m = excess[excess.size() / 2];
+    }
+  }
 
   // Confidence: how much of each joint's bone (to its parent; the pelvis uses
   // the spine) lies inside the hull.

@@ -36,6 +36,7 @@ using JointPositions = std::array<Eigen::Vector3f, kNumJoints>;
 struct BodyModel {
   float height_m = 1.75f;
   std::array<float, kNumJoints> bone_m{};  // bone_m[j] = |joint j - parent(j)|; [0] unused
+  float trunk_scale = 1.0f;  // trunk capsule radii against an average build
   // Bone lengths of `joints`, with the height.
   static BodyModel FromJoints(const JointPositions& joints, float height_m);
 };
@@ -64,6 +65,9 @@ struct RefineResult {
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;
   int limbs_replaced = 0;  // by recombination
+  // Median distance of the surface voxels nearest the trunk beyond its
+  // capsules (m): how much thicker the person's trunk looks than the model's.
+  float trunk_excess_m = 0;
 };
 
 class PoseRefiner {
