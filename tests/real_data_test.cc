@@ -14,8 +14,11 @@
 #include <opencv2/videoio.hpp>
 #include <tinyxml2.h>
 
+#include "bench/pose_score.h"
 #include "pipeline/carve/carver.h"
+#include "pipeline/pipeline.h"
 #include "pipeline/segment/segmenter.h"
+#include "sim/codebook_builder.h"
 #include "sim/dataset.h"
 
 namespace voxcap {
@@ -256,6 +259,76 @@ TEST(RealData, PetsForegroundSitsOnTheAnnotatedPedestrians) {
               "foreground outside every box\n", static_cast<long long>(boxes_total), hit, outside);
   EXPECT_GE(hit, 0.8);
   EXPECT_LE(outside, 0.35);
+}
+
+
+// Skeletons on the real recording: the whole pipeline (sparse segmentation +
+// carving at 30 mm, labeling, pose) on all 426 frames. No ground truth, so
+// the check is steadiness: the largest move of any joint between consecutive
+// frames. VOXCAP_REAL_DATA_OUT=dir writes every camera's view of frames 150
+// and 300 with the skeleton drawn (docs/pose.md).
+TEST(RealData, UuInfomcvSkeletonIsSteady) {
+  StatusOr<std::unique_ptr<Dataset>> ds =
+      Dataset::Open(kSrc + "/tests/data/uu-infomcv-4cam-1person/dataset.yaml");
+  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
+  Dataset& d = **ds;
+  const int nc = d.num_views();
+  Rig rig = d.rig();
+  rig.volume = CommonVolume(rig, 0.03);
+  // No ground truth to hold out from: every clip of the project, the
+  // sitting one (CMU 01_08) included, since the person sits on a chair.
+  CodebookBuildOptions co;
+  for (const std::string dir : {"/data/mocap/cmu", "/tests/data/mocap"})
+    for (const auto& e : fs::directory_iterator(kSrc + dir))
+      if (e.path().extension() == ".bvh") co.clips.push_back(e.path().string());
+  std::sort(co.clips.begin(), co.clips.end());
+  co.sample_fps = 60;
+  StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(co, {});
+  ASSERT_TRUE(cb.ok()) << cb.status().ToString();
+  StatusOr<std::unique_ptr<CapturePipeline>> pipe =
+      CapturePipeline::Create(rig, {}, std::shared_ptr<const Codebook>(std::move(*cb)));
+  ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
+  std::vector<std::vector<cv::Mat>> backgrounds(nc);
+  std::vector<cv::Mat> views;
+  for (int k = 0; k < d.num_background_frames(); k += 2) {
+    ASSERT_TRUE(d.ReadBackground(k, &views).ok());
+    for (int c = 0; c < nc; ++c) backgrounds[c].push_back(views[c].clone());
+  }
+  ASSERT_TRUE((*pipe)->SetBackground(backgrounds).ok());
+  double max_jump = 0;
+  int jump_frame = -1, jump_joint = -1, posed = 0, people_max = 0;
+  std::map<int, std::pair<int, JointPositions>> last;  // track -> (frame, joints)
+  for (int f = 0; f < d.num_frames(); ++f) {
+    ASSERT_TRUE(d.ReadFrame(f, &views).ok());
+    FrameOutput out;
+    ASSERT_TRUE((*pipe)->Process(views, f, static_cast<int64_t>(f * 1e6 / d.fps()), &out).ok());
+    people_max = std::max(people_max, static_cast<int>(out.poses.size()));
+    for (const PersonPose& p : out.poses) {
+      ++posed;
+      auto it = last.find(p.track);
+      if (it != last.end() && it->second.first == f - 1)
+        for (int j = 0; j < kNumJoints; ++j) {
+          const double m = (p.joints[j] - it->second.second[j]).norm();
+          if (m > max_jump) max_jump = m, jump_frame = f, jump_joint = j;
+        }
+      last[p.track] = {f, p.joints};
+    }
+    if (OutDir() && (f == 150 || f == 300)) {
+      for (int c = 0; c < nc; ++c) {
+        cv::Mat vis = views[c].clone();
+        for (const PersonPose& p : out.poses) DrawSkeleton(rig.cameras[c], p.joints, cv::Scalar(0, 0, 255), &vis);
+        cv::imwrite(std::string(OutDir()) + "/uu_pose_f" + std::to_string(f) + "_cam" +
+                        std::to_string(c + 1) + ".png", vis);
+      }
+    }
+  }
+  std::printf("uu-infomcv skeletons: %d poses over %d frames (at most %d people at once); largest "
+              "joint move between consecutive frames %.3f m (%s, frame %d)\n",
+              posed, d.num_frames(), people_max, max_jump,
+              jump_joint >= 0 ? std::string(JointName(jump_joint)).c_str() : "-", jump_frame);
+  EXPECT_GE(posed, d.num_frames() * 9 / 10);  // the person is posed in (almost) every frame
+  EXPECT_EQ(people_max, 1);
+  EXPECT_LT(max_jump, 0.3);
 }
 
 }  // namespace
