@@ -4,8 +4,8 @@
 // studio walk (pose_walk.yaml: 8 VGA cameras, 30 mm voxels, through the real
 // front end). Each iteration takes the next frame of the sequence. Also the
 // four-person scene with people in parallel (all cores).
-// The codebook: VOXCAP_BENCH_CODEBOOK=<file>, else one built from the
-// shipped CMU clips at 120 poses/s (the default codebook's recipe).
+// The codebook: VOXCAP_BENCH_CODEBOOK=<file>, else the build's default
+// codebook (build/codebook/default.vxcb).
 // Run: build/bench/pose_bench --benchmark_repetitions=3 --benchmark_report_aggregates_only
 #include <cstdio>
 #include <cstdlib>
@@ -17,7 +17,6 @@
 #include <tbb/global_control.h>
 
 #include "bench/pose_score.h"
-#include "sim/codebook_builder.h"
 #include "sim/jpeg.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
@@ -29,24 +28,16 @@ const std::string kRoot = VOXCAP_SOURCE_DIR;
 
 std::shared_ptr<const Codebook> GetCodebook() {
   static std::shared_ptr<const Codebook> cb = [] {
-    std::unique_ptr<Codebook> c;
-    if (const char* path = std::getenv("VOXCAP_BENCH_CODEBOOK")) {
-      StatusOr<std::unique_ptr<Codebook>> l = Codebook::Load(path);
-      if (!l.ok()) {
-        std::fprintf(stderr, "%s\n", l.status().ToString().c_str());
-        std::abort();
-      }
-      c = std::move(*l);
-    } else {
-      CodebookBuildOptions o;
-      o.sample_fps = 120;
-      for (const auto& e : std::filesystem::directory_iterator(kRoot + "/data/mocap/cmu"))
-        if (e.path().extension() == ".bvh") o.clips.push_back(e.path().string());
-      std::sort(o.clips.begin(), o.clips.end());
-      StatusOr<std::unique_ptr<Codebook>> b = BuildCodebook(o, {});
-      if (!b.ok()) std::abort();
-      c = std::move(*b);
+    // VOXCAP_BENCH_CODEBOOK, else the build's default codebook.
+    std::string path = (std::filesystem::read_symlink("/proc/self/exe").parent_path() / ".." /
+                        "codebook" / "default.vxcb").string();
+    if (const char* e = std::getenv("VOXCAP_BENCH_CODEBOOK")) path = e;
+    StatusOr<std::unique_ptr<Codebook>> l = Codebook::Load(path);
+    if (!l.ok()) {
+      std::fprintf(stderr, "%s\n", l.status().ToString().c_str());
+      std::abort();
     }
+    std::unique_ptr<Codebook> c = std::move(*l);
     std::fprintf(stderr, "codebook: %d entries, %.1f MB\n", c->size(), c->MemoryBytes() / 1e6);
     return std::shared_ptr<const Codebook>(std::move(c));
   }();

@@ -10,13 +10,14 @@ voxcap_add_executable(NAME voxcap-studio SRCS studio_main.cc DEPS voxcap_sim CLI
 voxcap_add_test(NAME dataset_test SRCS dataset_test.cc DEPS voxcap_sim)
 voxcap_add_executable(NAME voxcap-codebook SRCS codebook_main.cc DEPS voxcap_sim CLI11::CLI11)
 # The default codebook (docs/pose.md): the shipped CMU clips at 120 poses/s,
-# mirrored, near-duplicates within 20 mm merged, 30 mm voxels. Built with the
-# project (about 3 s); the server and the demo load it from here.
+# mirrored, near-duplicates within 20 mm merged, rendered as visual hulls at
+# 30 mm. Built with the project (about 20 s on 2 cores); the server and the
+# demo load it from here.
 file(GLOB VOXCAP_DEFAULT_CLIPS ${PROJECT_SOURCE_DIR}/data/mocap/cmu/*.bvh)
 set(VOXCAP_DEFAULT_CODEBOOK ${PROJECT_BINARY_DIR}/codebook/default.vxcb)
 add_custom_command(OUTPUT ${VOXCAP_DEFAULT_CODEBOOK}
   COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/codebook
-  COMMAND voxcap-codebook build ${PROJECT_SOURCE_DIR}/data/mocap/cmu --fps 120 -o ${VOXCAP_DEFAULT_CODEBOOK}
+  COMMAND voxcap-codebook build ${PROJECT_SOURCE_DIR}/data/mocap/cmu --fps 120 --render hull -o ${VOXCAP_DEFAULT_CODEBOOK}
   DEPENDS voxcap-codebook ${VOXCAP_DEFAULT_CLIPS}
   COMMENT "Building the default pose codebook"
   VERBATIM)

@@ -126,7 +126,7 @@ std::vector<Eigen::Vector3f> VoxelizeBodyHull(const std::vector<Capsule>& body,
   ring.radius_m = 4.2;
   ring.target = {0, 0, 0.9};
   const Rig rig = MakeRingRig(ring, 1);
-  Grid g = BodyGrid(body, voxel_size_m, offset, 0.35f);
+  Grid g = BodyGrid(body, voxel_size_m, offset, 0.2f);  // hulls of one body stay within 0.2 m of it
   FillSolid(body, &g);
   std::vector<cv::Mat> sil;
   for (const Camera& cam : rig.cameras) {

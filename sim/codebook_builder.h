@@ -29,7 +29,9 @@ struct CodebookBuildOptions {
   // of an already kept pose are merged into it. 0 keeps every pose.
   double dedup_m = 0.02;
   float voxel_size_m = 0.03f;
-  CodebookRender render = CodebookRender::kSolid;
+  // The visual hull of a virtual ring rig: it carries the same phantom
+  // volume as real hulls and retrieves better than solid bodies (docs/pose.md).
+  CodebookRender render = CodebookRender::kHull;
   // kHull: the virtual rig that carves the hull (a ring of cameras).
   int hull_cameras = 8;
   int transition_span = 2;  // frame f links to f+1 .. f+span (frame drops, speed)

@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
 
   auto* build = app.add_subcommand("build", "build a codebook from BVH clips");
   std::vector<std::string> inputs, exclude;
-  std::string out, render = "solid";
+  std::string out, render = "hull";
   CodebookBuildOptions o;
   double dedup_mm = o.dedup_m * 1e3, voxel_mm = o.voxel_size_m * 1e3;
   bool no_mirror = false;

@@ -66,6 +66,7 @@ TEST(CodebookBuilder, HullContainsTheSolidBody) {
 TEST(CodebookBuilder, RetrievesATurnedPoseOfItsClipWithItsHeading) {
   CodebookBuildOptions o;
   o.clips = {kClip};
+  o.render = CodebookRender::kSolid;  // queried with solid bodies below
   StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(o, {});
   ASSERT_TRUE(cb.ok()) << cb.status().ToString();
   StatusOr<MocapClip> clip = LoadMocapClip(kClip, {});

@@ -141,8 +141,11 @@ void Edt1d(const float* f, int n, int stride, float* out, std::vector<int>* v_bu
   }
 }
 
-DistanceField BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float margin) {
-  DistanceField df;
+// Fills `df` (its buffers are reused: a fresh 0.3 MB allocation per call
+// would be an mmap and page faults every frame).
+void BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float margin,
+                DistanceField* out) {
+  DistanceField& df = *out;
   df.voxel = voxel;
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e9f), hi = -lo;
   for (const Eigen::Vector3f& p : voxels) {
@@ -167,10 +170,25 @@ DistanceField BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, f
   }
   std::vector<int> v;
   std::vector<float> z, tmp;
+  // First axis: the input is binary, so two scans give each point's distance
+  // to the nearest occupied voxel on its row (no parabolas needed).
   for (int zz = 0; zz < df.nz; ++zz)
     for (int y = 0; y < df.ny; ++y) {
       float* row = &df.d[(size_t(zz) * df.ny + y) * df.nx];
-      Edt1d(row, df.nx, 1, row, &v, &z, &tmp);
+      int last = -1 << 20;
+      for (int x = 0; x < df.nx; ++x) {
+        if (row[x] == 0) last = x;
+        const float d = static_cast<float>(x - last);
+        row[x] = last < -(1 << 19) ? kFar : d * d;
+      }
+      last = 1 << 20;
+      for (int x = df.nx - 1; x >= 0; --x) {
+        if (row[x] == 0) last = x;
+        if (last < (1 << 19)) {
+          const float d = static_cast<float>(last - x);
+          row[x] = std::min(row[x], d * d);
+        }
+      }
     }
   for (int zz = 0; zz < df.nz; ++zz)
     for (int x = 0; x < df.nx; ++x) {
@@ -183,7 +201,6 @@ DistanceField BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, f
       Edt1d(col, df.nz, df.nx * df.ny, col, &v, &z, &tmp);
     }
   for (float& d : df.d) d = std::sqrt(d) * voxel;
-  return df;
 }
 
 // ---- the capsule body ----
@@ -403,7 +420,7 @@ struct PriorCost {
 
 template <typename Cost>
 ceres::CostFunction* MakeCost(Cost* cost, uint32_t mask) {
-  auto* f = new ceres::DynamicAutoDiffCostFunction<Cost, 8>(cost, ceres::TAKE_OWNERSHIP);
+  auto* f = new ceres::DynamicAutoDiffCostFunction<Cost, 16>(cost, ceres::TAKE_OWNERSHIP);
   for (int j = 0; j < kNumJoints; ++j)
     if (mask >> j & 1) f->AddParameterBlock(3);
   f->SetNumResiduals(cost->NumResiduals());
@@ -575,7 +592,9 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   if (!(voxel_size_m > 0)) return InvalidArgumentError("refine: voxel size must be positive");
   for (int j = 1; j < kNumJoints; ++j)
     if (!(model.bone_m[j] > 0)) return InvalidArgumentError("refine: bone lengths must be set");
-  const DistanceField df = BuildField(voxels, voxel_size_m, 0.12f);
+  static thread_local DistanceField field;
+  BuildField(voxels, voxel_size_m, 0.12f, &field);
+  const DistanceField& df = field;
 
   // Surface voxels (an empty 6-neighbour), evenly subsampled.
   std::vector<Eigen::Vector3d> surface;
