@@ -50,6 +50,9 @@ struct PoseScore {
 
 class PoseScorer {
  public:
+  PoseScorer() {
+    for (Eigen::Vector3d& b : bias_) b.setZero();  // Eigen does not zero on {}
+  }
   // `truth` is the frame the poses were made for; poses of other frames (lag)
   // are matched against the truth remembered for their frame.
   void AddFrame(const FrameTruth& truth, const std::vector<PersonPose>& poses);
