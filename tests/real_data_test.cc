@@ -282,7 +282,7 @@ TEST(RealData, UuInfomcvSkeletonIsSteady) {
     for (const auto& e : fs::directory_iterator(kSrc + dir))
       if (e.path().extension() == ".bvh") co.clips.push_back(e.path().string());
   std::sort(co.clips.begin(), co.clips.end());
-  co.sample_fps = 60;
+  co.sample_fps = 30;
   StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(co, {});
   ASSERT_TRUE(cb.ok()) << cb.status().ToString();
   StatusOr<std::unique_ptr<CapturePipeline>> pipe =

@@ -630,10 +630,15 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   }
   const std::vector<CapsuleDef>& caps = Capsules();
   out->limbs_replaced = 0;
+  // Limb moves are measured from the previous frame, or, on a track's first
+  // frame, from the decoded pose with a wider allowance (no history yet, and
+  // a fresh track's voxels may still carry phantom volume).
   if (o_.recombine_limbs && !alternatives.empty())
     out->limbs_replaced = RecombineLimbs(
-        df, surface, model, pb.scale, alternatives, o_.recombine_support_voxels, previous,
-        o_.limb_speed_m_s * std::max(dt_s, 1.0f / 120), o_.recombine_temporal_voxels, root, dir);
+        df, surface, model, pb.scale, alternatives, o_.recombine_support_voxels,
+        previous ? previous : &init,
+        previous ? o_.limb_speed_m_s * std::max(dt_s, 1.0f / 120) : o_.first_frame_allowance_m,
+        o_.recombine_temporal_voxels, root, dir);
   std::vector<uint32_t> masks(caps.size());
   for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
   const double smooth =

@@ -56,6 +56,7 @@ struct RefineOptions {
   // Voxels of coverage one voxel of limb movement beyond limb_speed costs.
   float recombine_temporal_voxels = 1.0f;
   float limb_speed_m_s = 4.0f;
+  float first_frame_allowance_m = 0.25f;  // without a previous frame: from the decoded limb
   Status Check() const;
 };
 
