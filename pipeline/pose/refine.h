@@ -45,6 +45,7 @@ struct RefineOptions {
   int max_voxels = 500;       // surface voxels used (evenly subsampled)
   int icp_rounds = 2;         // assignment rounds
   int iterations = 6;         // LM iterations per round
+  double function_tolerance = 1e-3;  // stop a round when the cost changes less (relative)
   float robust_scale_m = 0.04f;
   float coverage_weight = 1.0f;
   float support_weight = 1.5f;
