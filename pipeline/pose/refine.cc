@@ -593,7 +593,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   for (int j = 1; j < kNumJoints; ++j)
     if (!(model.bone_m[j] > 0)) return InvalidArgumentError("refine: bone lengths must be set");
   static thread_local DistanceField field;
-  BuildField(voxels, voxel_size_m, 0.12f, &field);
+  BuildField(voxels, voxel_size_m, 0.09f, &field);
   const DistanceField& df = field;
 
   // Surface voxels (an empty 6-neighbour), evenly subsampled.
