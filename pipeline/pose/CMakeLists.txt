@@ -5,3 +5,10 @@ voxcap_add_library(NAME voxcap_pose
 target_compile_options(voxcap_pose PRIVATE -O3)
 voxcap_add_test(NAME joints_test SRCS joints_test.cc DEPS voxcap_pose)
 voxcap_add_test(NAME pose_test SRCS pose_test.cc DEPS voxcap_pose)
+if(VOXCAP_SANITIZE)
+  # hnswlib 0.6.2's graph search prefetches one neighbour id past the end of
+  # a node's link list (a 4-byte read inside malloc's slack; upstream
+  # nmslib/hnswlib#578). AddressSanitizer stops on it, so the one file that
+  # includes hnswlib is built without ASan (UBSan stays on).
+  set_source_files_properties(ann.cc PROPERTIES COMPILE_OPTIONS "-fno-sanitize=address")
+endif()
