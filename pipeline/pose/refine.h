@@ -45,7 +45,8 @@ struct RefineOptions {
   int max_voxels = 500;       // surface voxels used (evenly subsampled)
   int icp_rounds = 2;         // assignment rounds
   int iterations = 6;         // LM iterations per round
-  double function_tolerance = 1e-3;  // stop a round when the cost changes less (relative)
+  double function_tolerance = 1e-4;  // stop a round when the cost changes less (relative);
+                                     // 1e-3 is 11 % faster but let an ankle jump 0.38 m on uu-infomcv
   float robust_scale_m = 0.04f;
   float coverage_weight = 1.0f;
   float support_weight = 1.5f;
