@@ -84,7 +84,7 @@ TEST(PoseAccuracy, HandshakeEightCameras) {
 }
 
 TEST(PoseAccuracy, TwoPeoplePassingShoulderToShoulder) {
-  // The target is 1.3x the single-person MPJPE; measured 1.33x (docs/pose.md),
+  // The target is 1.3x the single-person MPJPE; measured 1.30x-1.33x (docs/pose.md),
   // so this is a regression bound at 1.5x.
   const PoseScore one = RunScene("pose_walk.yaml");
   const PoseScore two = RunScene("label_cross_two.yaml");
