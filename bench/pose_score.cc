@@ -16,24 +16,15 @@ namespace voxcap {
 
 namespace {
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
-}
-
-template <typename Get>
-PoseErrors Summarise(const std::vector<std::array<float, kNumJoints>>& errs, Get) {
+PoseErrors Summarise(const std::vector<std::array<float, kNumJoints>>& errs) {
   PoseErrors e;
   if (errs.empty()) return e;
-  std::vector<double> all;
-  all.reserve(errs.size() * kNumJoints);
+  Samples all;
   int64_t within = 0;
   for (const auto& s : errs)
     for (int j = 0; j < kNumJoints; ++j) {
       e.joint_mm[j] += s[j];
-      all.push_back(s[j]);
+      all.Add(s[j]);
       within += s[j] <= 100.0f;
     }
   double sum = 0;
@@ -44,8 +35,8 @@ PoseErrors Summarise(const std::vector<std::array<float, kNumJoints>>& errs, Get
   e.mpjpe_mm = sum / static_cast<double>(kNumJoints);
   e.wrist_mm = 0.5 * (e.joint_mm[kLWrist] + e.joint_mm[kRWrist]);
   e.pck100 = static_cast<double>(within) / static_cast<double>(all.size());
-  e.median_mm = Percentile(all, 0.5);
-  e.p95_mm = Percentile(all, 0.95);
+  e.median_mm = all.Median();
+  e.p95_mm = all.Percentile(0.95);
   return e;
 }
 
@@ -148,10 +139,10 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
         }
       }
     last = {p.frame, p.joints};
-    ms_[0].push_back(p.timings.feature_ms);
-    ms_[1].push_back(p.timings.retrieval_ms);
-    ms_[2].push_back(p.timings.decoding_ms);
-    ms_[3].push_back(p.timings.refinement_ms);
+    ms_[0].Add(p.timings.feature_ms);
+    ms_[1].Add(p.timings.retrieval_ms);
+    ms_[2].Add(p.timings.decoding_ms);
+    ms_[3].Add(p.timings.refinement_ms);
   }
   // Keep a few seconds of truth for lagged poses.
   while (!truth_.empty() && truth_.begin()->first < truth.frame - 240) truth_.erase(truth_.begin());
@@ -166,8 +157,8 @@ PoseScore PoseScorer::Finish() const {
     r.push_back(x.refined_err);
     d.push_back(x.decoded_err);
   }
-  s.refined = Summarise(r, 0);
-  s.decoded = Summarise(d, 0);
+  s.refined = Summarise(r);
+  s.decoded = Summarise(d);
   s.max_jump_m = max_jump_m_;
   s.max_jump_joint = max_jump_joint_;
   s.max_jump_frame = max_jump_frame_;
@@ -176,8 +167,8 @@ PoseScore PoseScorer::Finish() const {
     s.bias_mm[j] = samples_.empty() ? Eigen::Vector3d::Zero() : Eigen::Vector3d(1e3 * bias_[j] / double(samples_.size()));
   s.leg_swaps = leg_swaps_;
   for (int k = 0; k < 4; ++k) {
-    s.median_ms[k] = Percentile(ms_[k], 0.5);
-    s.p99_ms[k] = Percentile(ms_[k], 0.99);
+    s.median_ms[k] = ms_[k].Median();
+    s.p99_ms[k] = ms_[k].Percentile(0.99);
   }
   return s;
 }

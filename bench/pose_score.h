@@ -19,6 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bench/eval_report.h"
 #include "pipeline/pipeline.h"
 #include "pipeline/pose/estimator.h"
 #include "sim/studio.h"
@@ -73,7 +74,7 @@ class PoseScorer {
   int64_t arm_swaps_ = 0, leg_swaps_ = 0;
   std::array<Eigen::Vector3d, kNumJoints> bias_{};
   int64_t truth_poses_ = 0;
-  std::array<std::vector<double>, 4> ms_;
+  std::array<Samples, 4> ms_;  // feature, retrieval, decoding, refinement
 };
 
 // Draws a skeleton (bones as lines, joints as dots) projected by `camera`.

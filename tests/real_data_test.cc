@@ -29,6 +29,17 @@ const std::string kSrc = VOXCAP_SOURCE_DIR;
 
 const char* OutDir() { return std::getenv("VOXCAP_REAL_DATA_OUT"); }
 
+// Every second empty-room frame, per view.
+Status ReadBackgrounds(Dataset& d, std::vector<std::vector<cv::Mat>>* out) {
+  out->assign(d.num_views(), {});
+  std::vector<cv::Mat> views;
+  for (int k = 0; k < d.num_background_frames(); k += 2) {
+    VOXCAP_RETURN_IF_ERROR(d.ReadBackground(k, &views));
+    for (int c = 0; c < d.num_views(); ++c) (*out)[c].push_back(views[c].clone());
+  }
+  return OkStatus();
+}
+
 // The floor region every camera sees, from 0 to 2 m high, as a voxel grid.
 Volume CommonVolume(const Rig& rig, double voxel) {
   Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
@@ -79,12 +90,9 @@ TEST(RealData, UuInfomcvHullExplainsEverySilhouette) {
   ASSERT_TRUE(ds.ok()) << ds.status().ToString();
   Dataset& d = **ds;
   const int nc = d.num_views();
-  std::vector<std::vector<cv::Mat>> backgrounds(nc);
+  std::vector<std::vector<cv::Mat>> backgrounds;
+  ASSERT_TRUE(ReadBackgrounds(d, &backgrounds).ok());
   std::vector<cv::Mat> views;
-  for (int k = 0; k < d.num_background_frames(); k += 2) {
-    ASSERT_TRUE(d.ReadBackground(k, &views).ok());
-    for (int c = 0; c < nc; ++c) backgrounds[c].push_back(views[c].clone());
-  }
   std::vector<std::unique_ptr<Segmenter>> segs;
   for (int c = 0; c < nc; ++c) {
     auto s = ColourDistortionSegmenter::FromEmptyFrames(backgrounds[c], {});
@@ -288,12 +296,9 @@ TEST(RealData, UuInfomcvSkeletonIsSteady) {
   StatusOr<std::unique_ptr<CapturePipeline>> pipe =
       CapturePipeline::Create(rig, {}, std::shared_ptr<const Codebook>(std::move(*cb)));
   ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
-  std::vector<std::vector<cv::Mat>> backgrounds(nc);
+  std::vector<std::vector<cv::Mat>> backgrounds;
+  ASSERT_TRUE(ReadBackgrounds(d, &backgrounds).ok());
   std::vector<cv::Mat> views;
-  for (int k = 0; k < d.num_background_frames(); k += 2) {
-    ASSERT_TRUE(d.ReadBackground(k, &views).ok());
-    for (int c = 0; c < nc; ++c) backgrounds[c].push_back(views[c].clone());
-  }
   ASSERT_TRUE((*pipe)->SetBackground(backgrounds).ok());
   double max_jump = 0;
   int jump_frame = -1, jump_joint = -1, posed = 0, people_max = 0;

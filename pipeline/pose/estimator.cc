@@ -68,7 +68,7 @@ struct PoseEstimator::Person {
   PersonPose result;
   Status status;
 
-  float StandingHeight(int window, float pct) {
+  float StandingHeight(float pct) const {
     std::vector<float> h(heights.begin(), heights.end());
     if (h.empty()) return 1.7f;
     const size_t k = std::min(h.size() - 1, static_cast<size_t>(pct * (h.size() - 1) + 0.5));
@@ -128,7 +128,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     const auto t0 = Clock::now();
     p.heights.push_back(static_cast<float>(p.frame_height));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
-    const float height = p.StandingHeight(options_.height_window, options_.height_percentile);
+    const float height = p.StandingHeight(options_.height_percentile);
     CylinderFeature f;
     ComputeCylinderFeature(p.voxels, options_.floor_z_m, height, &f);
     const auto t1 = Clock::now();
