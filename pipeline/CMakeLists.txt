@@ -1,4 +1,5 @@
 add_subdirectory(util)
+add_subdirectory(codec)
 add_subdirectory(geometry)
 add_subdirectory(segment)
 add_subdirectory(carve)

@@ -53,21 +53,55 @@ Status CapturePipeline::SetBackground(const std::vector<std::vector<cv::Mat>>& f
 
 Status CapturePipeline::Process(const std::vector<cv::Mat>& images, int64_t frame,
                                 int64_t timestamp_us, FrameOutput* out) {
+  std::vector<BitMask> masks;
+  double segment_ms = 0;
+  VOXCAP_RETURN_IF_ERROR(Segment(images, &masks, &segment_ms));
+  VOXCAP_RETURN_IF_ERROR(CarveAndLabel(masks, frame, timestamp_us, out));
+  out->timings.segment_ms = segment_ms;
+  return EstimatePoses(out);
+}
+
+Status CapturePipeline::Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
+                                double* ms) {
   if (segmenters_.empty()) return FailedPreconditionError("pipeline: no background set");
+  const int nc = static_cast<int>(segmenters_.size());
+  if (static_cast<int>(images.size()) != nc) {
+    return InvalidArgumentError("segment: " + std::to_string(images.size()) + " images for " +
+                                std::to_string(nc) + " cameras");
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  masks->resize(nc);
+  std::vector<Status> st(nc);
+  tbb::parallel_for(0, nc, [&](int c) { st[c] = segmenters_[c]->SegmentSparse(images[c], &(*masks)[c]); });
+  for (int c = 0; c < nc; ++c) {
+    if (!st[c].ok()) return st[c].WithPrefix("view " + std::to_string(c));
+  }
+  if (ms) *ms = Ms(t0, std::chrono::steady_clock::now());
+  return OkStatus();
+}
+
+Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame,
+                                      int64_t timestamp_us, FrameOutput* out) {
   using Clock = std::chrono::steady_clock;
   out->frame = frame;
   out->timestamp_us = timestamp_us;
   out->poses.clear();
-  std::vector<ColourDistortionSegmenter*> segs;
-  for (auto& s : segmenters_) segs.push_back(s.get());
+  out->timings = {};
   const auto t0 = Clock::now();
-  VOXCAP_RETURN_IF_ERROR(carver_->CarveFromImages(segs, images, &out->hull));
+  VOXCAP_RETURN_IF_ERROR(carver_->Carve(masks, &out->hull));
   const auto t1 = Clock::now();
   VOXCAP_RETURN_IF_ERROR(labeler_->Label(out->hull, frame, timestamp_us, &out->labels));
-  const auto t2 = Clock::now();
-  if (poses_) VOXCAP_RETURN_IF_ERROR(poses_->Estimate(out->hull, out->labels, timestamp_us, &out->poses));
-  const auto t3 = Clock::now();
-  out->timings = {Ms(t0, t1), Ms(t1, t2), Ms(t2, t3)};
+  out->timings.carve_ms = Ms(t0, t1);
+  out->timings.label_ms = Ms(t1, Clock::now());
+  return OkStatus();
+}
+
+Status CapturePipeline::EstimatePoses(FrameOutput* out) {
+  out->poses.clear();
+  if (!poses_) return OkStatus();
+  const auto t0 = std::chrono::steady_clock::now();
+  VOXCAP_RETURN_IF_ERROR(poses_->Estimate(out->hull, out->labels, out->timestamp_us, &out->poses));
+  out->timings.pose_ms = Ms(t0, std::chrono::steady_clock::now());
   return OkStatus();
 }
 

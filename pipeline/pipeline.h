@@ -1,7 +1,8 @@
 // The whole pipeline for one capture session (DESIGN.md data flow): per frame
-// set, segmentation + carving of all views, person labeling with identities,
-// then every person's skeleton. Stages run one after another here; the
-// server overlaps them across frames (three stages, oneTBB).
+// set, segmentation of all views, carving + person labeling with identities,
+// then every person's skeleton. Process() runs the stages one after another;
+// the server calls the three stage functions itself, overlapping them across
+// frames (frame t in stage 3 while t+1 is carved and t+2 segmented).
 //
 //   auto p = CapturePipeline::Create(rig, {}, codebook);
 //   (*p)->SetBackground(empty_frames_per_view);
@@ -31,7 +32,8 @@ struct PipelineOptions {
 };
 
 struct StageTimings {
-  double segment_carve_ms = 0, label_ms = 0, pose_ms = 0;
+  double segment_ms = 0;  // all views, in parallel (0 when the client sent masks)
+  double carve_ms = 0, label_ms = 0, pose_ms = 0;
 };
 
 struct FrameOutput {
@@ -53,9 +55,25 @@ class CapturePipeline {
 
   // Frames of the empty room, per view (each view's list at least 1 long).
   Status SetBackground(const std::vector<std::vector<cv::Mat>>& frames_per_view);
+  bool has_background() const { return !segmenters_.empty(); }
   // One synchronised frame set (BGR, one per camera, in rig order).
   Status Process(const std::vector<cv::Mat>& images, int64_t frame, int64_t timestamp_us,
                  FrameOutput* out);
+
+  // The stages of Process(), for a caller that overlaps them across frames.
+  // Each stage must see the frames in order; different stages may run at
+  // the same time on different frames (they share no state).
+  // Stage 1: the foreground of every view (sparse classification, views in
+  // parallel). Needs the background.
+  Status Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
+                 double* ms = nullptr);
+  // Stage 2: the visual hull of the masks (the client's own masks may come
+  // here directly, skipping stage 1) and the people in it.
+  Status CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame, int64_t timestamp_us,
+                       FrameOutput* out);
+  // Stage 3: the skeleton of every person in `out` (nothing without a codebook).
+  Status EstimatePoses(FrameOutput* out);
+  bool has_codebook() const { return codebook_ != nullptr; }
 
   const Rig& rig() const { return rig_; }
   const Volume& volume() const { return *rig_.volume; }

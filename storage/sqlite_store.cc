@@ -140,7 +140,11 @@ struct SqliteStore::Impl {
 
   std::mutex mu;  // queue state
   std::condition_variable cv, space, done;
-  std::deque<FrameRecord> queue;
+  struct Queued {
+    FrameRecord frame;
+    CommitCallback on_commit;
+  };
+  std::deque<Queued> queue;
   int64_t appended = 0, committed = 0, batches = 0;
   bool stop = false;
   bool flush_requested = false;  // commit without waiting for a full batch
@@ -229,11 +233,11 @@ struct SqliteStore::Impl {
     return OkStatus();
   }
 
-  Status Commit(const std::vector<FrameRecord>& batch) {
+  Status Commit(const std::vector<Queued>& batch) {
     std::lock_guard<std::mutex> l(write_mu);
     VOXCAP_RETURN_IF_ERROR(Exec(writer, "BEGIN IMMEDIATE"));
-    for (const FrameRecord& f : batch) {
-      Status s = WriteOne(f);
+    for (const Queued& q : batch) {
+      Status s = WriteOne(q.frame);
       if (!s.ok()) {
         static_cast<void>(Exec(writer, "ROLLBACK"));
         return s;
@@ -253,7 +257,7 @@ struct SqliteStore::Impl {
       cv.wait_until(l, deadline, [&] {
         return stop || flush_requested || static_cast<int>(queue.size()) >= options.batch_frames;
       });
-      std::vector<FrameRecord> batch;
+      std::vector<Queued> batch;
       while (!queue.empty() && static_cast<int>(batch.size()) < options.batch_frames) {
         batch.push_back(std::move(queue.front()));
         queue.pop_front();
@@ -261,6 +265,9 @@ struct SqliteStore::Impl {
       space.notify_all();
       l.unlock();
       Status s = error.ok() ? Commit(batch) : error;
+      for (const Queued& q : batch) {
+        if (q.on_commit) q.on_commit(s);
+      }
       l.lock();
       if (!s.ok() && error.ok()) error = s;
       committed += static_cast<int64_t>(batch.size());
@@ -388,13 +395,13 @@ Status SqliteStore::CloseSession(int64_t id) {
   return OkStatus();
 }
 
-Status SqliteStore::Append(FrameRecord frame) {
+Status SqliteStore::Append(FrameRecord frame, CommitCallback on_commit) {
   std::unique_lock<std::mutex> l(impl_->mu);
   if (!impl_->error.ok()) return impl_->error;
   impl_->space.wait(l, [&] {
     return static_cast<int>(impl_->queue.size()) < impl_->options.queue_limit;
   });
-  impl_->queue.push_back(std::move(frame));
+  impl_->queue.push_back({std::move(frame), std::move(on_commit)});
   ++impl_->appended;
   impl_->cv.notify_all();
   return OkStatus();
@@ -503,6 +510,33 @@ StatusOr<int64_t> SqliteStore::FrameCount(int64_t session) {
   sqlite3_bind_int64(st.get(), 1, session);
   if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "frame count");
   return sqlite3_column_int64(st.get(), 0);
+}
+
+StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, int track,
+                                                             int max_gap_frames) {
+  if (max_gap_frames < 0) return InvalidArgumentError("presence: max_gap_frames must be >= 0");
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader,
+                                    "SELECT track, frame, timestamp_us FROM poses "
+                                    "WHERE session = ?1 AND (?2 = 0 OR track = ?2) ORDER BY track, frame"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  sqlite3_bind_int(st.get(), 2, track);
+  std::vector<PresenceInterval> out;
+  int rc;
+  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+    const int t = sqlite3_column_int(st.get(), 0);
+    const int64_t f = sqlite3_column_int64(st.get(), 1), us = sqlite3_column_int64(st.get(), 2);
+    if (out.empty() || out.back().track != t || f - out.back().last_frame > max_gap_frames + 1) {
+      out.push_back({t, f, f, us, us, 0});
+    }
+    PresenceInterval& p = out.back();
+    p.last_frame = f;
+    p.last_us = us;
+    ++p.frames;
+  }
+  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "presence");
+  return out;
 }
 
 }  // namespace voxcap

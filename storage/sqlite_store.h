@@ -39,7 +39,8 @@ class SqliteStore : public Store {
   StatusOr<SessionRecord> GetSession(int64_t id) override;
   StatusOr<std::vector<SessionRecord>> ListSessions() override;
   Status CloseSession(int64_t id) override;
-  Status Append(FrameRecord frame) override;
+  using Store::Append;
+  Status Append(FrameRecord frame, CommitCallback on_commit) override;
   Status Flush() override;
   StatusOr<std::vector<TrackRecord>> Tracks(int64_t session) override;
   StatusOr<std::vector<StoredPose>> Poses(int64_t session, int track, int64_t from_us,
@@ -47,6 +48,8 @@ class SqliteStore : public Store {
   StatusOr<std::vector<EventRecord>> Events(int64_t session, int64_t from_us,
                                             int64_t to_us) override;
   StatusOr<int64_t> FrameCount(int64_t session) override;
+  StatusOr<std::vector<PresenceInterval>> Presence(int64_t session, int track,
+                                                   int max_gap_frames) override;
   // Batches committed so far (for tests and metrics).
   int64_t batches_committed() const;
 

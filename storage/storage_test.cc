@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -125,6 +126,70 @@ TEST_F(StorageTest, ReadsWhileTheWriterCommits) {
   writer.join();
   ASSERT_TRUE((*store)->Flush().ok());
   EXPECT_EQ(*(*store)->FrameCount(session), 600);
+}
+
+// The commit callback fires only once the frame is readable on a fresh
+// connection: what the server relies on before it replies to a client.
+TEST_F(StorageTest, CommitCallbackMeansTheFrameIsStored) {
+  SqliteOptions o;
+  o.batch_frames = 7;
+  o.batch_ms = 5;
+  auto store = SqliteStore::Open(Path(), o);
+  ASSERT_TRUE(store.ok());
+  const int64_t session = *(*store)->CreateSession({});
+  std::mutex mu;
+  std::vector<int64_t> committed;
+  std::vector<int64_t> missing;
+  sqlite3* probe = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(Path().c_str(), &probe, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  for (int f = 0; f < 50; ++f) {
+    ASSERT_TRUE((*store)->Append(Frame(session, f, 1), [&, f](const Status& s) {
+      ASSERT_TRUE(s.ok());
+      sqlite3_stmt* st = nullptr;
+      sqlite3_prepare_v2(probe, "SELECT count(*) FROM frames WHERE frame = ?1", -1, &st, nullptr);
+      sqlite3_bind_int64(st, 1, f);
+      sqlite3_step(st);
+      const bool there = sqlite3_column_int(st, 0) == 1;
+      sqlite3_finalize(st);
+      std::lock_guard<std::mutex> l(mu);
+      committed.push_back(f);
+      if (!there) missing.push_back(f);
+    }).ok());
+  }
+  ASSERT_TRUE((*store)->Flush().ok());
+  sqlite3_close(probe);
+  std::lock_guard<std::mutex> l(mu);
+  ASSERT_EQ(committed.size(), 50u);
+  for (int f = 0; f < 50; ++f) EXPECT_EQ(committed[f], f) << "callbacks in append order";
+  EXPECT_TRUE(missing.empty()) << missing.size() << " frames were reported before they were stored";
+}
+
+TEST_F(StorageTest, PresenceIntervalsBridgeShortGaps) {
+  auto store = SqliteStore::Open(Path(), {});
+  ASSERT_TRUE(store.ok());
+  const int64_t session = *(*store)->CreateSession({});
+  // Track 1 in frames 0-9 and 12-19 (a 2-frame gap), track 2 in 0-4 only.
+  for (int f = 0; f < 20; ++f) {
+    if (f == 10 || f == 11) continue;
+    ASSERT_TRUE((*store)->Append(Frame(session, f, f < 5 ? 2 : 1)).ok());
+  }
+  ASSERT_TRUE((*store)->Flush().ok());
+  auto strict = (*store)->Presence(session, 0, 0);
+  ASSERT_TRUE(strict.ok());
+  ASSERT_EQ(strict->size(), 3u);
+  EXPECT_EQ((*strict)[0].track, 1);
+  EXPECT_EQ((*strict)[0].first_frame, 0);
+  EXPECT_EQ((*strict)[0].last_frame, 9);
+  EXPECT_EQ((*strict)[1].first_frame, 12);
+  EXPECT_EQ((*strict)[1].frames, 8);
+  EXPECT_EQ((*strict)[2].track, 2);
+  EXPECT_EQ((*strict)[2].last_frame, 4);
+  EXPECT_EQ((*strict)[2].last_us, Frame(session, 4, 0).timestamp_us);
+  auto bridged = (*store)->Presence(session, 1, 2);
+  ASSERT_TRUE(bridged.ok());
+  ASSERT_EQ(bridged->size(), 1u);
+  EXPECT_EQ((*bridged)[0].frames, 18);
+  EXPECT_FALSE((*store)->Presence(session, 1, -1).ok());
 }
 
 TEST_F(StorageTest, BadFilesAndBadRequestsAreClearErrors) {

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -60,6 +61,15 @@ struct TrackRecord {
   float height_m = 0;  // the tallest the person stood
 };
 
+// A stretch of frames in which one person was seen (gaps of at most
+// `max_gap_frames` frames are bridged).
+struct PresenceInterval {
+  int track = 0;
+  int64_t first_frame = 0, last_frame = 0;
+  int64_t first_us = 0, last_us = 0;
+  int64_t frames = 0;  // frames with a pose inside the interval
+};
+
 struct StoredPose {
   int64_t frame = 0;
   int64_t timestamp_us = 0;
@@ -73,8 +83,12 @@ class Store {
   virtual StatusOr<SessionRecord> GetSession(int64_t id) = 0;
   virtual StatusOr<std::vector<SessionRecord>> ListSessions() = 0;
   virtual Status CloseSession(int64_t id) = 0;
+  // Called once the frame's batch is committed (OK) or has failed; on the
+  // writer's thread, so it must be quick and must not call the store.
+  using CommitCallback = std::function<void(const Status&)>;
   // Queues one frame's result; the writer commits it with the next batch.
-  virtual Status Append(FrameRecord frame) = 0;
+  virtual Status Append(FrameRecord frame, CommitCallback on_commit) = 0;
+  Status Append(FrameRecord frame) { return Append(std::move(frame), nullptr); }
   virtual Status Flush() = 0;
   virtual StatusOr<std::vector<TrackRecord>> Tracks(int64_t session) = 0;
   // Poses of one track in [from_us, to_us], in frame order, at most `limit`,
@@ -85,6 +99,9 @@ class Store {
   virtual StatusOr<std::vector<EventRecord>> Events(int64_t session, int64_t from_us,
                                                     int64_t to_us) = 0;
   virtual StatusOr<int64_t> FrameCount(int64_t session) = 0;
+  // Presence of one track (track 0 = every track), in track then frame order.
+  virtual StatusOr<std::vector<PresenceInterval>> Presence(int64_t session, int track,
+                                                           int max_gap_frames) = 0;
 };
 
 }  // namespace voxcap
