@@ -10,6 +10,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libturbojpeg0-dev libtinyxml2-dev libsqlite3-dev
   libceres-dev libhnswlib-dev
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libboost-dev
+  python3 python3-grpcio python3-protobuf   # the second, independent API client in the tests
   opencv-doc   # ships vtest.avi (PETS 2009 S2L1 View_001), a real-data test fixture
 )
 

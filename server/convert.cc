@@ -1,0 +1,241 @@
+#include "server/convert.h"
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/pose/joints.h"
+
+namespace voxcap {
+
+Status ToVolume(const pb::Volume& v, Volume* out) {
+  if (v.min_corner_size() != 3) return InvalidArgumentError("volume.min_corner: expected 3 numbers");
+  if (v.dims_size() != 3) return InvalidArgumentError("volume.dims: expected 3 integers");
+  out->min_corner = {v.min_corner(0), v.min_corner(1), v.min_corner(2)};
+  out->voxel_size = v.voxel_size();
+  out->dims = {v.dims(0), v.dims(1), v.dims(2)};
+  return out->Check();
+}
+
+void FromVolume(const Volume& v, pb::Volume* out) {
+  out->Clear();
+  for (int k = 0; k < 3; ++k) {
+    out->add_min_corner(v.min_corner[k]);
+    out->add_dims(v.dims[k]);
+  }
+  out->set_voxel_size(v.voxel_size);
+}
+
+StatusOr<Rig> RigFromRequest(const pb::CreateSessionRequest& request) {
+  if (request.rig().empty()) return InvalidArgumentError("rig: empty (send the rig file's text)");
+  std::string hint = request.rig_format();
+  if (hint.empty()) {
+    const size_t first = request.rig().find_first_not_of(" \t\r\n");
+    hint = (first != std::string::npos && request.rig()[first] == '{') ? "json" : "yaml";
+  }
+  if (hint != "yaml" && hint != "json") {
+    return InvalidArgumentError("rig_format: \"" + hint + "\" (expected yaml or json)");
+  }
+  StatusOr<Rig> rig = ParseRig(request.rig(), "." + hint, "rig");
+  if (!rig.ok()) return Status(StatusCode::kInvalidArgument, rig.status().message());
+  if (request.has_volume()) {
+    Volume v;
+    Status s = ToVolume(request.volume(), &v);
+    if (!s.ok()) return InvalidArgumentError(s.message());
+    rig->volume = v;
+  }
+  if (!rig->volume) {
+    return InvalidArgumentError("volume: neither the request nor the rig file gives a capture volume");
+  }
+  return rig;
+}
+
+StatusOr<ViewPayload> ImagePayload(const pb::View& view) {
+  ViewPayload p;
+  switch (view.data_case()) {
+    case pb::View::kJpeg:
+      p.encoding = ImageEncoding::kJpeg;
+      p.data = reinterpret_cast<const uint8_t*>(view.jpeg().data());
+      p.size = view.jpeg().size();
+      return p;
+    case pb::View::kPng:
+      p.encoding = ImageEncoding::kPng;
+      p.data = reinterpret_cast<const uint8_t*>(view.png().data());
+      p.size = view.png().size();
+      return p;
+    case pb::View::kRaw:
+      switch (view.raw().format()) {
+        case pb::PIXEL_BGR8: p.encoding = ImageEncoding::kRawBgr8; break;
+        case pb::PIXEL_RGB8: p.encoding = ImageEncoding::kRawRgb8; break;
+        case pb::PIXEL_GRAY8: p.encoding = ImageEncoding::kRawGray8; break;
+        default: return InvalidArgumentError("raw image: pixel format not set");
+      }
+      p.data = reinterpret_cast<const uint8_t*>(view.raw().data().data());
+      p.size = view.raw().data().size();
+      p.raw_width = view.raw().width();
+      p.raw_height = view.raw().height();
+      return p;
+    case pb::View::kMask:
+      return InvalidArgumentError("a mask is not an image");
+    case pb::View::DATA_NOT_SET:
+      break;
+  }
+  return InvalidArgumentError("view carries no data (jpeg, png, raw or mask)");
+}
+
+Status MaskFromProto(const pb::Mask& mask, int width, int height, BitMask* out) {
+  if (mask.width() != width || mask.height() != height) {
+    return InvalidArgumentError("mask is " + std::to_string(mask.width()) + "x" +
+                                std::to_string(mask.height()) + ", the camera is " +
+                                std::to_string(width) + "x" + std::to_string(height));
+  }
+  const size_t row_bytes = (static_cast<size_t>(width) + 7) / 8;
+  if (mask.bits().size() != row_bytes * height) {
+    return InvalidArgumentError("mask bits: expected " + std::to_string(row_bytes * height) +
+                                " bytes, got " + std::to_string(mask.bits().size()));
+  }
+  out->Reset(width, height);
+  const auto* bits = reinterpret_cast<const uint8_t*>(mask.bits().data());
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* row = bits + row_bytes * y;
+    uint64_t* dst = out->Row(y);
+    for (size_t b = 0; b < row_bytes; ++b) dst[b >> 3] |= uint64_t{row[b]} << (8 * (b & 7));
+    // Padding bits past the width stay clear.
+    if (width % 64) dst[width / 64] &= (uint64_t{1} << (width % 64)) - 1;
+  }
+  return OkStatus();
+}
+
+void MaskToProto(const BitMask& mask, pb::Mask* out) {
+  const size_t row_bytes = (static_cast<size_t>(mask.width()) + 7) / 8;
+  std::string bits(row_bytes * mask.height(), '\0');
+  for (int y = 0; y < mask.height(); ++y) {
+    const uint64_t* src = mask.Row(y);
+    for (size_t b = 0; b < row_bytes; ++b) {
+      bits[row_bytes * y + b] = static_cast<char>((src[b >> 3] >> (8 * (b & 7))) & 0xff);
+    }
+  }
+  // The last byte of a row may hold bits past the width: clear them.
+  if (mask.width() % 8) {
+    const uint8_t keep = static_cast<uint8_t>((1u << (mask.width() % 8)) - 1);
+    for (int y = 0; y < mask.height(); ++y) bits[row_bytes * y + row_bytes - 1] &= keep;
+  }
+  out->set_width(mask.width());
+  out->set_height(mask.height());
+  out->set_bits(std::move(bits));
+}
+
+const char* EventKindName(int kind) {
+  switch (kind) {
+    case LabelEvent::kEnter: return "enter";
+    case LabelEvent::kLeave: return "leave";
+    case LabelEvent::kContactStart: return "contact_start";
+    case LabelEvent::kContactEnd: return "contact_end";
+  }
+  return "unknown";
+}
+
+void FillResult(const FrameOutput& out, pb::FrameResult* r) {
+  r->set_frame(out.frame);
+  r->set_timestamp_us(out.timestamp_us);
+  r->set_occupied_voxels(static_cast<int32_t>(out.hull.voxels.size()));
+  for (const TrackState& t : out.labels.tracks) {
+    pb::Person* p = r->add_people();
+    p->set_id(t.id);
+    p->set_voxels(t.voxels);
+    for (int k = 0; k < 3; ++k) p->add_centroid(static_cast<float>(t.centroid[k]));
+    p->add_floor_velocity(static_cast<float>(t.velocity.x()));
+    p->add_floor_velocity(static_cast<float>(t.velocity.y()));
+    for (const PersonPose& pose : out.poses) {
+      if (pose.track != t.id || pose.frame != out.frame) continue;
+      for (int j = 0; j < kNumJoints; ++j) {
+        for (int k = 0; k < 3; ++k) p->add_joints(static_cast<float>(pose.joints[j][k]));
+        p->add_confidence(pose.confidence[j]);
+      }
+      p->set_height_m(pose.height_m);
+      p->set_heading_rad(pose.heading_rad);
+    }
+  }
+  for (const LabelEvent& e : out.labels.events) {
+    pb::Event* ev = r->add_events();
+    ev->set_frame(e.frame);
+    ev->set_timestamp_us(out.timestamp_us);
+    ev->set_kind(EventKindName(e.kind));
+    ev->set_track(e.track);
+    ev->set_other(e.other);
+  }
+  pb::StageTimings* tm = r->mutable_timings();
+  tm->set_segment_ms(out.timings.segment_ms);
+  tm->set_carve_ms(out.timings.carve_ms);
+  tm->set_label_ms(out.timings.label_ms);
+  tm->set_pose_ms(out.timings.pose_ms);
+}
+
+std::string TimingsJson(const pb::StageTimings& t, const pb::Error* error) {
+  nlohmann::json j = {{"queue_ms", t.queue_ms()},     {"decode_ms", t.decode_ms()},
+                      {"segment_ms", t.segment_ms()}, {"carve_ms", t.carve_ms()},
+                      {"label_ms", t.label_ms()},     {"pose_ms", t.pose_ms()},
+                      {"total_ms", t.total_ms()}};
+  if (error && error->code() != 0) {
+    j["error"] = {{"code", error->code()}, {"message", error->message()}};
+  }
+  return j.dump();
+}
+
+FrameRecord ToRecord(int64_t session, const pb::FrameResult& r) {
+  FrameRecord rec;
+  rec.session = session;
+  rec.frame = r.frame();
+  rec.timestamp_us = r.timestamp_us();
+  rec.timings_json = TimingsJson(r.timings(), r.has_error() ? &r.error() : nullptr);
+  for (const pb::Person& p : r.people()) {
+    if (p.joints_size() == 0) continue;  // a person without a skeleton this frame
+    PoseRecord pose;
+    pose.track = p.id();
+    pose.joints.assign(p.joints().begin(), p.joints().end());
+    pose.confidence.assign(p.confidence().begin(), p.confidence().end());
+    for (int k = 0; k < 3 && k < p.centroid_size(); ++k) pose.centroid[k] = p.centroid(k);
+    pose.voxels = p.voxels();
+    rec.poses.push_back(std::move(pose));
+  }
+  for (const pb::Event& e : r.events()) {
+    rec.events.push_back({e.frame(), e.timestamp_us(), e.kind(), e.track(), e.other()});
+  }
+  return rec;
+}
+
+void FromTrack(const TrackRecord& t, pb::Track* out) {
+  out->set_id(t.track);
+  out->set_first_frame(t.first_frame);
+  out->set_last_frame(t.last_frame);
+  out->set_first_us(t.first_us);
+  out->set_last_us(t.last_us);
+  out->set_frames(t.frames);
+  out->set_height_m(t.height_m);
+}
+
+void FromStoredPose(const StoredPose& p, pb::StoredPose* out) {
+  out->set_frame(p.frame);
+  out->set_timestamp_us(p.timestamp_us);
+  for (float v : p.pose.joints) out->add_joints(v);
+  for (float v : p.pose.confidence) out->add_confidence(v);
+  for (float v : p.pose.centroid) out->add_centroid(v);
+  out->set_voxels(p.pose.voxels);
+}
+
+void FromEvent(const EventRecord& e, pb::Event* out) {
+  out->set_frame(e.frame);
+  out->set_timestamp_us(e.timestamp_us);
+  out->set_kind(e.kind);
+  out->set_track(e.track);
+  out->set_other(e.other);
+}
+
+void FromPresence(const PresenceInterval& p, pb::Presence* out) {
+  out->set_track(p.track);
+  out->set_first_frame(p.first_frame);
+  out->set_last_frame(p.last_frame);
+  out->set_first_us(p.first_us);
+  out->set_last_us(p.last_us);
+  out->set_frames(p.frames);
+}
+
+}  // namespace voxcap

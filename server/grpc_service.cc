@@ -1,0 +1,250 @@
+#include "server/grpc_service.h"
+
+#include <thread>
+
+#include "storage/export.h"
+
+namespace voxcap {
+
+grpc::Status ToGrpc(const Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), s.message());
+}
+
+bool TokenMatches(const std::string& presented, const std::string& expected) {
+  // Constant time in the presented token's content (not its length).
+  unsigned diff = presented.size() != expected.size();
+  for (size_t i = 0; i < presented.size(); ++i) {
+    diff |= static_cast<unsigned char>(presented[i]) ^
+            static_cast<unsigned char>(i < expected.size() ? expected[i] : 0);
+  }
+  return diff == 0;
+}
+
+grpc::Status CaptureService::Authorize(grpc::ServerContext* c) const {
+  if (token_.empty()) return grpc::Status::OK;
+  const auto& md = c->client_metadata();
+  auto it = md.find("authorization");
+  if (it != md.end()) {
+    const std::string v(it->second.data(), it->second.size());
+    const std::string prefix = "Bearer ";
+    if (v.compare(0, prefix.size(), prefix) == 0 && TokenMatches(v.substr(prefix.size()), token_)) {
+      return grpc::Status::OK;
+    }
+    sessions_->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
+    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "the API token does not match");
+  }
+  sessions_->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                      "this server needs an API token: send the metadata \"authorization: Bearer <token>\"");
+}
+
+#define VOXCAP_AUTHORIZE(ctx)                        \
+  do {                                               \
+    grpc::Status auth_status_ = Authorize(ctx);      \
+    if (!auth_status_.ok()) return auth_status_;     \
+  } while (0)
+
+// Runs `f` returning StatusOr<T> and moves its value into *out.
+template <typename T, typename F>
+grpc::Status Reply(T* out, F f) {
+  StatusOr<T> r = f();
+  if (!r.ok()) return ToGrpc(r.status());
+  *out = std::move(*r);
+  return grpc::Status::OK;
+}
+
+grpc::Status CaptureService::CreateSession(grpc::ServerContext* c, const pb::CreateSessionRequest* r,
+                                           pb::Session* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Create(*r); });
+}
+
+grpc::Status CaptureService::GetSession(grpc::ServerContext* c, const pb::GetSessionRequest* r,
+                                        pb::Session* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Get(r->session_id()); });
+}
+
+grpc::Status CaptureService::ListSessions(grpc::ServerContext* c, const pb::ListSessionsRequest*,
+                                          pb::ListSessionsResponse* out) {
+  VOXCAP_AUTHORIZE(c);
+  StatusOr<std::vector<pb::Session>> all = sessions_->List();
+  if (!all.ok()) return ToGrpc(all.status());
+  for (pb::Session& s : *all) *out->add_sessions() = std::move(s);
+  return grpc::Status::OK;
+}
+
+grpc::Status CaptureService::CloseSession(grpc::ServerContext* c, const pb::CloseSessionRequest* r,
+                                          pb::Session* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Close(r->session_id()); });
+}
+
+grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
+                                              grpc::ServerReader<pb::FrameSet>* reader,
+                                              pb::BackgroundSummary* out) {
+  VOXCAP_AUTHORIZE(c);
+  std::vector<pb::FrameSet> frames;
+  pb::FrameSet fs;
+  int64_t session = 0;
+  const int limit = sessions_->limits().session.max_background_frames;
+  while (reader->Read(&fs)) {
+    if (session == 0) session = fs.session_id();
+    if (session == 0) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          "background: the first frame set must carry session_id");
+    }
+    if (fs.session_id() != 0 && fs.session_id() != session) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          "background: frame sets of one upload must belong to one session");
+    }
+    if (static_cast<int>(frames.size()) >= limit) {
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          "background: more than " + std::to_string(limit) +
+                              " frame sets (the server's limit)");
+    }
+    frames.push_back(std::move(fs));
+  }
+  if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "background: upload cancelled");
+  if (frames.empty()) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "background: no frame sets");
+  StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(session);
+  if (!live.ok()) return ToGrpc(live.status());
+  Status s = (*live)->SetBackground(frames);
+  if (!s.ok()) return ToGrpc(s);
+  out->set_session_id(session);
+  out->set_frames(static_cast<int32_t>(frames.size()));
+  return grpc::Status::OK;
+}
+
+grpc::Status CaptureService::StreamFrames(
+    grpc::ServerContext* c, grpc::ServerReaderWriter<pb::FrameResult, pb::FrameSet>* stream) {
+  VOXCAP_AUTHORIZE(c);
+  pb::FrameSet fs;
+  if (!stream->Read(&fs)) return grpc::Status::OK;  // an empty stream
+  const int64_t session = fs.session_id();
+  if (session == 0) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "the first frame set of a stream must carry session_id");
+  }
+  StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(session);
+  if (!live.ok()) return ToGrpc(live.status());
+  auto sink = std::make_shared<ResultQueue>();
+  // Results are written by their own thread: the session pushes them as they
+  // are stored, while this thread keeps reading (gRPC allows one reader and
+  // one writer at a time on a stream).
+  std::thread writer([&] {
+    ResultPtr r;
+    while (sink->Pop(&r)) {
+      if (!stream->Write(*r)) {
+        sink->Cancel();  // the client is gone; the session goes on
+        return;
+      }
+    }
+  });
+  Status final_status;
+  do {
+    if (fs.session_id() != 0 && fs.session_id() != session) {
+      final_status = InvalidArgumentError("frame sets of one stream must belong to one session (" +
+                                          std::to_string(session) + ", then " +
+                                          std::to_string(fs.session_id()) + ")");
+      break;
+    }
+    Status s = (*live)->Submit(std::move(fs), sink);
+    if (!s.ok()) {
+      final_status = s;
+      break;
+    }
+    fs.Clear();
+  } while (!c->IsCancelled() && stream->Read(&fs));
+  sink->Finish();
+  writer.join();
+  if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "the client went away");
+  return ToGrpc(final_status);
+}
+
+grpc::Status CaptureService::Subscribe(grpc::ServerContext* c, const pb::SubscribeRequest* r,
+                                       grpc::ServerWriter<pb::FrameResult>* writer) {
+  VOXCAP_AUTHORIZE(c);
+  StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(r->session_id());
+  if (!live.ok()) return ToGrpc(live.status());
+  StatusOr<std::shared_ptr<Subscription>> sub = (*live)->Subscribe();
+  if (!sub.ok()) return ToGrpc(sub.status());
+  ResultPtr res;
+  int64_t skipped = 0;
+  while (!c->IsCancelled()) {
+    if ((*sub)->Pop(&res, &skipped, std::chrono::milliseconds(200))) {
+      bool ok;
+      if (skipped > 0) {
+        pb::FrameResult copy = *res;
+        copy.set_skipped_for_subscriber(skipped);
+        ok = writer->Write(copy);
+      } else {
+        ok = writer->Write(*res);
+      }
+      if (!ok) break;
+    } else if ((*sub)->closed()) {
+      break;
+    }
+  }
+  (*live)->Unsubscribe(*sub);
+  return grpc::Status::OK;
+}
+
+grpc::Status CaptureService::ListTracks(grpc::ServerContext* c, const pb::ListTracksRequest* r,
+                                        pb::ListTracksResponse* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Tracks(*r); });
+}
+
+grpc::Status CaptureService::GetPoses(grpc::ServerContext* c, const pb::GetPosesRequest* r,
+                                      pb::GetPosesResponse* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Poses(*r); });
+}
+
+grpc::Status CaptureService::GetPresence(grpc::ServerContext* c, const pb::GetPresenceRequest* r,
+                                         pb::GetPresenceResponse* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Presence(*r); });
+}
+
+grpc::Status CaptureService::ListEvents(grpc::ServerContext* c, const pb::ListEventsRequest* r,
+                                        pb::ListEventsResponse* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Events(*r); });
+}
+
+StatusOr<ExportFormat> ToExportFormat(pb::ExportFormat f) {
+  switch (f) {
+    case pb::EXPORT_CSV: return ExportFormat::kCsv;
+    case pb::EXPORT_JSONL: return ExportFormat::kJsonLines;
+    case pb::EXPORT_TRC: return ExportFormat::kTrc;
+    case pb::EXPORT_BVH: return ExportFormat::kBvh;
+    default: return InvalidArgumentError("export: format not set (csv, jsonl, trc or bvh)");
+  }
+}
+
+grpc::Status CaptureService::Export(grpc::ServerContext* c, const pb::ExportRequest* r,
+                                    grpc::ServerWriter<pb::ExportChunk>* writer) {
+  VOXCAP_AUTHORIZE(c);
+  StatusOr<ExportFormat> format = ToExportFormat(r->format());
+  if (!format.ok()) return ToGrpc(format.status());
+  StatusOr<ExportInfo> info = DescribeExport(r->session_id(), r->track(), *format);
+  if (!info.ok()) return ToGrpc(info.status());
+  bool first = true;
+  Status s = WriteExport(*sessions_->store(), r->session_id(), r->track(), *format,
+                         [&](const std::string& chunk) {
+                           pb::ExportChunk ch;
+                           ch.set_data(chunk);
+                           if (first) {
+                             ch.set_content_type(info->content_type);
+                             ch.set_filename(info->filename);
+                             first = false;
+                           }
+                           return !c->IsCancelled() && writer->Write(ch);
+                         });
+  return ToGrpc(s);
+}
+
+}  // namespace voxcap

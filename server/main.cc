@@ -1,0 +1,69 @@
+// voxcap-server: the capture service (docs/server.md).
+#include <csignal>
+#include <cstdlib>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+
+#include "server/server.h"
+
+int main(int argc, char** argv) {
+  voxcap::ServerOptions o;
+  o.codebook_path = VOXCAP_DEFAULT_CODEBOOK;
+  CLI::App app{"voxcap-server: markerless multi-person 3D pose capture over gRPC and HTTP"};
+  app.add_option("--grpc", o.grpc_address, "gRPC listen address (host:port; port 0 = any free port)")
+      ->capture_default_str();
+  app.add_option("--http", o.http_address, "HTTP/WebSocket listen address (empty = off)")
+      ->capture_default_str();
+  app.add_option("--db", o.db_path, "SQLite database file")->capture_default_str();
+  app.add_option("--codebook", o.codebook_path, "pose codebook (empty = no skeletons)")
+      ->capture_default_str();
+  app.add_option("--web-root", o.web_root, "directory of static files served at /");
+  app.add_option("--token", o.token, "API token every call must carry (or set VOXCAP_TOKEN)");
+  app.add_flag("--allow-insecure-remote", o.allow_insecure_remote,
+               "allow a non-loopback address without a token");
+  app.add_option("--max-message-bytes", o.max_message_bytes, "largest gRPC message / HTTP body")
+      ->capture_default_str();
+  app.add_option("--max-sessions", o.limits.max_sessions, "open sessions at once")->capture_default_str();
+  app.add_option("--max-subscribers", o.limits.session.max_subscribers, "live subscribers per session")
+      ->capture_default_str();
+  app.add_option("--queue-depth", o.limits.session.default_queue_depth,
+                 "frame sets a session queues before stage 1 (default for new sessions)")
+      ->capture_default_str();
+  app.add_option("--batch-frames", o.storage.batch_frames, "frames per SQLite transaction (at most)")
+      ->capture_default_str();
+  app.add_option("--batch-ms", o.storage.batch_ms, "longest wait for a batch to fill")
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  if (o.token.empty()) {
+    if (const char* t = std::getenv("VOXCAP_TOKEN")) o.token = t;
+  }
+
+  // Signals are taken synchronously by this thread (sigwait), so shutdown
+  // runs in normal code, not in a handler.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  auto server = voxcap::VoxcapServer::Start(o);
+  if (!server.ok()) {
+    std::cerr << "voxcap-server: " << server.status().ToString() << "\n";
+    return 1;
+  }
+  const std::string host = o.grpc_address.substr(0, o.grpc_address.rfind(':'));
+  std::cout << "voxcap-server: gRPC on " << host << ":" << (*server)->grpc_port() << std::endl;
+  if (!o.http_address.empty() && (*server)->http_port() > 0) {
+    const std::string hh = o.http_address.substr(0, o.http_address.rfind(':'));
+    std::cout << "voxcap-server: HTTP on " << hh << ":" << (*server)->http_port() << std::endl;
+  }
+  std::cout << "voxcap-server: database " << o.db_path << (o.token.empty() ? "" : ", token required")
+            << std::endl;
+  int sig = 0;
+  sigwait(&signals, &sig);
+  std::cout << "voxcap-server: signal " << sig << ", draining sessions" << std::endl;
+  (*server)->Shutdown();
+  std::cout << "voxcap-server: stopped" << std::endl;
+  return 0;
+}

@@ -1,0 +1,93 @@
+#include "server/server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <chrono>
+
+#include "server/grpc_service.h"
+
+namespace voxcap {
+
+bool IsLoopbackAddress(const std::string& host_port) {
+  std::string host = host_port;
+  if (!host.empty() && host[0] == '[') {
+    host = host.substr(1, host.find(']') - 1);  // [::1]:port
+  } else if (const size_t colon = host.rfind(':'); colon != std::string::npos &&
+                                                    host.find(':') == colon) {
+    host = host.substr(0, colon);  // name:port or a.b.c.d:port
+  }
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+struct VoxcapServer::Impl {
+  ServerOptions options;
+  Metrics metrics;
+  std::unique_ptr<SqliteStore> store;
+  std::shared_ptr<const Codebook> codebook;
+  std::unique_ptr<SessionManager> sessions;
+  std::unique_ptr<CaptureService> service;
+  std::unique_ptr<grpc::Server> grpc;
+  int grpc_port = 0, http_port = 0;
+  bool stopped = false;
+};
+
+VoxcapServer::VoxcapServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+VoxcapServer::~VoxcapServer() { Shutdown(); }
+
+StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions& o) {
+  if (o.token.empty() && !o.allow_insecure_remote) {
+    for (const std::string& a : {o.grpc_address, o.http_address}) {
+      if (!a.empty() && !IsLoopbackAddress(a)) {
+        return FailedPreconditionError(
+            "refusing to listen on " + a + " without an API token: set --token (or VOXCAP_TOKEN), "
+            "or pass --allow-insecure-remote");
+      }
+    }
+  }
+  auto impl = std::make_unique<Impl>();
+  impl->options = o;
+  VOXCAP_ASSIGN_OR_RETURN(impl->store, SqliteStore::Open(o.db_path, o.storage));
+  if (!o.codebook_path.empty()) {
+    StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(o.codebook_path);
+    if (!cb.ok()) return cb.status().WithPrefix("codebook");
+    impl->codebook = std::shared_ptr<const Codebook>(std::move(*cb));
+  }
+  impl->sessions = std::make_unique<SessionManager>(impl->store.get(), impl->codebook, o.limits,
+                                                    &impl->metrics);
+  impl->service = std::make_unique<CaptureService>(impl->sessions.get(), o.token);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder b;
+  b.AddListeningPort(o.grpc_address, grpc::InsecureServerCredentials(), &impl->grpc_port);
+  b.RegisterService(impl->service.get());
+  b.SetMaxReceiveMessageSize(o.max_message_bytes);
+  b.SetMaxSendMessageSize(o.max_message_bytes);
+  impl->grpc = b.BuildAndStart();
+  if (!impl->grpc || impl->grpc_port == 0) {
+    return UnavailableError("cannot listen for gRPC on " + o.grpc_address + " (address in use?)");
+  }
+  impl->grpc->GetHealthCheckService()->SetServingStatus(true);
+  return std::unique_ptr<VoxcapServer>(new VoxcapServer(std::move(impl)));
+}
+
+int VoxcapServer::grpc_port() const { return impl_->grpc_port; }
+int VoxcapServer::http_port() const { return impl_->http_port; }
+SessionManager& VoxcapServer::sessions() { return *impl_->sessions; }
+
+void VoxcapServer::Shutdown() {
+  if (!impl_ || impl_->stopped) return;
+  impl_->stopped = true;
+  // 1. Stop accepting: new calls are refused; open streams get the grace
+  //    period to finish, then are cancelled.
+  impl_->grpc->GetHealthCheckService()->SetServingStatus(false);
+  impl_->grpc->Shutdown(std::chrono::system_clock::now() +
+                        std::chrono::milliseconds(impl_->options.grpc_shutdown_grace_ms));
+  // 2. Drain every session and 3. commit what is queued.
+  impl_->sessions->Shutdown();
+  static_cast<void>(impl_->store->Flush());
+}
+
+}  // namespace voxcap

@@ -1,0 +1,53 @@
+// One voxcap server process: the store, the codebook, the sessions, and the
+// front ends (gRPC with health + reflection; HTTP/WebSocket), with graceful
+// shutdown (stop accepting, drain every session, commit the store).
+//
+//   ServerOptions o;  o.grpc_address = "127.0.0.1:0";
+//   auto server = VoxcapServer::Start(o);
+//   std::cout << (*server)->grpc_port();
+//   (*server)->Shutdown();
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "server/session_manager.h"
+#include "storage/sqlite_store.h"
+
+namespace voxcap {
+
+struct ServerOptions {
+  std::string grpc_address = "127.0.0.1:50051";
+  std::string http_address = "127.0.0.1:8080";  // empty = no HTTP front end
+  std::string db_path = "voxcap.db";
+  std::string codebook_path;  // empty = no skeletons
+  std::string web_root;       // static files served at / (empty = none)
+  std::string token;          // API token; empty = none
+  bool allow_insecure_remote = false;  // listen beyond loopback without a token
+  int max_message_bytes = 64 << 20;    // one gRPC message or HTTP body
+  int grpc_shutdown_grace_ms = 5000;   // streams still open after this are cancelled
+  ServerLimits limits;
+  SqliteOptions storage;
+};
+
+// True for 127.0.0.0/8, ::1 and "localhost" (host part of host:port).
+bool IsLoopbackAddress(const std::string& host_port);
+
+class VoxcapServer {
+ public:
+  static StatusOr<std::unique_ptr<VoxcapServer>> Start(const ServerOptions& options);
+  ~VoxcapServer();
+
+  int grpc_port() const;
+  int http_port() const;
+  SessionManager& sessions();
+  // Stop accepting, drain, commit. Safe to call twice.
+  void Shutdown();
+
+ private:
+  struct Impl;
+  explicit VoxcapServer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace voxcap

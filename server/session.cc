@@ -1,0 +1,521 @@
+#include "server/session.h"
+
+#include <exception>
+
+#include <tbb/flow_graph.h>
+#include <tbb/parallel_for.h>
+
+#include "pipeline/codec/codec.h"
+#include "server/convert.h"
+
+namespace voxcap {
+
+namespace {
+
+// Jobs inside the graph at once: one per stage plus one ready to start
+// stage 1 the moment it is free. More would only wait in the nodes' buffers,
+// where drop-oldest cannot reach them.
+constexpr int kInFlight = 4;
+
+double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- queues
+
+void ResultQueue::Expect() {
+  std::lock_guard<std::mutex> l(mu_);
+  ++owed_;
+}
+
+void ResultQueue::Forget() {
+  std::lock_guard<std::mutex> l(mu_);
+  --owed_;
+  cv_.notify_all();
+}
+
+void ResultQueue::Push(ResultPtr r) {
+  std::lock_guard<std::mutex> l(mu_);
+  --owed_;
+  if (!cancelled_) ready_.push_back(std::move(r));
+  cv_.notify_all();
+}
+
+bool ResultQueue::Pop(ResultPtr* r) {
+  std::unique_lock<std::mutex> l(mu_);
+  cv_.wait(l, [&] { return cancelled_ || !ready_.empty() || (finished_ && owed_ == 0); });
+  if (cancelled_ || ready_.empty()) return false;
+  *r = std::move(ready_.front());
+  ready_.pop_front();
+  return true;
+}
+
+void ResultQueue::Finish() {
+  std::lock_guard<std::mutex> l(mu_);
+  finished_ = true;
+  cv_.notify_all();
+}
+
+void ResultQueue::Cancel() {
+  std::lock_guard<std::mutex> l(mu_);
+  cancelled_ = true;
+  ready_.clear();
+  cv_.notify_all();
+}
+
+int64_t ResultQueue::owed() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return owed_;
+}
+
+void Subscription::Push(const ResultPtr& r) {
+  std::lock_guard<std::mutex> l(mu_);
+  if (closed_) return;
+  if (static_cast<int>(buf_.size()) >= capacity_) {
+    buf_.pop_front();
+    ++skipped_;
+  }
+  buf_.push_back(r);
+  cv_.notify_all();
+}
+
+bool Subscription::Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout) {
+  std::unique_lock<std::mutex> l(mu_);
+  if (!cv_.wait_for(l, timeout, [&] { return closed_ || !buf_.empty(); })) return false;
+  if (buf_.empty()) return false;
+  *r = std::move(buf_.front());
+  buf_.pop_front();
+  *skipped = skipped_;
+  return true;
+}
+
+void Subscription::Close() {
+  std::lock_guard<std::mutex> l(mu_);
+  closed_ = true;
+  cv_.notify_all();
+}
+
+bool Subscription::closed() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return closed_ && buf_.empty();
+}
+
+// ---------------------------------------------------------------- session
+
+struct LiveSession::Job {
+  pb::FrameSet input;
+  std::shared_ptr<ResultQueue> sink;
+  Clock::time_point received, started;
+  Status status;
+  std::vector<BitMask> masks;
+  FrameOutput out;
+  double decode_ms = 0, segment_ms = 0;
+};
+
+using JobPtr = std::shared_ptr<LiveSession::Job>;
+
+struct LiveSession::Graph {
+  tbb::flow::graph g;
+  tbb::flow::function_node<JobPtr, JobPtr> s1, s2;
+  tbb::flow::function_node<JobPtr, tbb::flow::continue_msg> s3;
+
+  // A stage's body never lets an exception out: it becomes the frame's error.
+  template <typename F>
+  static void Guard(Job& j, F f) {
+    if (!j.status.ok()) return;
+    try {
+      f();
+    } catch (const std::exception& e) {
+      j.status = InternalError(std::string("pipeline: ") + e.what());
+    }
+  }
+
+  explicit Graph(LiveSession* s)
+      : s1(g, tbb::flow::serial, [s](JobPtr j) { Guard(*j, [&] { s->Stage1(*j); }); return j; }),
+        s2(g, tbb::flow::serial, [s](JobPtr j) { Guard(*j, [&] { s->Stage2(*j); }); return j; }),
+        s3(g, tbb::flow::serial, [s](JobPtr j) {
+          Guard(*j, [&] { s->Stage3(*j); });
+          s->Finish(std::move(j));
+          return tbb::flow::continue_msg();
+        }) {
+    tbb::flow::make_edge(s1, s2);
+    tbb::flow::make_edge(s2, s3);
+  }
+  ~Graph() { g.wait_for_all(); }
+};
+
+StatusOr<std::shared_ptr<LiveSession>> LiveSession::Create(
+    const pb::CreateSessionRequest& request, const Rig& rig,
+    std::shared_ptr<const Codebook> codebook, Store* store, Metrics* metrics,
+    const SessionLimits& limits) {
+  if (static_cast<int>(rig.cameras.size()) > limits.max_views) {
+    return InvalidArgumentError("rig: " + std::to_string(rig.cameras.size()) +
+                                " cameras (the server's limit is " + std::to_string(limits.max_views) + ")");
+  }
+  if (rig.volume && rig.volume->NumVoxels() > limits.max_volume_voxels) {
+    return InvalidArgumentError("volume: " + std::to_string(rig.volume->NumVoxels()) +
+                                " voxels (the server's limit is " +
+                                std::to_string(limits.max_volume_voxels) + ")");
+  }
+  const pb::SessionOptions& o = request.options();
+  if (o.queue_depth() < 0 || o.queue_depth() > limits.max_queue_depth) {
+    return InvalidArgumentError("options.queue_depth: " + std::to_string(o.queue_depth()) +
+                                " (allowed 0 to " + std::to_string(limits.max_queue_depth) + ")");
+  }
+  PipelineOptions popt;
+  auto pipe = CapturePipeline::Create(rig, popt, o.no_skeletons() ? nullptr : std::move(codebook));
+  if (!pipe.ok()) return Status(StatusCode::kInvalidArgument, pipe.status().message());
+  std::shared_ptr<LiveSession> s(new LiveSession());
+  s->options_ = o;
+  s->limits_ = limits;
+  s->depth_ = o.queue_depth() > 0 ? o.queue_depth() : limits.default_queue_depth;
+  s->options_.set_queue_depth(s->depth_);
+  s->pipeline_ = std::move(*pipe);
+  s->store_ = store;
+  s->metrics_ = metrics;
+  s->graph_ = std::make_unique<Graph>(s.get());
+  return s;
+}
+
+LiveSession::~LiveSession() {
+  static_cast<void>(Close(false));
+  graph_.reset();
+}
+
+Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink) {
+  auto job = std::make_shared<Job>();
+  job->input = std::move(frames);
+  job->sink = sink;
+  job->received = Clock::now();
+  std::unique_lock<std::mutex> l(mu_);
+  if (closing_) {
+    return FailedPreconditionError("session " + std::to_string(id_) + " is closed");
+  }
+  ++received_;
+  metrics_->frames_received.fetch_add(1, std::memory_order_relaxed);
+  sink->Expect();
+  if (static_cast<int>(pending_.size()) >= depth_) {
+    if (options_.overflow() == pb::OVERFLOW_DROP_OLDEST) {
+      std::shared_ptr<Job> victim = std::move(pending_.front());
+      pending_.pop_front();
+      victim->sink->Forget();
+      ++dropped_;
+      metrics_->frames_dropped.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      cv_.wait(l, [&] { return static_cast<int>(pending_.size()) < depth_ || closing_; });
+      if (closing_) {
+        sink->Forget();
+        return FailedPreconditionError("session " + std::to_string(id_) + " closed while the frame set waited");
+      }
+    }
+  }
+  pending_.push_back(std::move(job));
+  FeedLocked();
+  return OkStatus();
+}
+
+void LiveSession::FeedLocked() {
+  while (!paused_ && in_graph_ < kInFlight && !pending_.empty()) {
+    std::shared_ptr<Job> j = std::move(pending_.front());
+    pending_.pop_front();
+    ++in_graph_;
+    // Under the lock, so the graph sees the jobs in submission order.
+    graph_->s1.try_put(std::move(j));
+  }
+  cv_.notify_all();
+}
+
+void LiveSession::Stage1(Job& j) {
+  j.started = Clock::now();
+  const pb::FrameSet& fs = j.input;
+  const std::vector<Camera>& cams = pipeline_->rig().cameras;
+  const int nc = static_cast<int>(cams.size());
+  if (fs.views_size() != nc) {
+    j.status = InvalidArgumentError("frame set has " + std::to_string(fs.views_size()) +
+                                    " views, the rig has " + std::to_string(nc) + " cameras");
+    return;
+  }
+  if (fs.frame() <= last_frame_ || fs.timestamp_us() < last_timestamp_us_) {
+    j.status = InvalidArgumentError(
+        "frame " + std::to_string(fs.frame()) + " at " + std::to_string(fs.timestamp_us()) +
+        " us comes after frame " + std::to_string(last_frame_) + " at " +
+        std::to_string(last_timestamp_us_) + " us: frame indices must increase and timestamps "
+        "must not go back");
+    return;
+  }
+  int masks = 0;
+  for (const pb::View& v : fs.views()) masks += v.has_mask();
+  if (masks != 0 && masks != nc) {
+    j.status = InvalidArgumentError("frame set mixes masks and images (" + std::to_string(masks) +
+                                    " masks, " + std::to_string(nc - masks) + " images)");
+    return;
+  }
+  j.masks.resize(nc);
+  if (masks == nc) {
+    for (int c = 0; c < nc; ++c) {
+      Status s = MaskFromProto(fs.views(c).mask(), cams[c].width, cams[c].height, &j.masks[c]);
+      if (!s.ok()) {
+        j.status = s.WithPrefix("view " + std::to_string(c) + " (" + cams[c].name + ")");
+        return;
+      }
+    }
+    j.input.clear_views();
+    last_frame_ = fs.frame();
+    last_timestamp_us_ = fs.timestamp_us();
+    return;
+  }
+  // Headers first: a wrong size is refused before anything is decoded.
+  std::vector<ViewPayload> payloads(nc);
+  for (int c = 0; c < nc; ++c) {
+    const std::string where = "view " + std::to_string(c) + " (" + cams[c].name + ")";
+    StatusOr<ViewPayload> p = ImagePayload(fs.views(c));
+    if (!p.ok()) {
+      j.status = p.status().WithPrefix(where);
+      return;
+    }
+    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
+    if (!info.ok()) {
+      j.status = info.status().WithPrefix(where);
+      return;
+    }
+    if (info->width != cams[c].width || info->height != cams[c].height) {
+      j.status = InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
+                                      std::to_string(info->height) + ", the camera is " +
+                                      std::to_string(cams[c].width) + "x" +
+                                      std::to_string(cams[c].height));
+      return;
+    }
+    payloads[c] = *p;
+  }
+  if (!pipeline_->has_background()) {
+    j.status = FailedPreconditionError(
+        "session " + std::to_string(id_) + " has no background: upload empty-room frames first "
+        "(UploadBackground), or send masks");
+    return;
+  }
+  std::vector<cv::Mat> images(nc);
+  std::vector<Status> st(nc);
+  const auto t0 = Clock::now();
+  tbb::parallel_for(0, nc, [&](int c) {
+    StatusOr<cv::Mat> m = DecodeImage(payloads[c].encoding, payloads[c].data, payloads[c].size,
+                                      payloads[c].raw_width, payloads[c].raw_height);
+    if (m.ok()) images[c] = std::move(*m);
+    else st[c] = m.status().WithPrefix("view " + std::to_string(c) + " (" + cams[c].name + ")");
+  });
+  j.decode_ms = Ms(t0, Clock::now());
+  for (const Status& s : st) {
+    if (!s.ok()) {
+      j.status = s;
+      return;
+    }
+  }
+  j.input.clear_views();
+  last_frame_ = fs.frame();
+  last_timestamp_us_ = fs.timestamp_us();
+  j.status = pipeline_->Segment(images, &j.masks, &j.segment_ms);
+}
+
+void LiveSession::Stage2(Job& j) {
+  j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out);
+  j.masks.clear();
+}
+
+void LiveSession::Stage3(Job& j) { j.status = pipeline_->EstimatePoses(&j.out); }
+
+void LiveSession::Finish(std::shared_ptr<Job> job) {
+  Job& j = *job;
+  auto r = std::make_shared<pb::FrameResult>();
+  if (j.status.ok()) {
+    FillResult(j.out, r.get());
+  } else {
+    r->set_frame(j.input.frame());
+    r->set_timestamp_us(j.input.timestamp_us());
+    r->mutable_error()->set_code(static_cast<int>(j.status.code()));
+    r->mutable_error()->set_message(j.status.message());
+  }
+  r->set_session_id(id_);
+  const auto now = Clock::now();
+  if (j.started == Clock::time_point()) j.started = now;
+  pb::StageTimings* t = r->mutable_timings();
+  t->set_queue_ms(Ms(j.received, j.started));
+  t->set_decode_ms(j.decode_ms);
+  t->set_segment_ms(j.segment_ms);
+  t->set_total_ms(Ms(j.received, now));
+  j.out = FrameOutput();  // the hull and labels are not needed any more
+
+  std::vector<std::shared_ptr<Subscription>> subs;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    ++processed_;
+    if (!j.status.ok()) ++failed_;
+    r->set_dropped_frames(dropped_);
+    subs = subscribers_;
+    ++unstored_;
+  }
+  Metrics& m = *metrics_;
+  m.frames_processed.fetch_add(1, std::memory_order_relaxed);
+  if (!j.status.ok()) {
+    m.frames_failed.fetch_add(1, std::memory_order_relaxed);
+  } else {
+    m.queue.Observe(t->queue_ms());
+    m.decode.Observe(t->decode_ms());
+    m.segment.Observe(t->segment_ms());
+    m.carve.Observe(t->carve_ms());
+    m.label.Observe(t->label_ms());
+    m.pose.Observe(t->pose_ms());
+    m.total.Observe(t->total_ms());
+  }
+  ResultPtr result = r;
+  for (const auto& s : subs) s->Push(result);  // live: before the commit
+
+  FrameRecord record = ToRecord(id_, *r);
+  const int64_t poses = static_cast<int64_t>(record.poses.size());
+  std::shared_ptr<ResultQueue> sink = j.sink;
+  Status appended = store_->Append(std::move(record), [this, result, sink, poses](const Status& s) {
+    ResultPtr reply = result;
+    if (s.ok()) {
+      metrics_->frames_stored.fetch_add(1, std::memory_order_relaxed);
+      metrics_->poses_stored.fetch_add(static_cast<uint64_t>(poses), std::memory_order_relaxed);
+    } else {
+      metrics_->store_errors.fetch_add(1, std::memory_order_relaxed);
+      auto copy = std::make_shared<pb::FrameResult>(*result);
+      copy->mutable_error()->set_code(static_cast<int>(StatusCode::kUnavailable));
+      copy->mutable_error()->set_message("the result was not stored: " + s.message());
+      reply = copy;
+    }
+    sink->Push(reply);
+    std::lock_guard<std::mutex> l(mu_);
+    if (s.ok()) ++stored_;
+    --unstored_;
+    cv_.notify_all();
+  });
+  std::lock_guard<std::mutex> l(mu_);
+  if (!appended.ok()) {
+    --unstored_;
+    metrics_->store_errors.fetch_add(1, std::memory_order_relaxed);
+    auto copy = std::make_shared<pb::FrameResult>(*r);
+    copy->mutable_error()->set_code(static_cast<int>(StatusCode::kUnavailable));
+    copy->mutable_error()->set_message("the result was not stored: " + appended.message());
+    sink->Push(copy);
+  }
+  --in_graph_;
+  FeedLocked();
+}
+
+Status LiveSession::SetBackground(const std::vector<pb::FrameSet>& frames) {
+  const std::vector<Camera>& cams = pipeline_->rig().cameras;
+  const int nc = static_cast<int>(cams.size());
+  if (frames.empty()) return InvalidArgumentError("background: no frame sets");
+  if (static_cast<int>(frames.size()) > limits_.max_background_frames) {
+    return InvalidArgumentError("background: " + std::to_string(frames.size()) +
+                                " frame sets (the server's limit is " +
+                                std::to_string(limits_.max_background_frames) + ")");
+  }
+  std::vector<std::vector<cv::Mat>> per_view(nc, std::vector<cv::Mat>(frames.size()));
+  for (size_t f = 0; f < frames.size(); ++f) {
+    if (frames[f].views_size() != nc) {
+      return InvalidArgumentError("background frame set " + std::to_string(f) + " has " +
+                                  std::to_string(frames[f].views_size()) + " views, the rig has " +
+                                  std::to_string(nc) + " cameras");
+    }
+  }
+  std::vector<Status> st(frames.size() * nc);
+  tbb::parallel_for(size_t{0}, frames.size() * nc, [&](size_t k) {
+    const size_t f = k / nc;
+    const int c = static_cast<int>(k % nc);
+    const std::string where = "background frame set " + std::to_string(f) + ", view " +
+                              std::to_string(c) + " (" + cams[c].name + ")";
+    StatusOr<ViewPayload> p = ImagePayload(frames[f].views(c));
+    if (!p.ok()) {
+      st[k] = p.status().WithPrefix(where);
+      return;
+    }
+    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
+    if (info.ok() && (info->width != cams[c].width || info->height != cams[c].height)) {
+      st[k] = InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
+                                   std::to_string(info->height) + ", the camera is " +
+                                   std::to_string(cams[c].width) + "x" +
+                                   std::to_string(cams[c].height));
+      return;
+    }
+    StatusOr<cv::Mat> m = DecodeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
+    if (m.ok()) per_view[c][f] = std::move(*m);
+    else st[k] = m.status().WithPrefix(where);
+  });
+  for (const Status& s : st) VOXCAP_RETURN_IF_ERROR(s);
+  // Pause the graph and wait until it is empty, so stage 1 never runs on
+  // half-replaced models.
+  std::unique_lock<std::mutex> l(mu_);
+  if (closing_) return FailedPreconditionError("session " + std::to_string(id_) + " is closed");
+  paused_ = true;
+  cv_.wait(l, [&] { return in_graph_ == 0; });
+  l.unlock();
+  Status s = pipeline_->SetBackground(per_view);
+  l.lock();
+  if (s.ok()) has_background_ = true;
+  paused_ = false;
+  FeedLocked();
+  return s.ok() ? s : Status(StatusCode::kInvalidArgument, s.message());
+}
+
+Status LiveSession::Close(bool mark_closed) {
+  std::unique_lock<std::mutex> l(mu_);
+  if (closed_) return OkStatus();
+  closing_ = true;
+  cv_.notify_all();
+  cv_.wait(l, [&] { return pending_.empty() && in_graph_ == 0 && unstored_ == 0; });
+  l.unlock();
+  graph_->g.wait_for_all();
+  Status s = store_->Flush();
+  if (s.ok() && mark_closed) s = store_->CloseSession(id_);
+  l.lock();
+  closed_ = true;
+  for (const auto& sub : subscribers_) sub->Close();
+  subscribers_.clear();
+  return s;
+}
+
+StatusOr<std::shared_ptr<Subscription>> LiveSession::Subscribe() {
+  std::lock_guard<std::mutex> l(mu_);
+  if (closing_) return FailedPreconditionError("session " + std::to_string(id_) + " is closed");
+  if (static_cast<int>(subscribers_.size()) >= limits_.max_subscribers) {
+    return ResourceExhaustedError("session " + std::to_string(id_) + " has " +
+                                  std::to_string(subscribers_.size()) +
+                                  " subscribers (the server's limit)");
+  }
+  auto s = std::make_shared<Subscription>(limits_.subscriber_buffer);
+  subscribers_.push_back(s);
+  return s;
+}
+
+void LiveSession::Unsubscribe(const std::shared_ptr<Subscription>& s) {
+  std::lock_guard<std::mutex> l(mu_);
+  std::erase(subscribers_, s);
+  s->Close();
+}
+
+void LiveSession::FillInfo(pb::Session* out) const {
+  std::lock_guard<std::mutex> l(mu_);
+  out->set_state(closed_ || closing_ ? pb::SESSION_CLOSED : pb::SESSION_OPEN);
+  *out->mutable_options() = options_;
+  out->set_has_background(has_background_);
+  out->set_frames_received(received_);
+  out->set_frames_processed(processed_);
+  out->set_frames_dropped(dropped_);
+  out->set_frames_failed(failed_);
+  out->set_queue_depth(static_cast<int32_t>(pending_.size()));
+}
+
+int LiveSession::queue_depth() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return static_cast<int>(pending_.size());
+}
+
+int LiveSession::in_flight() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return in_graph_;
+}
+
+}  // namespace voxcap

@@ -1,0 +1,165 @@
+// One live capture session: its pipeline run as DESIGN.md's three
+// overlapping stages, its bounded input queue, and the fan-out of every
+// result to the stream that sent the frame set (once the result is stored),
+// to live subscribers and to the store.
+//
+//   stage 1  decode every view (views in parallel) → segment (or the client's masks)
+//   stage 2  carve → label (tracks, ids, events)
+//   stage 3  skeletons (people in parallel) → result → store → reply
+//
+// Each stage is a serial node of a oneTBB flow graph, so frame t can be in
+// stage 3 while t+1 is carved and t+2 decoded; no thread ever blocks inside
+// the graph, so sessions share the worker threads without starving each other.
+// A session's failures stay in the session: a bad frame set gets a result
+// with `error` set; nothing in it can stop another session.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <climits>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "pipeline/pipeline.h"
+#include "proto/voxcap.pb.h"
+#include "server/metrics.h"
+#include "storage/store.h"
+
+namespace voxcap {
+
+namespace pb = ::voxcap::v1;
+using ResultPtr = std::shared_ptr<const pb::FrameResult>;
+
+struct SessionLimits {
+  int max_views = 64;               // views per frame set (and cameras per rig)
+  int default_queue_depth = 8;      // frame sets waiting before stage 1
+  int max_queue_depth = 256;
+  int max_subscribers = 32;         // live subscribers per session
+  int subscriber_buffer = 64;       // results buffered per subscriber before the oldest go
+  int max_background_frames = 300;  // frame sets per background upload
+  int64_t max_volume_voxels = int64_t{16} << 20;
+};
+
+// The results one uploading stream is owed, in order. The session pushes;
+// the stream's writer pops. Never blocks the session: the number owed is
+// bounded by the session's queue depth plus the frames in flight.
+class ResultQueue {
+ public:
+  void Expect();                  // one more frame set submitted
+  void Forget();                  // a submitted frame set was dropped (no result)
+  void Push(ResultPtr r);         // its result
+  // Waits for the next result; false when nothing is owed any more and
+  // `finished` was called, or on Cancel().
+  bool Pop(ResultPtr* r);
+  void Finish();                  // no more Expect() calls
+  void Cancel();                  // the stream is gone: drop what comes
+  int64_t owed() const;
+
+ private:
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<ResultPtr> ready_;
+  int64_t owed_ = 0;
+  bool finished_ = false, cancelled_ = false;
+};
+
+// A live subscriber's bounded buffer: the oldest results go when it is full.
+class Subscription {
+ public:
+  explicit Subscription(int capacity) : capacity_(capacity) {}
+  void Push(const ResultPtr& r);
+  // Waits up to `timeout` for a result; false on timeout or when closed and
+  // empty (check closed()). `skipped` gets the results lost before this one.
+  bool Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout);
+  void Close();
+  bool closed() const;
+
+ private:
+  const int capacity_;
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<ResultPtr> buf_;
+  int64_t skipped_ = 0;
+  bool closed_ = false;
+};
+
+class LiveSession {
+ public:
+  // `request` is the validated CreateSessionRequest; `store` and `metrics`
+  // outlive the session.
+  static StatusOr<std::shared_ptr<LiveSession>> Create(const pb::CreateSessionRequest& request,
+                                                       const Rig& rig,
+                                                       std::shared_ptr<const Codebook> codebook,
+                                                       Store* store, Metrics* metrics,
+                                                       const SessionLimits& limits);
+  ~LiveSession();
+
+  // The stored session's id; set once, before the first frame set.
+  void set_id(int64_t id) { id_ = id; }
+  int64_t id() const { return id_; }
+  const Rig& rig() const { return pipeline_->rig(); }
+
+  // Queues one frame set whose result goes to `sink`. Under backpressure it
+  // waits while the queue is full; with drop-oldest it drops instead.
+  // Errors: FAILED_PRECONDITION once the session is closing.
+  Status Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink);
+  // Builds the background model from empty-room frame sets. Waits until the
+  // frames in flight are through, so no frame is segmented half and half.
+  Status SetBackground(const std::vector<pb::FrameSet>& frames);
+  // Stops accepting, lets everything queued through, commits it. With
+  // `mark_closed` the session is closed in the store (a client's close);
+  // without, it stays open there (server shutdown: it will read as interrupted).
+  Status Close(bool mark_closed);
+
+  StatusOr<std::shared_ptr<Subscription>> Subscribe();
+  void Unsubscribe(const std::shared_ptr<Subscription>& s);
+
+  // Live counters into a Session message (state, counts, queue depth, background).
+  void FillInfo(pb::Session* out) const;
+  int queue_depth() const;
+  int in_flight() const;
+
+ public:
+  struct Job;  // one frame set on its way through the stages
+
+ private:
+  struct Graph;
+  using Clock = std::chrono::steady_clock;
+  LiveSession() = default;
+
+  // The stages (each called in frame order by its serial graph node).
+  void Stage1(Job& job);
+  void Stage2(Job& job);
+  void Stage3(Job& job);
+  void Finish(std::shared_ptr<Job> job);
+  // Moves queued jobs into the graph while fewer than kInFlight are in it.
+  void FeedLocked();
+
+  int64_t id_ = 0;
+  pb::SessionOptions options_;
+  SessionLimits limits_;
+  int depth_ = 8;
+  std::unique_ptr<CapturePipeline> pipeline_;
+  Store* store_ = nullptr;
+  Metrics* metrics_ = nullptr;
+  std::unique_ptr<Graph> graph_;
+  // Stage 1's own state: the last frame set accepted.
+  int64_t last_frame_ = -1;
+  int64_t last_timestamp_us_ = INT64_MIN;
+
+  mutable std::mutex mu_;
+  std::condition_variable cv_;  // queue space, idle
+  std::deque<std::shared_ptr<Job>> pending_;
+  int in_graph_ = 0;
+  bool closing_ = false, closed_ = false, paused_ = false;
+  bool has_background_ = false;
+  int64_t received_ = 0, processed_ = 0, dropped_ = 0, failed_ = 0, stored_ = 0;
+  int64_t unstored_ = 0;  // results appended, commit not yet confirmed
+  std::vector<std::shared_ptr<Subscription>> subscribers_;
+};
+
+}  // namespace voxcap

@@ -1,0 +1,225 @@
+#include "server/session_manager.h"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <charconv>
+#include <climits>
+
+#include "pipeline/pose/joints.h"
+#include "server/convert.h"
+
+namespace voxcap {
+
+namespace {
+
+constexpr int kDefaultPageSize = 500;
+constexpr int kMaxPageSize = 10000;
+
+int64_t EndOfTime(int64_t to_us) { return to_us == 0 ? INT64_MAX : to_us; }
+
+}  // namespace
+
+SessionManager::SessionManager(Store* store, std::shared_ptr<const Codebook> codebook,
+                               const ServerLimits& limits, Metrics* metrics)
+    : store_(store), codebook_(std::move(codebook)), limits_(limits), metrics_(metrics) {}
+
+SessionManager::~SessionManager() { Shutdown(); }
+
+StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& request) {
+  VOXCAP_ASSIGN_OR_RETURN(Rig rig, RigFromRequest(request));
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    if (shut_down_) return UnavailableError("the server is shutting down");
+    if (static_cast<int>(live_.size()) >= limits_.max_sessions) {
+      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
+      return ResourceExhaustedError(std::to_string(live_.size()) +
+                                    " sessions are open (the server's limit); close one first");
+    }
+  }
+  // What is stored: the request without the rig (the rig has its own column).
+  pb::CreateSessionRequest stored = request;
+  stored.clear_rig();
+  std::string options_json;
+  google::protobuf::util::JsonPrintOptions jo;
+  jo.preserve_proto_field_names = true;
+  if (!google::protobuf::util::MessageToJsonString(stored, &options_json, jo).ok()) {
+    return InternalError("session options: cannot encode");
+  }
+  // Build the pipeline before anything is stored: a bad rig or volume
+  // leaves no trace.
+  VOXCAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveSession> live,
+                          LiveSession::Create(request, rig, codebook_, store_, metrics_,
+                                              limits_.session));
+  SessionRecord rec;
+  rec.name = request.name();
+  rec.rig = request.rig();
+  rec.options_json = options_json;
+  VOXCAP_ASSIGN_OR_RETURN(int64_t id, store_->CreateSession(rec));
+  live->set_id(id);
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    live_[id] = live;
+  }
+  metrics_->sessions_created.fetch_add(1, std::memory_order_relaxed);
+  return Get(id);
+}
+
+StatusOr<pb::Session> SessionManager::Describe(const SessionRecord& record) {
+  pb::Session s;
+  s.set_id(record.id);
+  s.set_name(record.name);
+  s.set_created_us(record.created_us);
+  pb::CreateSessionRequest request;
+  google::protobuf::util::JsonParseOptions po;
+  po.ignore_unknown_fields = true;
+  if (!google::protobuf::util::JsonStringToMessage(record.options_json, &request, po).ok()) {
+    return DataLossError("session " + std::to_string(record.id) + ": stored options are not readable");
+  }
+  request.set_rig(record.rig);
+  *s.mutable_options() = request.options();
+  StatusOr<Rig> rig = RigFromRequest(request);
+  if (rig.ok()) {
+    for (const Camera& c : rig->cameras) {
+      pb::Camera* pc = s.add_cameras();
+      pc->set_name(c.name);
+      pc->set_width(c.width);
+      pc->set_height(c.height);
+    }
+    FromVolume(*rig->volume, s.mutable_volume());
+  }
+  for (int j = 0; j < kNumJoints; ++j) s.add_joint_names(std::string(JointName(j)));
+  std::shared_ptr<LiveSession> live;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    auto it = live_.find(record.id);
+    if (it != live_.end()) live = it->second;
+  }
+  if (live) {
+    live->FillInfo(&s);
+  } else {
+    s.set_state(record.closed ? pb::SESSION_CLOSED : pb::SESSION_INTERRUPTED);
+  }
+  VOXCAP_ASSIGN_OR_RETURN(int64_t stored, store_->FrameCount(record.id));
+  s.set_frames_stored(stored);
+  return s;
+}
+
+StatusOr<pb::Session> SessionManager::Get(int64_t id) {
+  VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
+  return Describe(rec);
+}
+
+StatusOr<std::vector<pb::Session>> SessionManager::List() {
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<SessionRecord> recs, store_->ListSessions());
+  std::vector<pb::Session> out;
+  for (const SessionRecord& r : recs) {
+    VOXCAP_ASSIGN_OR_RETURN(pb::Session s, Describe(r));
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+StatusOr<std::shared_ptr<LiveSession>> SessionManager::Live(int64_t id) {
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    auto it = live_.find(id);
+    if (it != live_.end()) return it->second;
+  }
+  VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
+  if (rec.closed) return FailedPreconditionError("session " + std::to_string(id) + " is closed");
+  return FailedPreconditionError("session " + std::to_string(id) +
+                                 " was interrupted by a server restart; its history is kept, "
+                                 "create a new session to capture again");
+}
+
+StatusOr<pb::Session> SessionManager::Close(int64_t id) {
+  std::shared_ptr<LiveSession> live;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    auto it = live_.find(id);
+    if (it != live_.end()) {
+      live = it->second;
+      live_.erase(it);
+    }
+  }
+  if (live) {
+    VOXCAP_RETURN_IF_ERROR(live->Close(true));
+  } else {
+    VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
+    if (!rec.closed) VOXCAP_RETURN_IF_ERROR(store_->CloseSession(id));
+  }
+  return Get(id);
+}
+
+void SessionManager::Shutdown() {
+  std::map<int64_t, std::shared_ptr<LiveSession>> live;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    shut_down_ = true;
+    live.swap(live_);
+  }
+  for (auto& [id, s] : live) static_cast<void>(s->Close(false));
+  static_cast<void>(store_->Flush());
+}
+
+StatusOr<pb::ListTracksResponse> SessionManager::Tracks(const pb::ListTracksRequest& r) {
+  VOXCAP_RETURN_IF_ERROR(store_->GetSession(r.session_id()).status());
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<TrackRecord> tracks, store_->Tracks(r.session_id()));
+  pb::ListTracksResponse out;
+  for (const TrackRecord& t : tracks) FromTrack(t, out.add_tracks());
+  return out;
+}
+
+StatusOr<pb::GetPosesResponse> SessionManager::Poses(const pb::GetPosesRequest& r) {
+  VOXCAP_RETURN_IF_ERROR(store_->GetSession(r.session_id()).status());
+  if (r.page_size() < 0 || r.page_size() > kMaxPageSize) {
+    return InvalidArgumentError("page_size: " + std::to_string(r.page_size()) + " (allowed 0 to " +
+                                std::to_string(kMaxPageSize) + ")");
+  }
+  if (r.track() <= 0) return InvalidArgumentError("track: a track id (> 0) is required");
+  int64_t after = -1;
+  if (!r.page_token().empty()) {
+    const std::string& t = r.page_token();
+    auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), after);
+    if (ec != std::errc() || end != t.data() + t.size()) {
+      return InvalidArgumentError("page_token: \"" + t + "\" is not a token this server gave");
+    }
+  }
+  const int limit = r.page_size() ? r.page_size() : kDefaultPageSize;
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> poses,
+                          store_->Poses(r.session_id(), r.track(), r.from_us(), EndOfTime(r.to_us()),
+                                        after, limit + 1));
+  pb::GetPosesResponse out;
+  const bool more = static_cast<int>(poses.size()) > limit;
+  if (more) poses.resize(limit);
+  for (const StoredPose& p : poses) FromStoredPose(p, out.add_poses());
+  if (more) out.set_next_page_token(std::to_string(poses.back().frame));
+  return out;
+}
+
+StatusOr<pb::GetPresenceResponse> SessionManager::Presence(const pb::GetPresenceRequest& r) {
+  VOXCAP_RETURN_IF_ERROR(store_->GetSession(r.session_id()).status());
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<PresenceInterval> iv,
+                          store_->Presence(r.session_id(), r.track(), r.max_gap_frames()));
+  pb::GetPresenceResponse out;
+  for (const PresenceInterval& p : iv) FromPresence(p, out.add_intervals());
+  return out;
+}
+
+StatusOr<pb::ListEventsResponse> SessionManager::Events(const pb::ListEventsRequest& r) {
+  VOXCAP_RETURN_IF_ERROR(store_->GetSession(r.session_id()).status());
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<EventRecord> ev,
+                          store_->Events(r.session_id(), r.from_us(), EndOfTime(r.to_us())));
+  pb::ListEventsResponse out;
+  for (const EventRecord& e : ev) FromEvent(e, out.add_events());
+  return out;
+}
+
+std::vector<SessionManager::LiveStats> SessionManager::Stats() const {
+  std::lock_guard<std::mutex> l(mu_);
+  std::vector<LiveStats> out;
+  for (const auto& [id, s] : live_) out.push_back({id, s->queue_depth(), s->in_flight()});
+  return out;
+}
+
+}  // namespace voxcap

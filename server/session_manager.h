@@ -1,0 +1,68 @@
+// All sessions of one server: the live ones (with a pipeline) and the stored
+// ones (history only). Both front ends (gRPC and HTTP) call this, so they
+// behave the same and map the same errors.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include "pipeline/pose/codebook.h"
+#include "proto/voxcap.pb.h"
+#include "server/metrics.h"
+#include "server/session.h"
+#include "storage/store.h"
+
+namespace voxcap {
+
+struct ServerLimits {
+  SessionLimits session;
+  int max_sessions = 16;  // open sessions at once
+};
+
+class SessionManager {
+ public:
+  SessionManager(Store* store, std::shared_ptr<const Codebook> codebook, const ServerLimits& limits,
+                 Metrics* metrics);
+  ~SessionManager();
+
+  StatusOr<pb::Session> Create(const pb::CreateSessionRequest& request);
+  StatusOr<pb::Session> Get(int64_t id);
+  StatusOr<std::vector<pb::Session>> List();
+  StatusOr<pb::Session> Close(int64_t id);
+  // The live session; NOT_FOUND for an unknown id, FAILED_PRECONDITION for a
+  // closed or interrupted one.
+  StatusOr<std::shared_ptr<LiveSession>> Live(int64_t id);
+  // Stops every session (drain, commit) without closing them in the store.
+  void Shutdown();
+
+  // History queries; NOT_FOUND for an unknown session.
+  StatusOr<pb::ListTracksResponse> Tracks(const pb::ListTracksRequest& r);
+  StatusOr<pb::GetPosesResponse> Poses(const pb::GetPosesRequest& r);
+  StatusOr<pb::GetPresenceResponse> Presence(const pb::GetPresenceRequest& r);
+  StatusOr<pb::ListEventsResponse> Events(const pb::ListEventsRequest& r);
+
+  // For /metrics: live sessions with their queue depths.
+  struct LiveStats {
+    int64_t id;
+    int queue_depth, in_flight;
+  };
+  std::vector<LiveStats> Stats() const;
+  Store* store() const { return store_; }
+  Metrics* metrics() const { return metrics_; }
+  const ServerLimits& limits() const { return limits_; }
+
+ private:
+  StatusOr<pb::Session> Describe(const SessionRecord& record);
+
+  Store* store_;
+  std::shared_ptr<const Codebook> codebook_;
+  ServerLimits limits_;
+  Metrics* metrics_;
+  mutable std::mutex mu_;
+  std::map<int64_t, std::shared_ptr<LiveSession>> live_;
+  bool shut_down_ = false;
+};
+
+}  // namespace voxcap
