@@ -27,7 +27,10 @@ struct ServerOptions {
   int max_message_bytes = 64 << 20;    // one gRPC message or HTTP body
   int grpc_shutdown_grace_ms = 5000;   // streams still open after this are cancelled
   ServerLimits limits;
-  SqliteOptions storage;
+  // Results go to their uploader only once committed, so the batch wait is
+  // part of every frame's latency: 5 ms here (the store's own default, 100 ms,
+  // suits bulk loads). Under load batches still fill up to batch_frames.
+  SqliteOptions storage = {.batch_frames = 30, .batch_ms = 5, .queue_limit = 1024};
 };
 
 // True for 127.0.0.0/8, ::1 and "localhost" (host part of host:port).

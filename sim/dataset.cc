@@ -444,6 +444,45 @@ Status Dataset::ReadBackground(int index, std::vector<cv::Mat>* views) {
   return OkStatus();
 }
 
+Status Dataset::ReadFrameJpeg(int frame, std::vector<std::vector<uint8_t>>* views,
+                              int64_t* timestamp_us, int quality) {
+  if (frame < 0 || frame >= num_frames_) {
+    return OutOfRangeError("frame " + std::to_string(frame) + " outside 0.." +
+                           std::to_string(num_frames_ - 1));
+  }
+  views->resize(num_views());
+  if (timestamp_us) *timestamp_us = timestamps_[frame];
+  for (int v = 0; v < num_views(); ++v) {
+    if (is_video()) {
+      cv::Mat img;
+      VOXCAP_RETURN_IF_ERROR(videos_[v]->Read(frame, &img));
+      VOXCAP_RETURN_IF_ERROR(EncodeJpeg(img, quality, &(*views)[v]));
+      continue;
+    }
+    VOXCAP_ASSIGN_OR_RETURN((*views)[v], ReadFileBytes(ImagePath(dir_, "frames", view_names_[v], frame, ".jpg")));
+  }
+  return OkStatus();
+}
+
+Status Dataset::ReadBackgroundJpeg(int index, std::vector<std::vector<uint8_t>>* views, int quality) {
+  if (index < 0 || index >= num_background_) {
+    return OutOfRangeError("background frame " + std::to_string(index) + " outside 0.." +
+                           std::to_string(num_background_ - 1));
+  }
+  views->resize(num_views());
+  for (int v = 0; v < num_views(); ++v) {
+    if (is_video()) {
+      cv::Mat img;
+      VOXCAP_RETURN_IF_ERROR(background_videos_[v]->Read(index, &img));
+      VOXCAP_RETURN_IF_ERROR(EncodeJpeg(img, quality, &(*views)[v]));
+      continue;
+    }
+    VOXCAP_ASSIGN_OR_RETURN((*views)[v],
+                            ReadFileBytes(ImagePath(dir_, "background", view_names_[v], index, ".jpg")));
+  }
+  return OkStatus();
+}
+
 Status Dataset::ReadTruthMasks(int frame, std::vector<cv::Mat>* masks) const {
   if (!has_truth_) return FailedPreconditionError(name_ + ": dataset has no ground truth");
   if (frame < 0 || frame >= num_frames_) return OutOfRangeError("frame out of range");

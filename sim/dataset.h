@@ -66,6 +66,11 @@ class Dataset {
   // All views of one frame (BGR, 8 bit). Video datasets read fastest in order.
   Status ReadFrame(int frame, std::vector<cv::Mat>* views, int64_t* timestamp_us = nullptr);
   Status ReadBackground(int index, std::vector<cv::Mat>* views);
+  // The same frames as JPEG files, for sending: a studio dataset's files as
+  // they are on disk; a video's frames encoded at `quality`.
+  Status ReadFrameJpeg(int frame, std::vector<std::vector<uint8_t>>* views,
+                       int64_t* timestamp_us = nullptr, int quality = 90);
+  Status ReadBackgroundJpeg(int index, std::vector<std::vector<uint8_t>>* views, int quality = 90);
   // Ground truth (studio datasets only).
   Status ReadTruthMasks(int frame, std::vector<cv::Mat>* masks) const;
   Status ReadTruthVoxels(int frame, Volume* volume, std::vector<int>* ids,

@@ -1,0 +1,224 @@
+#include "client/client.h"
+
+#include <deque>
+#include <mutex>
+#include <thread>
+
+namespace voxcap {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+}
+
+Status FromGrpc(const grpc::Status& s) {
+  if (s.ok()) return OkStatus();
+  return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
+}
+
+StatusOr<std::unique_ptr<VoxcapClient>> VoxcapClient::Connect(const ClientOptions& o) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(o.max_message_bytes);
+  args.SetMaxSendMessageSize(o.max_message_bytes);
+  std::unique_ptr<VoxcapClient> c(new VoxcapClient());
+  c->options_ = o;
+  c->channel_ = grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args);
+  if (!c->channel_->WaitForConnected(std::chrono::system_clock::now() +
+                                     std::chrono::milliseconds(o.connect_timeout_ms))) {
+    return UnavailableError("no voxcap server answers at " + o.server + " (within " +
+                            std::to_string(o.connect_timeout_ms) + " ms)");
+  }
+  c->stub_ = pb::Capture::NewStub(c->channel_);
+  return c;
+}
+
+std::unique_ptr<grpc::ClientContext> VoxcapClient::Context() const {
+  auto ctx = std::make_unique<grpc::ClientContext>();
+  if (!options_.token.empty()) ctx->AddMetadata("authorization", "Bearer " + options_.token);
+  return ctx;
+}
+
+template <typename Req, typename Resp, typename Call>
+StatusOr<Resp> Unary(const VoxcapClient& c, const Req& req, Call call) {
+  auto ctx = c.Context();
+  Resp resp;
+  grpc::Status s = call(ctx.get(), req, &resp);
+  if (!s.ok()) return FromGrpc(s);
+  return resp;
+}
+
+StatusOr<pb::Session> VoxcapClient::CreateSession(const pb::CreateSessionRequest& r) {
+  return Unary<pb::CreateSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
+    return stub_->CreateSession(ctx, q, a);
+  });
+}
+
+StatusOr<pb::Session> VoxcapClient::GetSession(int64_t id) {
+  pb::GetSessionRequest r;
+  r.set_session_id(id);
+  return Unary<pb::GetSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
+    return stub_->GetSession(ctx, q, a);
+  });
+}
+
+StatusOr<std::vector<pb::Session>> VoxcapClient::ListSessions() {
+  VOXCAP_ASSIGN_OR_RETURN(pb::ListSessionsResponse resp,
+                          (Unary<pb::ListSessionsRequest, pb::ListSessionsResponse>(
+                              *this, pb::ListSessionsRequest(),
+                              [&](auto* ctx, auto& q, auto* a) { return stub_->ListSessions(ctx, q, a); })));
+  return std::vector<pb::Session>(resp.sessions().begin(), resp.sessions().end());
+}
+
+StatusOr<pb::Session> VoxcapClient::CloseSession(int64_t id) {
+  pb::CloseSessionRequest r;
+  r.set_session_id(id);
+  return Unary<pb::CloseSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
+    return stub_->CloseSession(ctx, q, a);
+  });
+}
+
+StatusOr<pb::BackgroundSummary> VoxcapClient::UploadBackground(int64_t session,
+                                                              const std::vector<pb::FrameSet>& frames) {
+  auto ctx = Context();
+  pb::BackgroundSummary summary;
+  auto writer = stub_->UploadBackground(ctx.get(), &summary);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    pb::FrameSet fs = frames[i];
+    if (i == 0) fs.set_session_id(session);
+    if (!writer->Write(fs)) break;  // the server ended the call; Finish says why
+  }
+  writer->WritesDone();
+  grpc::Status s = writer->Finish();
+  if (!s.ok()) return FromGrpc(s);
+  return summary;
+}
+
+StatusOr<StreamStats> VoxcapClient::Stream(int64_t session, const NextFrame& next,
+                                           const OnResult& on_result, const StreamOptions& o) {
+  auto ctx = Context();
+  auto stream = stub_->StreamFrames(ctx.get());
+  std::mutex mu;
+  std::deque<std::pair<int64_t, Clock::time_point>> sent;  // frame, send time, in order
+  StreamStats stats;
+  const Clock::time_point start = Clock::now();
+  std::thread sender([&] {
+    pb::FrameSet fs;
+    bool first = true;
+    int64_t ts0 = 0;
+    while (next(&fs)) {
+      if (first) {
+        fs.set_session_id(session);
+        ts0 = fs.timestamp_us();
+      }
+      if (o.capture_pace) {
+        std::this_thread::sleep_until(start + std::chrono::microseconds(fs.timestamp_us() - ts0));
+      }
+      {
+        std::lock_guard<std::mutex> l(mu);
+        sent.emplace_back(fs.frame(), Clock::now());
+        ++stats.sent;
+      }
+      if (!stream->Write(fs)) break;  // the server ended the stream
+      first = false;
+      fs.Clear();
+    }
+    stream->WritesDone();
+  });
+  pb::FrameResult r;
+  Clock::time_point last = start;
+  while (stream->Read(&r)) {
+    const Clock::time_point now = Clock::now();
+    last = now;
+    double latency = 0;
+    {
+      std::lock_guard<std::mutex> l(mu);
+      // Results come in order; frame sets without one were dropped.
+      while (!sent.empty() && sent.front().first != r.frame()) sent.pop_front();
+      if (!sent.empty()) {
+        latency = std::chrono::duration<double, std::milli>(now - sent.front().second).count();
+        sent.pop_front();
+      }
+    }
+    ++stats.results;
+    if (r.has_error()) ++stats.errors;
+    stats.dropped = r.dropped_frames();
+    stats.latency_ms.push_back(latency);
+    if (on_result) on_result(r, latency);
+  }
+  sender.join();
+  stats.seconds = std::chrono::duration<double>(last - start).count();
+  grpc::Status s = stream->Finish();
+  if (!s.ok()) return FromGrpc(s);
+  return stats;
+}
+
+StatusOr<std::vector<pb::Track>> VoxcapClient::Tracks(int64_t session) {
+  pb::ListTracksRequest r;
+  r.set_session_id(session);
+  VOXCAP_ASSIGN_OR_RETURN(pb::ListTracksResponse resp,
+                          (Unary<pb::ListTracksRequest, pb::ListTracksResponse>(
+                              *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->ListTracks(ctx, q, a); })));
+  return std::vector<pb::Track>(resp.tracks().begin(), resp.tracks().end());
+}
+
+StatusOr<std::vector<pb::StoredPose>> VoxcapClient::Poses(int64_t session, int track, int64_t from_us,
+                                                          int64_t to_us, int page_size) {
+  std::vector<pb::StoredPose> all;
+  pb::GetPosesRequest r;
+  r.set_session_id(session);
+  r.set_track(track);
+  r.set_from_us(from_us);
+  r.set_to_us(to_us);
+  r.set_page_size(page_size);
+  while (true) {
+    VOXCAP_ASSIGN_OR_RETURN(pb::GetPosesResponse resp,
+                            (Unary<pb::GetPosesRequest, pb::GetPosesResponse>(
+                                *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->GetPoses(ctx, q, a); })));
+    for (pb::StoredPose& p : *resp.mutable_poses()) all.push_back(std::move(p));
+    if (resp.next_page_token().empty()) return all;
+    r.set_page_token(resp.next_page_token());
+  }
+}
+
+StatusOr<std::vector<pb::Presence>> VoxcapClient::Presence(int64_t session, int track, int max_gap_frames) {
+  pb::GetPresenceRequest r;
+  r.set_session_id(session);
+  r.set_track(track);
+  r.set_max_gap_frames(max_gap_frames);
+  VOXCAP_ASSIGN_OR_RETURN(pb::GetPresenceResponse resp,
+                          (Unary<pb::GetPresenceRequest, pb::GetPresenceResponse>(
+                              *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->GetPresence(ctx, q, a); })));
+  return std::vector<pb::Presence>(resp.intervals().begin(), resp.intervals().end());
+}
+
+StatusOr<std::vector<pb::Event>> VoxcapClient::Events(int64_t session, int64_t from_us, int64_t to_us) {
+  pb::ListEventsRequest r;
+  r.set_session_id(session);
+  r.set_from_us(from_us);
+  r.set_to_us(to_us);
+  VOXCAP_ASSIGN_OR_RETURN(pb::ListEventsResponse resp,
+                          (Unary<pb::ListEventsRequest, pb::ListEventsResponse>(
+                              *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->ListEvents(ctx, q, a); })));
+  return std::vector<pb::Event>(resp.events().begin(), resp.events().end());
+}
+
+StatusOr<std::string> VoxcapClient::Export(int64_t session, int track, pb::ExportFormat format,
+                                           std::ostream& out) {
+  pb::ExportRequest r;
+  r.set_session_id(session);
+  r.set_track(track);
+  r.set_format(format);
+  auto ctx = Context();
+  auto reader = stub_->Export(ctx.get(), r);
+  pb::ExportChunk chunk;
+  std::string filename;
+  while (reader->Read(&chunk)) {
+    if (!chunk.filename().empty()) filename = chunk.filename();
+    out.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+  }
+  grpc::Status s = reader->Finish();
+  if (!s.ok()) return FromGrpc(s);
+  if (!out) return UnavailableError("export: writing the output failed");
+  return filename;
+}
+
+}  // namespace voxcap

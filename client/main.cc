@@ -1,0 +1,300 @@
+// voxcap: the command-line client (docs/client.md).
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <google/protobuf/util/json_util.h>
+
+#include "client/client.h"
+#include "client/dataset_source.h"
+#include "sim/jpeg.h"
+
+namespace voxcap {
+namespace {
+
+int Fail(const Status& s) {
+  std::cerr << "voxcap: " << s.ToString() << "\n";
+  return 1;
+}
+
+std::string Json(const google::protobuf::Message& m) {
+  std::string out;
+  google::protobuf::util::JsonPrintOptions o;
+  o.preserve_proto_field_names = true;
+  static_cast<void>(google::protobuf::util::MessageToJsonString(m, &out, o));
+  return out;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+const char* StateName(pb::SessionState s) {
+  switch (s) {
+    case pb::SESSION_OPEN: return "open";
+    case pb::SESSION_CLOSED: return "closed";
+    case pb::SESSION_INTERRUPTED: return "interrupted";
+    default: return "?";
+  }
+}
+
+StatusOr<pb::ExportFormat> ParseFormat(const std::string& f) {
+  if (f == "csv") return pb::EXPORT_CSV;
+  if (f == "jsonl") return pb::EXPORT_JSONL;
+  if (f == "trc") return pb::EXPORT_TRC;
+  if (f == "bvh") return pb::EXPORT_BVH;
+  return InvalidArgumentError("--format " + f + ": expected csv, jsonl, trc or bvh");
+}
+
+struct UploadArgs {
+  std::string source, name, pace = "capture";
+  int64_t session = 0;
+  int frames = -1, queue_depth = 0;
+  bool close = false, drop_oldest = false, quiet = false;
+};
+
+int Upload(VoxcapClient& c, const UploadArgs& a) {
+  if (a.pace != "capture" && a.pace != "max") {
+    return Fail(InvalidArgumentError("--pace " + a.pace + ": expected capture or max"));
+  }
+  StatusOr<std::unique_ptr<Dataset>> ds = Dataset::Open(a.source);
+  if (!ds.ok()) return Fail(ds.status());
+  Dataset& d = **ds;
+  int64_t session = a.session;
+  if (session == 0) {
+    StatusOr<pb::CreateSessionRequest> req = SessionRequestFor(d, a.name);
+    if (!req.ok()) return Fail(req.status());
+    if (a.drop_oldest) req->mutable_options()->set_overflow(pb::OVERFLOW_DROP_OLDEST);
+    req->mutable_options()->set_queue_depth(a.queue_depth);
+    StatusOr<pb::Session> s = c.CreateSession(*req);
+    if (!s.ok()) return Fail(s.status());
+    session = s->id();
+    std::cout << "session " << session << " (" << s->name() << ", " << s->cameras_size()
+              << " cameras)" << std::endl;
+  }
+  if (d.num_background_frames() > 0) {
+    StatusOr<std::vector<pb::FrameSet>> bg = DatasetBackground(d, 300);
+    if (!bg.ok()) return Fail(bg.status());
+    StatusOr<pb::BackgroundSummary> b = c.UploadBackground(session, *bg);
+    if (!b.ok()) return Fail(b.status());
+    std::cout << "background: " << b->frames() << " frame sets" << std::endl;
+  }
+  const int total = a.frames > 0 ? std::min(a.frames, d.num_frames()) : d.num_frames();
+  int next = 0;
+  Status read_error;
+  const bool tty = isatty(fileno(stderr));
+  auto last_print = std::chrono::steady_clock::now();
+  std::vector<double> latencies;
+  int people = 0;
+  int64_t errors = 0;
+  const auto start = std::chrono::steady_clock::now();
+  StreamOptions so;
+  so.capture_pace = a.pace == "capture";
+  StatusOr<StreamStats> st = c.Stream(
+      session,
+      [&](pb::FrameSet* fs) {
+        if (next >= total) return false;
+        read_error = DatasetFrameSet(d, next++, fs);
+        return read_error.ok();
+      },
+      [&](const pb::FrameResult& r, double latency) {
+        latencies.push_back(latency);
+        people = r.people_size();
+        if (r.has_error()) {
+          ++errors;
+          if (errors <= 5) std::cerr << "\nframe " << r.frame() << ": " << r.error().message() << "\n";
+        }
+        const auto now = std::chrono::steady_clock::now();
+        if (a.quiet || now - last_print < std::chrono::milliseconds(250)) return;
+        last_print = now;
+        const double secs = std::chrono::duration<double>(now - start).count();
+        std::fprintf(stderr, "%supload: %zu/%d frames  %.1f fps  latency p50 %.0f ms p99 %.0f ms  people %d  errors %lld%s",
+                     tty ? "\r" : "", latencies.size(), total, latencies.size() / std::max(secs, 1e-9),
+                     Percentile(latencies, 0.5), Percentile(latencies, 0.99), people,
+                     static_cast<long long>(errors), tty ? "   " : "\n");  // NOLINT(runtime/int)
+      },
+      so);
+  if (!a.quiet && tty) std::fprintf(stderr, "\n");
+  if (!read_error.ok()) return Fail(read_error.WithPrefix(a.source));
+  if (!st.ok()) return Fail(st.status());
+  std::printf("uploaded %lld frame sets: %lld results, %lld errors, %lld dropped, %.1f fps, latency p50 %.1f ms p99 %.1f ms\n",
+              static_cast<long long>(st->sent), static_cast<long long>(st->results),  // NOLINT
+              static_cast<long long>(st->errors), static_cast<long long>(st->dropped),  // NOLINT
+              st->Fps(), Percentile(st->latency_ms, 0.5), Percentile(st->latency_ms, 0.99));
+  if (a.close) {
+    StatusOr<pb::Session> s = c.CloseSession(session);
+    if (!s.ok()) return Fail(s.status());
+    std::printf("session %lld closed: %lld frames stored\n", static_cast<long long>(session),  // NOLINT
+                static_cast<long long>(s->frames_stored()));  // NOLINT
+  }
+  return errors > 0 ? 2 : 0;
+}
+
+}  // namespace
+}  // namespace voxcap
+
+int main(int argc, char** argv) {
+  using namespace voxcap;  // NOLINT(build/namespaces)
+  CLI::App app{"voxcap: client of the voxcap capture server"};
+  app.require_subcommand(1);
+  ClientOptions co;
+  app.add_option("--server", co.server, "server's gRPC address")->capture_default_str();
+  app.add_option("--token", co.token, "API token (or set VOXCAP_TOKEN)");
+
+  std::string rig_path, name;
+  int64_t id = 0;
+  int track = 0, max_gap = 0, queue_depth = 0;
+  int64_t from_us = 0, to_us = 0;
+  bool drop_oldest = false, no_skeletons = false;
+  std::string format = "csv", output;
+
+  CLI::App* create = app.add_subcommand("create", "create a session from a rig file");
+  create->add_option("--rig", rig_path, "rig file (YAML or JSON, with a volume)")->required();
+  create->add_option("--name", name, "session name");
+  create->add_flag("--drop-oldest", drop_oldest, "drop the oldest queued frame sets instead of slowing the client");
+  create->add_option("--queue-depth", queue_depth, "frame sets queued before the pipeline (0 = server default)");
+  create->add_flag("--no-skeletons", no_skeletons, "tracks and events only");
+
+  app.add_subcommand("sessions", "list the sessions");
+  CLI::App* get = app.add_subcommand("session", "show one session (JSON)");
+  get->add_option("id", id)->required();
+  CLI::App* close = app.add_subcommand("close", "close a session (drains and stores its frames)");
+  close->add_option("id", id)->required();
+
+  UploadArgs ua;
+  CLI::App* upload = app.add_subcommand(
+      "upload", "stream a dataset (studio directory or video manifest) through a session");
+  upload->add_option("source", ua.source, "dataset directory or manifest .yaml")->required();
+  upload->add_option("--session", ua.session, "an existing session (default: create one from the dataset's rig)");
+  upload->add_option("--name", ua.name, "name of the session created");
+  upload->add_option("--pace", ua.pace, "capture: send at the capture timestamps; max: as fast as possible")
+      ->capture_default_str();
+  upload->add_option("--frames", ua.frames, "send only the first N frames");
+  upload->add_flag("--close", ua.close, "close the session afterwards");
+  upload->add_flag("--drop-oldest", ua.drop_oldest, "created session drops the oldest frames when behind");
+  upload->add_option("--queue-depth", ua.queue_depth, "created session's queue depth");
+  upload->add_flag("--quiet", ua.quiet, "no progress line");
+
+  CLI::App* tracks = app.add_subcommand("tracks", "the people of a session");
+  tracks->add_option("id", id)->required();
+  CLI::App* poses = app.add_subcommand("poses", "poses of one track (JSON lines)");
+  poses->add_option("id", id)->required();
+  poses->add_option("track", track)->required();
+  poses->add_option("--from-us", from_us, "from this capture time");
+  poses->add_option("--to-us", to_us, "to this capture time");
+  CLI::App* presence = app.add_subcommand("presence", "when each person was there");
+  presence->add_option("id", id)->required();
+  presence->add_option("--track", track, "one track (default all)");
+  presence->add_option("--max-gap", max_gap, "bridge gaps of up to this many frames")->capture_default_str();
+  CLI::App* events = app.add_subcommand("events", "enter, leave and contact events");
+  events->add_option("id", id)->required();
+  CLI::App* exp = app.add_subcommand("export", "export poses as csv, jsonl, trc or bvh");
+  exp->add_option("id", id)->required();
+  exp->add_option("--format", format, "csv, jsonl (all tracks or one), trc, bvh (one track)")
+      ->capture_default_str();
+  exp->add_option("--track", track, "one track (required for trc and bvh)");
+  exp->add_option("-o,--output", output, "output file (default: the server's suggested name)");
+
+  CLI11_PARSE(app, argc, argv);
+  if (co.token.empty()) {
+    if (const char* t = std::getenv("VOXCAP_TOKEN")) co.token = t;
+  }
+  StatusOr<std::unique_ptr<VoxcapClient>> client = VoxcapClient::Connect(co);
+  if (!client.ok()) return Fail(client.status());
+  VoxcapClient& c = **client;
+
+  if (*create) {
+    StatusOr<std::vector<uint8_t>> bytes = ReadFileBytes(rig_path);
+    if (!bytes.ok()) return Fail(bytes.status());
+    pb::CreateSessionRequest r;
+    r.set_name(name.empty() ? rig_path : name);
+    r.set_rig(std::string(bytes->begin(), bytes->end()));
+    const bool json = rig_path.size() > 5 && rig_path.substr(rig_path.size() - 5) == ".json";
+    r.set_rig_format(json ? "json" : "yaml");
+    if (drop_oldest) r.mutable_options()->set_overflow(pb::OVERFLOW_DROP_OLDEST);
+    r.mutable_options()->set_queue_depth(queue_depth);
+    r.mutable_options()->set_no_skeletons(no_skeletons);
+    StatusOr<pb::Session> s = c.CreateSession(r);
+    if (!s.ok()) return Fail(s.status());
+    std::cout << s->id() << "\n";
+    return 0;
+  }
+  if (app.got_subcommand("sessions")) {
+    StatusOr<std::vector<pb::Session>> all = c.ListSessions();
+    if (!all.ok()) return Fail(all.status());
+    std::printf("%6s  %-12s  %-24s  %8s  %8s\n", "id", "state", "name", "cameras", "stored");
+    for (const pb::Session& s : *all) {
+      std::printf("%6lld  %-12s  %-24s  %8d  %8lld\n", static_cast<long long>(s.id()),  // NOLINT
+                  StateName(s.state()), s.name().c_str(), s.cameras_size(),
+                  static_cast<long long>(s.frames_stored()));  // NOLINT
+    }
+    return 0;
+  }
+  if (*get || *close) {
+    StatusOr<pb::Session> s = *get ? c.GetSession(id) : c.CloseSession(id);
+    if (!s.ok()) return Fail(s.status());
+    std::cout << Json(*s) << "\n";
+    return 0;
+  }
+  if (*upload) return Upload(c, ua);
+  if (*tracks) {
+    StatusOr<std::vector<pb::Track>> t = c.Tracks(id);
+    if (!t.ok()) return Fail(t.status());
+    std::printf("%6s  %10s  %10s  %8s  %8s\n", "track", "first", "last", "frames", "height");
+    for (const pb::Track& x : *t) {
+      std::printf("%6d  %10lld  %10lld  %8lld  %7.2fm\n", x.id(), static_cast<long long>(x.first_frame()),  // NOLINT
+                  static_cast<long long>(x.last_frame()), static_cast<long long>(x.frames()), x.height_m());  // NOLINT
+    }
+    return 0;
+  }
+  if (*poses) {
+    StatusOr<std::vector<pb::StoredPose>> p = c.Poses(id, track, from_us, to_us);
+    if (!p.ok()) return Fail(p.status());
+    for (const pb::StoredPose& x : *p) std::cout << Json(x) << "\n";
+    return 0;
+  }
+  if (*presence) {
+    StatusOr<std::vector<pb::Presence>> p = c.Presence(id, track, max_gap);
+    if (!p.ok()) return Fail(p.status());
+    std::printf("%6s  %10s  %10s  %8s  %10s\n", "track", "first", "last", "frames", "seconds");
+    for (const pb::Presence& x : *p) {
+      std::printf("%6d  %10lld  %10lld  %8lld  %10.2f\n", x.track(), static_cast<long long>(x.first_frame()),  // NOLINT
+                  static_cast<long long>(x.last_frame()), static_cast<long long>(x.frames()),  // NOLINT
+                  (x.last_us() - x.first_us()) / 1e6);
+    }
+    return 0;
+  }
+  if (*events) {
+    StatusOr<std::vector<pb::Event>> e = c.Events(id);
+    if (!e.ok()) return Fail(e.status());
+    for (const pb::Event& x : *e) {
+      std::printf("frame %6lld  %-14s  track %d%s\n", static_cast<long long>(x.frame()),  // NOLINT
+                  x.kind().c_str(), x.track(),
+                  x.other() ? (" with " + std::to_string(x.other())).c_str() : "");
+    }
+    return 0;
+  }
+  if (*exp) {
+    StatusOr<pb::ExportFormat> f = ParseFormat(format);
+    if (!f.ok()) return Fail(f.status());
+    std::ostringstream buf;
+    StatusOr<std::string> fname = c.Export(id, track, *f, buf);
+    if (!fname.ok()) return Fail(fname.status());
+    const std::string path = output.empty() ? *fname : output;
+    const std::string data = buf.str();
+    Status w = WriteFileAtomic(path, data.data(), data.size());
+    if (!w.ok()) return Fail(w);
+    std::cout << path << " (" << data.size() << " bytes)\n";
+    return 0;
+  }
+  return 0;
+}
