@@ -9,3 +9,12 @@ voxcap_add_test(NAME label_accuracy_test SRCS label_accuracy_test.cc
 voxcap_add_test(NAME pose_model_test SRCS pose_model_test.cc DEPS voxcap_pose voxcap_sim)
 # Skeleton accuracy through the whole pipeline on studio scenes.
 voxcap_add_test(NAME pose_accuracy_test SRCS pose_accuracy_test.cc DEPS voxcap_pose_score voxcap_sim)
+# The service end to end: the real server binary, gRPC, a real SQLite file.
+voxcap_add_test(NAME server_test SRCS server_test.cc
+  DEPS voxcap_client voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb)
+target_compile_definitions(server_test PRIVATE
+  VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
+  VOXCAP_CLIENT_BINARY="$<TARGET_FILE:voxcap>"
+  VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
+add_dependencies(server_test voxcap-server voxcap default_codebook)
+set_tests_properties(server_test PROPERTIES TIMEOUT 900)

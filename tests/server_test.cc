@@ -1,0 +1,663 @@
+// The service end to end: the real voxcap-server binary on port 0 with a real
+// SQLite file, driven over gRPC. Results are checked against the in-process
+// pipeline on the same bytes, against what is stored, and against the
+// studio's ground-truth joints.
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <thread>
+
+#include <gtest/gtest.h>
+#include <tbb/parallel_for.h>
+
+#include "client/client.h"
+#include "pipeline/codec/codec.h"
+#include "pipeline/pipeline.h"
+#include "pipeline/pose/joints.h"
+#include "sim/dataset.h"
+#include "sim/scene.h"
+#include "sim/studio.h"
+#include "tests/server_process.h"
+
+namespace voxcap {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kFrames = 200;
+
+std::string CodebookPath() { return VOXCAP_DEFAULT_CODEBOOK; }
+
+// The two-person demo scene, 200 frames, 8 VGA cameras, rendered once and
+// kept as the JPEG files a client would send.
+struct Recording {
+  std::unique_ptr<Studio> studio;
+  std::string rig_yaml;
+  std::vector<std::vector<std::string>> background;  // [frame][view] JPEG
+  std::vector<std::vector<std::string>> frames;
+  std::vector<int64_t> timestamps;
+  std::vector<FrameTruth> truth;
+};
+
+const Recording& Studio200() {
+  static Recording* r = [] {
+    auto* rec = new Recording();
+    StatusOr<SceneSpec> scene = LoadScene(std::string(VOXCAP_SOURCE_DIR) + "/scenes/two_people.yaml");
+    EXPECT_TRUE(scene.ok()) << scene.status().ToString();
+    scene->num_frames = kFrames;
+    scene->num_background_frames = 12;
+    auto studio = Studio::Create(*scene);
+    EXPECT_TRUE(studio.ok()) << studio.status().ToString();
+    rec->studio = std::move(*studio);
+    rec->rig_yaml = *SerializeRig(rec->studio->rig(), ".yaml");
+    const int views = rec->studio->num_views();
+    auto encode = [&](const cv::Mat& img) {
+      std::vector<uint8_t> jpg;
+      EXPECT_TRUE(EncodeJpeg(img, scene->jpeg_quality, &jpg).ok());
+      return std::string(jpg.begin(), jpg.end());
+    };
+    rec->background.assign(scene->num_background_frames, std::vector<std::string>(views));
+    for (int k = 0; k < scene->num_background_frames; ++k) {
+      tbb::parallel_for(0, views, [&](int v) {
+        cv::Mat img;
+        rec->studio->RenderBackground(k, v, &img);
+        rec->background[k][v] = encode(img);
+      });
+    }
+    rec->frames.assign(kFrames, std::vector<std::string>(views));
+    for (int f = 0; f < kFrames; ++f) {
+      rec->truth.push_back(rec->studio->Truth(f));
+      rec->timestamps.push_back(rec->truth.back().timestamp_us);
+      tbb::parallel_for(0, views, [&](int v) {
+        cv::Mat img;
+        rec->studio->RenderView(rec->truth.back(), v, &img, nullptr);
+        rec->frames[f][v] = encode(img);
+      });
+    }
+    return rec;
+  }();
+  return *r;
+}
+
+pb::FrameSet FrameSetOf(const Recording& r, int f) {
+  pb::FrameSet fs;
+  fs.set_frame(f);
+  fs.set_timestamp_us(r.timestamps[f]);
+  for (const std::string& j : r.frames[f]) fs.add_views()->set_jpeg(j);
+  return fs;
+}
+
+std::vector<pb::FrameSet> BackgroundOf(const Recording& r) {
+  std::vector<pb::FrameSet> out;
+  for (size_t k = 0; k < r.background.size(); ++k) {
+    pb::FrameSet fs;
+    fs.set_frame(static_cast<int64_t>(k));
+    for (const std::string& j : r.background[k]) fs.add_views()->set_jpeg(j);
+    out.push_back(std::move(fs));
+  }
+  return out;
+}
+
+class TempDir {
+ public:
+  TempDir() {
+    path_ = fs::temp_directory_path() /
+            ("voxcap_server_" + std::to_string(::getpid()) + "_" +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  fs::path path_;
+};
+
+std::unique_ptr<VoxcapClient> Connect(const ServerProcess& s, const std::string& token = "") {
+  ClientOptions o;
+  o.server = s.address();
+  o.token = token;
+  auto c = VoxcapClient::Connect(o);
+  EXPECT_TRUE(c.ok()) << c.status().ToString();
+  return c.ok() ? std::move(*c) : nullptr;
+}
+
+int64_t NewSession(VoxcapClient& c, const Recording& r, bool background = true) {
+  pb::CreateSessionRequest req;
+  req.set_name("test");
+  req.set_rig(r.rig_yaml);
+  auto s = c.CreateSession(req);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  if (!s.ok()) return 0;
+  if (background) {
+    auto b = c.UploadBackground(s->id(), BackgroundOf(r));
+    EXPECT_TRUE(b.ok()) << b.status().ToString();
+  }
+  return s->id();
+}
+
+// Direct read of the database file (read-only), as an operator would.
+struct Db {
+  sqlite3* db = nullptr;
+  explicit Db(const std::string& path) {
+    EXPECT_EQ(sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  }
+  ~Db() { sqlite3_close(db); }
+  std::string Text(const std::string& sql) {
+    sqlite3_stmt* st = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+    std::string out;
+    if (sqlite3_step(st) == SQLITE_ROW) {
+      const unsigned char* t = sqlite3_column_text(st, 0);
+      out = t ? reinterpret_cast<const char*>(t) : "";
+    }
+    sqlite3_finalize(st);
+    return out;
+  }
+  int64_t Int(const std::string& sql) { return std::stoll(Text(sql)); }
+};
+
+float MaxJointDiff(const pb::Person& a, const pb::Person& b) {
+  if (a.joints_size() != b.joints_size()) return 1e9f;
+  float d = 0;
+  for (int k = 0; k < a.joints_size(); ++k) d = std::max(d, std::abs(a.joints(k) - b.joints(k)));
+  return d;
+}
+
+// ---------------------------------------------------------------- the main path
+
+TEST(Server, StreamedResultsEqualTheInProcessPipelineAndAreStored) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto client = Connect(server);
+  ASSERT_TRUE(client);
+  const int64_t id = NewSession(*client, rec);
+  ASSERT_GT(id, 0);
+
+  // A live subscriber on a connection of its own.
+  auto watcher = Connect(server);
+  std::vector<pb::FrameResult> live;
+  std::thread subscriber([&] {
+    auto ctx = watcher->Context();
+    pb::SubscribeRequest req;
+    req.set_session_id(id);
+    auto reader = watcher->stub().Subscribe(ctx.get(), req);
+    pb::FrameResult r;
+    while (reader->Read(&r)) live.push_back(r);
+    EXPECT_TRUE(reader->Finish().ok());
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the subscription is in place
+
+  std::vector<pb::FrameResult> results;
+  int next = 0;
+  auto stats = client->Stream(
+      id, [&](pb::FrameSet* fs) {
+        if (next >= kFrames) return false;
+        *fs = FrameSetOf(rec, next++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(stats.ok()) << stats.status().ToString();
+  ASSERT_EQ(results.size(), static_cast<size_t>(kFrames));
+  EXPECT_EQ(stats->errors, 0);
+
+  // The in-process pipeline on the same bytes.
+  auto cb = Codebook::Load(CodebookPath());
+  ASSERT_TRUE(cb.ok());
+  auto pipe = CapturePipeline::Create(rec.studio->rig(), {}, std::shared_ptr<const Codebook>(std::move(*cb)));
+  ASSERT_TRUE(pipe.ok());
+  const int views = rec.studio->num_views();
+  std::vector<std::vector<cv::Mat>> bg(views);
+  for (const auto& frame : rec.background) {
+    for (int v = 0; v < views; ++v) {
+      bg[v].push_back(*DecodeJpeg(reinterpret_cast<const uint8_t*>(frame[v].data()), frame[v].size()));
+    }
+  }
+  ASSERT_TRUE((*pipe)->SetBackground(bg).ok());
+  int people_with_joints = 0, compared = 0;
+  double err_sum = 0;
+  int err_n = 0;
+  std::vector<std::string> events_in_results;
+  for (int f = 0; f < kFrames; ++f) {
+    std::vector<cv::Mat> images(views);
+    for (int v = 0; v < views; ++v) {
+      images[v] = *DecodeJpeg(reinterpret_cast<const uint8_t*>(rec.frames[f][v].data()), rec.frames[f][v].size());
+    }
+    FrameOutput out;
+    ASSERT_TRUE((*pipe)->Process(images, f, rec.timestamps[f], &out).ok());
+    const pb::FrameResult& r = results[f];
+    ASSERT_EQ(r.frame(), f);
+    ASSERT_EQ(r.timestamp_us(), rec.timestamps[f]);
+    EXPECT_FALSE(r.has_error()) << r.error().message();
+    EXPECT_EQ(r.occupied_voxels(), static_cast<int>(out.hull.voxels.size())) << "frame " << f;
+    ASSERT_EQ(r.people_size(), static_cast<int>(out.labels.tracks.size())) << "frame " << f;
+    for (int p = 0; p < r.people_size(); ++p) {
+      const pb::Person& got = r.people(p);
+      EXPECT_EQ(got.id(), out.labels.tracks[p].id);
+      EXPECT_EQ(got.voxels(), out.labels.tracks[p].voxels);
+      const PersonPose* want = nullptr;
+      for (const PersonPose& pp : out.poses) {
+        if (pp.track == got.id()) want = &pp;
+      }
+      ASSERT_EQ(want != nullptr, got.joints_size() > 0) << "frame " << f << " person " << got.id();
+      if (!want) continue;
+      ++people_with_joints;
+      ASSERT_EQ(got.joints_size(), 3 * kNumJoints);
+      for (int j = 0; j < kNumJoints; ++j) {
+        for (int k = 0; k < 3; ++k) {
+          ASSERT_NEAR(got.joints(3 * j + k), want->joints[j][k], 1e-5) << "frame " << f << " joint " << j;
+        }
+      }
+      ++compared;
+      // Against the studio's truth: the nearest true person by pelvis.
+      double best = 1e9;
+      const PersonTruth* match = nullptr;
+      for (const PersonTruth& t : rec.truth[f].people) {
+        const double d = (t.points[kPelvis].cast<float>() - want->joints[kPelvis]).norm();
+        if (d < best) best = d, match = &t;
+      }
+      if (match && f >= 30) {
+        for (int j = 0; j < kNumJoints; ++j) {
+          err_sum += (match->points[j].cast<float>() - want->joints[j]).norm();
+          ++err_n;
+        }
+      }
+    }
+    ASSERT_EQ(r.events_size(), static_cast<int>(out.labels.events.size()));
+    for (const pb::Event& e : r.events()) events_in_results.push_back(e.kind() + "/" + std::to_string(e.track()));
+  }
+  EXPECT_GT(compared, kFrames);  // two people through most of the clip
+  ASSERT_GT(err_n, 0);
+  const double mpjpe_mm = 1000 * err_sum / err_n;
+  std::printf("server results: %d poses, MPJPE against the studio truth %.1f mm\n", people_with_joints, mpjpe_mm);
+  EXPECT_LT(mpjpe_mm, 60.0) << "skeletons through the server match the truth";
+
+  // Close: the subscriber's stream ends, having seen every result.
+  auto closed = client->CloseSession(id);
+  ASSERT_TRUE(closed.ok()) << closed.status().ToString();
+  EXPECT_EQ(closed->state(), pb::SESSION_CLOSED);
+  EXPECT_EQ(closed->frames_stored(), kFrames);
+  subscriber.join();
+  ASSERT_EQ(live.size(), results.size()) << "the subscriber saw every result";
+  for (size_t i = 0; i < live.size(); ++i) {
+    EXPECT_EQ(live[i].frame(), results[i].frame());
+    EXPECT_EQ(live[i].people_size(), results[i].people_size());
+    EXPECT_EQ(live[i].skipped_for_subscriber(), 0);
+  }
+
+  // The queries return what was streamed.
+  auto tracks = client->Tracks(id);
+  ASSERT_TRUE(tracks.ok());
+  std::map<int, std::vector<std::pair<int64_t, const pb::Person*>>> by_track;
+  for (const pb::FrameResult& r : results) {
+    for (const pb::Person& p : r.people()) {
+      if (p.joints_size()) by_track[p.id()].push_back({r.frame(), &p});
+    }
+  }
+  ASSERT_EQ(tracks->size(), by_track.size());
+  for (const pb::Track& t : *tracks) {
+    const auto& want = by_track[t.id()];
+    ASSERT_FALSE(want.empty());
+    EXPECT_EQ(t.frames(), static_cast<int64_t>(want.size()));
+    EXPECT_EQ(t.first_frame(), want.front().first);
+    EXPECT_EQ(t.last_frame(), want.back().first);
+    auto poses = client->Poses(id, t.id(), 0, 0, 37);  // small pages: paging is exercised
+    ASSERT_TRUE(poses.ok()) << poses.status().ToString();
+    ASSERT_EQ(poses->size(), want.size());
+    for (size_t i = 0; i < want.size(); ++i) {
+      const pb::StoredPose& sp = (*poses)[i];
+      EXPECT_EQ(sp.frame(), want[i].first);
+      ASSERT_EQ(sp.joints_size(), want[i].second->joints_size());
+      for (int k = 0; k < sp.joints_size(); ++k) ASSERT_EQ(sp.joints(k), want[i].second->joints(k));
+      for (int k = 0; k < sp.confidence_size(); ++k) ASSERT_EQ(sp.confidence(k), want[i].second->confidence(k));
+    }
+    // A time window.
+    const int64_t from = rec.timestamps[50], to = rec.timestamps[59];
+    auto window = client->Poses(id, t.id(), from, to);
+    ASSERT_TRUE(window.ok());
+    for (const pb::StoredPose& sp : *window) {
+      EXPECT_GE(sp.timestamp_us(), from);
+      EXPECT_LE(sp.timestamp_us(), to);
+    }
+  }
+  auto events = client->Events(id);
+  ASSERT_TRUE(events.ok());
+  std::vector<std::string> stored_events;
+  for (const pb::Event& e : *events) stored_events.push_back(e.kind() + "/" + std::to_string(e.track()));
+  std::sort(stored_events.begin(), stored_events.end());
+  std::sort(events_in_results.begin(), events_in_results.end());
+  EXPECT_EQ(stored_events, events_in_results);
+  auto presence = client->Presence(id, 0, 5);
+  ASSERT_TRUE(presence.ok());
+  EXPECT_GE(presence->size(), by_track.size());
+
+  // Exports: CSV has one row per stored pose.
+  std::ostringstream csv;
+  ASSERT_TRUE(client->Export(id, 0, pb::EXPORT_CSV, csv).ok());
+  const std::string text = csv.str();
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), people_with_joints + 1);
+
+  // The file itself.
+  Db db(dir / "voxcap.db");
+  EXPECT_EQ(db.Text("PRAGMA integrity_check"), "ok");
+  EXPECT_EQ(db.Int("SELECT count(*) FROM poses WHERE session = " + std::to_string(id)), people_with_joints);
+  EXPECT_EQ(db.Int("SELECT count(*) FROM frames WHERE session = " + std::to_string(id)), kFrames);
+  EXPECT_EQ(server.Kill(SIGTERM), 0) << "graceful shutdown exits 0";
+}
+
+// ---------------------------------------------------------------- bad input
+
+grpc::StatusCode CodeOf(const Status& s) { return static_cast<grpc::StatusCode>(s.code()); }
+
+TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath(),
+                            "--max-message-bytes", "2000000"})
+                  .ok());
+  auto c = Connect(server);
+  ASSERT_TRUE(c);
+
+  // Malformed rigs and volumes.
+  pb::CreateSessionRequest bad;
+  bad.set_rig("cameras: [ {name: x");
+  auto s = c->CreateSession(bad);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(CodeOf(s.status()), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.status().message().find("rig"), std::string::npos) << s.status().message();
+  bad.set_rig(rec.rig_yaml);
+  bad.mutable_volume()->add_min_corner(0);  // one number, not three
+  s = c->CreateSession(bad);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(CodeOf(s.status()), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.status().message().find("volume.min_corner"), std::string::npos) << s.status().message();
+  auto none = c->ListSessions();
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty()) << "a refused session leaves no trace";
+
+  // Unknown sessions.
+  EXPECT_EQ(CodeOf(c->GetSession(999).status()), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(CodeOf(c->Tracks(999).status()), grpc::StatusCode::NOT_FOUND);
+  {
+    auto st = c->Stream(999, [n = 0](pb::FrameSet* fs) mutable { fs->set_frame(n); return n++ < 1; },
+                        nullptr, {});
+    ASSERT_FALSE(st.ok());
+    EXPECT_EQ(CodeOf(st.status()), grpc::StatusCode::NOT_FOUND);
+  }
+
+  const int64_t id = NewSession(*c, rec);
+  ASSERT_GT(id, 0);
+  // A background with the wrong view count is refused as a whole.
+  {
+    std::vector<pb::FrameSet> bg = BackgroundOf(rec);
+    bg[1].mutable_views()->RemoveLast();
+    auto b = c->UploadBackground(id, bg);
+    ASSERT_FALSE(b.ok());
+    EXPECT_EQ(CodeOf(b.status()), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+
+  // One stream of frame sets, most of them bad: each gets an error result,
+  // the good ones between them get skeletons.
+  std::vector<pb::FrameSet> sets;
+  sets.push_back(FrameSetOf(rec, 40));  // good
+  pb::FrameSet fewer = FrameSetOf(rec, 41);
+  fewer.mutable_views()->RemoveLast();
+  sets.push_back(fewer);
+  pb::FrameSet corrupt = FrameSetOf(rec, 42);
+  corrupt.mutable_views(3)->set_jpeg(std::string(5000, '\x17'));
+  sets.push_back(corrupt);
+  pb::FrameSet big = FrameSetOf(rec, 43);
+  {
+    std::vector<uint8_t> jpg;
+    ASSERT_TRUE(EncodeJpeg(cv::Mat(960, 1280, CV_8UC3, cv::Scalar(90, 90, 90)), 50, &jpg).ok());
+    big.mutable_views(0)->set_jpeg(jpg.data(), jpg.size());
+  }
+  sets.push_back(big);
+  pb::FrameSet raw = FrameSetOf(rec, 44);
+  raw.mutable_views(2)->mutable_raw()->set_width(640);
+  raw.mutable_views(2)->mutable_raw()->set_height(480);
+  raw.mutable_views(2)->mutable_raw()->set_format(pb::PIXEL_BGR8);
+  raw.mutable_views(2)->mutable_raw()->set_data(std::string(100, '\0'));
+  sets.push_back(raw);
+  pb::FrameSet backwards = FrameSetOf(rec, 30);  // frame index goes back
+  sets.push_back(backwards);
+  for (int f = 45; f < 50; ++f) sets.push_back(FrameSetOf(rec, f));  // good again
+  size_t next = 0;
+  std::vector<pb::FrameResult> results;
+  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
+        if (next >= sets.size()) return false;
+        *fs = sets[next++];
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_EQ(results.size(), sets.size());
+  auto expect_error = [&](size_t i, const std::string& words) {
+    ASSERT_TRUE(results[i].has_error()) << "result " << i;
+    EXPECT_EQ(results[i].error().code(), 3) << results[i].error().message();
+    EXPECT_NE(results[i].error().message().find(words), std::string::npos) << results[i].error().message();
+  };
+  EXPECT_FALSE(results[0].has_error()) << results[0].error().message();
+  expect_error(1, "7 views, the rig has 8 cameras");
+  expect_error(2, "view 3");
+  expect_error(3, "image is 1280x960, the camera is 640x480");
+  expect_error(4, "needs 921600 bytes, got 100");
+  expect_error(5, "frame indices must increase");
+  for (size_t i = 6; i < results.size(); ++i) {
+    EXPECT_FALSE(results[i].has_error()) << i << ": " << results[i].error().message();
+  }
+  EXPECT_EQ(results.back().people_size(), 2) << "the session goes on after bad input";
+  EXPECT_GT(results.back().people(0).joints_size(), 0);
+
+  // An oversized message ends that stream (RESOURCE_EXHAUSTED) ...
+  {
+    pb::FrameSet huge = FrameSetOf(rec, 60);
+    huge.mutable_views(0)->set_jpeg(std::string(3 << 20, 'x'));
+    bool sent = false;
+    auto big_stream = c->Stream(id, [&](pb::FrameSet* fs) {
+          if (sent) return false;
+          *fs = huge;
+          sent = true;
+          return true;
+        },
+        nullptr, {});
+    ASSERT_FALSE(big_stream.ok());
+    EXPECT_EQ(CodeOf(big_stream.status()), grpc::StatusCode::RESOURCE_EXHAUSTED) << big_stream.status().message();
+  }
+  // ... and the session takes the next stream.
+  {
+    int f = 61;
+    std::vector<pb::FrameResult> more;
+    auto again = c->Stream(id, [&](pb::FrameSet* fs) {
+          if (f >= 64) return false;
+          *fs = FrameSetOf(rec, f++);
+          return true;
+        },
+        [&](const pb::FrameResult& r, double) { more.push_back(r); }, {});
+    ASSERT_TRUE(again.ok()) << again.status().ToString();
+    ASSERT_EQ(more.size(), 3u);
+    for (const auto& r : more) EXPECT_FALSE(r.has_error()) << r.error().message();
+  }
+  // Queries with bad arguments.
+  {
+    auto ctx = c->Context();
+    pb::GetPosesRequest r;
+    r.set_session_id(id);
+    r.set_track(1);
+    r.set_page_token("not-a-token");
+    pb::GetPosesResponse resp;
+    EXPECT_EQ(c->stub().GetPoses(ctx.get(), r, &resp).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  std::ostringstream sink;
+  auto trc = c->Export(id, 0, pb::EXPORT_TRC, sink);
+  ASSERT_FALSE(trc.ok());
+  EXPECT_EQ(CodeOf(trc.status()), grpc::StatusCode::INVALID_ARGUMENT);
+  auto info = c->GetSession(id);
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->frames_failed(), 5);
+  EXPECT_EQ(info->state(), pb::SESSION_OPEN);
+}
+
+// ---------------------------------------------------------------- tokens
+
+TEST(Server, ATokenIsRequiredWhenSetAndRemoteListeningNeedsOne) {
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", "", "--token", "s3cret"}).ok());
+  auto anonymous = Connect(server);
+  auto r = anonymous->ListSessions();
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(CodeOf(r.status()), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_NE(r.status().message().find("authorization: Bearer"), std::string::npos);
+  auto wrong = Connect(server, "guess");
+  r = wrong->ListSessions();
+  EXPECT_EQ(CodeOf(r.status()), grpc::StatusCode::UNAUTHENTICATED);
+  auto right = Connect(server, "s3cret");
+  EXPECT_TRUE(right->ListSessions().ok());
+
+  int code = 0;
+  const std::string out = ServerProcess::RunToExit(
+      {"--grpc", "0.0.0.0:0", "--http", "", "--db", dir / "remote.db", "--codebook", ""}, &code);
+  EXPECT_EQ(code, 1);
+  EXPECT_NE(out.find("without an API token"), std::string::npos) << out;
+}
+
+// ---------------------------------------------------------------- faults
+
+// A client killed mid-stream (the voxcap CLI, SIGKILL): every frame set the
+// server took is processed and stored, and the session takes the next client.
+TEST(Server, AClientKilledMidStreamLeavesTheSessionConsistent) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  // The recording as a dataset directory, for the command-line client.
+  {
+    StatusOr<SceneSpec> scene = LoadScene(std::string(VOXCAP_SOURCE_DIR) + "/scenes/two_people.yaml");
+    ASSERT_TRUE(scene.ok());
+    scene->num_frames = 120;
+    scene->num_background_frames = 12;
+    auto studio = Studio::Create(*scene);
+    ASSERT_TRUE(studio.ok());
+    WriteOptions wo;
+    wo.write_masks = false;
+    wo.write_voxels = false;
+    ASSERT_TRUE(WriteStudioDataset(**studio, dir / "dataset", wo).ok());
+  }
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto c = Connect(server);
+  const int64_t id = NewSession(*c, rec);
+  ASSERT_GT(id, 0);
+  const std::string cmd = std::string(VOXCAP_CLIENT_BINARY) + " --server " + server.address() +
+                          " upload " + (dir / "dataset") + " --session " + std::to_string(id) +
+                          " --pace capture --quiet > /dev/null 2>&1 & echo $!";
+  FILE* p = popen(cmd.c_str(), "r");
+  ASSERT_TRUE(p);
+  int pid = 0;
+  ASSERT_EQ(fscanf(p, "%d", &pid), 1);
+  pclose(p);
+  std::this_thread::sleep_for(std::chrono::milliseconds(2000));  // ~60 frames at capture pace
+  ASSERT_EQ(kill(pid, SIGKILL), 0);
+  // The server finishes what it took, and stores all of it.
+  pb::Session info;
+  for (int i = 0; i < 100; ++i) {
+    auto s = c->GetSession(id);
+    ASSERT_TRUE(s.ok());
+    info = *s;
+    if (info.frames_processed() == info.frames_received() && info.frames_stored() == info.frames_processed() &&
+        info.queue_depth() == 0) {
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_GT(info.frames_received(), 20);
+  EXPECT_LT(info.frames_received(), 120) << "the client was killed before the end";
+  EXPECT_EQ(info.frames_processed(), info.frames_received());
+  EXPECT_EQ(info.frames_stored(), info.frames_received());
+  EXPECT_EQ(info.state(), pb::SESSION_OPEN);
+  {
+    Db db(dir / "voxcap.db");
+    EXPECT_EQ(db.Text("PRAGMA integrity_check"), "ok");
+  }
+  // The next client goes on where the dead one stopped.
+  int f = static_cast<int>(info.frames_received()) + 5;
+  const int end = f + 5;
+  std::vector<pb::FrameResult> more;
+  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
+        if (f >= end) return false;
+        *fs = FrameSetOf(rec, f++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { more.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_EQ(more.size(), 5u);
+  for (const auto& r : more) EXPECT_FALSE(r.has_error()) << r.error().message();
+  auto closed = c->CloseSession(id);
+  ASSERT_TRUE(closed.ok());
+  EXPECT_EQ(closed->frames_stored(), info.frames_received() + 5);
+}
+
+// The server killed with SIGKILL mid-stream: after a restart every frame
+// whose result reached the client is in the database, and the file is sound.
+TEST(Server, AfterSigkillEveryAnsweredFrameIsStored) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  auto server = std::make_unique<ServerProcess>();
+  // Long batches: a reply sent before its batch is committed would show up
+  // here as an answered frame missing from the file.
+  ASSERT_TRUE(server->Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath(), "--batch-ms",
+                             "300", "--batch-frames", "1000"})
+                  .ok());
+  auto c = Connect(*server);
+  const int64_t id = NewSession(*c, rec);
+  ASSERT_GT(id, 0);
+  std::vector<pb::FrameResult> answered;
+  int next = 0;
+  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
+        if (next >= kFrames) return false;
+        *fs = FrameSetOf(rec, next++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) {
+        answered.push_back(r);
+        if (answered.size() == 50) server->Kill(SIGKILL);
+      },
+      {});
+  ASSERT_FALSE(st.ok()) << "the stream broke with the server";
+  EXPECT_EQ(CodeOf(st.status()), grpc::StatusCode::UNAVAILABLE) << st.status().ToString();
+  ASSERT_GE(answered.size(), 50u);
+
+  ServerProcess restarted;
+  ASSERT_TRUE(restarted.Start({"--db", dir / "voxcap.db", "--codebook", ""}).ok());
+  auto c2 = Connect(restarted);
+  auto info = c2->GetSession(id);
+  ASSERT_TRUE(info.ok()) << info.status().ToString();
+  EXPECT_EQ(info->state(), pb::SESSION_INTERRUPTED);
+  EXPECT_GE(info->frames_stored(), static_cast<int64_t>(answered.size()));
+  {
+    Db db(dir / "voxcap.db");
+    EXPECT_EQ(db.Text("PRAGMA integrity_check"), "ok");
+    for (const pb::FrameResult& r : answered) {
+      int with_joints = 0;
+      for (const pb::Person& p : r.people()) with_joints += p.joints_size() > 0;
+      const std::string where = " WHERE session = " + std::to_string(id) + " AND frame = " + std::to_string(r.frame());
+      ASSERT_EQ(db.Int("SELECT count(*) FROM frames" + where), 1) << "frame " << r.frame() << " was answered";
+      ASSERT_EQ(db.Int("SELECT count(*) FROM poses" + where), with_joints) << "frame " << r.frame();
+    }
+  }
+  // History stays readable; capture on it does not.
+  EXPECT_TRUE(c2->Tracks(id).ok());
+  auto stream = c2->Stream(id, [n = 0](pb::FrameSet* fs) mutable { fs->set_frame(1000); return n++ < 1; },
+                           nullptr, {});
+  ASSERT_FALSE(stream.ok());
+  EXPECT_EQ(CodeOf(stream.status()), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(stream.status().message().find("interrupted"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace voxcap
