@@ -1,8 +1,16 @@
+# The OpenAPI document is compiled in, so /openapi.json needs no files.
+set(VOXCAP_OPENAPI_FILE ${PROJECT_SOURCE_DIR}/proto/openapi.json)
+file(READ ${VOXCAP_OPENAPI_FILE} VOXCAP_OPENAPI_JSON)
+configure_file(openapi.cc.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${VOXCAP_OPENAPI_FILE})
+
 voxcap_add_library(NAME voxcap_server
-  SRCS convert.cc metrics.cc session.cc session_manager.cc grpc_service.cc server.cc
+  SRCS convert.cc metrics.cc session.cc session_manager.cc grpc_service.cc http_server.cc server.cc
+       ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc
   DEPS voxcap_pipeline voxcap_codec voxcap_storage voxcap_proto TBB::tbb gRPC::grpc++
-  PRIVATE_DEPS gRPC::grpc++_reflection nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS gRPC::grpc++_reflection nlohmann_json::nlohmann_json Boost::headers)
 voxcap_add_executable(NAME voxcap-server SRCS main.cc DEPS voxcap_server CLI11::CLI11)
 target_compile_definitions(voxcap-server PRIVATE
-  VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
+  VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb"
+  VOXCAP_DEFAULT_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")
 add_dependencies(voxcap-server default_codebook)

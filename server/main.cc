@@ -10,6 +10,7 @@
 int main(int argc, char** argv) {
   voxcap::ServerOptions o;
   o.codebook_path = VOXCAP_DEFAULT_CODEBOOK;
+  o.web_root = VOXCAP_DEFAULT_WEB_ROOT;
   CLI::App app{"voxcap-server: markerless multi-person 3D pose capture over gRPC and HTTP"};
   app.add_option("--grpc", o.grpc_address, "gRPC listen address (host:port; port 0 = any free port)")
       ->capture_default_str();
@@ -18,7 +19,8 @@ int main(int argc, char** argv) {
   app.add_option("--db", o.db_path, "SQLite database file")->capture_default_str();
   app.add_option("--codebook", o.codebook_path, "pose codebook (empty = no skeletons)")
       ->capture_default_str();
-  app.add_option("--web-root", o.web_root, "directory of static files served at /");
+  app.add_option("--web-root", o.web_root, "directory of static files served at / (empty = none)")
+      ->capture_default_str();
   app.add_option("--token", o.token, "API token every call must carry (or set VOXCAP_TOKEN)");
   app.add_flag("--allow-insecure-remote", o.allow_insecure_remote,
                "allow a non-loopback address without a token");

@@ -37,4 +37,68 @@ void LatencyHistogram::Render(const std::string& name, const std::string& labels
   *out += line;
 }
 
+std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& sessions) {
+  std::string out;
+  auto counter = [&](const char* name, const char* help, const std::atomic<uint64_t>& v) {
+    out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " counter\n" + name + " " +
+           std::to_string(v.load(std::memory_order_relaxed)) + "\n";
+  };
+  counter("voxcap_frames_received_total", "Frame sets accepted from clients.", m.frames_received);
+  counter("voxcap_frames_processed_total", "Frame sets through the pipeline (with or without error).",
+          m.frames_processed);
+  counter("voxcap_frames_failed_total", "Frame sets refused (bad input), each answered with an error.",
+          m.frames_failed);
+  counter("voxcap_frames_dropped_total", "Frame sets dropped by drop-oldest sessions.", m.frames_dropped);
+  counter("voxcap_frames_stored_total", "Frame results committed to storage.", m.frames_stored);
+  counter("voxcap_poses_stored_total", "Skeletons committed to storage.", m.poses_stored);
+  counter("voxcap_store_errors_total", "Results that could not be stored.", m.store_errors);
+  counter("voxcap_sessions_created_total", "Sessions created.", m.sessions_created);
+  counter("voxcap_requests_refused_total", "Calls refused for a bad token or a limit.", m.requests_refused);
+  counter("voxcap_http_requests_total", "HTTP requests served.", m.http_requests);
+  out += "# HELP voxcap_stage_latency_seconds Per-stage time of each frame set.\n"
+         "# TYPE voxcap_stage_latency_seconds histogram\n";
+  const std::pair<const char*, const LatencyHistogram*> stages[] = {
+      {"queue", &m.queue}, {"decode", &m.decode}, {"segment", &m.segment}, {"carve", &m.carve},
+      {"label", &m.label}, {"pose", &m.pose},     {"total", &m.total}};
+  for (const auto& [name, h] : stages) {
+    h->Render("voxcap_stage_latency_seconds", std::string("stage=\"") + name + "\"", &out);
+  }
+  double fps = 0;
+  out += "# HELP voxcap_sessions_open Open sessions.\n# TYPE voxcap_sessions_open gauge\n";
+  out += "voxcap_sessions_open " + std::to_string(sessions.size()) + "\n";
+  char line[160];
+  out += "# HELP voxcap_session_queue_depth Frame sets waiting before stage 1.\n"
+         "# TYPE voxcap_session_queue_depth gauge\n";
+  for (const SessionGauge& s : sessions) {
+    std::snprintf(line, sizeof line, "voxcap_session_queue_depth{session=\"%lld\"} %d\n",
+                  static_cast<long long>(s.id), s.queue_depth);  // NOLINT(runtime/int)
+    out += line;
+  }
+  out += "# HELP voxcap_session_in_flight Frame sets inside the pipeline stages.\n"
+         "# TYPE voxcap_session_in_flight gauge\n";
+  for (const SessionGauge& s : sessions) {
+    std::snprintf(line, sizeof line, "voxcap_session_in_flight{session=\"%lld\"} %d\n",
+                  static_cast<long long>(s.id), s.in_flight);  // NOLINT(runtime/int)
+    out += line;
+  }
+  out += "# HELP voxcap_session_fps Results per second over the session's last frames.\n"
+         "# TYPE voxcap_session_fps gauge\n";
+  for (const SessionGauge& s : sessions) {
+    std::snprintf(line, sizeof line, "voxcap_session_fps{session=\"%lld\"} %.2f\n",
+                  static_cast<long long>(s.id), s.fps);  // NOLINT(runtime/int)
+    out += line;
+    fps += s.fps;
+  }
+  out += "# HELP voxcap_session_subscribers Live subscribers.\n# TYPE voxcap_session_subscribers gauge\n";
+  for (const SessionGauge& s : sessions) {
+    std::snprintf(line, sizeof line, "voxcap_session_subscribers{session=\"%lld\"} %d\n",
+                  static_cast<long long>(s.id), s.subscribers);  // NOLINT(runtime/int)
+    out += line;
+  }
+  std::snprintf(line, sizeof line,
+                "# HELP voxcap_fps Results per second, all sessions.\n# TYPE voxcap_fps gauge\nvoxcap_fps %.2f\n", fps);
+  out += line;
+  return out;
+}
+
 }  // namespace voxcap

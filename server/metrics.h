@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace voxcap {
 
@@ -38,5 +39,17 @@ struct Metrics {
   std::atomic<uint64_t> http_requests{0};
   LatencyHistogram queue, decode, segment, carve, label, pose, total;
 };
+
+// Per live session, at scrape time.
+struct SessionGauge {
+  int64_t id = 0;
+  int queue_depth = 0;  // frame sets waiting before stage 1
+  int in_flight = 0;    // frame sets inside the stages
+  double fps = 0;       // results per second over the last frames
+  int subscribers = 0;
+};
+
+// The Prometheus text exposition of `m` and the sessions.
+std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& sessions);
 
 }  // namespace voxcap

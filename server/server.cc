@@ -7,6 +7,7 @@
 #include <chrono>
 
 #include "server/grpc_service.h"
+#include "server/http_server.h"
 
 namespace voxcap {
 
@@ -29,6 +30,7 @@ struct VoxcapServer::Impl {
   std::unique_ptr<SessionManager> sessions;
   std::unique_ptr<CaptureService> service;
   std::unique_ptr<grpc::Server> grpc;
+  std::unique_ptr<HttpServer> http;
   int grpc_port = 0, http_port = 0;
   bool stopped = false;
 };
@@ -70,6 +72,20 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
     return UnavailableError("cannot listen for gRPC on " + o.grpc_address + " (address in use?)");
   }
   impl->grpc->GetHealthCheckService()->SetServingStatus(true);
+  if (!o.http_address.empty()) {
+    HttpOptions ho;
+    ho.address = o.http_address;
+    ho.web_root = o.web_root;
+    ho.token = o.token;
+    ho.max_body_bytes = static_cast<size_t>(o.max_message_bytes);
+    StatusOr<std::unique_ptr<HttpServer>> http = HttpServer::Start(ho, impl->sessions.get());
+    if (!http.ok()) {
+      impl->grpc->Shutdown();
+      return http.status();
+    }
+    impl->http = std::move(*http);
+    impl->http_port = impl->http->port();
+  }
   return std::unique_ptr<VoxcapServer>(new VoxcapServer(std::move(impl)));
 }
 
@@ -83,6 +99,7 @@ void VoxcapServer::Shutdown() {
   // 1. Stop accepting: new calls are refused; open streams get the grace
   //    period to finish, then are cancelled.
   impl_->grpc->GetHealthCheckService()->SetServingStatus(false);
+  if (impl_->http) impl_->http->Shutdown();
   impl_->grpc->Shutdown(std::chrono::system_clock::now() +
                         std::chrono::milliseconds(impl_->options.grpc_shutdown_grace_ms));
   // 2. Drain every session and 3. commit what is queued.

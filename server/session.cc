@@ -71,19 +71,31 @@ int64_t ResultQueue::owed() const {
 }
 
 void Subscription::Push(const ResultPtr& r) {
-  std::lock_guard<std::mutex> l(mu_);
-  if (closed_) return;
-  if (static_cast<int>(buf_.size()) >= capacity_) {
-    buf_.pop_front();
-    ++skipped_;
+  std::function<void()> notify;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    if (closed_) return;
+    if (static_cast<int>(buf_.size()) >= capacity_) {
+      buf_.pop_front();
+      ++skipped_;
+    }
+    buf_.push_back(r);
+    cv_.notify_all();
+    notify = notify_;
   }
-  buf_.push_back(r);
-  cv_.notify_all();
+  if (notify) notify();
+}
+
+void Subscription::SetNotify(std::function<void()> notify) {
+  std::lock_guard<std::mutex> l(mu_);
+  notify_ = std::move(notify);
 }
 
 bool Subscription::Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout) {
   std::unique_lock<std::mutex> l(mu_);
-  if (!cv_.wait_for(l, timeout, [&] { return closed_ || !buf_.empty(); })) return false;
+  if (timeout.count() > 0 && !cv_.wait_for(l, timeout, [&] { return closed_ || !buf_.empty(); })) {
+    return false;
+  }
   if (buf_.empty()) return false;
   *r = std::move(buf_.front());
   buf_.pop_front();
@@ -92,9 +104,15 @@ bool Subscription::Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds
 }
 
 void Subscription::Close() {
-  std::lock_guard<std::mutex> l(mu_);
-  closed_ = true;
-  cv_.notify_all();
+  std::function<void()> notify;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    closed_ = true;
+    cv_.notify_all();
+    notify = std::move(notify_);
+    notify_ = nullptr;
+  }
+  if (notify) notify();
 }
 
 bool Subscription::closed() const {
@@ -353,6 +371,8 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
     r->set_dropped_frames(dropped_);
     subs = subscribers_;
     ++unstored_;
+    finished_at_.push_back(now);
+    if (finished_at_.size() > 32) finished_at_.pop_front();
   }
   Metrics& m = *metrics_;
   m.frames_processed.fetch_add(1, std::memory_order_relaxed);
@@ -511,6 +531,18 @@ void LiveSession::FillInfo(pb::Session* out) const {
 int LiveSession::queue_depth() const {
   std::lock_guard<std::mutex> l(mu_);
   return static_cast<int>(pending_.size());
+}
+
+double LiveSession::fps() const {
+  std::lock_guard<std::mutex> l(mu_);
+  if (finished_at_.size() < 2 || Clock::now() - finished_at_.back() > std::chrono::seconds(2)) return 0;
+  const double s = std::chrono::duration<double>(finished_at_.back() - finished_at_.front()).count();
+  return s > 0 ? (finished_at_.size() - 1) / s : 0;
+}
+
+int LiveSession::subscribers() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return static_cast<int>(subscribers_.size());
 }
 
 int LiveSession::in_flight() const {

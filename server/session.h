@@ -19,6 +19,7 @@
 #include <climits>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -77,9 +78,13 @@ class Subscription {
   bool Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout);
   void Close();
   bool closed() const;
+  // Called (outside the lock, on the pushing thread) after each Push and on
+  // Close: lets an event-driven writer (the WebSocket) wake up.
+  void SetNotify(std::function<void()> notify);
 
  private:
   const int capacity_;
+  std::function<void()> notify_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::deque<ResultPtr> buf_;
@@ -122,6 +127,9 @@ class LiveSession {
   void FillInfo(pb::Session* out) const;
   int queue_depth() const;
   int in_flight() const;
+  // Results per second over the last (up to 32) results; 0 when idle for 2 s.
+  double fps() const;
+  int subscribers() const;
 
  public:
   struct Job;  // one frame set on its way through the stages
@@ -160,6 +168,7 @@ class LiveSession {
   int64_t received_ = 0, processed_ = 0, dropped_ = 0, failed_ = 0, stored_ = 0;
   int64_t unstored_ = 0;  // results appended, commit not yet confirmed
   std::vector<std::shared_ptr<Subscription>> subscribers_;
+  std::deque<Clock::time_point> finished_at_;  // the last results' times
 };
 
 }  // namespace voxcap

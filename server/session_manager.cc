@@ -215,10 +215,12 @@ StatusOr<pb::ListEventsResponse> SessionManager::Events(const pb::ListEventsRequ
   return out;
 }
 
-std::vector<SessionManager::LiveStats> SessionManager::Stats() const {
+std::vector<SessionGauge> SessionManager::Gauges() const {
   std::lock_guard<std::mutex> l(mu_);
-  std::vector<LiveStats> out;
-  for (const auto& [id, s] : live_) out.push_back({id, s->queue_depth(), s->in_flight()});
+  std::vector<SessionGauge> out;
+  for (const auto& [id, s] : live_) {
+    out.push_back({id, s->queue_depth(), s->in_flight(), s->fps(), s->subscribers()});
+  }
   return out;
 }
 

@@ -43,12 +43,8 @@ class SessionManager {
   StatusOr<pb::GetPresenceResponse> Presence(const pb::GetPresenceRequest& r);
   StatusOr<pb::ListEventsResponse> Events(const pb::ListEventsRequest& r);
 
-  // For /metrics: live sessions with their queue depths.
-  struct LiveStats {
-    int64_t id;
-    int queue_depth, in_flight;
-  };
-  std::vector<LiveStats> Stats() const;
+  // For /metrics: the live sessions' gauges.
+  std::vector<SessionGauge> Gauges() const;
   Store* store() const { return store_; }
   Metrics* metrics() const { return metrics_; }
   const ServerLimits& limits() const { return limits_; }
