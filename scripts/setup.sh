@@ -12,8 +12,13 @@ packages=(
   libceres-dev libhnswlib-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libboost-dev
   python3 python3-grpcio python3-protobuf   # the second, independent API client in the tests
+  chromium   # the live page's browser test (driven by playwright-core from npm)
   opencv-doc   # ships vtest.avi (PETS 2009 S2L1 View_001), a real-data test fixture
 )
+
+# Node.js and npm for the web pages' packages: Debian's, unless a Node.js
+# is already installed (its own npm included).
+if ! command -v npm >/dev/null 2>&1; then packages+=(nodejs npm); fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -4,6 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+scripts/web-setup.sh
 if [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-asan}
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}

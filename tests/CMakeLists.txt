@@ -22,3 +22,7 @@ set_tests_properties(server_test PROPERTIES TIMEOUT 900)
 add_test(NAME python_client_test
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py --build ${PROJECT_BINARY_DIR})
 set_tests_properties(python_client_test PROPERTIES TIMEOUT 600)
+# The live page in Debian's Chromium (playwright-core from web/node_modules).
+add_test(NAME web_live_page_test
+  COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/web/live_page_test.mjs --build ${PROJECT_BINARY_DIR})
+set_tests_properties(web_live_page_test PROPERTIES TIMEOUT 300)

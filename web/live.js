@@ -14,14 +14,15 @@ const hud = {
   stats: document.getElementById('stats'), people: document.getElementById('people'),
 };
 
-const renderer = new THREE.WebGLRenderer({ antialias: true });
+// preserveDrawingBuffer: the browser test reads the drawn pixels back.
+const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
 renderer.setPixelRatio(window.devicePixelRatio);
 document.getElementById('view').appendChild(renderer.domElement);
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x15181c);
 const camera = new THREE.PerspectiveCamera(50, 1, 0.05, 100);
 camera.up.set(0, 0, 1);
-camera.position.set(5.5, -6.5, 4.2);
+camera.position.set(3.4, -4.4, 2.7);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.target.set(0, 0, 0.9);
 controls.update();
