@@ -13,6 +13,7 @@
 #include <tbb/parallel_for.h>
 
 #include "client/client.h"
+#include "client/studio_source.h"
 #include "pipeline/codec/codec.h"
 #include "pipeline/pipeline.h"
 #include "pipeline/pose/joints.h"
@@ -30,75 +31,22 @@ constexpr int kFrames = 200;
 
 std::string CodebookPath() { return VOXCAP_DEFAULT_CODEBOOK; }
 
+using Recording = StudioRecording;
+
 // The two-person demo scene, 200 frames, 8 VGA cameras, rendered once and
 // kept as the JPEG files a client would send.
-struct Recording {
-  std::unique_ptr<Studio> studio;
-  std::string rig_yaml;
-  std::vector<std::vector<std::string>> background;  // [frame][view] JPEG
-  std::vector<std::vector<std::string>> frames;
-  std::vector<int64_t> timestamps;
-  std::vector<FrameTruth> truth;
-};
-
 const Recording& Studio200() {
   static Recording* r = [] {
-    auto* rec = new Recording();
-    StatusOr<SceneSpec> scene = LoadScene(std::string(VOXCAP_SOURCE_DIR) + "/scenes/two_people.yaml");
-    EXPECT_TRUE(scene.ok()) << scene.status().ToString();
-    scene->num_frames = kFrames;
-    scene->num_background_frames = 12;
-    auto studio = Studio::Create(*scene);
-    EXPECT_TRUE(studio.ok()) << studio.status().ToString();
-    rec->studio = std::move(*studio);
-    rec->rig_yaml = *SerializeRig(rec->studio->rig(), ".yaml");
-    const int views = rec->studio->num_views();
-    auto encode = [&](const cv::Mat& img) {
-      std::vector<uint8_t> jpg;
-      EXPECT_TRUE(EncodeJpeg(img, scene->jpeg_quality, &jpg).ok());
-      return std::string(jpg.begin(), jpg.end());
-    };
-    rec->background.assign(scene->num_background_frames, std::vector<std::string>(views));
-    for (int k = 0; k < scene->num_background_frames; ++k) {
-      tbb::parallel_for(0, views, [&](int v) {
-        cv::Mat img;
-        rec->studio->RenderBackground(k, v, &img);
-        rec->background[k][v] = encode(img);
-      });
-    }
-    rec->frames.assign(kFrames, std::vector<std::string>(views));
-    for (int f = 0; f < kFrames; ++f) {
-      rec->truth.push_back(rec->studio->Truth(f));
-      rec->timestamps.push_back(rec->truth.back().timestamp_us);
-      tbb::parallel_for(0, views, [&](int v) {
-        cv::Mat img;
-        rec->studio->RenderView(rec->truth.back(), v, &img, nullptr);
-        rec->frames[f][v] = encode(img);
-      });
-    }
-    return rec;
+    StatusOr<StudioRecording> rec =
+        RenderRecording(std::string(VOXCAP_SOURCE_DIR) + "/scenes/two_people.yaml", kFrames, 12);
+    EXPECT_TRUE(rec.ok()) << rec.status().ToString();
+    return new StudioRecording(std::move(*rec));
   }();
   return *r;
 }
 
-pb::FrameSet FrameSetOf(const Recording& r, int f) {
-  pb::FrameSet fs;
-  fs.set_frame(f);
-  fs.set_timestamp_us(r.timestamps[f]);
-  for (const std::string& j : r.frames[f]) fs.add_views()->set_jpeg(j);
-  return fs;
-}
-
-std::vector<pb::FrameSet> BackgroundOf(const Recording& r) {
-  std::vector<pb::FrameSet> out;
-  for (size_t k = 0; k < r.background.size(); ++k) {
-    pb::FrameSet fs;
-    fs.set_frame(static_cast<int64_t>(k));
-    for (const std::string& j : r.background[k]) fs.add_views()->set_jpeg(j);
-    out.push_back(std::move(fs));
-  }
-  return out;
-}
+pb::FrameSet FrameSetOf(const Recording& r, int f) { return r.FrameSet(f); }
+std::vector<pb::FrameSet> BackgroundOf(const Recording& r) { return r.Background(); }
 
 class TempDir {
  public:
@@ -561,7 +509,13 @@ TEST(Server, AClientKilledMidStreamLeavesTheSessionConsistent) {
   int pid = 0;
   ASSERT_EQ(fscanf(p, "%d", &pid), 1);
   pclose(p);
-  std::this_thread::sleep_for(std::chrono::milliseconds(2000));  // ~60 frames at capture pace
+  // Killed once it has sent 30 frame sets (at capture pace, about 1 s in).
+  for (int i = 0; i < 600; ++i) {
+    auto s = c->GetSession(id);
+    ASSERT_TRUE(s.ok());
+    if (s->frames_received() >= 30) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
   ASSERT_EQ(kill(pid, SIGKILL), 0);
   // The server finishes what it took, and stores all of it.
   pb::Session info;
@@ -575,7 +529,7 @@ TEST(Server, AClientKilledMidStreamLeavesTheSessionConsistent) {
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  EXPECT_GT(info.frames_received(), 20);
+  EXPECT_GE(info.frames_received(), 30);
   EXPECT_LT(info.frames_received(), 120) << "the client was killed before the end";
   EXPECT_EQ(info.frames_processed(), info.frames_received());
   EXPECT_EQ(info.frames_stored(), info.frames_received());

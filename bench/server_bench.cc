@@ -1,0 +1,209 @@
+// End-to-end benchmark of the service (docs/performance.md): the real
+// voxcap-server binary and this client on one machine over loopback gRPC,
+// the two-person studio scene, 8 VGA JPEG views per frame set.
+//
+//   build/bench/server_bench [--frames 180] [--rounds 3] [--json out.json]
+//
+// Per round (a fresh session each):
+//   max pace      frame sets sent as fast as the server takes them
+//                 (backpressure): sustained fps, upload-to-result latency;
+//   capture pace  sent at the scene's 30 fps: whether the server keeps up,
+//                 and latency when it is not saturated.
+// Also: the server's CPU time per frame set (from /proc, client excluded)
+// as a ratio to JPEG-decoding the same 8 views on one core, measured in the
+// same run; and the poses per second the server committed to SQLite.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "client/client.h"
+#include "client/studio_source.h"
+#include "pipeline/codec/codec.h"
+#include "tests/server_process.h"
+
+namespace voxcap {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+// utime + stime of a process, seconds.
+double ProcessCpuSeconds(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t close = s.rfind(')');
+  if (close == std::string::npos) return 0;
+  std::istringstream rest(s.substr(close + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && rest >> field; ++i) {
+    if (i == 14) utime = std::stod(field);
+    if (i == 15) stime = std::stod(field);
+  }
+  return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+struct Run {
+  double fps = 0, p50 = 0, p99 = 0, cpu_ms_per_frame = 0, poses_per_s = 0;
+  int64_t results = 0, errors = 0, poses = 0;
+};
+
+StatusOr<Run> Stream(VoxcapClient& c, const StudioRecording& rec, int frames, bool capture_pace,
+                     pid_t server_pid) {
+  pb::CreateSessionRequest req = rec.SessionRequest(capture_pace ? "bench capture pace" : "bench max pace");
+  VOXCAP_ASSIGN_OR_RETURN(pb::Session s, c.CreateSession(req));
+  VOXCAP_RETURN_IF_ERROR(c.UploadBackground(s.id(), rec.Background()).status());
+  int next = 0;
+  Run run;
+  const double cpu0 = ProcessCpuSeconds(server_pid);
+  StreamOptions so;
+  so.capture_pace = capture_pace;
+  VOXCAP_ASSIGN_OR_RETURN(StreamStats st, c.Stream(
+      s.id(), [&](pb::FrameSet* fs) {
+        if (next >= frames) return false;
+        *fs = rec.FrameSet(next++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) {
+        for (const pb::Person& p : r.people()) run.poses += p.joints_size() > 0;
+      },
+      so));
+  const double cpu = ProcessCpuSeconds(server_pid) - cpu0;
+  VOXCAP_RETURN_IF_ERROR(c.CloseSession(s.id()).status());
+  run.results = st.results;
+  run.errors = st.errors;
+  run.fps = st.Fps();
+  run.p50 = Percentile(st.latency_ms, 0.5);
+  run.p99 = Percentile(st.latency_ms, 0.99);
+  run.cpu_ms_per_frame = 1000 * cpu / std::max<int64_t>(1, st.results);
+  run.poses_per_s = st.seconds > 0 ? run.poses / st.seconds : 0;
+  return run;
+}
+
+// Median single-core time to decode one frame set's 8 JPEG views.
+double DecodeMsPerFrameSet(const StudioRecording& rec, int frames) {
+  std::vector<double> ms;
+  for (int f = 0; f < frames; ++f) {
+    const auto t0 = Clock::now();
+    for (const std::string& j : rec.frames[f]) {
+      StatusOr<cv::Mat> m = DecodeJpeg(reinterpret_cast<const uint8_t*>(j.data()), j.size());
+      if (!m.ok()) std::abort();
+    }
+    ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  }
+  return Median(ms);
+}
+
+int Main(int argc, char** argv) {
+  int frames = 180, rounds = 3;
+  std::string json_path, scene = std::string(VOXCAP_SOURCE_DIR) + "/scenes/demo.yaml";
+  CLI::App app{"voxcap end-to-end benchmark: server + client over loopback gRPC"};
+  app.add_option("--frames", frames, "frame sets per round")->capture_default_str();
+  app.add_option("--rounds", rounds, "rounds (medians are reported)")->capture_default_str();
+  app.add_option("--scene", scene, "studio scene")->capture_default_str();
+  app.add_option("--json", json_path, "write the figures as JSON here");
+  CLI11_PARSE(app, argc, argv);
+
+  std::fprintf(stderr, "rendering %d frame sets of %s ...\n", frames, scene.c_str());
+  StatusOr<StudioRecording> rec = RenderRecording(scene, frames, 20);
+  if (!rec.ok()) {
+    std::fprintf(stderr, "%s\n", rec.status().ToString().c_str());
+    return 1;
+  }
+  frames = static_cast<int>(rec->frames.size());
+  size_t bytes = 0;
+  for (const auto& f : rec->frames)
+    for (const auto& v : f) bytes += v.size();
+
+  const std::string db = (std::filesystem::temp_directory_path() /
+                          ("voxcap_server_bench_" + std::to_string(::getpid()) + ".db")).string();
+  ServerProcess server;
+  Status started = server.Start({"--db", db, "--http", ""});
+  if (!started.ok()) {
+    std::fprintf(stderr, "%s\n", started.ToString().c_str());
+    return 1;
+  }
+  auto c = VoxcapClient::Connect({.server = server.address()});
+  if (!c.ok()) return 1;
+
+  std::vector<double> max_fps, max_p50, max_p99, cpu, cap_fps, cap_p50, cap_p99, poses_s, decode;
+  for (int r = 0; r < rounds; ++r) {
+    // The decode baseline in the same time window as each round.
+    decode.push_back(DecodeMsPerFrameSet(*rec, std::min(frames, 60)));
+    StatusOr<Run> m = Stream(**c, *rec, frames, false, server.pid());
+    StatusOr<Run> p = m.ok() ? Stream(**c, *rec, frames, true, server.pid()) : m;
+    if (!m.ok() || !p.ok()) {
+      std::fprintf(stderr, "%s\n", (!m.ok() ? m : p).status().ToString().c_str());
+      return 1;
+    }
+    if (m->errors || p->errors) std::fprintf(stderr, "warning: %lld frame errors\n",
+                                             static_cast<long long>(m->errors + p->errors));  // NOLINT
+    std::fprintf(stderr,
+                 "round %d: max pace %.1f fps (p50 %.0f ms, p99 %.0f ms), capture pace %.1f fps "
+                 "(p50 %.1f ms, p99 %.1f ms), server CPU %.1f ms/frame, decode %.1f ms/frame set\n",
+                 r + 1, m->fps, m->p50, m->p99, p->fps, p->p50, p->p99, m->cpu_ms_per_frame,
+                 decode.back());
+    max_fps.push_back(m->fps);
+    max_p50.push_back(m->p50);
+    max_p99.push_back(m->p99);
+    cpu.push_back(m->cpu_ms_per_frame);
+    poses_s.push_back(m->poses_per_s);
+    cap_fps.push_back(p->fps);
+    cap_p50.push_back(p->p50);
+    cap_p99.push_back(p->p99);
+  }
+  server.Kill(SIGTERM);
+  std::filesystem::remove(db);
+  std::filesystem::remove(db + "-wal");
+  std::filesystem::remove(db + "-shm");
+
+  const double cpu_ms = Median(cpu), dec_ms = Median(decode);
+  std::printf("voxcap end to end: %d frame sets x 8 VGA JPEG views (%.1f KB per frame set), 2 people, "
+              "%d rounds, medians\n", frames, bytes / 1024.0 / frames, rounds);
+  std::printf("  max pace:      %.1f fps sustained, upload-to-result latency p50 %.0f ms, p99 %.0f ms\n",
+              Median(max_fps), Median(max_p50), Median(max_p99));
+  std::printf("  capture pace:  %.1f fps (scene 30 fps), latency p50 %.1f ms, p99 %.1f ms\n",
+              Median(cap_fps), Median(cap_p50), Median(cap_p99));
+  std::printf("  server CPU:    %.1f ms per frame set = %.2fx JPEG-decoding its 8 views (%.1f ms, one core)\n",
+              cpu_ms, cpu_ms / dec_ms, dec_ms);
+  std::printf("  storage:       %.0f poses/s committed at max pace\n", Median(poses_s));
+  std::printf("  target >= 30 fps: %s\n", Median(max_fps) >= 30 ? "met" : "NOT met");
+  if (!json_path.empty()) {
+    nlohmann::json j = {{"frames", frames},
+                        {"rounds", rounds},
+                        {"max_pace_fps", Median(max_fps)},
+                        {"max_pace_latency_ms", {{"p50", Median(max_p50)}, {"p99", Median(max_p99)}}},
+                        {"capture_pace_fps", Median(cap_fps)},
+                        {"capture_pace_latency_ms", {{"p50", Median(cap_p50)}, {"p99", Median(cap_p99)}}},
+                        {"server_cpu_ms_per_frame", cpu_ms},
+                        {"jpeg_decode_ms_per_frame_set", dec_ms},
+                        {"cpu_to_decode_ratio", cpu_ms / dec_ms},
+                        {"poses_committed_per_s", Median(poses_s)},
+                        {"per_round", {{"max_fps", max_fps}, {"capture_fps", cap_fps}, {"cpu_ms", cpu}}}};
+    std::ofstream(json_path) << j.dump(2) << "\n";
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace voxcap
+
+int main(int argc, char** argv) { return voxcap::Main(argc, argv); }
