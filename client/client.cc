@@ -15,6 +15,21 @@ Status FromGrpc(const grpc::Status& s) {
   return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
 }
 
+void PackMask(const cv::Mat& mask8, pb::Mask* out) {
+  const int w = mask8.cols, h = mask8.rows;
+  const size_t row_bytes = (static_cast<size_t>(w) + 7) / 8;
+  std::string bits(row_bytes * h, '\0');
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* src = mask8.ptr<uint8_t>(y);
+    for (int x = 0; x < w; ++x) {
+      if (src[x]) bits[row_bytes * y + (x >> 3)] |= static_cast<char>(1 << (x & 7));
+    }
+  }
+  out->set_width(w);
+  out->set_height(h);
+  out->set_bits(std::move(bits));
+}
+
 StatusOr<std::unique_ptr<VoxcapClient>> VoxcapClient::Connect(const ClientOptions& o) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(o.max_message_bytes);

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include <grpcpp/grpcpp.h>
+#include <opencv2/core.hpp>
 
 #include "pipeline/util/status.h"
 #include "proto/voxcap.grpc.pb.h"
@@ -45,6 +46,11 @@ struct StreamStats {
 
 // Status from a gRPC status (same codes).
 Status FromGrpc(const grpc::Status& s);
+
+// A client-side foreground mask (any non-zero pixel of an 8-bit image is
+// foreground) in the API's packed form: for clients that segment their
+// views themselves, so the server skips segmentation.
+void PackMask(const cv::Mat& mask8, pb::Mask* out);
 
 class VoxcapClient {
  public:

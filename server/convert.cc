@@ -104,25 +104,6 @@ Status MaskFromProto(const pb::Mask& mask, int width, int height, BitMask* out) 
   return OkStatus();
 }
 
-void MaskToProto(const BitMask& mask, pb::Mask* out) {
-  const size_t row_bytes = (static_cast<size_t>(mask.width()) + 7) / 8;
-  std::string bits(row_bytes * mask.height(), '\0');
-  for (int y = 0; y < mask.height(); ++y) {
-    const uint64_t* src = mask.Row(y);
-    for (size_t b = 0; b < row_bytes; ++b) {
-      bits[row_bytes * y + b] = static_cast<char>((src[b >> 3] >> (8 * (b & 7))) & 0xff);
-    }
-  }
-  // The last byte of a row may hold bits past the width: clear them.
-  if (mask.width() % 8) {
-    const uint8_t keep = static_cast<uint8_t>((1u << (mask.width() % 8)) - 1);
-    for (int y = 0; y < mask.height(); ++y) bits[row_bytes * y + row_bytes - 1] &= keep;
-  }
-  out->set_width(mask.width());
-  out->set_height(mask.height());
-  out->set_bits(std::move(bits));
-}
-
 const char* EventKindName(int kind) {
   switch (kind) {
     case LabelEvent::kEnter: return "enter";

@@ -33,7 +33,6 @@ struct ViewPayload {
 StatusOr<ViewPayload> ImagePayload(const pb::View& view);
 // A client mask of the given size (width/height must match, bits must be complete).
 Status MaskFromProto(const pb::Mask& mask, int width, int height, BitMask* out);
-void MaskToProto(const BitMask& mask, pb::Mask* out);
 
 // The result of one frame set. `poses` may hold fewer people than the labels.
 void FillResult(const FrameOutput& out, pb::FrameResult* result);

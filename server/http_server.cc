@@ -439,7 +439,9 @@ Response HttpServer::Impl::Handle(const Request& req) {
 
 Response HttpServer::Impl::Static(const Request& req, const Target& t) {
   if (req.method() != http::verb::get && req.method() != http::verb::head) {
-    return Error(Status(StatusCode::kUnimplemented, "only GET for static files"), req);
+    Response res = Error(Status(StatusCode::kUnimplemented, "only GET for static files"), req);
+    res.result(http::status::method_not_allowed);
+    return res;
   }
   if (options.web_root.empty()) return Error(NotFoundError("no web root is configured"), req);
   namespace fs = std::filesystem;
@@ -467,9 +469,11 @@ Response HttpServer::Impl::Api(const Request& req, const Target& t) {
   const auto& s = t.segments;  // s[0] == "v1"
   const bool get = req.method() == http::verb::get, post = req.method() == http::verb::post;
   auto not_allowed = [&] {
-    return Error(Status(StatusCode::kUnimplemented,
-                        std::string(req.method_string()) + " is not allowed on " + t.path),
-                 req);
+    Response res = Error(Status(StatusCode::kUnimplemented,
+                                std::string(req.method_string()) + " is not allowed on " + t.path),
+                         req);
+    res.result(http::status::method_not_allowed);
+    return res;
   };
   if (s.size() < 2 || s[1] != "sessions") return Error(NotFoundError("no API at " + t.path), req);
   if (s.size() == 2) {

@@ -11,7 +11,7 @@ voxcap_add_test(NAME pose_model_test SRCS pose_model_test.cc DEPS voxcap_pose vo
 voxcap_add_test(NAME pose_accuracy_test SRCS pose_accuracy_test.cc DEPS voxcap_pose_score voxcap_sim)
 # The service end to end: the real server binary, gRPC, a real SQLite file.
 voxcap_add_test(NAME server_test SRCS server_test.cc
-  DEPS voxcap_client voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb)
+  DEPS voxcap_client voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs)
 target_compile_definitions(server_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
   VOXCAP_CLIENT_BINARY="$<TARGET_FILE:voxcap>"
@@ -26,3 +26,11 @@ set_tests_properties(python_client_test PROPERTIES TIMEOUT 600)
 add_test(NAME web_live_page_test
   COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/web/live_page_test.mjs --build ${PROJECT_BINARY_DIR})
 set_tests_properties(web_live_page_test PROPERTIES TIMEOUT 300)
+# The HTTP front end: REST mirror, live WebSocket, statuses (Beast client).
+voxcap_add_test(NAME http_test SRCS http_test.cc
+  DEPS voxcap_client Boost::headers nlohmann_json::nlohmann_json)
+target_compile_definitions(http_test PRIVATE
+  VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
+  VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
+add_dependencies(http_test voxcap-server default_codebook)
+set_tests_properties(http_test PROPERTIES TIMEOUT 600)

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 #include <tbb/parallel_for.h>
 
 #include "client/client.h"
@@ -450,6 +451,155 @@ TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
   ASSERT_TRUE(info.ok());
   EXPECT_EQ(info->frames_failed(), 5);
   EXPECT_EQ(info->state(), pb::SESSION_OPEN);
+}
+
+// ---------------------------------------------------------------- other inputs and policies
+
+// Views as the client's own masks (no background needed: stage 1 is
+// skipped) and as PNG: both give the studio's people and their skeletons.
+TEST(Server, MasksAndPngViewsAreAccepted) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto c = Connect(server);
+  const int64_t masked = NewSession(*c, rec, /*background=*/false);
+  const int views = rec.studio->num_views();
+  int f = 0;
+  std::vector<pb::FrameResult> results;
+  auto st = c->Stream(masked, [&](pb::FrameSet* fs) {
+        if (f >= 40) return false;
+        fs->set_frame(f);
+        fs->set_timestamp_us(rec.timestamps[f]);
+        for (int v = 0; v < views; ++v) {
+          cv::Mat bgr, ids;
+          rec.studio->RenderView(rec.truth[f], v, &bgr, &ids);
+          PackMask(ids, fs->add_views()->mutable_mask());
+        }
+        ++f;
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_EQ(results.size(), 40u);
+  for (const auto& r : results) {
+    ASSERT_FALSE(r.has_error()) << r.error().message();
+    EXPECT_EQ(r.timings().decode_ms(), 0) << "nothing to decode";
+  }
+  ASSERT_EQ(results.back().people_size(), 2);
+  for (const pb::Person& p : results.back().people()) {
+    ASSERT_EQ(p.joints_size(), 3 * kNumJoints);
+    double best = 1e9;
+    for (const PersonTruth& t : rec.truth[39].people) {
+      double e = 0;
+      for (int j = 0; j < kNumJoints; ++j) {
+        e += (t.points[j].cast<float>() -
+              Eigen::Vector3f(p.joints(3 * j), p.joints(3 * j + 1), p.joints(3 * j + 2))).norm();
+      }
+      best = std::min(best, e / kNumJoints);
+    }
+    EXPECT_LT(best, 0.08) << "person " << p.id() << " from true masks is near a true person";
+  }
+  // PNG views through the colour segmentation.
+  const int64_t png = NewSession(*c, rec);
+  f = 0;
+  results.clear();
+  st = c->Stream(png, [&](pb::FrameSet* fs) {
+        if (f >= 10) return false;
+        fs->set_frame(f);
+        fs->set_timestamp_us(rec.timestamps[f]);
+        for (int v = 0; v < views; ++v) {
+          const std::string& jpg = rec.frames[f][v];
+          cv::Mat img = *DecodeJpeg(reinterpret_cast<const uint8_t*>(jpg.data()), jpg.size());
+          std::vector<uint8_t> bytes;
+          cv::imencode(".png", img, bytes);
+          fs->add_views()->set_png(bytes.data(), bytes.size());
+        }
+        ++f;
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok());
+  ASSERT_EQ(results.size(), 10u);
+  for (const auto& r : results) ASSERT_FALSE(r.has_error()) << r.error().message();
+  EXPECT_EQ(results.back().people_size(), 2);
+}
+
+// Drop-oldest: a client that outruns the pipeline loses the oldest queued
+// frame sets, every one counted; backpressure (the default) loses none.
+TEST(Server, DropOldestCountsWhatItDrops) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto c = Connect(server);
+  pb::CreateSessionRequest req = rec.SessionRequest("drop");
+  req.mutable_options()->set_overflow(pb::OVERFLOW_DROP_OLDEST);
+  req.mutable_options()->set_queue_depth(1);
+  auto s = c->CreateSession(req);
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  ASSERT_TRUE(c->UploadBackground(s->id(), rec.Background()).ok());
+  int f = 0;
+  std::vector<pb::FrameResult> results;
+  auto st = c->Stream(s->id(), [&](pb::FrameSet* fs) {
+        if (f >= 120) return false;
+        *fs = rec.FrameSet(f++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_FALSE(results.empty());
+  auto info = c->GetSession(s->id());
+  ASSERT_TRUE(info.ok());
+  std::printf("drop-oldest: %zu results, %lld dropped of 120\n", results.size(),
+              static_cast<long long>(info->frames_dropped()));  // NOLINT(runtime/int)
+  EXPECT_GT(info->frames_dropped(), 0) << "the client sends faster than 2 cores process";
+  EXPECT_EQ(static_cast<int64_t>(results.size()) + info->frames_dropped(), 120);
+  EXPECT_EQ(results.back().dropped_frames(), info->frames_dropped());
+  for (size_t i = 1; i < results.size(); ++i) EXPECT_GT(results[i].frame(), results[i - 1].frame());
+  EXPECT_EQ(info->frames_stored(), static_cast<int64_t>(results.size()));
+}
+
+TEST(Server, SessionLimitAndGracefulShutdownMidStream) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  auto server = std::make_unique<ServerProcess>();
+  ASSERT_TRUE(server->Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath(), "--max-sessions", "2"}).ok());
+  auto c = Connect(*server);
+  const int64_t a = NewSession(*c, rec);
+  ASSERT_GT(NewSession(*c, rec, false), 0);
+  auto third = c->CreateSession(rec.SessionRequest("third"));
+  ASSERT_FALSE(third.ok());
+  EXPECT_EQ(CodeOf(third.status()), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(third.status().message().find("limit"), std::string::npos);
+  // SIGTERM while a client streams at capture pace: the server stops taking
+  // frame sets, finishes and stores what it took, and exits 0.
+  std::vector<pb::FrameResult> answered;
+  int f = 0;
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    EXPECT_EQ(server->Kill(SIGTERM), 0) << "graceful shutdown exits 0";
+  });
+  StreamOptions pace;
+  pace.capture_pace = true;
+  auto st = c->Stream(a, [&](pb::FrameSet* fs) {
+        if (f >= kFrames) return false;
+        *fs = rec.FrameSet(f++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { answered.push_back(r); }, pace);
+  stopper.join();
+  EXPECT_FALSE(st.ok()) << "the stream ended with the server";
+  ASSERT_GT(answered.size(), 10u);
+  ServerProcess restarted;
+  ASSERT_TRUE(restarted.Start({"--db", dir / "voxcap.db", "--codebook", ""}).ok());
+  auto c2 = Connect(restarted);
+  auto info = c2->GetSession(a);
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->state(), pb::SESSION_INTERRUPTED);
+  EXPECT_GE(info->frames_stored(), static_cast<int64_t>(answered.size()));
+  Db db(dir / "voxcap.db");
+  EXPECT_EQ(db.Text("PRAGMA integrity_check"), "ok");
 }
 
 // ---------------------------------------------------------------- tokens
