@@ -34,3 +34,5 @@ target_compile_definitions(http_test PRIVATE
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
 add_dependencies(http_test voxcap-server default_codebook)
 set_tests_properties(http_test PROPERTIES TIMEOUT 600)
+# Exports (BVH, TRC, CSV, JSON lines) against the studio's true joints.
+voxcap_add_test(NAME export_test SRCS export_test.cc DEPS voxcap_storage voxcap_sim)
