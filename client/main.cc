@@ -82,7 +82,7 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
               << " cameras)" << std::endl;
   }
   if (d.num_background_frames() > 0) {
-    StatusOr<std::vector<pb::FrameSet>> bg = DatasetBackground(d, 300);
+    StatusOr<std::vector<pb::FrameSet>> bg = DatasetBackground(d, 100);
     if (!bg.ok()) return Fail(bg.status());
     StatusOr<pb::BackgroundSummary> b = c.UploadBackground(session, *bg);
     if (!b.ok()) return Fail(b.status());

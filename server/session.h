@@ -41,7 +41,7 @@ struct SessionLimits {
   int max_queue_depth = 256;
   int max_subscribers = 32;         // live subscribers per session
   int subscriber_buffer = 64;       // results buffered per subscriber before the oldest go
-  int max_background_frames = 300;  // frame sets per background upload
+  int max_background_frames = 100;  // per upload; all decoded at once (8 VGA views: 740 MB)
   int64_t max_volume_voxels = int64_t{16} << 20;
 };
 
