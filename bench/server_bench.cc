@@ -141,7 +141,9 @@ int Main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", started.ToString().c_str());
     return 1;
   }
-  auto c = VoxcapClient::Connect({.server = server.address()});
+  ClientOptions co;
+  co.server = server.address();
+  auto c = VoxcapClient::Connect(co);
   if (!c.ok()) return 1;
 
   std::vector<double> max_fps, max_p50, max_p99, cpu, cap_fps, cap_p50, cap_p99, poses_s, decode;

@@ -27,7 +27,9 @@ class ExportTest : public ::testing::Test {
     auto store = SqliteStore::Open((dir_ / "e.db").string(), {});
     ASSERT_TRUE(store.ok());
     store_ = std::move(*store);
-    session_ = *store_->CreateSession({.name = "export"});
+    SessionRecord rec;
+    rec.name = "export";
+    session_ = *store_->CreateSession(rec);
     auto scene = LoadScene(std::string(VOXCAP_SOURCE_DIR) + "/scenes/two_people.yaml");
     ASSERT_TRUE(scene.ok());
     scene->num_frames = 90;

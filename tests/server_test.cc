@@ -109,13 +109,6 @@ struct Db {
   int64_t Int(const std::string& sql) { return std::stoll(Text(sql)); }
 };
 
-float MaxJointDiff(const pb::Person& a, const pb::Person& b) {
-  if (a.joints_size() != b.joints_size()) return 1e9f;
-  float d = 0;
-  for (int k = 0; k < a.joints_size(); ++k) d = std::max(d, std::abs(a.joints(k) - b.joints(k)));
-  return d;
-}
-
 // ---------------------------------------------------------------- the main path
 
 TEST(Server, StreamedResultsEqualTheInProcessPipelineAndAreStored) {
@@ -496,7 +489,7 @@ TEST(Server, MasksAndPngViewsAreAccepted) {
         e += (t.points[j].cast<float>() -
               Eigen::Vector3f(p.joints(3 * j), p.joints(3 * j + 1), p.joints(3 * j + 2))).norm();
       }
-      best = std::min(best, e / kNumJoints);
+      best = std::min(best, e / static_cast<double>(kNumJoints));
     }
     EXPECT_LT(best, 0.08) << "person " << p.id() << " from true masks is near a true person";
   }
