@@ -13,6 +13,7 @@
 
 #include "client/client.h"
 #include "client/dataset_source.h"
+#include "pipeline/geometry/rig.h"
 #include "sim/jpeg.h"
 
 namespace voxcap {
@@ -47,6 +48,54 @@ const char* StateName(pb::SessionState s) {
   }
 }
 
+// "x,y,z,voxel,nx,ny,nz": min corner (m), voxel size (m), voxels per axis;
+// or "auto" / "auto:<voxel m>": the floor region every camera of `rig` sees,
+// 2 m high (30 mm voxels unless given).
+Status ParseVolume(const std::string& text, const Rig& rig, pb::Volume* out) {
+  if (text == "auto" || text.rfind("auto:", 0) == 0) {
+    double voxel = 0.03;
+    if (text.size() > 5) {
+      try {
+        voxel = std::stod(text.substr(5));
+      } catch (const std::exception&) {
+        return InvalidArgumentError("--volume " + text + ": expected auto:<voxel size in metres>");
+      }
+    }
+    VOXCAP_ASSIGN_OR_RETURN(Volume v, VolumeSeenByAllCameras(rig, voxel));
+    out->Clear();
+    for (int k = 0; k < 3; ++k) {
+      out->add_min_corner(v.min_corner[k]);
+      out->add_dims(v.dims[k]);
+    }
+    out->set_voxel_size(v.voxel_size);
+    std::cout << "volume: min (" << v.min_corner.x() << ", " << v.min_corner.y() << ", 0) m, "
+              << v.dims.x() << "x" << v.dims.y() << "x" << v.dims.z() << " voxels of "
+              << v.voxel_size * 1000 << " mm" << std::endl;
+    return OkStatus();
+  }
+  std::vector<double> v;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    try {
+      size_t used = 0;
+      v.push_back(std::stod(item, &used));
+      if (used != item.size()) return InvalidArgumentError("--volume: \"" + item + "\" is not a number");
+    } catch (const std::exception&) {
+      return InvalidArgumentError("--volume: \"" + item + "\" is not a number");
+    }
+  }
+  if (v.size() != 7) {
+    return InvalidArgumentError("--volume: expected x,y,z,voxel,nx,ny,nz (7 numbers), got " +
+                                std::to_string(v.size()));
+  }
+  out->Clear();
+  for (int k = 0; k < 3; ++k) out->add_min_corner(v[k]);
+  out->set_voxel_size(v[3]);
+  for (int k = 4; k < 7; ++k) out->add_dims(static_cast<int32_t>(v[k]));
+  return OkStatus();
+}
+
 StatusOr<pb::ExportFormat> ParseFormat(const std::string& f) {
   if (f == "csv") return pb::EXPORT_CSV;
   if (f == "jsonl") return pb::EXPORT_JSONL;
@@ -56,7 +105,7 @@ StatusOr<pb::ExportFormat> ParseFormat(const std::string& f) {
 }
 
 struct UploadArgs {
-  std::string source, name, pace = "capture";
+  std::string source, name, pace = "capture", volume;
   int64_t session = 0;
   int frames = -1, queue_depth = 0;
   bool close = false, drop_oldest = false, quiet = false;
@@ -75,6 +124,10 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
     if (!req.ok()) return Fail(req.status());
     if (a.drop_oldest) req->mutable_options()->set_overflow(pb::OVERFLOW_DROP_OLDEST);
     req->mutable_options()->set_queue_depth(a.queue_depth);
+    if (!a.volume.empty()) {
+      Status v = ParseVolume(a.volume, d.rig(), req->mutable_volume());
+      if (!v.ok()) return Fail(v);
+    }
     StatusOr<pb::Session> s = c.CreateSession(*req);
     if (!s.ok()) return Fail(s.status());
     session = s->id();
@@ -150,7 +203,7 @@ int main(int argc, char** argv) {
   app.add_option("--server", co.server, "server's gRPC address")->capture_default_str();
   app.add_option("--token", co.token, "API token (or set VOXCAP_TOKEN)");
 
-  std::string rig_path, name;
+  std::string rig_path, name, volume;
   int64_t id = 0;
   int track = 0, max_gap = 0, queue_depth = 0;
   int64_t from_us = 0, to_us = 0;
@@ -163,6 +216,8 @@ int main(int argc, char** argv) {
   create->add_flag("--drop-oldest", drop_oldest, "drop the oldest queued frame sets instead of slowing the client");
   create->add_option("--queue-depth", queue_depth, "frame sets queued before the pipeline (0 = server default)");
   create->add_flag("--no-skeletons", no_skeletons, "tracks and events only");
+  create->add_option("--volume", volume,
+                     "capture volume x,y,z,voxel,nx,ny,nz (metres; overrides the rig's), or auto[:voxel]");
 
   app.add_subcommand("sessions", "list the sessions");
   CLI::App* get = app.add_subcommand("session", "show one session (JSON)");
@@ -182,6 +237,8 @@ int main(int argc, char** argv) {
   upload->add_flag("--close", ua.close, "close the session afterwards");
   upload->add_flag("--drop-oldest", ua.drop_oldest, "created session drops the oldest frames when behind");
   upload->add_option("--queue-depth", ua.queue_depth, "created session's queue depth");
+  upload->add_option("--volume", ua.volume,
+                     "created session's volume x,y,z,voxel,nx,ny,nz (overrides the rig's), or auto[:voxel]");
   upload->add_flag("--quiet", ua.quiet, "no progress line");
 
   CLI::App* tracks = app.add_subcommand("tracks", "the people of a session");
@@ -223,6 +280,12 @@ int main(int argc, char** argv) {
     if (drop_oldest) r.mutable_options()->set_overflow(pb::OVERFLOW_DROP_OLDEST);
     r.mutable_options()->set_queue_depth(queue_depth);
     r.mutable_options()->set_no_skeletons(no_skeletons);
+    if (!volume.empty()) {
+      StatusOr<Rig> rig = ReadRig(rig_path);
+      if (!rig.ok()) return Fail(rig.status());
+      Status v = ParseVolume(volume, *rig, r.mutable_volume());
+      if (!v.ok()) return Fail(v);
+    }
     StatusOr<pb::Session> s = c.CreateSession(r);
     if (!s.ok()) return Fail(s.status());
     std::cout << s->id() << "\n";

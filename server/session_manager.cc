@@ -137,13 +137,17 @@ StatusOr<pb::Session> SessionManager::Close(int64_t id) {
   {
     std::lock_guard<std::mutex> l(mu_);
     auto it = live_.find(id);
-    if (it != live_.end()) {
-      live = it->second;
-      live_.erase(it);
-    }
+    if (it != live_.end()) live = it->second;
   }
   if (live) {
-    VOXCAP_RETURN_IF_ERROR(live->Close(true));
+    // Closed while still listed, so a concurrent Get reads "closed", never
+    // "interrupted"; its frame sets drain first.
+    Status s = live->Close(true);
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      live_.erase(id);
+    }
+    VOXCAP_RETURN_IF_ERROR(s);
   } else {
     VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
     if (!rec.closed) VOXCAP_RETURN_IF_ERROR(store_->CloseSession(id));

@@ -40,31 +40,15 @@ Status ReadBackgrounds(Dataset& d, std::vector<std::vector<cv::Mat>>* out) {
   return OkStatus();
 }
 
-// The floor region every camera sees, from 0 to 2 m high, as a voxel grid.
+// The floor region every camera sees, from 0 to 2 m high, as a voxel grid
+// (the search covers -6..8 m in the earlier local helper; 8 m around the
+// origin covers it).
 Volume CommonVolume(const Rig& rig, double voxel) {
-  Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
-  for (double x = -6; x <= 8; x += 0.05) {
-    for (double y = -6; y <= 8; y += 0.05) {
-      bool all = true;
-      for (double z : {0.0, 1.0}) {
-        for (const Camera& c : rig.cameras) {
-          Eigen::Vector2d px;
-          all &= c.ProjectInView(Eigen::Vector3d(x, y, z), c.FoldRadius2(), &px);
-        }
-      }
-      if (all) lo = lo.cwiseMin(Eigen::Vector2d(x, y)), hi = hi.cwiseMax(Eigen::Vector2d(x, y));
-    }
-  }
-  Volume v;
-  v.min_corner = Eigen::Vector3d(lo.x(), lo.y(), 0);
-  v.voxel_size = voxel;
-  v.dims = Eigen::Vector3i(static_cast<int>((hi.x() - lo.x()) / voxel) + 1,
-                           static_cast<int>((hi.y() - lo.y()) / voxel) + 1,
-                           static_cast<int>(2.0 / voxel));
-  return v;
+  StatusOr<Volume> v = VolumeSeenByAllCameras(rig, voxel, 2.0, 8.0);
+  EXPECT_TRUE(v.ok()) << v.status().ToString();
+  return v.ok() ? *v : Volume();
 }
 
-// The hull's silhouette in one camera: every occupied voxel's 8 corners, filled.
 cv::Mat ProjectHull(const Hull& hull, const Volume& vol, const Camera& cam) {
   cv::Mat out(cam.height, cam.width, CV_8UC1, cv::Scalar(0));
   for (uint32_t v : hull.surface) {

@@ -699,6 +699,38 @@ TEST(Server, AClientKilledMidStreamLeavesTheSessionConsistent) {
   EXPECT_EQ(closed->frames_stored(), info.frames_received() + 5);
 }
 
+// A real recording (4 cameras, one video each, no volume in its rig) through
+// the command-line client: the video frames go up as JPEG, the one person
+// is tracked and gets a skeleton.
+TEST(Server, TheClientUploadsARealVideoRecording) {
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  const std::string cmd = std::string(VOXCAP_CLIENT_BINARY) + " --server " + server.address() +
+                          " upload " + VOXCAP_SOURCE_DIR + "/tests/data/uu-infomcv-4cam-1person" +
+                          " --volume auto --frames 60 --pace max --close --quiet 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  ASSERT_TRUE(p);
+  std::string out;
+  char buf[512];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  const int st = pclose(p);
+  ASSERT_EQ(WEXITSTATUS(st), 0) << out;
+  EXPECT_NE(out.find("uploaded 60 frame sets: 60 results, 0 errors"), std::string::npos) << out;
+  EXPECT_NE(out.find("60 frames stored"), std::string::npos) << out;
+  auto c = Connect(server);
+  auto tracks = c->Tracks(1);
+  ASSERT_TRUE(tracks.ok()) << tracks.status().ToString();
+  ASSERT_GE(tracks->size(), 1u) << out;
+  const pb::Track* longest = &(*tracks)[0];
+  for (const pb::Track& t : *tracks) if (t.frames() > longest->frames()) longest = &t;
+  EXPECT_GE(longest->frames(), 50) << "the seated person is tracked through the clip";
+  auto poses = c->Poses(1, longest->id());
+  ASSERT_TRUE(poses.ok());
+  ASSERT_FALSE(poses->empty());
+  EXPECT_EQ(poses->front().joints_size(), 3 * kNumJoints);
+}
+
 // The server killed with SIGKILL mid-stream: after a restart every frame
 // whose result reached the client is in the database, and the file is sound.
 TEST(Server, AfterSigkillEveryAnsweredFrameIsStored) {

@@ -501,4 +501,39 @@ StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileO
   }
 }
 
+StatusOr<Volume> VolumeSeenByAllCameras(const Rig& rig, double voxel_m, double height_m,
+                                        double search_m) {
+  if (rig.cameras.empty()) return InvalidArgumentError("volume: the rig has no cameras");
+  if (!(voxel_m > 0) || !(height_m > 0) || !(search_m > 0)) {
+    return InvalidArgumentError("volume: voxel size, height and search radius must be positive");
+  }
+  Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
+  std::vector<double> folds;
+  for (const Camera& c : rig.cameras) folds.push_back(c.FoldRadius2());
+  for (double x = -search_m; x <= search_m; x += 0.05) {
+    for (double y = -search_m; y <= search_m; y += 0.05) {
+      bool all = true;
+      for (double z : {0.0, 1.0}) {
+        for (size_t i = 0; i < rig.cameras.size() && all; ++i) {
+          Eigen::Vector2d px;
+          all = rig.cameras[i].ProjectInView(Eigen::Vector3d(x, y, z), folds[i], &px);
+        }
+      }
+      if (all) lo = lo.cwiseMin(Eigen::Vector2d(x, y)), hi = hi.cwiseMax(Eigen::Vector2d(x, y));
+    }
+  }
+  if (lo.x() > hi.x()) {
+    return FailedPreconditionError("volume: no floor point within " + std::to_string(search_m) +
+                                   " m of the origin is seen by every camera");
+  }
+  Volume v;
+  v.min_corner = Eigen::Vector3d(lo.x(), lo.y(), 0);
+  v.voxel_size = voxel_m;
+  v.dims = Eigen::Vector3i(static_cast<int>((hi.x() - lo.x()) / voxel_m) + 1,
+                           static_cast<int>((hi.y() - lo.y()) / voxel_m) + 1,
+                           static_cast<int>(height_m / voxel_m));
+  VOXCAP_RETURN_IF_ERROR(v.Check());
+  return v;
+}
+
 }  // namespace voxcap

@@ -32,6 +32,13 @@ StatusOr<Rig> ReadRig(const std::string& path);
 StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
                        const std::string& name);
 Status WriteRig(const Rig& rig, const std::string& path);
+
+// The floor region every camera sees (at z = 0 and at 1 m, searched on a
+// 5 cm grid over +-`search_m` around the origin), `height_m` high, as a
+// voxel grid: a capture volume for a rig file that has none.
+// FAILED_PRECONDITION when the cameras share no view of the floor.
+StatusOr<Volume> VolumeSeenByAllCameras(const Rig& rig, double voxel_m, double height_m = 2.0,
+                                        double search_m = 8.0);
 StatusOr<std::string> SerializeRig(const Rig& rig, const std::string& format_hint);
 
 // One camera from a single-camera OpenCV calibration file as OpenCV's
