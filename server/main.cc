@@ -26,6 +26,9 @@ int main(int argc, char** argv) {
                "allow a non-loopback address without a token");
   app.add_option("--max-message-bytes", o.max_message_bytes, "largest gRPC message / HTTP body")
       ->capture_default_str();
+  app.add_option("--grpc-window-bytes", o.grpc_stream_window_bytes,
+                 "HTTP/2 receive window per stream (0 = gRPC's adaptive window)")
+      ->capture_default_str();
   app.add_option("--max-sessions", o.limits.max_sessions, "open sessions at once")->capture_default_str();
   app.add_option("--max-subscribers", o.limits.session.max_subscribers, "live subscribers per session")
       ->capture_default_str();

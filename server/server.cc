@@ -67,6 +67,13 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   b.RegisterService(impl->service.get());
   b.SetMaxReceiveMessageSize(o.max_message_bytes);
   b.SetMaxSendMessageSize(o.max_message_bytes);
+  if (o.grpc_stream_window_bytes > 0) {
+    // A fixed, small per-stream receive window (no BDP probing): a client
+    // that outruns its session is held back by a frame set or two in the
+    // transport instead of dozens, so backpressure keeps latency bounded.
+    b.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+    b.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, o.grpc_stream_window_bytes);
+  }
   impl->grpc = b.BuildAndStart();
   if (!impl->grpc || impl->grpc_port == 0) {
     return UnavailableError("cannot listen for gRPC on " + o.grpc_address + " (address in use?)");

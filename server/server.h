@@ -26,6 +26,7 @@ struct ServerOptions {
   bool allow_insecure_remote = false;  // listen beyond loopback without a token
   int max_message_bytes = 64 << 20;    // one gRPC message or HTTP body
   int grpc_shutdown_grace_ms = 5000;   // streams still open after this are cancelled
+  int grpc_stream_window_bytes = 1 << 20;  // HTTP/2 receive window per stream (0 = gRPC's adaptive)
   ServerLimits limits;
   // Results go to their uploader only once committed, so the batch wait is
   // part of every frame's latency: 5 ms here (the store's own default, 100 ms,
