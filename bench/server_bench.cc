@@ -64,7 +64,10 @@ double ProcessCpuSeconds(pid_t pid) {
 struct Run {
   double fps = 0, p50 = 0, p99 = 0, cpu_ms_per_frame = 0, poses_per_s = 0;
   int64_t results = 0, errors = 0, poses = 0;
+  std::vector<double> stage[6];  // per result: decode, segment, carve, label, pose, queue (ms)
 };
+
+constexpr const char* kStages[6] = {"decode", "segment", "carve", "label", "pose", "queue"};
 
 StatusOr<Run> Stream(VoxcapClient& c, const StudioRecording& rec, int frames, bool capture_pace,
                      pid_t server_pid) {
@@ -84,6 +87,9 @@ StatusOr<Run> Stream(VoxcapClient& c, const StudioRecording& rec, int frames, bo
       },
       [&](const pb::FrameResult& r, double) {
         for (const pb::Person& p : r.people()) run.poses += p.joints_size() > 0;
+        const pb::StageTimings& t = r.timings();
+        const double ms[6] = {t.decode_ms(), t.segment_ms(), t.carve_ms(), t.label_ms(), t.pose_ms(), t.queue_ms()};
+        for (int k = 0; k < 6; ++k) run.stage[k].push_back(ms[k]);
       },
       so));
   const double cpu = ProcessCpuSeconds(server_pid) - cpu0;
@@ -113,13 +119,14 @@ double DecodeMsPerFrameSet(const StudioRecording& rec, int frames) {
 }
 
 int Main(int argc, char** argv) {
-  int frames = 180, rounds = 3;
+  int frames = 180, rounds = 3, window = -1;
   std::string json_path, scene = std::string(VOXCAP_SOURCE_DIR) + "/scenes/demo.yaml";
   CLI::App app{"voxcap end-to-end benchmark: server + client over loopback gRPC"};
   app.add_option("--frames", frames, "frame sets per round")->capture_default_str();
   app.add_option("--rounds", rounds, "rounds (medians are reported)")->capture_default_str();
   app.add_option("--scene", scene, "studio scene")->capture_default_str();
   app.add_option("--json", json_path, "write the figures as JSON here");
+  app.add_option("--grpc-window-bytes", window, "passed to the server (default: the server's)");
   CLI11_PARSE(app, argc, argv);
 
   std::fprintf(stderr, "rendering %d frame sets of %s ...\n", frames, scene.c_str());
@@ -136,7 +143,9 @@ int Main(int argc, char** argv) {
   const std::string db = (std::filesystem::temp_directory_path() /
                           ("voxcap_server_bench_" + std::to_string(::getpid()) + ".db")).string();
   ServerProcess server;
-  Status started = server.Start({"--db", db, "--http", ""});
+  std::vector<std::string> server_args = {"--db", db, "--http", ""};
+  if (window >= 0) server_args.insert(server_args.end(), {"--grpc-window-bytes", std::to_string(window)});
+  Status started = server.Start(server_args);
   if (!started.ok()) {
     std::fprintf(stderr, "%s\n", started.ToString().c_str());
     return 1;
@@ -147,6 +156,7 @@ int Main(int argc, char** argv) {
   if (!c.ok()) return 1;
 
   std::vector<double> max_fps, max_p50, max_p99, cpu, cap_fps, cap_p50, cap_p99, poses_s, decode;
+  std::vector<double> stage_ms[6];  // capture pace: each stage's own time, unqueued
   for (int r = 0; r < rounds; ++r) {
     // The decode baseline in the same time window as each round.
     decode.push_back(DecodeMsPerFrameSet(*rec, std::min(frames, 60)));
@@ -171,6 +181,7 @@ int Main(int argc, char** argv) {
     cap_fps.push_back(p->fps);
     cap_p50.push_back(p->p50);
     cap_p99.push_back(p->p99);
+    for (int k = 0; k < 6; ++k) stage_ms[k].push_back(Median(p->stage[k]));
   }
   server.Kill(SIGTERM);
   std::filesystem::remove(db);
@@ -186,7 +197,9 @@ int Main(int argc, char** argv) {
               Median(cap_fps), Median(cap_p50), Median(cap_p99));
   std::printf("  server CPU:    %.1f ms per frame set = %.2fx JPEG-decoding its 8 views (%.1f ms, one core)\n",
               cpu_ms, cpu_ms / dec_ms, dec_ms);
-  std::printf("  storage:       %.0f poses/s committed at max pace\n", Median(poses_s));
+  std::printf("  stages (capture pace, median ms, wall, each on both cores):");
+  for (int k = 0; k < 6; ++k) std::printf(" %s %.2f", kStages[k], Median(stage_ms[k]));
+  std::printf("\n  storage:       %.0f poses/s committed at max pace\n", Median(poses_s));
   std::printf("  target >= 30 fps: %s\n", Median(max_fps) >= 30 ? "met" : "NOT met");
   if (!json_path.empty()) {
     nlohmann::json j = {{"frames", frames},
@@ -199,6 +212,9 @@ int Main(int argc, char** argv) {
                         {"jpeg_decode_ms_per_frame_set", dec_ms},
                         {"cpu_to_decode_ratio", cpu_ms / dec_ms},
                         {"poses_committed_per_s", Median(poses_s)},
+                        {"stage_ms_capture_pace", {{"decode", Median(stage_ms[0])}, {"segment", Median(stage_ms[1])},
+                                                   {"carve", Median(stage_ms[2])}, {"label", Median(stage_ms[3])},
+                                                   {"pose", Median(stage_ms[4])}, {"queue", Median(stage_ms[5])}}},
                         {"per_round", {{"max_fps", max_fps}, {"capture_fps", cap_fps}, {"cpu_ms", cpu}}}};
     std::ofstream(json_path) << j.dump(2) << "\n";
   }
