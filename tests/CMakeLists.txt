@@ -11,7 +11,8 @@ voxcap_add_test(NAME pose_model_test SRCS pose_model_test.cc DEPS voxcap_pose vo
 voxcap_add_test(NAME pose_accuracy_test SRCS pose_accuracy_test.cc DEPS voxcap_pose_score voxcap_sim)
 # The service end to end: the real server binary, gRPC, a real SQLite file.
 voxcap_add_test(NAME server_test SRCS server_test.cc
-  DEPS voxcap_client voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs)
+  DEPS voxcap_client voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs
+       opencv_imgproc)
 target_compile_definitions(server_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
   VOXCAP_CLIENT_BINARY="$<TARGET_FILE:voxcap>"

@@ -4,6 +4,7 @@
 // studio's ground-truth joints.
 #include <sqlite3.h>
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -11,6 +12,7 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
 #include "client/client.h"
@@ -516,6 +518,81 @@ TEST(Server, MasksAndPngViewsAreAccepted) {
   ASSERT_EQ(results.size(), 10u);
   for (const auto& r : results) ASSERT_FALSE(r.has_error()) << r.error().message();
   EXPECT_EQ(results.back().people_size(), 2);
+  // Raw RGB pixels on the same session.
+  results.clear();
+  st = c->Stream(png, [&](pb::FrameSet* fs) {
+        if (f >= 14) return false;
+        fs->set_frame(f);
+        fs->set_timestamp_us(rec.timestamps[f]);
+        for (int v = 0; v < views; ++v) {
+          const std::string& jpg = rec.frames[f][v];
+          cv::Mat bgr = *DecodeJpeg(reinterpret_cast<const uint8_t*>(jpg.data()), jpg.size()), rgb;
+          cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+          pb::RawImage* raw = fs->add_views()->mutable_raw();
+          raw->set_width(rgb.cols);
+          raw->set_height(rgb.rows);
+          raw->set_format(pb::PIXEL_RGB8);
+          raw->set_data(rgb.data, rgb.total() * 3);
+        }
+        ++f;
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_EQ(results.size(), 4u);
+  for (const auto& r : results) ASSERT_FALSE(r.has_error()) << r.error().message();
+  EXPECT_EQ(results.back().people_size(), 2);
+}
+
+// One session flooded with bad and good frame sets at full speed, another
+// streaming at capture pace at the same time: the second gets every result,
+// without an error, and its skeletons.
+TEST(Server, SessionsAreIsolated) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto flooder = Connect(server);
+  auto calm = Connect(server);
+  const int64_t a = NewSession(*flooder, rec), b = NewSession(*calm, rec);
+  ASSERT_GT(a, 0);
+  ASSERT_GT(b, 0);
+  std::atomic<int64_t> flood_errors{0}, flood_results{0};
+  std::thread flood([&] {
+    int f = 0;
+    auto st = flooder->Stream(a, [&](pb::FrameSet* fs) {
+          if (f >= kFrames) return false;
+          *fs = rec.FrameSet(f);
+          if (f % 3 == 0) fs->mutable_views(f % 8)->set_jpeg(std::string(3000, '\x5a'));
+          if (f % 3 == 1) fs->mutable_views()->RemoveLast();
+          ++f;
+          return true;
+        },
+        [&](const pb::FrameResult& r, double) {
+          ++flood_results;
+          if (r.has_error()) ++flood_errors;
+        },
+        {});
+    EXPECT_TRUE(st.ok()) << st.status().ToString();
+  });
+  std::vector<pb::FrameResult> results;
+  int f = 0;
+  StreamOptions pace;
+  pace.capture_pace = true;
+  auto st = calm->Stream(b, [&](pb::FrameSet* fs) {
+        if (f >= 60) return false;
+        *fs = rec.FrameSet(f++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, pace);
+  flood.join();
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  EXPECT_EQ(flood_results, kFrames);
+  EXPECT_GE(flood_errors, 2 * kFrames / 3) << "the flood was mostly bad input";
+  ASSERT_EQ(results.size(), 60u);
+  for (const auto& r : results) ASSERT_FALSE(r.has_error()) << r.error().message();
+  EXPECT_EQ(results.back().people_size(), 2);
+  for (const pb::Person& p : results.back().people()) EXPECT_EQ(p.joints_size(), 3 * kNumJoints);
 }
 
 // Drop-oldest: a client that outruns the pipeline loses the oldest queued
