@@ -14,3 +14,10 @@ target_compile_definitions(voxcap-server PRIVATE
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb"
   VOXCAP_DEFAULT_WEB_ROOT="${PROJECT_SOURCE_DIR}/web")
 add_dependencies(voxcap-server default_codebook)
+if(VOXCAP_SANITIZE)
+  # oneTBB 2021.8's graph_task::destruct_and_deallocate casts `this` to the
+  # derived task type after running its destructor (flow-graph header code,
+  # inlined here); UBSan's vptr check stops on that cast. Only that check is
+  # off, for the one file that instantiates the flow graph.
+  set_source_files_properties(session.cc PROPERTIES COMPILE_OPTIONS "-fno-sanitize=vptr")
+endif()

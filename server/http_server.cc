@@ -9,6 +9,7 @@
 #include <boost/beast.hpp>
 #include <boost/beast/websocket.hpp>
 #include <charconv>
+#include <condition_variable>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -170,8 +171,11 @@ struct HttpServer::Impl : std::enable_shared_from_this<HttpServer::Impl> {
   std::atomic<bool> stopping{false};
   int port = 0;
   std::mutex ws_mu;
-  // Open WebSockets, closed with a close frame at shutdown.
+  // Open WebSockets (closed with a close frame at shutdown) and HTTP
+  // connections (their sockets closed), so that every pending handler ends
+  // and the I/O thread runs out of work: nothing is left holding this Impl.
   std::vector<std::pair<std::weak_ptr<void>, std::function<void()>>> ws_closers;
+  std::vector<std::pair<std::weak_ptr<void>, std::function<void()>>> conn_closers;
 
   void Accept();
   bool Authorized(const Request& req, const Target& t) const;
@@ -192,7 +196,23 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
   ~Connection() { --server_->connections; }
 
-  void Start() { Read(); }
+  void Start() {
+    std::weak_ptr<Connection> weak = shared_from_this();
+    {
+      std::lock_guard<std::mutex> l(server_->ws_mu);
+      auto& closers = server_->conn_closers;
+      std::erase_if(closers, [](const auto& c) { return c.first.expired(); });
+      closers.emplace_back(weak, [weak] {
+        if (auto s = weak.lock()) {
+          net::post(s->stream_.get_executor(), [s] {
+            beast::error_code ignored;
+            s->stream_.socket().close(ignored);
+          });
+        }
+      });
+    }
+    Read();
+  }
 
  private:
   void Read() {
@@ -661,11 +681,33 @@ void HttpServer::Shutdown() {
     for (auto& [weak, close] : impl_->ws_closers) close();
     impl_->ws_closers.clear();
   }
-  impl_->workers->join();
-  // Give open WebSockets a moment for their close frames, then stop.
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  impl_->ioc.stop();
+  impl_->workers->join();  // requests being handled get their answers first
+  {
+    std::lock_guard<std::mutex> l(impl_->ws_mu);
+    for (auto& [weak, close] : impl_->conn_closers) close();
+    impl_->conn_closers.clear();
+  }
+  // With the acceptor and every socket closed, the I/O thread runs out of
+  // work and returns; a peer that never answers a WebSocket close is cut
+  // off after 2 s.
+  std::thread watchdog;
+  std::mutex m;
+  std::condition_variable cv;
+  bool done = false;
+  watchdog = std::thread([&] {
+    std::unique_lock<std::mutex> l(m);
+    if (!cv.wait_for(l, std::chrono::seconds(2), [&] { return done; })) impl_->ioc.stop();
+  });
   if (impl_->io_thread.joinable()) impl_->io_thread.join();
+  {
+    std::lock_guard<std::mutex> l(m);
+    done = true;
+  }
+  cv.notify_all();
+  watchdog.join();
+  // Handlers left behind by a forced stop hold the Impl: destroy them now.
+  impl_->ioc.restart();
+  impl_->ioc.poll();
 }
 
 }  // namespace voxcap
