@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include "client/client.h"
+#include "bench/eval_report.h"
 #include "client/studio_source.h"
 #include "pipeline/codec/codec.h"
 #include "tests/server_process.h"
@@ -32,17 +33,16 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
+double Median(const std::vector<double>& v) {
+  Samples s;
+  for (double x : v) s.Add(x);
+  return s.Median();
 }
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
+double Percentile(const std::vector<double>& v, double q) {
+  Samples s;
+  for (double x : v) s.Add(x);
+  return s.Percentile(q);
 }
 
 // utime + stime of a process, seconds.

@@ -63,38 +63,29 @@ std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& 
   for (const auto& [name, h] : stages) {
     h->Render("voxcap_stage_latency_seconds", std::string("stage=\"") + name + "\"", &out);
   }
-  double fps = 0;
   out += "# HELP voxcap_sessions_open Open sessions.\n# TYPE voxcap_sessions_open gauge\n";
   out += "voxcap_sessions_open " + std::to_string(sessions.size()) + "\n";
+  // One gauge per session: `value` picks the figure.
+  auto per_session = [&](const char* name, const char* help, auto value) {
+    out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n";
+    char line[160];
+    for (const SessionGauge& s : sessions) {
+      std::snprintf(line, sizeof line, "%s{session=\"%lld\"} %g\n", name,
+                    static_cast<long long>(s.id), static_cast<double>(value(s)));  // NOLINT(runtime/int)
+      out += line;
+    }
+  };
+  per_session("voxcap_session_queue_depth", "Frame sets waiting before stage 1.",
+              [](const SessionGauge& s) { return s.queue_depth; });
+  per_session("voxcap_session_in_flight", "Frame sets inside the pipeline stages.",
+              [](const SessionGauge& s) { return s.in_flight; });
+  per_session("voxcap_session_fps", "Results per second over the session's last frames.",
+              [](const SessionGauge& s) { return s.fps; });
+  per_session("voxcap_session_subscribers", "Live subscribers.",
+              [](const SessionGauge& s) { return s.subscribers; });
+  double fps = 0;
+  for (const SessionGauge& s : sessions) fps += s.fps;
   char line[160];
-  out += "# HELP voxcap_session_queue_depth Frame sets waiting before stage 1.\n"
-         "# TYPE voxcap_session_queue_depth gauge\n";
-  for (const SessionGauge& s : sessions) {
-    std::snprintf(line, sizeof line, "voxcap_session_queue_depth{session=\"%lld\"} %d\n",
-                  static_cast<long long>(s.id), s.queue_depth);  // NOLINT(runtime/int)
-    out += line;
-  }
-  out += "# HELP voxcap_session_in_flight Frame sets inside the pipeline stages.\n"
-         "# TYPE voxcap_session_in_flight gauge\n";
-  for (const SessionGauge& s : sessions) {
-    std::snprintf(line, sizeof line, "voxcap_session_in_flight{session=\"%lld\"} %d\n",
-                  static_cast<long long>(s.id), s.in_flight);  // NOLINT(runtime/int)
-    out += line;
-  }
-  out += "# HELP voxcap_session_fps Results per second over the session's last frames.\n"
-         "# TYPE voxcap_session_fps gauge\n";
-  for (const SessionGauge& s : sessions) {
-    std::snprintf(line, sizeof line, "voxcap_session_fps{session=\"%lld\"} %.2f\n",
-                  static_cast<long long>(s.id), s.fps);  // NOLINT(runtime/int)
-    out += line;
-    fps += s.fps;
-  }
-  out += "# HELP voxcap_session_subscribers Live subscribers.\n# TYPE voxcap_session_subscribers gauge\n";
-  for (const SessionGauge& s : sessions) {
-    std::snprintf(line, sizeof line, "voxcap_session_subscribers{session=\"%lld\"} %d\n",
-                  static_cast<long long>(s.id), s.subscribers);  // NOLINT(runtime/int)
-    out += line;
-  }
   std::snprintf(line, sizeof line,
                 "# HELP voxcap_fps Results per second, all sessions.\n# TYPE voxcap_fps gauge\nvoxcap_fps %.2f\n", fps);
   out += line;

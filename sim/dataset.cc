@@ -409,11 +409,16 @@ StatusOr<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
   return ds;
 }
 
+namespace {
+Status CheckIndex(const char* what, int index, int count) {
+  if (index >= 0 && index < count) return OkStatus();
+  return OutOfRangeError(std::string(what) + " " + std::to_string(index) + " outside 0.." +
+                         std::to_string(count - 1));
+}
+}  // namespace
+
 Status Dataset::ReadFrame(int frame, std::vector<cv::Mat>* views, int64_t* timestamp_us) {
-  if (frame < 0 || frame >= num_frames_) {
-    return OutOfRangeError("frame " + std::to_string(frame) + " outside 0.." +
-                           std::to_string(num_frames_ - 1));
-  }
+  VOXCAP_RETURN_IF_ERROR(CheckIndex("frame", frame, num_frames_));
   views->resize(num_views());
   if (timestamp_us) *timestamp_us = timestamps_[frame];
   if (is_video()) {
@@ -428,10 +433,7 @@ Status Dataset::ReadFrame(int frame, std::vector<cv::Mat>* views, int64_t* times
 }
 
 Status Dataset::ReadBackground(int index, std::vector<cv::Mat>* views) {
-  if (index < 0 || index >= num_background_) {
-    return OutOfRangeError("background frame " + std::to_string(index) + " outside 0.." +
-                           std::to_string(num_background_ - 1));
-  }
+  VOXCAP_RETURN_IF_ERROR(CheckIndex("background frame", index, num_background_));
   views->resize(num_views());
   for (int v = 0; v < num_views(); ++v) {
     if (is_video()) {
@@ -446,10 +448,7 @@ Status Dataset::ReadBackground(int index, std::vector<cv::Mat>* views) {
 
 Status Dataset::ReadFrameJpeg(int frame, std::vector<std::vector<uint8_t>>* views,
                               int64_t* timestamp_us, int quality) {
-  if (frame < 0 || frame >= num_frames_) {
-    return OutOfRangeError("frame " + std::to_string(frame) + " outside 0.." +
-                           std::to_string(num_frames_ - 1));
-  }
+  VOXCAP_RETURN_IF_ERROR(CheckIndex("frame", frame, num_frames_));
   views->resize(num_views());
   if (timestamp_us) *timestamp_us = timestamps_[frame];
   for (int v = 0; v < num_views(); ++v) {
@@ -465,10 +464,7 @@ Status Dataset::ReadFrameJpeg(int frame, std::vector<std::vector<uint8_t>>* view
 }
 
 Status Dataset::ReadBackgroundJpeg(int index, std::vector<std::vector<uint8_t>>* views, int quality) {
-  if (index < 0 || index >= num_background_) {
-    return OutOfRangeError("background frame " + std::to_string(index) + " outside 0.." +
-                           std::to_string(num_background_ - 1));
-  }
+  VOXCAP_RETURN_IF_ERROR(CheckIndex("background frame", index, num_background_));
   views->resize(num_views());
   for (int v = 0; v < num_views(); ++v) {
     if (is_video()) {

@@ -48,8 +48,24 @@ const Recording& Studio200() {
   return *r;
 }
 
-pb::FrameSet FrameSetOf(const Recording& r, int f) { return r.FrameSet(f); }
-std::vector<pb::FrameSet> BackgroundOf(const Recording& r) { return r.Background(); }
+// Streams the recording's frame sets [first, end) into session `id`, in one
+// stream; every result is appended to `results` and shown to `also`.
+StatusOr<StreamStats> StreamRange(VoxcapClient& c, int64_t id, const Recording& rec, int first, int end,
+                                  std::vector<pb::FrameResult>* results, const StreamOptions& options = {},
+                                  const std::function<void(const pb::FrameResult&)>& also = nullptr) {
+  int f = first;
+  return c.Stream(
+      id, [&](pb::FrameSet* fs) {
+        if (f >= end) return false;
+        *fs = rec.FrameSet(f++);
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) {
+        results->push_back(r);
+        if (also) also(r);
+      },
+      options);
+}
 
 class TempDir {
  public:
@@ -84,7 +100,7 @@ int64_t NewSession(VoxcapClient& c, const Recording& r, bool background = true) 
   EXPECT_TRUE(s.ok()) << s.status().ToString();
   if (!s.ok()) return 0;
   if (background) {
-    auto b = c.UploadBackground(s->id(), BackgroundOf(r));
+    auto b = c.UploadBackground(s->id(), r.Background());
     EXPECT_TRUE(b.ok()) << b.status().ToString();
   }
   return s->id();
@@ -138,14 +154,7 @@ TEST(Server, StreamedResultsEqualTheInProcessPipelineAndAreStored) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the subscription is in place
 
   std::vector<pb::FrameResult> results;
-  int next = 0;
-  auto stats = client->Stream(
-      id, [&](pb::FrameSet* fs) {
-        if (next >= kFrames) return false;
-        *fs = FrameSetOf(rec, next++);
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  auto stats = StreamRange(*client, id, rec, 0, kFrames, &results);
   ASSERT_TRUE(stats.ok()) << stats.status().ToString();
   ASSERT_EQ(results.size(), static_cast<size_t>(kFrames));
   EXPECT_EQ(stats->errors, 0);
@@ -339,7 +348,7 @@ TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
   ASSERT_GT(id, 0);
   // A background with the wrong view count is refused as a whole.
   {
-    std::vector<pb::FrameSet> bg = BackgroundOf(rec);
+    std::vector<pb::FrameSet> bg = rec.Background();
     bg[1].mutable_views()->RemoveLast();
     auto b = c->UploadBackground(id, bg);
     ASSERT_FALSE(b.ok());
@@ -349,29 +358,29 @@ TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
   // One stream of frame sets, most of them bad: each gets an error result,
   // the good ones between them get skeletons.
   std::vector<pb::FrameSet> sets;
-  sets.push_back(FrameSetOf(rec, 40));  // good
-  pb::FrameSet fewer = FrameSetOf(rec, 41);
+  sets.push_back(rec.FrameSet(40));  // good
+  pb::FrameSet fewer = rec.FrameSet(41);
   fewer.mutable_views()->RemoveLast();
   sets.push_back(fewer);
-  pb::FrameSet corrupt = FrameSetOf(rec, 42);
+  pb::FrameSet corrupt = rec.FrameSet(42);
   corrupt.mutable_views(3)->set_jpeg(std::string(5000, '\x17'));
   sets.push_back(corrupt);
-  pb::FrameSet big = FrameSetOf(rec, 43);
+  pb::FrameSet big = rec.FrameSet(43);
   {
     std::vector<uint8_t> jpg;
     ASSERT_TRUE(EncodeJpeg(cv::Mat(960, 1280, CV_8UC3, cv::Scalar(90, 90, 90)), 50, &jpg).ok());
     big.mutable_views(0)->set_jpeg(jpg.data(), jpg.size());
   }
   sets.push_back(big);
-  pb::FrameSet raw = FrameSetOf(rec, 44);
+  pb::FrameSet raw = rec.FrameSet(44);
   raw.mutable_views(2)->mutable_raw()->set_width(640);
   raw.mutable_views(2)->mutable_raw()->set_height(480);
   raw.mutable_views(2)->mutable_raw()->set_format(pb::PIXEL_BGR8);
   raw.mutable_views(2)->mutable_raw()->set_data(std::string(100, '\0'));
   sets.push_back(raw);
-  pb::FrameSet backwards = FrameSetOf(rec, 30);  // frame index goes back
+  pb::FrameSet backwards = rec.FrameSet(30);  // frame index goes back
   sets.push_back(backwards);
-  for (int f = 45; f < 50; ++f) sets.push_back(FrameSetOf(rec, f));  // good again
+  for (int f = 45; f < 50; ++f) sets.push_back(rec.FrameSet(f));  // good again
   size_t next = 0;
   std::vector<pb::FrameResult> results;
   auto st = c->Stream(id, [&](pb::FrameSet* fs) {
@@ -401,7 +410,7 @@ TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
 
   // An oversized message ends that stream (RESOURCE_EXHAUSTED) ...
   {
-    pb::FrameSet huge = FrameSetOf(rec, 60);
+    pb::FrameSet huge = rec.FrameSet(60);
     huge.mutable_views(0)->set_jpeg(std::string(3 << 20, 'x'));
     bool sent = false;
     auto big_stream = c->Stream(id, [&](pb::FrameSet* fs) {
@@ -416,14 +425,8 @@ TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
   }
   // ... and the session takes the next stream.
   {
-    int f = 61;
     std::vector<pb::FrameResult> more;
-    auto again = c->Stream(id, [&](pb::FrameSet* fs) {
-          if (f >= 64) return false;
-          *fs = FrameSetOf(rec, f++);
-          return true;
-        },
-        [&](const pb::FrameResult& r, double) { more.push_back(r); }, {});
+    auto again = StreamRange(*c, id, rec, 61, 64, &more);
     ASSERT_TRUE(again.ok()) << again.status().ToString();
     ASSERT_EQ(more.size(), 3u);
     for (const auto& r : more) EXPECT_FALSE(r.has_error()) << r.error().message();
@@ -576,15 +579,9 @@ TEST(Server, SessionsAreIsolated) {
     EXPECT_TRUE(st.ok()) << st.status().ToString();
   });
   std::vector<pb::FrameResult> results;
-  int f = 0;
   StreamOptions pace;
   pace.capture_pace = true;
-  auto st = calm->Stream(b, [&](pb::FrameSet* fs) {
-        if (f >= 60) return false;
-        *fs = rec.FrameSet(f++);
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, pace);
+  auto st = StreamRange(*calm, b, rec, 0, 60, &results, pace);
   flood.join();
   ASSERT_TRUE(st.ok()) << st.status().ToString();
   EXPECT_EQ(flood_results, kFrames);
@@ -609,14 +606,8 @@ TEST(Server, DropOldestCountsWhatItDrops) {
   auto s = c->CreateSession(req);
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   ASSERT_TRUE(c->UploadBackground(s->id(), rec.Background()).ok());
-  int f = 0;
   std::vector<pb::FrameResult> results;
-  auto st = c->Stream(s->id(), [&](pb::FrameSet* fs) {
-        if (f >= 120) return false;
-        *fs = rec.FrameSet(f++);
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  auto st = StreamRange(*c, s->id(), rec, 0, 120, &results);
   ASSERT_TRUE(st.ok()) << st.status().ToString();
   ASSERT_FALSE(results.empty());
   auto info = c->GetSession(s->id());
@@ -645,19 +636,13 @@ TEST(Server, SessionLimitAndGracefulShutdownMidStream) {
   // SIGTERM while a client streams at capture pace: the server stops taking
   // frame sets, finishes and stores what it took, and exits 0.
   std::vector<pb::FrameResult> answered;
-  int f = 0;
   std::thread stopper([&] {
     std::this_thread::sleep_for(std::chrono::milliseconds(1500));
     EXPECT_EQ(server->Kill(SIGTERM), 0) << "graceful shutdown exits 0";
   });
   StreamOptions pace;
   pace.capture_pace = true;
-  auto st = c->Stream(a, [&](pb::FrameSet* fs) {
-        if (f >= kFrames) return false;
-        *fs = rec.FrameSet(f++);
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { answered.push_back(r); }, pace);
+  auto st = StreamRange(*c, a, rec, 0, kFrames, &answered, pace);
   stopper.join();
   EXPECT_FALSE(st.ok()) << "the stream ended with the server";
   ASSERT_GT(answered.size(), 10u);
@@ -759,15 +744,9 @@ TEST(Server, AClientKilledMidStreamLeavesTheSessionConsistent) {
     EXPECT_EQ(db.Text("PRAGMA integrity_check"), "ok");
   }
   // The next client goes on where the dead one stopped.
-  int f = static_cast<int>(info.frames_received()) + 5;
-  const int end = f + 5;
+  const int first = static_cast<int>(info.frames_received()) + 5;
   std::vector<pb::FrameResult> more;
-  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
-        if (f >= end) return false;
-        *fs = FrameSetOf(rec, f++);
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { more.push_back(r); }, {});
+  auto st = StreamRange(*c, id, rec, first, first + 5, &more);
   ASSERT_TRUE(st.ok()) << st.status().ToString();
   ASSERT_EQ(more.size(), 5u);
   for (const auto& r : more) EXPECT_FALSE(r.has_error()) << r.error().message();
@@ -823,17 +802,9 @@ TEST(Server, AfterSigkillEveryAnsweredFrameIsStored) {
   const int64_t id = NewSession(*c, rec);
   ASSERT_GT(id, 0);
   std::vector<pb::FrameResult> answered;
-  int next = 0;
-  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
-        if (next >= kFrames) return false;
-        *fs = FrameSetOf(rec, next++);
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) {
-        answered.push_back(r);
-        if (answered.size() == 50) server->Kill(SIGKILL);
-      },
-      {});
+  auto st = StreamRange(*c, id, rec, 0, kFrames, &answered, {}, [&](const pb::FrameResult&) {
+    if (answered.size() == 50) server->Kill(SIGKILL);
+  });
   ASSERT_FALSE(st.ok()) << "the stream broke with the server";
   EXPECT_EQ(CodeOf(st.status()), grpc::StatusCode::UNAVAILABLE) << st.status().ToString();
   ASSERT_GE(answered.size(), 50u);
