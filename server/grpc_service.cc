@@ -1,5 +1,7 @@
 #include "server/grpc_service.h"
 
+#include <algorithm>
+#include <chrono>
 #include <thread>
 
 #include "storage/export.h"
@@ -19,6 +21,65 @@ bool TokenMatches(const std::string& presented, const std::string& expected) {
             static_cast<unsigned char>(i < expected.size() ? expected[i] : 0);
   }
   return diff == 0;
+}
+
+namespace {
+int64_t NowNs() { return std::chrono::steady_clock::now().time_since_epoch().count(); }
+}  // namespace
+
+class CaptureService::StreamSlot {
+ public:
+  StreamSlot(CaptureService* owner, std::list<Open>::iterator it) : owner_(owner), it_(it) {}
+  ~StreamSlot() {
+    std::lock_guard<std::mutex> l(owner_->streams_mu_);
+    owner_->streams_.erase(it_);
+  }
+  void Touch() { it_->last_active_ns->store(NowNs(), std::memory_order_relaxed); }
+
+ private:
+  CaptureService* owner_;
+  std::list<Open>::iterator it_;
+};
+
+CaptureService::CaptureService(SessionManager* sessions, std::string token, StreamLimits limits)
+    : sessions_(sessions), token_(std::move(token)), limits_(limits) {
+  reaper_ = std::thread([this] { ReapIdle(); });
+}
+
+CaptureService::~CaptureService() {
+  {
+    std::lock_guard<std::mutex> l(streams_mu_);
+    stopping_ = true;
+  }
+  streams_cv_.notify_all();
+  reaper_.join();
+}
+
+StatusOr<std::unique_ptr<CaptureService::StreamSlot>> CaptureService::OpenStream(grpc::ServerContext* c,
+                                                                                 bool idle_reaped) {
+  std::lock_guard<std::mutex> l(streams_mu_);
+  if (static_cast<int>(streams_.size()) >= limits_.max_streams) {
+    sessions_->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
+    return ResourceExhaustedError(std::to_string(streams_.size()) +
+                                  " streams are open (the server's limit); try again later");
+  }
+  streams_.push_front({c, idle_reaped, std::make_shared<std::atomic<int64_t>>(NowNs())});
+  return std::make_unique<StreamSlot>(this, streams_.begin());
+}
+
+void CaptureService::ReapIdle() {
+  std::unique_lock<std::mutex> l(streams_mu_);
+  while (!stopping_) {
+    streams_cv_.wait_for(l, std::chrono::milliseconds(std::clamp(limits_.idle_timeout_ms / 4, 10, 1000)));
+    const int64_t now = NowNs();
+    for (Open& o : streams_) {
+      const int64_t idle_ms = (now - o.last_active_ns->load(std::memory_order_relaxed)) / 1000000;
+      if (o.idle_reaped && idle_ms > limits_.idle_timeout_ms) {
+        o.idle_reaped = false;  // cancelled once
+        o.context->TryCancel();
+      }
+    }
+  }
 }
 
 grpc::Status CaptureService::Authorize(grpc::ServerContext* c) const {
@@ -85,11 +146,14 @@ grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
                                               grpc::ServerReader<pb::FrameSet>* reader,
                                               pb::BackgroundSummary* out) {
   VOXCAP_AUTHORIZE(c);
+  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
+  if (!slot.ok()) return ToGrpc(slot.status());
   std::vector<pb::FrameSet> frames;
   pb::FrameSet fs;
   int64_t session = 0;
   const int limit = sessions_->limits().session.max_background_frames;
   while (reader->Read(&fs)) {
+    (*slot)->Touch();
     if (session == 0) session = fs.session_id();
     if (session == 0) {
       return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -120,8 +184,14 @@ grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
 grpc::Status CaptureService::StreamFrames(
     grpc::ServerContext* c, grpc::ServerReaderWriter<pb::FrameResult, pb::FrameSet>* stream) {
   VOXCAP_AUTHORIZE(c);
+  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
+  if (!slot.ok()) return ToGrpc(slot.status());
   pb::FrameSet fs;
-  if (!stream->Read(&fs)) return grpc::Status::OK;  // an empty stream
+  if (!stream->Read(&fs)) {
+    if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled (idle or gone)");
+    return grpc::Status::OK;  // an empty stream
+  }
+  (*slot)->Touch();
   const int64_t session = fs.session_id();
   if (session == 0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -156,7 +226,9 @@ grpc::Status CaptureService::StreamFrames(
       break;
     }
     fs.Clear();
-  } while (!c->IsCancelled() && stream->Read(&fs));
+    if (c->IsCancelled() || !stream->Read(&fs)) break;
+    (*slot)->Touch();
+  } while (true);
   sink->Finish();
   writer.join();
   if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "the client went away");
@@ -166,6 +238,8 @@ grpc::Status CaptureService::StreamFrames(
 grpc::Status CaptureService::Subscribe(grpc::ServerContext* c, const pb::SubscribeRequest* r,
                                        grpc::ServerWriter<pb::FrameResult>* writer) {
   VOXCAP_AUTHORIZE(c);
+  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, false);
+  if (!slot.ok()) return ToGrpc(slot.status());
   StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(r->session_id());
   if (!live.ok()) return ToGrpc(live.status());
   StatusOr<std::shared_ptr<Subscription>> sub = (*live)->Subscribe();
@@ -228,6 +302,8 @@ StatusOr<ExportFormat> ToExportFormat(pb::ExportFormat f) {
 grpc::Status CaptureService::Export(grpc::ServerContext* c, const pb::ExportRequest* r,
                                     grpc::ServerWriter<pb::ExportChunk>* writer) {
   VOXCAP_AUTHORIZE(c);
+  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, false);
+  if (!slot.ok()) return ToGrpc(slot.status());
   StatusOr<ExportFormat> format = ToExportFormat(r->format());
   if (!format.ok()) return ToGrpc(format.status());
   StatusOr<ExportInfo> info = DescribeExport(r->session_id(), r->track(), *format);

@@ -1,7 +1,12 @@
 // The gRPC front end: voxcap.v1.Capture over the session manager.
 #pragma once
 
+#include <atomic>
+#include <condition_variable>
+#include <list>
+#include <mutex>
 #include <string>
+#include <thread>
 
 #include <grpcpp/grpcpp.h>
 
@@ -15,11 +20,22 @@ grpc::Status ToGrpc(const Status& s);
 // Constant-time comparison of a presented token with the expected one.
 bool TokenMatches(const std::string& presented, const std::string& expected);
 
+struct StreamLimits {
+  // Long-lived calls (StreamFrames, UploadBackground, Subscribe, Export) at
+  // once, over all clients. Each holds a thread of the sync server, so this
+  // stays below the server's thread cap: unary calls and health checks
+  // always find a thread.
+  int max_streams = 128;
+  // A StreamFrames or UploadBackground that receives nothing for this long
+  // is cancelled (a client at capture pace sends every 33 ms).
+  int idle_timeout_ms = 60000;
+};
+
 class CaptureService final : public pb::Capture::Service {
  public:
   // `token` empty = no token required.
-  CaptureService(SessionManager* sessions, std::string token)
-      : sessions_(sessions), token_(std::move(token)) {}
+  CaptureService(SessionManager* sessions, std::string token, StreamLimits limits = {});
+  ~CaptureService() override;
 
   grpc::Status CreateSession(grpc::ServerContext* c, const pb::CreateSessionRequest* r,
                              pb::Session* out) override;
@@ -50,8 +66,26 @@ class CaptureService final : public pb::Capture::Service {
   // UNAUTHENTICATED unless the call carries "authorization: Bearer <token>".
   grpc::Status Authorize(grpc::ServerContext* c) const;
 
+  // A slot for one long-lived call, or RESOURCE_EXHAUSTED at the cap. With
+  // `idle_reaped`, the call is cancelled once it has not called Touch() for
+  // idle_timeout_ms.
+  class StreamSlot;
+  StatusOr<std::unique_ptr<StreamSlot>> OpenStream(grpc::ServerContext* c, bool idle_reaped);
+  void ReapIdle();
+
   SessionManager* sessions_;
   std::string token_;
+  StreamLimits limits_;
+  struct Open {
+    grpc::ServerContext* context;
+    bool idle_reaped;
+    std::shared_ptr<std::atomic<int64_t>> last_active_ns;
+  };
+  std::mutex streams_mu_;
+  std::condition_variable streams_cv_;
+  std::list<Open> streams_;
+  bool stopping_ = false;
+  std::thread reaper_;
 };
 
 }  // namespace voxcap

@@ -16,6 +16,7 @@
 #include <map>
 #include <thread>
 
+#include "pipeline/util/text.h"
 #include "server/grpc_service.h"
 #include "storage/export.h"
 
@@ -106,7 +107,7 @@ StatusOr<int64_t> ParseInt(const std::string& name, const std::string& v) {
   int64_t out = 0;
   auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), out);
   if (ec != std::errc() || p != v.data() + v.size()) {
-    return InvalidArgumentError(name + ": \"" + v + "\" is not an integer");
+    return InvalidArgumentError(name + ": " + Printable(v) + " is not an integer");
   }
   return out;
 }
@@ -122,8 +123,13 @@ Response Make(int status, std::string body, const std::string& type, const Reque
   res.set(http::field::server, "voxcap");
   res.set(http::field::content_type, type);
   res.keep_alive(req.keep_alive());
-  res.body() = std::move(body);
-  res.prepare_payload();
+  if (req.method() == http::verb::head) {
+    // The headers a GET would get, no body.
+    res.content_length(body.size());
+  } else {
+    res.body() = std::move(body);
+    res.prepare_payload();
+  }
   return res;
 }
 
@@ -134,7 +140,11 @@ Response Json(const google::protobuf::Message& m, const Request& req) {
 Response Error(const Status& s, const Request& req) {
   const std::string body = std::string("{\"error\":{\"code\":") + std::to_string(static_cast<int>(s.code())) +
                            ",\"status\":\"" + StatusCodeName(s.code()) + "\",\"message\":" +
-                           nlohmann::json(s.message()).dump() + "}}";
+                           // Messages quote client input through Printable; `replace` is the
+                           // second line: invalid UTF-8 can never make the encoder throw.
+                           nlohmann::json(s.message()).dump(-1, ' ', false,
+                                                            nlohmann::json::error_handler_t::replace) +
+                           "}}";
   return Make(HttpStatusFor(s.code()), body, "application/json", req);
 }
 
@@ -175,8 +185,20 @@ struct HttpServer::Impl : std::enable_shared_from_this<HttpServer::Impl> {
   // connections (their sockets closed), so that every pending handler ends
   // and the I/O thread runs out of work: nothing is left holding this Impl.
   std::vector<std::pair<std::weak_ptr<void>, std::function<void()>>> ws_closers;
-  std::vector<std::pair<std::weak_ptr<void>, std::function<void()>>> conn_closers;
+  struct ConnEntry {
+    std::weak_ptr<void> conn;
+    std::function<void()> close;
+    // Steady-clock ns since the connection began waiting for a request's
+    // headers; 0 while a request is read, handled or answered.
+    std::shared_ptr<std::atomic<int64_t>> waiting_since;
+  };
+  std::vector<ConnEntry> conn_closers;
+  // At the connection cap: closes the connection that has waited longest
+  // for a request (idle keep-alive or a slow sender). False when every
+  // connection is busy with a request.
+  bool EvictIdlest();
 
+  std::filesystem::path web_root;  // canonical; empty = no static files
   void Accept();
   bool Authorized(const Request& req, const Target& t) const;
   Response Handle(const Request& req);
@@ -201,26 +223,38 @@ class Connection : public std::enable_shared_from_this<Connection> {
     {
       std::lock_guard<std::mutex> l(server_->ws_mu);
       auto& closers = server_->conn_closers;
-      std::erase_if(closers, [](const auto& c) { return c.first.expired(); });
-      closers.emplace_back(weak, [weak] {
-        if (auto s = weak.lock()) {
-          net::post(s->stream_.get_executor(), [s] {
-            beast::error_code ignored;
-            s->stream_.socket().close(ignored);
-          });
-        }
-      });
+      std::erase_if(closers, [](const auto& c) { return c.conn.expired(); });
+      closers.push_back({weak,
+                         [weak] {
+                           if (auto s = weak.lock()) {
+                             net::post(s->stream_.get_executor(), [s] {
+                               beast::error_code ignored;
+                               s->stream_.socket().close(ignored);
+                             });
+                           }
+                         },
+                         waiting_since_});
     }
     Read();
   }
 
  private:
+  // Headers first, under a short timeout (an idle or dribbling client holds
+  // a connection for at most header_timeout_ms), then the body under a
+  // longer one.
   void Read() {
     parser_.emplace();
     parser_->body_limit(server_->options.max_body_bytes);
-    stream_.expires_after(std::chrono::seconds(120));
-    http::async_read(stream_, buffer_, *parser_,
-                     [self = shared_from_this()](beast::error_code ec, size_t) { self->OnRead(ec); });
+    parser_->header_limit(server_->options.max_header_bytes);
+    waiting_since_->store(std::chrono::steady_clock::now().time_since_epoch().count());
+    stream_.expires_after(std::chrono::milliseconds(server_->options.header_timeout_ms));
+    http::async_read_header(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, size_t) {
+      self->waiting_since_->store(0);
+      if (ec) return self->OnRead(ec);
+      self->stream_.expires_after(std::chrono::milliseconds(self->server_->options.body_timeout_ms));
+      http::async_read(self->stream_, self->buffer_, *self->parser_,
+                       [self](beast::error_code ec2, size_t) { self->OnRead(ec2); });
+    });
   }
 
   void OnRead(beast::error_code ec);
@@ -240,6 +274,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<HttpServer::Impl> server_;
+  std::shared_ptr<std::atomic<int64_t>> waiting_since_ = std::make_shared<std::atomic<int64_t>>(0);
 };
 
 // A WebSocket that sends every FrameResult of one session as a JSON text
@@ -342,6 +377,19 @@ void Connection::OnRead(beast::error_code ec) {
     res->keep_alive(false);
     return Write(res);
   }
+  if (ec == http::error::header_limit) {
+    Request dummy;
+    dummy.version(11);
+    dummy.keep_alive(false);
+    auto res = std::make_shared<Response>(
+        Error(Status(StatusCode::kResourceExhausted,
+                     "request headers larger than " + std::to_string(server_->options.max_header_bytes) +
+                         " bytes (the server's limit)"),
+              dummy));
+    res->result(http::status::request_header_fields_too_large);
+    res->keep_alive(false);
+    return Write(res);
+  }
   if (ec) return;
   Request req = parser_->release();
   server_->sessions->metrics()->http_requests.fetch_add(1, std::memory_order_relaxed);
@@ -350,7 +398,7 @@ void Connection::OnRead(beast::error_code ec) {
     auto fail = [&](const Status& s) { Write(std::make_shared<Response>(Error(s, req))); };
     if (!(t.segments.size() == 4 && t.segments[0] == "v1" && t.segments[1] == "sessions" &&
           t.segments[3] == "live")) {
-      return fail(NotFoundError("no WebSocket at " + t.path + " (use /v1/sessions/{id}/live)"));
+      return fail(NotFoundError("no WebSocket at " + Printable(t.path) + " (use /v1/sessions/{id}/live)"));
     }
     if (!server_->Authorized(req, t)) {
       server_->sessions->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
@@ -396,14 +444,33 @@ void HttpServer::Impl::Accept() {
   acceptor.async_accept(net::make_strand(ioc), [self = shared_from_this()](beast::error_code ec,
                                                                           tcp::socket socket) {
     if (ec || self->stopping) return;
-    if (self->connections >= self->options.max_connections) {
+    if (self->connections >= self->options.max_connections && !self->EvictIdlest()) {
       beast::error_code ignored;
-      socket.close(ignored);  // over the limit: refused at once
+      socket.close(ignored);  // every connection is busy with a request: refused at once
+      self->sessions->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
     } else {
       std::make_shared<Connection>(std::move(socket), self)->Start();
     }
     self->Accept();
   });
+}
+
+bool HttpServer::Impl::EvictIdlest() {
+  std::lock_guard<std::mutex> l(ws_mu);
+  std::erase_if(conn_closers, [](const ConnEntry& c) { return c.conn.expired(); });
+  ConnEntry* idlest = nullptr;
+  int64_t oldest = INT64_MAX;
+  for (ConnEntry& c : conn_closers) {
+    const int64_t since = c.waiting_since->load();
+    if (since != 0 && since < oldest) {
+      oldest = since;
+      idlest = &c;
+    }
+  }
+  if (!idlest) return false;
+  idlest->waiting_since->store(0);  // not chosen twice while its close is pending
+  idlest->close();
+  return true;
 }
 
 bool HttpServer::Impl::Authorized(const Request& req, const Target& t) const {
@@ -429,8 +496,19 @@ bool HttpServer::Impl::Authorized(const Request& req, const Target& t) const {
 
 Response HttpServer::Impl::Handle(const Request& req) {
   const Target t = ParseTarget(std::string_view(req.target().data(), req.target().size()));
+  const bool read_only = req.method() == http::verb::get || req.method() == http::verb::head;
+  auto only_get = [&] {
+    Response res = Error(Status(StatusCode::kUnimplemented,
+                                Printable(std::string(req.method_string())) + " is not allowed on " + Printable(t.path) +
+                                    " (GET or HEAD)"),
+                         req);
+    res.result(http::status::method_not_allowed);
+    res.set(http::field::allow, "GET, HEAD");
+    return res;
+  };
   if (t.path == "/healthz") {
     // Open without a token: orchestrators probe it.
+    if (!read_only) return only_get();
     return stopping ? Make(503, "stopping\n", "text/plain", req) : Make(200, "ok\n", "text/plain", req);
   }
   if (!Authorized(req, t)) {
@@ -441,47 +519,77 @@ Response HttpServer::Impl::Handle(const Request& req) {
                  req);
   }
   if (t.path == "/metrics") {
+    if (!read_only) return only_get();
     return Make(200, RenderPrometheus(*sessions->metrics(), sessions->Gauges()),
                 "text/plain; version=0.0.4", req);
   }
-  if (t.path == "/openapi.json") return Make(200, kOpenApiJson, "application/json", req);
+  if (t.path == "/openapi.json") {
+    if (!read_only) return only_get();
+    return Make(200, kOpenApiJson, "application/json", req);
+  }
   if (!t.segments.empty() && t.segments[0] == "v1") return Api(req, t);
   Response res = Static(req, t);
   // A page opened with ?token= keeps it in a cookie, so the page's own
-  // requests (scripts, the WebSocket) carry it too.
+  // requests (scripts, the WebSocket) carry it too. Only the server's own
+  // token is ever written (never the query's bytes), and only when the query
+  // carried exactly that token; Start() refused tokens that are not
+  // cookie-safe.
   if (!options.token.empty()) {
-    if (auto q = t.query.find("token"); q != t.query.end()) {
-      res.set(http::field::set_cookie, "voxcap_token=" + q->second + "; Path=/; HttpOnly; SameSite=Strict");
+    if (auto q = t.query.find("token"); q != t.query.end() && TokenMatches(q->second, options.token)) {
+      res.set(http::field::set_cookie, "voxcap_token=" + options.token + "; Path=/; HttpOnly; SameSite=Strict");
     }
   }
   return res;
+}
+
+StatusOr<std::filesystem::path> ResolveStaticPath(const std::filesystem::path& root,
+                                                  const std::vector<std::string>& segments) {
+  if (root.empty()) return NotFoundError("no web root");
+  namespace fs = std::filesystem;
+  // Segments are percent-decoded: one that decodes to a separator, a dot
+  // segment, a NUL or a hidden name never reaches the file system.
+  for (const std::string& s : segments) {
+    if (s.empty() || s == "." || s == ".." || s.front() == '.' ||
+        s.find_first_of(std::string("/\\\0", 3)) != std::string::npos) {
+      return NotFoundError("not found");
+    }
+  }
+  fs::path p = root;
+  for (const std::string& s : segments) p /= s;
+  std::error_code ec;
+  if (fs::is_directory(p, ec)) p /= "index.html";
+  // Canonical (symlinks resolved) and still under the canonical root.
+  const fs::path real = fs::canonical(p, ec);
+  if (ec) return NotFoundError("not found");
+  auto r = root.begin(), q = real.begin();
+  for (; r != root.end(); ++r, ++q) {
+    if (q == real.end() || *r != *q) return NotFoundError("not found");
+  }
+  if (!fs::is_regular_file(real, ec)) return NotFoundError("not found");
+  return real;
 }
 
 Response HttpServer::Impl::Static(const Request& req, const Target& t) {
   if (req.method() != http::verb::get && req.method() != http::verb::head) {
     Response res = Error(Status(StatusCode::kUnimplemented, "only GET for static files"), req);
     res.result(http::status::method_not_allowed);
+    res.set(http::field::allow, "GET, HEAD");
     return res;
   }
-  if (options.web_root.empty()) return Error(NotFoundError("no web root is configured"), req);
-  namespace fs = std::filesystem;
-  for (const std::string& s : t.segments) {
-    if (s == ".." || s.find('\0') != std::string::npos) return Error(NotFoundError(t.path), req);
-  }
-  fs::path p = options.web_root;
-  for (const std::string& s : t.segments) p /= s;
-  std::error_code ec;
-  if (fs::is_directory(p, ec)) p /= "index.html";
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return Error(NotFoundError(t.path + " not found"), req);
+  if (web_root.empty()) return Error(NotFoundError("no web root is configured"), req);
+  StatusOr<std::filesystem::path> p = ResolveStaticPath(web_root, t.segments);
+  if (!p.ok()) return Error(NotFoundError(Printable(t.path) + " not found"), req);
+  std::ifstream in(*p, std::ios::binary);
+  if (!in) return Error(NotFoundError(Printable(t.path) + " not found"), req);
   std::string body((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   static const std::map<std::string, std::string> kTypes = {
       {".html", "text/html; charset=utf-8"}, {".js", "text/javascript"},  {".mjs", "text/javascript"},
       {".css", "text/css"},                  {".json", "application/json"}, {".png", "image/png"},
       {".svg", "image/svg+xml"},             {".ico", "image/x-icon"},    {".map", "application/json"}};
-  auto type = kTypes.find(p.extension().string());
+  auto type = kTypes.find(p->extension().string());
   Response res = Make(200, std::move(body), type == kTypes.end() ? "application/octet-stream" : type->second, req);
   res.set(http::field::cache_control, "no-cache");
+  res.set("X-Content-Type-Options", "nosniff");
   return res;
 }
 
@@ -490,12 +598,12 @@ Response HttpServer::Impl::Api(const Request& req, const Target& t) {
   const bool get = req.method() == http::verb::get, post = req.method() == http::verb::post;
   auto not_allowed = [&] {
     Response res = Error(Status(StatusCode::kUnimplemented,
-                                std::string(req.method_string()) + " is not allowed on " + t.path),
+                                Printable(std::string(req.method_string())) + " is not allowed on " + Printable(t.path)),
                          req);
     res.result(http::status::method_not_allowed);
     return res;
   };
-  if (s.size() < 2 || s[1] != "sessions") return Error(NotFoundError("no API at " + t.path), req);
+  if (s.size() < 2 || s[1] != "sessions") return Error(NotFoundError("no API at " + Printable(t.path)), req);
   if (s.size() == 2) {
     if (get) {
       StatusOr<std::vector<pb::Session>> all = sessions->List();
@@ -618,7 +726,7 @@ Response HttpServer::Impl::Api(const Request& req, const Target& t) {
         {"trc", ExportFormat::kTrc}, {"bvh", ExportFormat::kBvh}};
     auto format = kFormats.find(name);
     if (format == kFormats.end()) {
-      return Error(InvalidArgumentError("format: \"" + name + "\" (expected csv, jsonl, trc or bvh)"), req);
+      return Error(InvalidArgumentError("format: " + Printable(name) + " (expected csv, jsonl, trc or bvh)"), req);
     }
     StatusOr<int64_t> track = QueryInt(t, "track", 0);
     if (!track.ok()) return Error(track.status(), req);
@@ -635,7 +743,7 @@ Response HttpServer::Impl::Api(const Request& req, const Target& t) {
     res.set(http::field::content_disposition, "attachment; filename=\"" + info->filename + "\"");
     return res;
   }
-  return Error(NotFoundError("no API at " + t.path), req);
+  return Error(NotFoundError("no API at " + Printable(t.path)), req);
 }
 
 HttpServer::HttpServer(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -647,6 +755,13 @@ StatusOr<std::unique_ptr<HttpServer>> HttpServer::Start(const HttpOptions& o, Se
   impl->options = o;
   impl->sessions = sessions;
   impl->workers = std::make_unique<net::thread_pool>(std::max(1, o.workers));
+  if (!o.web_root.empty()) {
+    std::error_code ec;
+    impl->web_root = std::filesystem::canonical(o.web_root, ec);
+    if (ec || !std::filesystem::is_directory(impl->web_root)) {
+      return InvalidArgumentError("http: web root " + Printable(o.web_root) + " is not a directory");
+    }
+  }
   const size_t colon = o.address.rfind(':');
   if (colon == std::string::npos) return InvalidArgumentError("http: address \"" + o.address + "\" is not host:port");
   std::string host = o.address.substr(0, colon);
@@ -684,7 +799,7 @@ void HttpServer::Shutdown() {
   impl_->workers->join();  // requests being handled get their answers first
   {
     std::lock_guard<std::mutex> l(impl_->ws_mu);
-    for (auto& [weak, close] : impl_->conn_closers) close();
+    for (auto& c : impl_->conn_closers) c.close();
     impl_->conn_closers.clear();
   }
   // With the acceptor and every socket closed, the I/O thread runs out of

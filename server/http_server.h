@@ -7,8 +7,10 @@
 // a slow request never stalls the others.
 #pragma once
 
+#include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/session_manager.h"
 
@@ -19,9 +21,21 @@ struct HttpOptions {
   std::string web_root;               // static files; empty = none
   std::string token;                  // empty = none
   size_t max_body_bytes = 64 << 20;
+  uint32_t max_header_bytes = 16 << 10;  // request line + headers
+  // Connections at once; at the cap the one that has waited longest for a
+  // request is closed to make room (only when all are busy is one refused).
   int max_connections = 256;
+  int header_timeout_ms = 10000;  // to receive a request's headers (idle keep-alive included)
+  int body_timeout_ms = 120000;   // to receive its body
   int workers = 4;
 };
+
+// The file a static request names: `segments` (percent-decoded path parts)
+// under the canonical `root`, with symlinks resolved; NOT_FOUND for anything
+// that is not a regular file inside the root (dot segments, encoded
+// separators, NUL, hidden names, links that leave the root).
+StatusOr<std::filesystem::path> ResolveStaticPath(const std::filesystem::path& root,
+                                                  const std::vector<std::string>& segments);
 
 // HTTP status for a status code (INVALID_ARGUMENT -> 400, NOT_FOUND -> 404, ...).
 int HttpStatusFor(StatusCode code);

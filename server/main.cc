@@ -29,6 +29,19 @@ int main(int argc, char** argv) {
   app.add_option("--grpc-window-bytes", o.grpc_stream_window_bytes,
                  "HTTP/2 receive window per stream (0 = gRPC's adaptive window)")
       ->capture_default_str();
+  app.add_option("--max-streams", o.streams.max_streams,
+                 "long-lived gRPC calls at once (streams, uploads, subscriptions, exports)")
+      ->capture_default_str();
+  app.add_option("--stream-idle-ms", o.streams.idle_timeout_ms,
+                 "cancel a frame or background stream that sends nothing for this long")
+      ->capture_default_str();
+  app.add_option("--grpc-threads", o.grpc_max_threads, "gRPC server threads at most")->capture_default_str();
+  app.add_option("--http-connections", o.http_max_connections,
+                 "HTTP connections at once (the idlest is closed to admit a new one)")
+      ->capture_default_str();
+  app.add_option("--http-header-timeout-ms", o.http_header_timeout_ms,
+                 "time to receive a request's headers (idle keep-alive included)")
+      ->capture_default_str();
   app.add_option("--max-sessions", o.limits.max_sessions, "open sessions at once")->capture_default_str();
   app.add_option("--max-subscribers", o.limits.session.max_subscribers, "live subscribers per session")
       ->capture_default_str();

@@ -3,6 +3,10 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/resource_quota.h>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
 
 #include <chrono>
 
@@ -14,12 +18,20 @@ namespace voxcap {
 bool IsLoopbackAddress(const std::string& host_port) {
   std::string host = host_port;
   if (!host.empty() && host[0] == '[') {
-    host = host.substr(1, host.find(']') - 1);  // [::1]:port
+    const size_t close = host.find(']');
+    if (close == std::string::npos) return false;
+    host = host.substr(1, close - 1);  // [::1]:port
   } else if (const size_t colon = host.rfind(':'); colon != std::string::npos &&
                                                     host.find(':') == colon) {
     host = host.substr(0, colon);  // name:port or a.b.c.d:port
   }
-  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+  if (host == "localhost") return true;
+  // Only a literal address counts: "127.evil.example" is a name, not 127/8.
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  in6_addr v6{};
+  if (inet_pton(AF_INET6, host.c_str(), &v6) == 1) return IN6_IS_ADDR_LOOPBACK(&v6);
+  return false;
 }
 
 struct VoxcapServer::Impl {
@@ -39,6 +51,16 @@ VoxcapServer::VoxcapServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) 
 VoxcapServer::~VoxcapServer() { Shutdown(); }
 
 StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions& o) {
+  if (!o.token.empty()) {
+    // The token travels in a header, a URL and a cookie: only characters
+    // that are safe in all three (the cookie is then never built from
+    // anything a client sent).
+    static const std::string kSafe =
+        "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~+/=";
+    if (o.token.size() > 512 || o.token.find_first_not_of(kSafe) != std::string::npos) {
+      return InvalidArgumentError("token: use up to 512 characters of A-Z a-z 0-9 - . _ ~ + / =");
+    }
+  }
   if (o.token.empty() && !o.allow_insecure_remote) {
     for (const std::string& a : {o.grpc_address, o.http_address}) {
       if (!a.empty() && !IsLoopbackAddress(a)) {
@@ -58,7 +80,12 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   }
   impl->sessions = std::make_unique<SessionManager>(impl->store.get(), impl->codebook, o.limits,
                                                     &impl->metrics);
-  impl->service = std::make_unique<CaptureService>(impl->sessions.get(), o.token);
+  if (o.streams.max_streams >= o.grpc_max_threads) {
+    return InvalidArgumentError("--max-streams (" + std::to_string(o.streams.max_streams) +
+                                ") must be below --grpc-threads (" + std::to_string(o.grpc_max_threads) +
+                                "): unary calls and health checks need threads too");
+  }
+  impl->service = std::make_unique<CaptureService>(impl->sessions.get(), o.token, o.streams);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -67,6 +94,16 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   b.RegisterService(impl->service.get());
   b.SetMaxReceiveMessageSize(o.max_message_bytes);
   b.SetMaxSendMessageSize(o.max_message_bytes);
+  // Threads are capped (a call beyond the cap is refused with
+  // RESOURCE_EXHAUSTED instead of a thread per idle stream), streams per
+  // connection too, and dead peers are found by keepalive pings.
+  grpc::ResourceQuota quota("voxcap");
+  quota.SetMaxThreads(o.grpc_max_threads);
+  b.SetResourceQuota(quota);
+  b.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, o.grpc_max_streams_per_connection);
+  b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
+  b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+  b.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS, 300000);
   if (o.grpc_stream_window_bytes > 0) {
     // A fixed, small per-stream receive window (no BDP probing): a client
     // that outruns its session is held back by a frame set or two in the
@@ -85,6 +122,8 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
     ho.web_root = o.web_root;
     ho.token = o.token;
     ho.max_body_bytes = static_cast<size_t>(o.max_message_bytes);
+    ho.max_connections = o.http_max_connections;
+    ho.header_timeout_ms = o.http_header_timeout_ms;
     StatusOr<std::unique_ptr<HttpServer>> http = HttpServer::Start(ho, impl->sessions.get());
     if (!http.ok()) {
       impl->grpc->Shutdown();

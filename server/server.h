@@ -11,6 +11,7 @@
 #include <memory>
 #include <string>
 
+#include "server/grpc_service.h"
 #include "server/session_manager.h"
 #include "storage/sqlite_store.h"
 
@@ -28,6 +29,11 @@ struct ServerOptions {
   int grpc_shutdown_grace_ms = 5000;   // streams still open after this are cancelled
   int grpc_stream_window_bytes = 1 << 20;  // HTTP/2 receive window per stream (0 = gRPC's adaptive)
   ServerLimits limits;
+  StreamLimits streams;       // long-lived gRPC calls: cap and idle timeout
+  int grpc_max_threads = 256;  // the sync server's threads (streams.max_streams + room for unary calls)
+  int grpc_max_streams_per_connection = 100;
+  int http_max_connections = 256;
+  int http_header_timeout_ms = 10000;
   // Results go to their uploader only once committed, so the batch wait is
   // part of every frame's latency: 5 ms here (the store's own default, 100 ms,
   // suits bulk loads). Under load batches still fill up to batch_frames.

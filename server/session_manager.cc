@@ -6,6 +6,7 @@
 #include <climits>
 
 #include "pipeline/pose/joints.h"
+#include "pipeline/util/text.h"
 #include "server/convert.h"
 
 namespace voxcap {
@@ -26,6 +27,11 @@ SessionManager::SessionManager(Store* store, std::shared_ptr<const Codebook> cod
 SessionManager::~SessionManager() { Shutdown(); }
 
 StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& request) {
+  if (!request.name().empty()) {
+    if (std::string bad = CheckName(request.name(), kMaxSessionNameBytes); !bad.empty()) {
+      return InvalidArgumentError("name: " + bad);
+    }
+  }
   VOXCAP_ASSIGN_OR_RETURN(Rig rig, RigFromRequest(request));
   {
     std::lock_guard<std::mutex> l(mu_);
@@ -186,13 +192,23 @@ StatusOr<pb::GetPosesResponse> SessionManager::Poses(const pb::GetPosesRequest& 
     const std::string& t = r.page_token();
     auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), after);
     if (ec != std::errc() || end != t.data() + t.size()) {
-      return InvalidArgumentError("page_token: \"" + t + "\" is not a token this server gave");
+      return InvalidArgumentError("page_token: " + Printable(t) + " is not a token this server gave");
     }
   }
   const int limit = r.page_size() ? r.page_size() : kDefaultPageSize;
   VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> poses,
                           store_->Poses(r.session_id(), r.track(), r.from_us(), EndOfTime(r.to_us()),
                                         after, limit + 1));
+  if (poses.empty() && after < 0) {
+    // Nothing in the range: NOT_FOUND when the track has no poses at all
+    // (unknown id, or a track no skeleton was estimated for).
+    VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> any,
+                            store_->Poses(r.session_id(), r.track(), INT64_MIN, INT64_MAX, -1, 1));
+    if (any.empty()) {
+      return NotFoundError("session " + std::to_string(r.session_id()) + " has no poses of track " +
+                           std::to_string(r.track()));
+    }
+  }
   pb::GetPosesResponse out;
   const bool more = static_cast<int>(poses.size()) > limit;
   if (more) poses.resize(limit);

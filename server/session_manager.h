@@ -16,6 +16,9 @@
 
 namespace voxcap {
 
+// Longest session name (bytes of UTF-8, no control characters).
+constexpr size_t kMaxSessionNameBytes = 256;
+
 struct ServerLimits {
   SessionLimits session;
   int max_sessions = 16;  // open sessions at once

@@ -37,3 +37,10 @@ add_dependencies(http_test voxcap-server default_codebook)
 set_tests_properties(http_test PROPERTIES TIMEOUT 600)
 # Exports (BVH, TRC, CSV, JSON lines) against the studio's true joints.
 voxcap_add_test(NAME export_test SRCS export_test.cc DEPS voxcap_storage voxcap_sim)
+# The hostile-client suite: raw HTTP bytes, WebSocket upgrades and hand-made
+# gRPC messages against the real server binary (docs/security.md).
+voxcap_add_test(NAME hostile_test SRCS hostile_test.cc
+  DEPS voxcap_proto voxcap_geometry voxcap_codec nlohmann_json::nlohmann_json)
+target_compile_definitions(hostile_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
+add_dependencies(hostile_test voxcap-server)
+set_tests_properties(hostile_test PROPERTIES TIMEOUT 300)

@@ -19,10 +19,24 @@ struct Handle {
   }
 };
 
-tjhandle Decompressor() {
-  thread_local Handle handle(false);
-  return handle.h;
-}
+// The thread's decompressor. libjpeg keeps state between calls, so a handle
+// that saw a failure (a header it refused, data that ended early) can refuse
+// the next good image ("two SOI markers"); Discard() replaces it, and every
+// failing path below calls it, so one bad image never poisons the next.
+struct Decompressor {
+  static tjhandle Get() { return Slot().h; }
+  static void Discard() {
+    Handle& slot = Slot();
+    if (slot.h) tjDestroy(slot.h);
+    slot.h = tjInitDecompress();
+  }
+
+ private:
+  static Handle& Slot() {
+    thread_local Handle handle(false);
+    return handle;
+  }
+};
 
 Status CheckSide(int w, int h, const char* what) {
   if (w <= 0 || h <= 0 || w > kMaxImageSide || h > kMaxImageSide) {
@@ -69,14 +83,21 @@ StatusOr<ImageInfo> ProbeImage(ImageEncoding encoding, const uint8_t* data, size
                                int raw_width, int raw_height) {
   switch (encoding) {
     case ImageEncoding::kJpeg: {
-      tjhandle h = Decompressor();
+      if (size == 0) return InvalidArgumentError("not a JPEG: empty");
+      tjhandle h = Decompressor::Get();
       if (!h) return InternalError("tjInitDecompress failed");
       int w = 0, ht = 0, subsamp = 0, colorspace = 0;
-      if (size == 0 || tjDecompressHeader3(h, data, static_cast<unsigned long>(size), &w, &ht,  // NOLINT
-                                           &subsamp, &colorspace) != 0) {
-        return InvalidArgumentError(std::string("not a JPEG: ") + (size ? tjGetErrorStr2(h) : "empty"));
+      if (tjDecompressHeader3(h, data, static_cast<unsigned long>(size), &w, &ht,  // NOLINT
+                              &subsamp, &colorspace) != 0) {
+        const std::string msg = tjGetErrorStr2(h);
+        Decompressor::Discard();
+        return InvalidArgumentError("not a JPEG: " + msg);
       }
-      VOXCAP_RETURN_IF_ERROR(CheckSide(w, ht, "JPEG"));
+      Status side = CheckSide(w, ht, "JPEG");
+      if (!side.ok()) {
+        Decompressor::Discard();
+        return side;
+      }
       return ImageInfo{w, ht};
     }
     case ImageEncoding::kPng:
@@ -162,14 +183,17 @@ StatusOr<cv::Mat> JpegRoundTrip(const cv::Mat& bgr, int quality) {
 
 StatusOr<cv::Mat> DecodeJpeg(const uint8_t* data, size_t size) {
   VOXCAP_ASSIGN_OR_RETURN(ImageInfo info, ProbeImage(ImageEncoding::kJpeg, data, size));
-  tjhandle h = Decompressor();
+  tjhandle h = Decompressor::Get();
   cv::Mat bgr(info.height, info.width, CV_8UC3);
   // A warning (e.g. a premature end of data that libjpeg pads) still gives
-  // an image; only fatal errors are refused.
+  // an image; only fatal errors are refused. Either way the handle is
+  // replaced after a non-zero return.
   if (tjDecompress2(h, data, static_cast<unsigned long>(size), bgr.data, info.width, 0,  // NOLINT
-                    info.height, TJPF_BGR, TJFLAG_FASTDCT) != 0 &&
-      tjGetErrorCode(h) == TJERR_FATAL) {
-    return InvalidArgumentError(std::string("corrupt JPEG: ") + tjGetErrorStr2(h));
+                    info.height, TJPF_BGR, TJFLAG_FASTDCT) != 0) {
+    const bool fatal = tjGetErrorCode(h) == TJERR_FATAL;
+    const std::string msg = tjGetErrorStr2(h);
+    Decompressor::Discard();
+    if (fatal) return InvalidArgumentError("corrupt JPEG: " + msg);
   }
   return bgr;
 }

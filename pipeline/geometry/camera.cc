@@ -100,8 +100,9 @@ Eigen::Vector3d Camera::RayWorld(const Eigen::Vector2d& pixel) const {
 
 Status Camera::Check() const {
   auto finite = [](double v) { return std::isfinite(v); };
-  if (width <= 0 || height <= 0) {
-    return InvalidArgumentError("image_width/image_height: image size must be positive, got " +
+  if (width <= 0 || height <= 0 || width > kMaxCameraSide || height > kMaxCameraSide) {
+    return InvalidArgumentError("image_width/image_height: image size must be 1 to " +
+                                std::to_string(kMaxCameraSide) + " pixels a side, got " +
                                 std::to_string(width) + "x" + std::to_string(height));
   }
   if (!finite(fx) || !finite(fy) || !finite(cx) || !finite(cy) || !finite(skew)) {

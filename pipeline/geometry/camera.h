@@ -17,6 +17,9 @@
 
 namespace voxcap {
 
+// Largest image side a camera may declare (pixels).
+constexpr int kMaxCameraSide = 16384;
+
 struct Camera {
   std::string name;
   int width = 0;   // pixels

@@ -7,12 +7,15 @@
 #include <filesystem>
 #include <fstream>
 #include <regex>
+#include <set>
 #include <sstream>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <tinyxml2.h>
+
+#include "pipeline/util/text.h"
 
 namespace voxcap {
 namespace {
@@ -172,9 +175,27 @@ StatusOr<Camera> ReadCameraNode(const cv::FileNode& node, const std::string& whe
   cam.cam_from_world.linear() = r;
   cam.cam_from_world.translation() = Eigen::Vector3d(t(0), t(1), t(2)) * translation_unit_m;
 
-  if (!node["image_width"].empty()) cam.width = static_cast<int>(node["image_width"]);
-  if (!node["image_height"].empty()) cam.height = static_cast<int>(node["image_height"]);
-  if (!node["name"].empty()) cam.name = static_cast<std::string>(node["name"]);
+  // Read as numbers and range-checked before narrowing: OpenCV's int read
+  // wraps 99999999999 to 1215752191.
+  for (auto [key, dst] : {std::pair<const char*, int*>{"image_width", &cam.width},
+                          std::pair<const char*, int*>{"image_height", &cam.height}}) {
+    const cv::FileNode n = node[key];
+    if (n.empty() || n.isNone()) continue;
+    if (!n.isInt() && !n.isReal()) return InvalidArgumentError(where + key + ": not a number");
+    const double v = static_cast<double>(n);
+    if (!(v >= 1 && v <= kMaxCameraSide) || v != std::floor(v)) {
+      return InvalidArgumentError(where + key + ": must be a whole number from 1 to " +
+                                  std::to_string(kMaxCameraSide));
+    }
+    *dst = static_cast<int>(v);
+  }
+  if (!node["name"].empty()) {
+    if (!node["name"].isString()) return InvalidArgumentError(where + "name: not a string");
+    cam.name = static_cast<std::string>(node["name"]);
+    if (std::string bad = CheckName(cam.name, kMaxCameraNameBytes); !bad.empty()) {
+      return InvalidArgumentError(where + "name: " + bad);
+    }
+  }
   return cam;
 }
 
@@ -222,11 +243,16 @@ StatusOr<Rig> ParseRigStorage(cv::FileStorage& fs, const std::string& name) {
       ++i;
     }
   }
+  std::set<std::string> names;
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     Status s = rig.cameras[i].Check();
     if (!s.ok()) {
       return s.WithPrefix(name + ": cameras[" + std::to_string(i) + "] (" + rig.cameras[i].name +
                           ")");
+    }
+    if (!names.insert(rig.cameras[i].name).second) {
+      return InvalidArgumentError(pre + "cameras[" + std::to_string(i) + "].name: " +
+                                  Printable(rig.cameras[i].name) + " names two cameras");
     }
   }
   cv::FileNode vol = fs["volume"];
@@ -382,6 +408,14 @@ StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
   if (fmt < 0) {
     return InvalidArgumentError(name + ": unknown rig format '" + format_hint +
                                 "' (use .yaml, .yml, .json or .xml)");
+  }
+  // OpenCV's readers recurse once per nesting level: a document nested
+  // 60,000 deep overflows the stack, so depth is checked before parsing.
+  if (fmt != cv::FileStorage::FORMAT_XML) {
+    if (const int depth = NestingDepth(text); depth > kMaxRigDepth) {
+      return InvalidArgumentError(name + ": nested " + std::to_string(depth) + " deep (at most " +
+                                  std::to_string(kMaxRigDepth) + ")");
+    }
   }
   // OpenCV's YAML reader insists on a "%YAML" directive; hand-written files often
   // lack it, so add one (and report line numbers of the original text).

@@ -17,6 +17,11 @@
 
 namespace voxcap {
 
+// Deepest nesting a rig document may have (YAML and JSON; XML: tinyxml2's 100).
+constexpr int kMaxRigDepth = 64;
+// Longest camera name (bytes of UTF-8; camera names must be unique in a rig).
+constexpr size_t kMaxCameraNameBytes = 128;
+
 struct Rig {
   std::vector<Camera> cameras;
   std::optional<Volume> volume;

@@ -119,7 +119,11 @@ TEST(Rig, BadRigFieldsAreNamed) {
               ".yaml", {"rotation", "orthonormal"});
   ExpectError(GoodYaml("[500, 0, 320, 0, 500, 240, 0, 0, 1]", "[1, 0, 0, 0, 1, 0, 0, 0, 1]",
                        "    image_width: 640\n    image_height: 0\n"),
-              ".yaml", {"image", "positive"});
+              ".yaml", {"image_height", "from 1 to"});
+  // Wider than an int: refused, not wrapped to 1215752191.
+  ExpectError(GoodYaml("[500, 0, 320, 0, 500, 240, 0, 0, 1]", "[1, 0, 0, 0, 1, 0, 0, 0, 1]",
+                       "    image_width: 99999999999\n    image_height: 480\n"),
+              ".yaml", {"image_width", "from 1 to"});
   ExpectError(GoodYaml("[500, 0, 320, 0, 500, 240, 0, 0, 1]", "[1, 0, 0, 0, 1, 0, 0, 0, 1]", "",
                        "[0, 0, 0]"),
               ".yaml", {"distortion_coefficients"});
@@ -233,6 +237,25 @@ TEST(Rig, CorruptedDocumentsNeverCrash) {
     }
     EXPECT_GT(errors, 0) << ext;
   }
+}
+
+TEST(Rig, DuplicateCameraNamesAndDeepDocumentsAreRefused) {
+  const std::string cam =
+      "  - name: same\n    image_width: 64\n    image_height: 48\n"
+      "    camera_matrix: [60, 0, 32, 0, 60, 24, 0, 0, 1]\n"
+      "    rotation_matrix: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n    translation_vector: [0, 0, 3]\n";
+  ExpectError("cameras:\n" + cam + cam, ".yaml", {"cameras[1].name", "names two cameras"});
+  ExpectError("cameras: " + std::string(60000, '[') + std::string(60000, ']'), ".yaml", {"nested", "deep"});
+  ExpectError("{\"cameras\": " + std::string(70000, '[') + std::string(70000, ']') + "}", ".json",
+              {"nested", "deep"});
+  std::string xml = "<?xml version=\"1.0\"?><opencv_storage>";
+  for (int i = 0; i < 5000; ++i) xml += "<a>";
+  for (int i = 0; i < 5000; ++i) xml += "</a>";
+  ExpectError(xml + "</opencv_storage>", ".xml", {});
+  // Names are checked text.
+  std::string bad_name = "cameras:\n" + cam;
+  bad_name.replace(bad_name.find("same"), 4, "\"a\\x01b\"");
+  ExpectError(bad_name, ".yaml", {"name", "control character"});
 }
 
 }  // namespace

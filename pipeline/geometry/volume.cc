@@ -1,6 +1,9 @@
 #include "pipeline/geometry/volume.h"
 
+#include "pipeline/util/text.h"
+
 #include <cmath>
+#include <cstdint>
 
 namespace voxcap {
 
@@ -20,13 +23,20 @@ bool Volume::WorldToCoord(const Eigen::Vector3d& p, Eigen::Vector3i* c) const {
   return true;
 }
 
+int64_t Volume::NumVoxels() const {
+  int64_t n = 0;
+  return CheckedMul({dims.x(), dims.y(), dims.z()}, &n) ? n : INT64_MAX;
+}
+
 Status Volume::Check() const {
   if (!min_corner.allFinite()) return InvalidArgumentError("volume.min_corner: not finite");
   if (!(voxel_size > 0) || !std::isfinite(voxel_size)) {
     return InvalidArgumentError("volume.voxel_size: must be a positive number of metres");
   }
   if ((dims.array() <= 0).any()) return InvalidArgumentError("volume.dims: must be positive");
-  if (NumVoxels() > (int64_t{1} << 31)) {
+  // Checked: three int32 dims can wrap an int64 product (2^21 * 2^21 * 2^22 = 0).
+  int64_t n = 0;
+  if (!CheckedMul({dims.x(), dims.y(), dims.z()}, &n) || n > (int64_t{1} << 31)) {
     return InvalidArgumentError("volume.dims: more than 2^31 voxels");
   }
   return OkStatus();

@@ -18,7 +18,8 @@ struct Volume {
   double voxel_size = 0.03;                              // metres
   Eigen::Vector3i dims = Eigen::Vector3i::Zero();
 
-  int64_t NumVoxels() const { return int64_t{dims.x()} * dims.y() * dims.z(); }
+  // Saturates at INT64_MAX (an unchecked volume's dims may overflow the product).
+  int64_t NumVoxels() const;
   Eigen::Vector3d MaxCorner() const { return min_corner + voxel_size * dims.cast<double>(); }
 
   int64_t Index(int x, int y, int z) const {
