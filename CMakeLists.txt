@@ -10,6 +10,10 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(VOXCAP_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(VOXCAP_FUZZ "Build the libFuzzer targets (clang; implies VOXCAP_SANITIZE)" OFF)
+if(VOXCAP_FUZZ)
+  set(VOXCAP_SANITIZE ON)
+endif()
 option(VOXCAP_NATIVE "Optimise for the build machine's CPU (-march=native)" OFF)
 
 include(cmake/VoxcapHelpers.cmake)

@@ -12,6 +12,10 @@ function(voxcap_setup_flags)
                         -fno-sanitize-recover=undefined)
     add_link_options(-fsanitize=address,undefined)
   endif()
+  if(VOXCAP_FUZZ)
+    # Coverage for libFuzzer in every library; only the fuzz targets link its main.
+    add_compile_options(-fsanitize=fuzzer-no-link)
+  endif()
 endfunction()
 
 function(voxcap_add_library)

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing, builds, runs every test.
 # VOXCAP_SANITIZE=1 builds into build-asan with ASan + UBSan and runs the same tests.
+# Then every fuzzer runs briefly (VOXCAP_FUZZ_SECONDS each, default 20; 0 skips
+# them), from the seed corpora, under ASan + UBSan (scripts/fuzz.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -14,3 +16,6 @@ else
   scripts/build.sh
 fi
 ctest --test-dir "${VOXCAP_BUILD_DIR:-build}" --output-on-failure -j "$(nproc)"
+if [ "${VOXCAP_FUZZ_SECONDS:-20}" != 0 ]; then
+  scripts/fuzz.sh "${VOXCAP_FUZZ_SECONDS:-20}"
+fi

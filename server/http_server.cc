@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <thread>
 
 #include "pipeline/util/text.h"
@@ -509,7 +510,10 @@ Response HttpServer::Impl::Handle(const Request& req) {
   if (t.path == "/healthz") {
     // Open without a token: orchestrators probe it.
     if (!read_only) return only_get();
-    return stopping ? Make(503, "stopping\n", "text/plain", req) : Make(200, "ok\n", "text/plain", req);
+    // Not serving while the store cannot write (the reason in the body).
+    const std::string problem = stopping ? "stopping" : sessions->store()->Health();
+    return problem.empty() ? Make(200, "ok\n", "text/plain", req)
+                           : Make(503, Printable(problem, 1000) + "\n", "text/plain; charset=utf-8", req);
   }
   if (!Authorized(req, t)) {
     sessions->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
@@ -744,6 +748,22 @@ Response HttpServer::Impl::Api(const Request& req, const Target& t) {
     return res;
   }
   return Error(NotFoundError("no API at " + Printable(t.path)), req);
+}
+
+std::string HttpServer::Respond(std::string_view request) {
+  http::request_parser<http::string_body> parser;
+  parser.body_limit(impl_->options.max_body_bytes);
+  parser.header_limit(impl_->options.max_header_bytes);
+  parser.eager(true);
+  beast::error_code ec;
+  parser.put(net::buffer(request.data(), request.size()), ec);
+  if (!ec && !parser.is_done()) parser.put_eof(ec);
+  if (ec || !parser.is_done()) return "";
+  const Request req = parser.release();
+  Response res = impl_->Handle(req);
+  std::ostringstream out;
+  out << res;
+  return out.str();
 }
 
 HttpServer::HttpServer(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}

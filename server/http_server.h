@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "server/session_manager.h"
@@ -47,6 +48,10 @@ class HttpServer {
   int port() const;
   // Stops accepting and closes every connection (WebSockets get a close frame).
   void Shutdown();
+  // Answers one raw HTTP/1.1 request as a connection would (same parser
+  // limits, same routes) and returns the serialised response; "" when the
+  // bytes are not one complete request. For the HTTP fuzzer.
+  std::string Respond(std::string_view request);
 
   struct Impl;  // public so the connection classes in the .cc can see it
 

@@ -9,6 +9,9 @@
 #include <netinet/in.h>
 
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
 
 #include "server/grpc_service.h"
 #include "server/http_server.h"
@@ -45,6 +48,24 @@ struct VoxcapServer::Impl {
   std::unique_ptr<HttpServer> http;
   int grpc_port = 0, http_port = 0;
   bool stopped = false;
+  // Mirrors the store's health into gRPC health (grpc.health.v1) every
+  // 250 ms: NOT_SERVING while the store cannot write.
+  std::thread health;
+  std::mutex health_mu;
+  std::condition_variable health_cv;
+  bool health_stop = false;
+
+  void WatchHealth() {
+    std::unique_lock<std::mutex> l(health_mu);
+    bool serving = true;
+    while (!health_cv.wait_for(l, std::chrono::milliseconds(250), [&] { return health_stop; })) {
+      const bool ok = store->Health().empty();
+      if (ok != serving) {
+        grpc->GetHealthCheckService()->SetServingStatus(ok);
+        serving = ok;
+      }
+    }
+  }
 };
 
 VoxcapServer::VoxcapServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -132,6 +153,8 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
     impl->http = std::move(*http);
     impl->http_port = impl->http->port();
   }
+  Impl* raw = impl.get();
+  impl->health = std::thread([raw] { raw->WatchHealth(); });
   return std::unique_ptr<VoxcapServer>(new VoxcapServer(std::move(impl)));
 }
 
@@ -142,6 +165,12 @@ SessionManager& VoxcapServer::sessions() { return *impl_->sessions; }
 void VoxcapServer::Shutdown() {
   if (!impl_ || impl_->stopped) return;
   impl_->stopped = true;
+  {
+    std::lock_guard<std::mutex> l(impl_->health_mu);
+    impl_->health_stop = true;
+  }
+  impl_->health_cv.notify_all();
+  if (impl_->health.joinable()) impl_->health.join();
   // 1. Stop accepting: new calls are refused; open streams get the grace
   //    period to finish, then are cancelled.
   impl_->grpc->GetHealthCheckService()->SetServingStatus(false);

@@ -125,8 +125,10 @@ Rig MakeRingRig(const RingSpec& ring, uint64_t seed) {
   return rig;
 }
 
-StatusOr<SceneSpec> ParseScene(const std::string& text, const std::string& name,
-                               const std::string& base_dir) {
+namespace {
+
+StatusOr<SceneSpec> ParseSceneUnguarded(const std::string& text, const std::string& name,
+                                        const std::string& base_dir) {
   Reader r(name);
   YAML::Node root;
   try {
@@ -333,6 +335,21 @@ StatusOr<SceneSpec> ParseScene(const std::string& text, const std::string& name,
     if (!known) return r.Error(kv.first, key, "unknown scene field");
   }
   return s;
+}
+
+}  // namespace
+
+StatusOr<SceneSpec> ParseScene(const std::string& text, const std::string& name,
+                               const std::string& base_dir) {
+  // yaml-cpp throws from places the field readers cannot guard (a subscript
+  // on a scalar where a mapping was expected): no input escapes as one.
+  try {
+    return ParseSceneUnguarded(text, name, base_dir);
+  } catch (const YAML::Exception& e) {
+    return InvalidArgumentError(name + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  } catch (const std::exception& e) {
+    return InvalidArgumentError(name + ": " + e.what());
+  }
 }
 
 StatusOr<SceneSpec> LoadScene(const std::string& path) {

@@ -1,9 +1,14 @@
 #include "storage/sqlite_store.h"
 
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <condition_variable>
+#include <cerrno>
 #include <cstring>
 #include <deque>
 #include <mutex>
@@ -15,6 +20,7 @@ Status SqliteOptions::Check() const {
   if (batch_frames < 1) return InvalidArgumentError("sqlite: batch_frames must be >= 1");
   if (batch_ms < 0) return InvalidArgumentError("sqlite: batch_ms must be >= 0");
   if (queue_limit < 1) return InvalidArgumentError("sqlite: queue_limit must be >= 1");
+  if (probe_ms < 1) return InvalidArgumentError("sqlite: probe_ms must be >= 1");
   return OkStatus();
 }
 
@@ -71,8 +77,32 @@ CREATE TABLE events (
 CREATE INDEX events_by_time ON events (session, timestamp_us);
 )sql";
 
+// Version 2: a one-row table the writer rewrites to test that the file can
+// be written (at start-up, and while a fault lasts).
+const char* kSchemaV2 = R"sql(
+CREATE TABLE heartbeat (id INTEGER PRIMARY KEY, at_us INTEGER NOT NULL);
+)sql";
+
+// The status for an SQLite result code: what can pass (disk full, I/O,
+// busy) is UNAVAILABLE, a damaged file DATA_LOSS, a read-only one
+// FAILED_PRECONDITION; the rest INTERNAL.
+Status FromSqlite(int rc, const std::string& message) {
+  switch (rc & 0xff) {
+    case SQLITE_FULL: return UnavailableError("sqlite: disk full: " + message);
+    case SQLITE_IOERR: return UnavailableError("sqlite: I/O error: " + message);
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED: return UnavailableError("sqlite: busy: " + message);
+    case SQLITE_CANTOPEN: return UnavailableError("sqlite: cannot open: " + message);
+    case SQLITE_READONLY: return FailedPreconditionError("sqlite: read-only: " + message);
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB: return DataLossError("sqlite: damaged: " + message);
+    default: return InternalError("sqlite: " + message);
+  }
+}
+
 Status SqlError(sqlite3* db, const std::string& what) {
-  return InternalError("sqlite: " + what + ": " + (db ? sqlite3_errmsg(db) : "no connection"));
+  if (!db) return InternalError("sqlite: " + what + ": no connection");
+  return FromSqlite(sqlite3_extended_errcode(db), what + ": " + sqlite3_errmsg(db));
 }
 
 // A prepared statement, finalized on destruction.
@@ -100,10 +130,10 @@ class Stmt {
 
 Status Exec(sqlite3* db, const char* sql) {
   char* err = nullptr;
-  if (sqlite3_exec(db, sql, nullptr, nullptr, &err) != SQLITE_OK) {
-    const std::string m = err ? err : "?";
+  if (const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err); rc != SQLITE_OK) {
+    const std::string m = err ? err : sqlite3_errstr(rc);
     sqlite3_free(err);
-    return InternalError(std::string("sqlite: ") + m);
+    return FromSqlite(sqlite3_extended_errcode(db), m);
   }
   return OkStatus();
 }
@@ -148,8 +178,14 @@ struct SqliteStore::Impl {
   int64_t appended = 0, committed = 0, batches = 0;
   bool stop = false;
   bool flush_requested = false;  // commit without waiting for a full batch
-  Status error;  // first commit failure; every later write returns it
+  Status error;       // a permanent fault: every later write returns it
+  Status last_batch;  // the newest batch's outcome (Flush reports it)
+  std::string health;  // empty = writable; else the fault (see Health())
   std::thread thread;
+  // The file as opened, to notice it deleted or replaced; the lock file.
+  dev_t dev = 0;
+  ino_t ino = 0;
+  int lock_fd = -1;
 
   ~Impl() {
     {
@@ -160,6 +196,59 @@ struct SqliteStore::Impl {
     if (thread.joinable()) thread.join();
     sqlite3_close_v2(writer);
     sqlite3_close_v2(reader);
+    if (lock_fd >= 0) close(lock_fd);
+  }
+
+  // The path still names the file that was opened.
+  Status CheckFile() const {
+    struct stat st {};
+    if (stat(path.c_str(), &st) != 0) {
+      return FailedPreconditionError("sqlite: " + path + " was deleted while the server ran; "
+                                     "nothing more can be stored (restart the server)");
+    }
+    if (st.st_dev != dev || st.st_ino != ino) {
+      return FailedPreconditionError("sqlite: " + path + " was replaced while the server ran; "
+                                     "nothing more can be stored (restart the server)");
+    }
+    return OkStatus();
+  }
+
+  // One transaction; rolled back on any failure (a failed COMMIT leaves it open).
+  template <typename F>
+  Status Transaction(F body) {
+    std::lock_guard<std::mutex> l(write_mu);
+    VOXCAP_RETURN_IF_ERROR(CheckFile());
+    Status s = Exec(writer, "BEGIN IMMEDIATE");
+    if (s.ok()) s = body();
+    if (s.ok()) s = Exec(writer, "COMMIT");
+    if (!s.ok() && !sqlite3_get_autocommit(writer)) static_cast<void>(Exec(writer, "ROLLBACK"));
+    return s;
+  }
+
+  // A one-row write: can the file be written now?
+  Status Probe() {
+    return Transaction([&] {
+      const int64_t now = std::chrono::duration_cast<std::chrono::microseconds>(
+                              std::chrono::system_clock::now().time_since_epoch())
+                              .count();
+      const std::string sql = "INSERT OR REPLACE INTO heartbeat VALUES (1, " + std::to_string(now) + ")";
+      return Exec(writer, sql.c_str());
+    });
+  }
+
+  // A failure is permanent when the file is read-only, damaged, deleted or
+  // replaced; otherwise (disk full, I/O) the writer probes until it passes.
+  static bool Permanent(const Status& s) {
+    return s.code() == StatusCode::kFailedPrecondition || s.code() == StatusCode::kDataLoss;
+  }
+  void Record(const Status& s) {  // with mu held
+    last_batch = s;
+    if (s.ok()) {
+      health.clear();
+    } else {
+      health = s.message();
+      if (Permanent(s) && error.ok()) error = s;
+    }
   }
 
   Status PrepareWriter() {
@@ -234,23 +323,28 @@ struct SqliteStore::Impl {
   }
 
   Status Commit(const std::vector<Queued>& batch) {
-    std::lock_guard<std::mutex> l(write_mu);
-    VOXCAP_RETURN_IF_ERROR(Exec(writer, "BEGIN IMMEDIATE"));
-    for (const Queued& q : batch) {
-      Status s = WriteOne(q.frame);
-      if (!s.ok()) {
-        static_cast<void>(Exec(writer, "ROLLBACK"));
-        return s;
-      }
-    }
-    return Exec(writer, "COMMIT");
+    return Transaction([&] {
+      for (const Queued& q : batch) VOXCAP_RETURN_IF_ERROR(WriteOne(q.frame));
+      return OkStatus();
+    });
   }
 
   void Run() {
     using Clock = std::chrono::steady_clock;
     std::unique_lock<std::mutex> l(mu);
     while (true) {
-      cv.wait(l, [&] { return stop || !queue.empty(); });
+      // Idle: every probe_ms the file is checked (deleted, replaced?), and
+      // while a passing fault lasts, a test write shows when it is over.
+      if (!cv.wait_for(l, std::chrono::milliseconds(options.probe_ms),
+                       [&] { return stop || !queue.empty(); })) {
+        if (!error.ok()) continue;
+        const bool faulty = !health.empty();
+        l.unlock();
+        Status s = faulty ? Probe() : CheckFile();
+        l.lock();
+        if (faulty || !s.ok()) Record(s);
+        continue;
+      }
       if (queue.empty() && stop) return;
       // Wait for a full batch, the batch deadline, a flush or the stop.
       const auto deadline = Clock::now() + std::chrono::milliseconds(options.batch_ms);
@@ -269,7 +363,7 @@ struct SqliteStore::Impl {
         if (q.on_commit) q.on_commit(s);
       }
       l.lock();
-      if (!s.ok() && error.ok()) error = s;
+      Record(s);
       committed += static_cast<int64_t>(batch.size());
       ++batches;
       if (queue.empty()) flush_requested = false;
@@ -287,9 +381,41 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   impl->options = options;
+  // One server per database: an exclusive lock on "<path>.lock" (a file of
+  // its own, so closing it never drops SQLite's own locks on the database).
+  const std::string lock_path = path + ".lock";
+  impl->lock_fd = open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (impl->lock_fd < 0) {
+    return FailedPreconditionError("sqlite: cannot create " + lock_path + ": " + std::strerror(errno) +
+                                   " (is the folder read-only?)");
+  }
+  if (flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    char holder[32] = {};
+    static_cast<void>(pread(impl->lock_fd, holder, sizeof holder - 1, 0));
+    return FailedPreconditionError("sqlite: " + path + " is in use by another voxcap server (pid " +
+                                   std::string(holder, strcspn(holder, "\n")) + "); one server per database");
+  }
+  const std::string pid = std::to_string(getpid()) + "\n";
+  if (ftruncate(impl->lock_fd, 0) != 0 || pwrite(impl->lock_fd, pid.data(), pid.size(), 0) < 0) {
+    return FailedPreconditionError("sqlite: cannot write " + lock_path + ": " + std::strerror(errno));
+  }
+  // A -shm file SQLite cannot write would be mapped read-only, and the first
+  // write to it kills the process (SIGBUS): refuse it here instead.
+  const std::string shm = path + "-shm";
+  if (access(shm.c_str(), F_OK) == 0) {
+    const int fd = open(shm.c_str(), O_RDWR | O_CLOEXEC);
+    if (fd < 0) {
+      return FailedPreconditionError("sqlite: " + shm + " cannot be written (" + std::strerror(errno) +
+                                     "); fix its permissions or remove it while no server runs");
+    }
+    close(fd);
+  }
   if (sqlite3_open_v2(path.c_str(), &impl->writer, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE,
                       nullptr) != SQLITE_OK) {
     return UnavailableError("sqlite: cannot open " + path + ": " + sqlite3_errmsg(impl->writer));
+  }
+  if (sqlite3_db_readonly(impl->writer, "main") == 1) {
+    return FailedPreconditionError("sqlite: " + path + " is read-only; the server needs to write it");
   }
   sqlite3_busy_timeout(impl->writer, 5000);
   // A file that is not a database fails on its first read.
@@ -318,6 +444,26 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
       return s.WithPrefix(path + ": creating the schema");
     }
     VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "COMMIT"));
+  }
+  if (*version < 2) {
+    VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "BEGIN IMMEDIATE"));
+    Status s = Exec(impl->writer, kSchemaV2);
+    if (s.ok()) s = Exec(impl->writer, "PRAGMA user_version = 2");
+    if (!s.ok()) {
+      static_cast<void>(Exec(impl->writer, "ROLLBACK"));
+      return s.WithPrefix(path + ": migrating the schema to version 2");
+    }
+    VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "COMMIT"));
+  }
+  struct stat st {};
+  if (stat(path.c_str(), &st) != 0) return UnavailableError("sqlite: " + path + ": " + std::strerror(errno));
+  impl->dev = st.st_dev;
+  impl->ino = st.st_ino;
+  // Writable now? (A read-only file or folder, or a full disk, is refused
+  // here rather than at the first frame.)
+  if (Status w = impl->Probe(); !w.ok()) {
+    return Status(w.code() == StatusCode::kDataLoss ? w.code() : StatusCode::kFailedPrecondition,
+                  path + " cannot be written: " + w.message());
   }
   VOXCAP_RETURN_IF_ERROR(impl->PrepareWriter());
   if (sqlite3_open_v2(path.c_str(), &impl->reader, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
@@ -413,7 +559,13 @@ Status SqliteStore::Flush() {
   impl_->flush_requested = true;
   impl_->cv.notify_all();
   impl_->done.wait(l, [&] { return impl_->committed >= target; });
-  return impl_->error;
+  if (!impl_->error.ok()) return impl_->error;
+  return impl_->last_batch;
+}
+
+std::string SqliteStore::Health() const {
+  std::lock_guard<std::mutex> l(impl_->mu);
+  return impl_->health;
 }
 
 int64_t SqliteStore::batches_committed() const {

@@ -90,6 +90,10 @@ class Store {
   virtual Status Append(FrameRecord frame, CommitCallback on_commit) = 0;
   Status Append(FrameRecord frame) { return Append(std::move(frame), nullptr); }
   virtual Status Flush() = 0;
+  // Empty while the store can write; otherwise why it cannot (disk full, I/O
+  // error, the file read-only, deleted or replaced). A store recovers by
+  // itself from what can pass (space freed); the rest needs a restart.
+  virtual std::string Health() const = 0;
   virtual StatusOr<std::vector<TrackRecord>> Tracks(int64_t session) = 0;
   // Poses of one track in [from_us, to_us], in frame order, at most `limit`,
   // starting after frame `after_frame` (paging: pass the last frame seen).

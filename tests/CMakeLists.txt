@@ -44,3 +44,6 @@ voxcap_add_test(NAME hostile_test SRCS hostile_test.cc
 target_compile_definitions(hostile_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(hostile_test voxcap-server)
 set_tests_properties(hostile_test PROPERTIES TIMEOUT 300)
+if(VOXCAP_FUZZ)
+  add_subdirectory(fuzz)
+endif()

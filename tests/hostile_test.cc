@@ -25,6 +25,7 @@
 #include "pipeline/util/text.h"
 #include "proto/voxcap.grpc.pb.h"
 #include "tests/server_process.h"
+#include "tests/small_rig.h"
 
 namespace voxcap {
 namespace {
@@ -104,25 +105,10 @@ std::string Bearer() { return std::string("Authorization: Bearer ") + kToken + "
 
 // ---------------------------------------------------------------- fixtures
 
-// A small rig (2 cameras, 64x48) and its volume, for sessions that decode images.
-std::string SmallRigYaml(int cameras = 2, const std::string& second_name = "") {
-  std::string y = "cameras:\n";
-  for (int c = 0; c < cameras; ++c) {
-    const std::string name = c == 1 && !second_name.empty() ? second_name : "c" + std::to_string(c);
-    y += "  - name: " + name + "\n    image_width: 64\n    image_height: 48\n"
-         "    camera_matrix: [60, 0, 32, 0, 60, 24, 0, 0, 1]\n"
-         "    rotation_matrix: [1, 0, 0, 0, 0, -1, 0, 1, 0]\n"
-         "    translation_vector: [" + std::to_string(0.5 * c) + ", 1, 4]\n";
-  }
-  y += "volume:\n  min_corner: [-1, -1, 0]\n  voxel_size: 0.1\n  dims: [20, 20, 20]\n";
-  return y;
-}
-
 std::string GoodJpeg() {
-  cv::Mat img(48, 64, CV_8UC3, cv::Scalar(40, 90, 160));
-  std::vector<uint8_t> jpg;
-  EXPECT_TRUE(EncodeJpeg(img, 90, &jpg).ok());
-  return std::string(jpg.begin(), jpg.end());
+  const std::string j = SmallJpeg();
+  EXPECT_FALSE(j.empty());
+  return j;
 }
 
 // A JPEG whose SOF0 header claims `w` x `h` (the scan data is the original's).

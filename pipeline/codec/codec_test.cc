@@ -89,5 +89,38 @@ TEST(Codec, TruncatedJpegHeaderIsRefused) {
   EXPECT_FALSE(r.ok());
 }
 
+// A JPEG whose frame header claims w x h (the rest is the original's).
+std::vector<uint8_t> Claiming(std::vector<uint8_t> jpg, int w, int h) {
+  for (size_t i = 2; i + 9 < jpg.size(); ++i) {
+    if (jpg[i] == 0xFF && jpg[i + 1] == 0xC0) {
+      jpg[i + 5] = static_cast<uint8_t>(h >> 8);
+      jpg[i + 6] = static_cast<uint8_t>(h);
+      jpg[i + 7] = static_cast<uint8_t>(w >> 8);
+      jpg[i + 8] = static_cast<uint8_t>(w);
+      break;
+    }
+  }
+  return jpg;
+}
+
+TEST(Codec, ABadJpegNeverPoisonsTheThreadsDecoder) {
+  const cv::Mat img = Pattern(64, 48);
+  std::vector<uint8_t> good;
+  ASSERT_TRUE(EncodeJpeg(img, 90, &good).ok());
+  const std::vector<uint8_t> header_only(good.begin(), good.begin() + 300);
+  const std::vector<std::vector<uint8_t>> bad = {Claiming(good, 65535, 65535), Claiming(good, 0, 0), header_only,
+                                                 {0xFF, 0xD8, 0xFF, 0xD8}, {0xFF}};
+  for (const auto& b : bad) {
+    static_cast<void>(DecodeImage(ImageEncoding::kJpeg, b.data(), b.size()));
+    static_cast<void>(ProbeImage(ImageEncoding::kJpeg, b.data(), b.size()));
+    // The next good image on this thread decodes exactly as before.
+    auto r = DecodeImage(ImageEncoding::kJpeg, good.data(), good.size());
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    EXPECT_EQ(r->cols, 64);
+    EXPECT_EQ(r->rows, 48);
+    EXPECT_LT(cv::norm(*r, img, cv::NORM_INF), 64);
+  }
+}
+
 }  // namespace
 }  // namespace voxcap

@@ -390,6 +390,22 @@ StatusOr<std::string> XmlDocumentToYaml(const std::string& text, const std::stri
   return yaml;
 }
 
+// What OpenCV's in-memory readers cannot take: a NUL byte (the text is read
+// as a C string; one inside crashed the reader) and deep nesting (they
+// recurse once per level: 60,000 levels overflow the stack).
+Status CheckDocument(const std::string& text, int fmt, const std::string& name) {
+  if (text.find('\0') != std::string::npos) {
+    return InvalidArgumentError(name + ": holds a NUL byte (not a text document)");
+  }
+  if (fmt != cv::FileStorage::FORMAT_XML) {  // XML: tinyxml2's own depth limit
+    if (const int depth = NestingDepth(text); depth > kMaxRigDepth) {
+      return InvalidArgumentError(name + ": nested " + std::to_string(depth) + " deep (at most " +
+                                  std::to_string(kMaxRigDepth) + ")");
+    }
+  }
+  return OkStatus();
+}
+
 }  // namespace
 
 Status Rig::Check() const {
@@ -409,14 +425,7 @@ StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
     return InvalidArgumentError(name + ": unknown rig format '" + format_hint +
                                 "' (use .yaml, .yml, .json or .xml)");
   }
-  // OpenCV's readers recurse once per nesting level: a document nested
-  // 60,000 deep overflows the stack, so depth is checked before parsing.
-  if (fmt != cv::FileStorage::FORMAT_XML) {
-    if (const int depth = NestingDepth(text); depth > kMaxRigDepth) {
-      return InvalidArgumentError(name + ": nested " + std::to_string(depth) + " deep (at most " +
-                                  std::to_string(kMaxRigDepth) + ")");
-    }
-  }
+  VOXCAP_RETURN_IF_ERROR(CheckDocument(text, fmt, name));
   // OpenCV's YAML reader insists on a "%YAML" directive; hand-written files often
   // lack it, so add one (and report line numbers of the original text).
   std::string doc = text;
@@ -511,6 +520,7 @@ StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileO
   std::string doc = ss.str();
   std::string ext = std::filesystem::path(path).extension().string();
   if (FormatFlag(ext) < 0) ext = ".xml";  // OpenCV's calibration tools default to XML
+  VOXCAP_RETURN_IF_ERROR(CheckDocument(doc, FormatFlag(ext), path));
   if (FormatFlag(ext) == cv::FileStorage::FORMAT_XML) {
     VOXCAP_ASSIGN_OR_RETURN(doc, XmlDocumentToYaml(doc, path));
     ext = ".yaml";

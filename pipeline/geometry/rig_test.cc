@@ -252,6 +252,8 @@ TEST(Rig, DuplicateCameraNamesAndDeepDocumentsAreRefused) {
   for (int i = 0; i < 5000; ++i) xml += "<a>";
   for (int i = 0; i < 5000; ++i) xml += "</a>";
   ExpectError(xml + "</opencv_storage>", ".xml", {});
+  // A NUL inside the text once crashed OpenCV's in-memory reader.
+  ExpectError(std::string("{\"cameras\": [\0\0]}", 17), ".json", {"NUL"});
   // Names are checked text.
   std::string bad_name = "cameras:\n" + cam;
   bad_name.replace(bad_name.find("same"), 4, "\"a\\x01b\"");

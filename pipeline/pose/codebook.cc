@@ -50,6 +50,7 @@ class Reader {
   Reader(const std::vector<char>& data, std::string path) : data_(data), path_(std::move(path)) {}
   Status Bytes(void* p, size_t n, const char* what) {
     if (n > data_.size() - pos_) return DataLossError(path_ + ": truncated in " + what);
+    if (n == 0) return OkStatus();  // p may be an empty vector's null data()
     std::memcpy(p, data_.data() + pos_, n);
     pos_ += n;
     return OkStatus();
@@ -225,6 +226,12 @@ StatusOr<std::unique_ptr<Codebook>> Codebook::Load(const std::string& path,
   std::ifstream in(path, std::ios::binary);
   if (!in) return NotFoundError(path + ": cannot open codebook");
   std::vector<char> data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return FromBytes(std::move(data), path, rebuild, path + ".hnsw");
+}
+
+StatusOr<std::unique_ptr<Codebook>> Codebook::FromBytes(std::vector<char> data, const std::string& path,
+                                                        const IndexOptions& rebuild,
+                                                        const std::string& sidecar) {
   if (data.size() < sizeof(kMagic) + 8 || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0)
     return InvalidArgumentError(path + ": not a voxcap codebook (bad magic)");
   // The version first, so a file from a newer build is named as such.
@@ -292,21 +299,23 @@ StatusOr<std::unique_ptr<Codebook>> Codebook::Load(const std::string& path,
   cb->ComputeMeans();
 
   // The index: the sidecar if it holds exactly this many points.
-  const std::string sidecar = path + ".hnsw";
   bool loaded = false;
-  if (StatusOr<std::unique_ptr<AnnIndex>> ann =
-          AnnIndex::Load(sidecar, kInvariantDims, rebuild.ef_search);
+  if (StatusOr<std::unique_ptr<AnnIndex>> ann = sidecar.empty()
+                                                   ? StatusOr<std::unique_ptr<AnnIndex>>(NotFoundError(""))
+                                                   : AnnIndex::Load(sidecar, kInvariantDims, rebuild.ef_search);
       ann.ok() && (*ann)->size() == static_cast<int64_t>(n)) {
     cb->index_ = std::make_unique<Index>();
     cb->index_->ann = std::move(*ann);
     loaded = true;
   }
   if (!loaded) {
-    std::fprintf(stderr, "codebook: %s: index sidecar missing or stale, rebuilding (%llu entries)\n",
-                 path.c_str(), static_cast<unsigned long long>(n));
+    if (!sidecar.empty()) {
+      std::fprintf(stderr, "codebook: %s: index sidecar missing or stale, rebuilding (%llu entries)\n",
+                   path.c_str(), static_cast<unsigned long long>(n));
+    }
     VOXCAP_RETURN_IF_ERROR(cb->BuildIndex(rebuild, {}));
     // A read-only location keeps the in-memory index only.
-    static_cast<void>(cb->index_->ann->Save(sidecar));
+    if (!sidecar.empty()) static_cast<void>(cb->index_->ann->Save(sidecar));
   }
   cb->finalized_ = true;
   return cb;

@@ -87,6 +87,12 @@ class Codebook {
   // otherwise it is built (and the sidecar rewritten if possible).
   static StatusOr<std::unique_ptr<Codebook>> Load(const std::string& path,
                                                   const IndexOptions& rebuild = {});
+  // The same from the file's bytes; `name` stands in for the path in errors.
+  // The index comes from `sidecar` when it matches (empty: always built,
+  // nothing written).
+  static StatusOr<std::unique_ptr<Codebook>> FromBytes(std::vector<char> data, const std::string& name,
+                                                       const IndexOptions& rebuild = {},
+                                                       const std::string& sidecar = "");
 
   // ---- use ----
   const CodebookInfo& info() const { return info_; }
