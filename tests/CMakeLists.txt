@@ -47,3 +47,10 @@ set_tests_properties(hostile_test PROPERTIES TIMEOUT 300)
 if(VOXCAP_FUZZ)
   add_subdirectory(fuzz)
 endif()
+# Storage faults against the real server: disk full then freed (tmpfs),
+# read-only, deleted, locked, unwritable -shm; the database file is the truth.
+voxcap_add_test(NAME storage_fault_test SRCS storage_fault_test.cc
+  DEPS voxcap_proto voxcap_codec SQLite::SQLite3)
+target_compile_definitions(storage_fault_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
+add_dependencies(storage_fault_test voxcap-server)
+set_tests_properties(storage_fault_test PROPERTIES TIMEOUT 300)
