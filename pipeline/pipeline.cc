@@ -33,6 +33,37 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   return p;
 }
 
+int64_t CapturePipeline::FrameSetBytes(const Rig& rig) {
+  int64_t total = 0;
+  for (const Camera& c : rig.cameras) total += int64_t{c.width} * c.height * 3;
+  return total;
+}
+
+int64_t CapturePipeline::EstimateBytes(const Rig& rig, int frames_in_flight) {
+  if (!rig.volume) return 0;
+  const Volume& v = *rig.volume;
+  const int64_t voxels = v.NumVoxels();
+  if (voxels == INT64_MAX) return INT64_MAX;
+  const Eigen::Vector3i blocks = (v.dims.array() + ProjectionTable::kBlock - 1) / ProjectionTable::kBlock;
+  const int64_t nb = int64_t{blocks.x()} * blocks.y() * blocks.z();
+  const int64_t cams = static_cast<int64_t>(rig.cameras.size());
+  // Projection tables: a uint32 per padded voxel and a tile rectangle per
+  // block, per camera (the largest part by far for big volumes).
+  const int64_t tables = cams * (nb * ProjectionTable::kBlockVoxels * 4 + nb * int64_t{sizeof(ProjectionTable::TileRect)});
+  // Labeler and hull: the uint16 label grid, occupancy bit sets and the
+  // per-voxel work arrays (coordinates, labels, frontiers) at full occupancy,
+  // which a client can cause with all-foreground masks: about 48 bytes per
+  // voxel (tests/pipeline_memory_test measures it).
+  const int64_t labeler = voxels * 48;
+  // Background model: ~62 bytes per pixel (11 float planes, 8 half planes,
+  // the sample grid); a frame in flight: its decoded image and masks.
+  int64_t pixels = 0;
+  for (const Camera& c : rig.cameras) pixels += int64_t{c.width} * c.height;
+  const int64_t model = pixels * 64;
+  const int64_t frame = pixels * 3 + pixels / 4 + voxels / 8 * 2;
+  return tables + labeler + model + int64_t{frames_in_flight} * frame;
+}
+
 Status CapturePipeline::SetBackground(const std::vector<std::vector<cv::Mat>>& frames) {
   const int views = static_cast<int>(rig_.cameras.size());
   if (static_cast<int>(frames.size()) != views)

@@ -53,6 +53,14 @@ class CapturePipeline {
       const Rig& rig, const PipelineOptions& options, std::shared_ptr<const Codebook> codebook);
   ~CapturePipeline();
 
+  // What a pipeline for `rig` allocates, from the rig alone (the sizes
+  // Create() and SetBackground() allocate, plus `frames_in_flight` frames'
+  // working images), so a server can check it against a memory budget
+  // before building anything. Saturates at INT64_MAX.
+  static int64_t EstimateBytes(const Rig& rig, int frames_in_flight);
+  // One decoded frame set of `rig` (BGR, every camera).
+  static int64_t FrameSetBytes(const Rig& rig);
+
   // Frames of the empty room, per view (each view's list at least 1 long).
   Status SetBackground(const std::vector<std::vector<cv::Mat>>& frames_per_view);
   bool has_background() const { return !segmenters_.empty(); }

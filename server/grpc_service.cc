@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <optional>
 #include <thread>
 
 #include "storage/export.h"
@@ -148,36 +149,41 @@ grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
   VOXCAP_AUTHORIZE(c);
   StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
   if (!slot.ok()) return ToGrpc(slot.status());
-  std::vector<pb::FrameSet> frames;
+  // Each frame set is checked and decoded as it arrives (a bad one ends the
+  // upload at once, its bytes are never held with the others); only the
+  // decoded images stay, charged to the memory budget.
   pb::FrameSet fs;
   int64_t session = 0;
-  const int limit = sessions_->limits().session.max_background_frames;
+  std::shared_ptr<LiveSession> live;
+  std::optional<LiveSession::BackgroundUpload> upload;
   while (reader->Read(&fs)) {
     (*slot)->Touch();
-    if (session == 0) session = fs.session_id();
     if (session == 0) {
-      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                          "background: the first frame set must carry session_id");
+      session = fs.session_id();
+      if (session == 0) {
+        return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                            "background: the first frame set must carry session_id");
+      }
+      StatusOr<std::shared_ptr<LiveSession>> l = sessions_->Live(session);
+      if (!l.ok()) return ToGrpc(l.status());
+      live = std::move(*l);
+      upload.emplace(live->StartBackground());
     }
     if (fs.session_id() != 0 && fs.session_id() != session) {
       return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                           "background: frame sets of one upload must belong to one session");
     }
-    if (static_cast<int>(frames.size()) >= limit) {
-      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                          "background: more than " + std::to_string(limit) +
-                              " frame sets (the server's limit)");
-    }
-    frames.push_back(std::move(fs));
+    if (Status s = upload->Add(fs); !s.ok()) return ToGrpc(s);
+    fs.Clear();
   }
   if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "background: upload cancelled");
-  if (frames.empty()) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "background: no frame sets");
-  StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(session);
-  if (!live.ok()) return ToGrpc(live.status());
-  Status s = (*live)->SetBackground(frames);
-  if (!s.ok()) return ToGrpc(s);
+  if (!upload || upload->frames() == 0) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "background: no frame sets");
+  }
+  const int frames = upload->frames();
+  if (Status s = live->SetBackground(std::move(*upload)); !s.ok()) return ToGrpc(s);
   out->set_session_id(session);
-  out->set_frames(static_cast<int32_t>(frames.size()));
+  out->set_frames(frames);
   return grpc::Status::OK;
 }
 

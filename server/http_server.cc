@@ -252,15 +252,40 @@ class Connection : public std::enable_shared_from_this<Connection> {
     http::async_read_header(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, size_t) {
       self->waiting_since_->store(0);
       if (ec) return self->OnRead(ec);
+      if (!self->ChargeBody()) return;
       self->stream_.expires_after(std::chrono::milliseconds(self->server_->options.body_timeout_ms));
       http::async_read(self->stream_, self->buffer_, *self->parser_,
                        [self](beast::error_code ec2, size_t) { self->OnRead(ec2); });
     });
   }
 
+  // Reserves the body's memory before it is read; when the budget is
+  // spent, answers 429 and closes instead.
+  bool ChargeBody() {
+    MemoryBudget* budget = server_->options.budget;
+    if (!budget) return true;
+    const auto length = parser_->content_length();
+    const int64_t body = length ? static_cast<int64_t>(*length)
+                                : (parser_->chunked() ? static_cast<int64_t>(server_->options.max_body_bytes) : 0);
+    if (body == 0) return true;
+    StatusOr<MemoryBudget::Lease> l = budget->Reserve(2 * body, "an HTTP request body");
+    if (l.ok()) {
+      body_lease_ = std::move(*l);
+      return true;
+    }
+    Request dummy;
+    dummy.version(11);
+    dummy.keep_alive(false);
+    auto res = std::make_shared<Response>(Error(l.status(), dummy));
+    res->keep_alive(false);
+    Write(res);
+    return false;
+  }
+
   void OnRead(beast::error_code ec);
   void Write(std::shared_ptr<Response> res) {
     http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, size_t) {
+      self->body_lease_.Release();
       if (ec) return;
       if (res->need_eof() || self->server_->stopping) {
         beast::error_code ignored;
@@ -276,6 +301,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<HttpServer::Impl> server_;
   std::shared_ptr<std::atomic<int64_t>> waiting_since_ = std::make_shared<std::atomic<int64_t>>(0);
+  MemoryBudget::Lease body_lease_;
 };
 
 // A WebSocket that sends every FrameResult of one session as a JSON text

@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "server/memory_budget.h"
 #include "server/session_manager.h"
 
 namespace voxcap {
@@ -28,6 +29,9 @@ struct HttpOptions {
   int max_connections = 256;
   int header_timeout_ms = 10000;  // to receive a request's headers (idle keep-alive included)
   int body_timeout_ms = 120000;   // to receive its body
+  // Charged twice a request's body (the body, then its parsed form) from its
+  // headers until its answer is written; null = no budget.
+  MemoryBudget* budget = nullptr;
   int workers = 4;
 };
 

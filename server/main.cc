@@ -52,7 +52,18 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--batch-ms", o.storage.batch_ms, "longest wait for a batch to fill")
       ->capture_default_str();
+  std::string memory_budget;
+  app.add_option("--memory-budget", memory_budget,
+                 "memory the whole server may use, e.g. 8G (default: 75% of the machine's)");
   CLI11_PARSE(app, argc, argv);
+  if (!memory_budget.empty()) {
+    auto bytes = voxcap::ParseBytes(memory_budget);
+    if (!bytes.ok()) {
+      std::cerr << "voxcap-server: --memory-budget: " << bytes.status().message() << "\n";
+      return 1;
+    }
+    o.memory_budget = *bytes;
+  }
   if (o.token.empty()) {
     if (const char* t = std::getenv("VOXCAP_TOKEN")) o.token = t;
   }
@@ -76,6 +87,8 @@ int main(int argc, char** argv) {
     const std::string hh = o.http_address.substr(0, o.http_address.rfind(':'));
     std::cout << "voxcap-server: HTTP on " << hh << ":" << (*server)->http_port() << std::endl;
   }
+  std::cout << "voxcap-server: memory budget " << voxcap::FormatBytes((*server)->budget().total()) << " ("
+            << voxcap::FormatBytes((*server)->budget().used()) << " for the server itself)" << std::endl;
   std::cout << "voxcap-server: database " << o.db_path << (o.token.empty() ? "" : ", token required")
             << std::endl;
   int sig = 0;

@@ -8,6 +8,7 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
@@ -40,6 +41,8 @@ bool IsLoopbackAddress(const std::string& host_port) {
 struct VoxcapServer::Impl {
   ServerOptions options;
   Metrics metrics;
+  std::unique_ptr<MemoryBudget> budget;
+  MemoryBudget::Lease baseline;  // the process at start and gRPC's buffers
   std::unique_ptr<SqliteStore> store;
   std::shared_ptr<const Codebook> codebook;
   std::unique_ptr<SessionManager> sessions;
@@ -99,8 +102,21 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
     if (!cb.ok()) return cb.status().WithPrefix("codebook");
     impl->codebook = std::shared_ptr<const Codebook>(std::move(*cb));
   }
+  // The budget: what the process holds now (the codebook, the libraries)
+  // and gRPC's transport buffers are charged first; the rest is for
+  // sessions, frame sets, uploads and HTTP bodies.
+  impl->budget = std::make_unique<MemoryBudget>(o.memory_budget > 0 ? o.memory_budget : DefaultMemoryBudget());
+  const int64_t grpc_bytes = std::min<int64_t>(impl->budget->total() / 4, int64_t{2} << 30);
+  {
+    StatusOr<MemoryBudget::Lease> base = impl->budget->Reserve(ResidentBytes() + grpc_bytes, "the server itself");
+    if (!base.ok()) {
+      return Status(StatusCode::kFailedPrecondition, "--memory-budget " + FormatBytes(impl->budget->total()) +
+                                                         " is too small: " + base.status().message());
+    }
+    impl->baseline = std::move(*base);
+  }
   impl->sessions = std::make_unique<SessionManager>(impl->store.get(), impl->codebook, o.limits,
-                                                    &impl->metrics);
+                                                    &impl->metrics, impl->budget.get());
   if (o.streams.max_streams >= o.grpc_max_threads) {
     return InvalidArgumentError("--max-streams (" + std::to_string(o.streams.max_streams) +
                                 ") must be below --grpc-threads (" + std::to_string(o.grpc_max_threads) +
@@ -120,6 +136,7 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   // connection too, and dead peers are found by keepalive pings.
   grpc::ResourceQuota quota("voxcap");
   quota.SetMaxThreads(o.grpc_max_threads);
+  quota.Resize(static_cast<size_t>(grpc_bytes));
   b.SetResourceQuota(quota);
   b.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, o.grpc_max_streams_per_connection);
   b.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
@@ -145,6 +162,7 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
     ho.max_body_bytes = static_cast<size_t>(o.max_message_bytes);
     ho.max_connections = o.http_max_connections;
     ho.header_timeout_ms = o.http_header_timeout_ms;
+    ho.budget = impl->budget.get();
     StatusOr<std::unique_ptr<HttpServer>> http = HttpServer::Start(ho, impl->sessions.get());
     if (!http.ok()) {
       impl->grpc->Shutdown();
@@ -161,6 +179,7 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
 int VoxcapServer::grpc_port() const { return impl_->grpc_port; }
 int VoxcapServer::http_port() const { return impl_->http_port; }
 SessionManager& VoxcapServer::sessions() { return *impl_->sessions; }
+const MemoryBudget& VoxcapServer::budget() const { return *impl_->budget; }
 
 void VoxcapServer::Shutdown() {
   if (!impl_ || impl_->stopped) return;

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "server/grpc_service.h"
+#include "server/memory_budget.h"
 #include "server/session_manager.h"
 #include "storage/sqlite_store.h"
 
@@ -34,6 +35,11 @@ struct ServerOptions {
   int grpc_max_streams_per_connection = 100;
   int http_max_connections = 256;
   int http_header_timeout_ms = 10000;
+  // Bytes the whole process may use (0 = 75% of the machine's memory):
+  // what the server holds at start, gRPC's transport buffers (a quarter of
+  // the budget, capped at 2 GiB), HTTP bodies, sessions, queued frame sets
+  // and background uploads are all charged to it.
+  int64_t memory_budget = 0;
   // Results go to their uploader only once committed, so the batch wait is
   // part of every frame's latency: 5 ms here (the store's own default, 100 ms,
   // suits bulk loads). Under load batches still fill up to batch_frames.
@@ -51,6 +57,7 @@ class VoxcapServer {
   int grpc_port() const;
   int http_port() const;
   SessionManager& sessions();
+  const MemoryBudget& budget() const;
   // Stop accepting, drain, commit. Safe to call twice.
   void Shutdown();
 

@@ -12,10 +12,9 @@ namespace voxcap {
 
 namespace {
 
-// Jobs inside the graph at once: one per stage plus one ready to start
-// stage 1 the moment it is free. More would only wait in the nodes' buffers,
-// where drop-oldest cannot reach them.
-constexpr int kInFlight = 4;
+// Jobs inside the graph at once (LiveSession::kInFlight): one per stage plus
+// one ready to start stage 1 the moment it is free. More would only wait in
+// the nodes' buffers, where drop-oldest cannot reach them.
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
@@ -130,6 +129,7 @@ struct LiveSession::Job {
   std::vector<BitMask> masks;
   FrameOutput out;
   double decode_ms = 0, segment_ms = 0;
+  MemoryBudget::Lease lease;  // the encoded input and its decoded images, until stage 1 is done
 };
 
 using JobPtr = std::shared_ptr<LiveSession::Job>;
@@ -151,7 +151,14 @@ struct LiveSession::Graph {
   }
 
   explicit Graph(LiveSession* s)
-      : s1(g, tbb::flow::serial, [s](JobPtr j) { Guard(*j, [&] { s->Stage1(*j); }); return j; }),
+      : s1(g, tbb::flow::serial,
+           [s](JobPtr j) {
+             Guard(*j, [&] { s->Stage1(*j); });
+             // Stage 1 is done with the images: their memory goes back.
+             j->input.clear_views();
+             j->lease.Release();
+             return j;
+           }),
         s2(g, tbb::flow::serial, [s](JobPtr j) { Guard(*j, [&] { s->Stage2(*j); }); return j; }),
         s3(g, tbb::flow::serial, [s](JobPtr j) {
           Guard(*j, [&] { s->Stage3(*j); });
@@ -167,7 +174,7 @@ struct LiveSession::Graph {
 StatusOr<std::shared_ptr<LiveSession>> LiveSession::Create(
     const pb::CreateSessionRequest& request, const Rig& rig,
     std::shared_ptr<const Codebook> codebook, Store* store, Metrics* metrics,
-    const SessionLimits& limits) {
+    const SessionLimits& limits, MemoryBudget* budget, MemoryBudget::Lease lease) {
   if (static_cast<int>(rig.cameras.size()) > limits.max_views) {
     return InvalidArgumentError("rig: " + std::to_string(rig.cameras.size()) +
                                 " cameras (the server's limit is " + std::to_string(limits.max_views) + ")");
@@ -193,6 +200,8 @@ StatusOr<std::shared_ptr<LiveSession>> LiveSession::Create(
   s->pipeline_ = std::move(*pipe);
   s->store_ = store;
   s->metrics_ = metrics;
+  s->budget_ = budget;
+  s->lease_ = std::move(lease);
   s->graph_ = std::make_unique<Graph>(s.get());
   return s;
 }
@@ -203,7 +212,31 @@ LiveSession::~LiveSession() {
 }
 
 Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink) {
+  // Charged to the budget until stage 1 is done with it: the encoded frame
+  // set and its decoded images. Refused, it gets an error result and the
+  // stream goes on.
+  MemoryBudget::Lease lease;
+  if (budget_) {
+    StatusOr<MemoryBudget::Lease> l = budget_->Reserve(
+        static_cast<int64_t>(frames.ByteSizeLong()) + CapturePipeline::FrameSetBytes(pipeline_->rig()),
+        "frame set " + std::to_string(frames.frame()) + " of session " + std::to_string(id_));
+    if (!l.ok()) {
+      auto r = std::make_shared<pb::FrameResult>();
+      r->set_session_id(id_);
+      r->set_frame(frames.frame());
+      r->set_timestamp_us(frames.timestamp_us());
+      r->mutable_error()->set_code(static_cast<int>(l.status().code()));
+      r->mutable_error()->set_message(l.status().message());
+      metrics_->frames_failed.fetch_add(1, std::memory_order_relaxed);
+      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
+      sink->Expect();
+      sink->Push(std::move(r));
+      return OkStatus();
+    }
+    lease = std::move(*l);
+  }
   auto job = std::make_shared<Job>();
+  job->lease = std::move(lease);
   job->input = std::move(frames);
   job->sink = sink;
   job->received = Clock::now();
@@ -424,47 +457,71 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
   FeedLocked();
 }
 
-Status LiveSession::SetBackground(const std::vector<pb::FrameSet>& frames) {
-  const std::vector<Camera>& cams = pipeline_->rig().cameras;
+LiveSession::BackgroundUpload::BackgroundUpload(const LiveSession* s)
+    : session_(s), per_view_(s->pipeline_->rig().cameras.size()) {}
+
+Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
+  const LiveSession& s = *session_;
+  const std::vector<Camera>& cams = s.pipeline_->rig().cameras;
   const int nc = static_cast<int>(cams.size());
-  if (frames.empty()) return InvalidArgumentError("background: no frame sets");
-  if (static_cast<int>(frames.size()) > limits_.max_background_frames) {
-    return InvalidArgumentError("background: " + std::to_string(frames.size()) +
-                                " frame sets (the server's limit is " +
-                                std::to_string(limits_.max_background_frames) + ")");
+  const std::string set = "background frame set " + std::to_string(frames_);
+  if (frames_ >= s.limits_.max_background_frames) {
+    return InvalidArgumentError("background: more than " + std::to_string(s.limits_.max_background_frames) +
+                                " frame sets (the server's limit)");
   }
-  std::vector<std::vector<cv::Mat>> per_view(nc, std::vector<cv::Mat>(frames.size()));
-  for (size_t f = 0; f < frames.size(); ++f) {
-    if (frames[f].views_size() != nc) {
-      return InvalidArgumentError("background frame set " + std::to_string(f) + " has " +
-                                  std::to_string(frames[f].views_size()) + " views, the rig has " +
-                                  std::to_string(nc) + " cameras");
-    }
+  if (fs.views_size() != nc) {
+    return InvalidArgumentError(set + " has " + std::to_string(fs.views_size()) + " views, the rig has " +
+                                std::to_string(nc) + " cameras");
   }
-  std::vector<Status> st(frames.size() * nc);
-  tbb::parallel_for(size_t{0}, frames.size() * nc, [&](size_t k) {
-    const size_t f = k / nc;
-    const int c = static_cast<int>(k % nc);
-    const std::string where = "background frame set " + std::to_string(f) + ", view " +
-                              std::to_string(c) + " (" + cams[c].name + ")";
-    StatusOr<ViewPayload> p = ImagePayload(frames[f].views(c));
-    if (!p.ok()) {
-      st[k] = p.status().WithPrefix(where);
-      return;
-    }
+  // Headers first, so a wrong size is refused before anything is decoded or charged.
+  std::vector<ViewPayload> payloads(nc);
+  for (int c = 0; c < nc; ++c) {
+    const std::string where = set + ", view " + std::to_string(c) + " (" + cams[c].name + ")";
+    StatusOr<ViewPayload> p = ImagePayload(fs.views(c));
+    if (!p.ok()) return p.status().WithPrefix(where);
     StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
-    if (info.ok() && (info->width != cams[c].width || info->height != cams[c].height)) {
-      st[k] = InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
-                                   std::to_string(info->height) + ", the camera is " +
-                                   std::to_string(cams[c].width) + "x" +
-                                   std::to_string(cams[c].height));
-      return;
+    if (!info.ok()) return info.status().WithPrefix(where);
+    if (info->width != cams[c].width || info->height != cams[c].height) {
+      return InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
+                                  std::to_string(info->height) + ", the camera is " +
+                                  std::to_string(cams[c].width) + "x" + std::to_string(cams[c].height));
     }
-    StatusOr<cv::Mat> m = DecodeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
-    if (m.ok()) per_view[c][f] = std::move(*m);
-    else st[k] = m.status().WithPrefix(where);
+    payloads[c] = *p;
+  }
+  if (s.budget_) {
+    VOXCAP_ASSIGN_OR_RETURN(MemoryBudget::Lease l,
+                            s.budget_->Reserve(CapturePipeline::FrameSetBytes(s.pipeline_->rig()),
+                                               set + " of session " + std::to_string(s.id_)));
+    leases_.push_back(std::move(l));
+  }
+  std::vector<cv::Mat> images(nc);
+  std::vector<Status> st(nc);
+  tbb::parallel_for(0, nc, [&](int c) {
+    StatusOr<cv::Mat> m = DecodeImage(payloads[c].encoding, payloads[c].data, payloads[c].size,
+                                      payloads[c].raw_width, payloads[c].raw_height);
+    if (m.ok()) images[c] = std::move(*m);
+    else st[c] = m.status().WithPrefix(set + ", view " + std::to_string(c) + " (" + cams[c].name + ")");
   });
-  for (const Status& s : st) VOXCAP_RETURN_IF_ERROR(s);
+  for (const Status& e : st) {
+    if (!e.ok()) {
+      if (!leases_.empty()) leases_.pop_back();
+      return e;
+    }
+  }
+  for (int c = 0; c < nc; ++c) per_view_[c].push_back(std::move(images[c]));
+  ++frames_;
+  return OkStatus();
+}
+
+Status LiveSession::SetBackground(const std::vector<pb::FrameSet>& frames) {
+  BackgroundUpload up = StartBackground();
+  for (const pb::FrameSet& fs : frames) VOXCAP_RETURN_IF_ERROR(up.Add(fs));
+  return SetBackground(std::move(up));
+}
+
+Status LiveSession::SetBackground(BackgroundUpload upload) {
+  if (upload.session_ != this) return InternalError("background: the upload belongs to another session");
+  if (upload.frames_ == 0) return InvalidArgumentError("background: no frame sets");
   // Pause the graph and wait until it is empty, so stage 1 never runs on
   // half-replaced models.
   std::unique_lock<std::mutex> l(mu_);
@@ -472,7 +529,7 @@ Status LiveSession::SetBackground(const std::vector<pb::FrameSet>& frames) {
   paused_ = true;
   cv_.wait(l, [&] { return in_graph_ == 0; });
   l.unlock();
-  Status s = pipeline_->SetBackground(per_view);
+  Status s = pipeline_->SetBackground(upload.per_view_);
   l.lock();
   if (s.ok()) has_background_ = true;
   paused_ = false;

@@ -27,6 +27,7 @@
 
 #include "pipeline/pipeline.h"
 #include "proto/voxcap.pb.h"
+#include "server/memory_budget.h"
 #include "server/metrics.h"
 #include "storage/store.h"
 
@@ -41,7 +42,7 @@ struct SessionLimits {
   int max_queue_depth = 256;
   int max_subscribers = 32;         // live subscribers per session
   int subscriber_buffer = 64;       // results buffered per subscriber before the oldest go
-  int max_background_frames = 100;  // per upload; all decoded at once (8 VGA views: 740 MB)
+  int max_background_frames = 100;  // per upload; decoded as they arrive, charged to the budget
   int64_t max_volume_voxels = int64_t{16} << 20;
 };
 
@@ -94,13 +95,18 @@ class Subscription {
 
 class LiveSession {
  public:
-  // `request` is the validated CreateSessionRequest; `store` and `metrics`
-  // outlive the session.
+  // `request` is the validated CreateSessionRequest; `store`, `metrics` and
+  // `budget` (null: no budget) outlive the session. `lease` holds the
+  // session's own memory (CapturePipeline::EstimateBytes) until it is gone.
   static StatusOr<std::shared_ptr<LiveSession>> Create(const pb::CreateSessionRequest& request,
                                                        const Rig& rig,
                                                        std::shared_ptr<const Codebook> codebook,
                                                        Store* store, Metrics* metrics,
-                                                       const SessionLimits& limits);
+                                                       const SessionLimits& limits,
+                                                       MemoryBudget* budget = nullptr,
+                                                       MemoryBudget::Lease lease = {});
+  // Frame sets a session has in its stages at once.
+  static constexpr int kInFlight = 4;
   ~LiveSession();
 
   // The stored session's id; set once, before the first frame set.
@@ -112,8 +118,29 @@ class LiveSession {
   // waits while the queue is full; with drop-oldest it drops instead.
   // Errors: FAILED_PRECONDITION once the session is closing.
   Status Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink);
-  // Builds the background model from empty-room frame sets. Waits until the
-  // frames in flight are through, so no frame is segmented half and half.
+  // A background upload in progress: each frame set is checked and decoded
+  // as it arrives (so its encoded bytes can go at once) and its decoded
+  // images are charged to the memory budget until the model is built.
+  class BackgroundUpload {
+   public:
+    // INVALID_ARGUMENT naming the frame set and view; RESOURCE_EXHAUSTED
+    // past the frame limit or the budget.
+    Status Add(const pb::FrameSet& frames);
+    int frames() const { return frames_; }
+
+   private:
+    friend class LiveSession;
+    explicit BackgroundUpload(const LiveSession* s);
+    const LiveSession* session_;
+    std::vector<std::vector<cv::Mat>> per_view_;
+    std::vector<MemoryBudget::Lease> leases_;
+    int frames_ = 0;
+  };
+  BackgroundUpload StartBackground() const { return BackgroundUpload(this); }
+  // Builds the background model from an upload. Waits until the frames in
+  // flight are through, so no frame is segmented half and half.
+  Status SetBackground(BackgroundUpload upload);
+  // The same from whole frame sets at once (the HTTP mirror's one request).
   Status SetBackground(const std::vector<pb::FrameSet>& frames);
   // Stops accepting, lets everything queued through, commits it. With
   // `mark_closed` the session is closed in the store (a client's close);
@@ -150,6 +177,8 @@ class LiveSession {
   int64_t id_ = 0;
   pb::SessionOptions options_;
   SessionLimits limits_;
+  MemoryBudget* budget_ = nullptr;
+  MemoryBudget::Lease lease_;  // the session's own tables and models
   int depth_ = 8;
   std::unique_ptr<CapturePipeline> pipeline_;
   Store* store_ = nullptr;

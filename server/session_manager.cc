@@ -21,8 +21,8 @@ int64_t EndOfTime(int64_t to_us) { return to_us == 0 ? INT64_MAX : to_us; }
 }  // namespace
 
 SessionManager::SessionManager(Store* store, std::shared_ptr<const Codebook> codebook,
-                               const ServerLimits& limits, Metrics* metrics)
-    : store_(store), codebook_(std::move(codebook)), limits_(limits), metrics_(metrics) {}
+                               const ServerLimits& limits, Metrics* metrics, MemoryBudget* budget)
+    : store_(store), codebook_(std::move(codebook)), limits_(limits), metrics_(metrics), budget_(budget) {}
 
 SessionManager::~SessionManager() { Shutdown(); }
 
@@ -51,11 +51,24 @@ StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& req
   if (!google::protobuf::util::MessageToJsonString(stored, &options_json, jo).ok()) {
     return InternalError("session options: cannot encode");
   }
-  // Build the pipeline before anything is stored: a bad rig or volume
-  // leaves no trace.
+  // The session's memory is reserved before anything is built (a session
+  // that does not fit costs nothing), and the pipeline is built before
+  // anything is stored (a bad rig or volume leaves no trace).
+  MemoryBudget::Lease lease;
+  if (budget_) {
+    const int64_t need = CapturePipeline::EstimateBytes(rig, LiveSession::kInFlight);
+    StatusOr<MemoryBudget::Lease> l = budget_->Reserve(
+        need, "a session of " + std::to_string(rig.cameras.size()) + " cameras and " +
+                  std::to_string(rig.volume->NumVoxels()) + " voxels");
+    if (!l.ok()) {
+      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
+      return l.status();
+    }
+    lease = std::move(*l);
+  }
   VOXCAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveSession> live,
                           LiveSession::Create(request, rig, codebook_, store_, metrics_,
-                                              limits_.session));
+                                              limits_.session, budget_, std::move(lease)));
   SessionRecord rec;
   rec.name = request.name();
   rec.rig = request.rig();

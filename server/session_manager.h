@@ -26,8 +26,9 @@ struct ServerLimits {
 
 class SessionManager {
  public:
+  // `budget` (null: none) is charged each session's memory before it is built.
   SessionManager(Store* store, std::shared_ptr<const Codebook> codebook, const ServerLimits& limits,
-                 Metrics* metrics);
+                 Metrics* metrics, MemoryBudget* budget = nullptr);
   ~SessionManager();
 
   StatusOr<pb::Session> Create(const pb::CreateSessionRequest& request);
@@ -59,6 +60,7 @@ class SessionManager {
   std::shared_ptr<const Codebook> codebook_;
   ServerLimits limits_;
   Metrics* metrics_;
+  MemoryBudget* budget_;
   mutable std::mutex mu_;
   std::map<int64_t, std::shared_ptr<LiveSession>> live_;
   bool shut_down_ = false;

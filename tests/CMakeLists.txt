@@ -54,3 +54,6 @@ voxcap_add_test(NAME storage_fault_test SRCS storage_fault_test.cc
 target_compile_definitions(storage_fault_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(storage_fault_test voxcap-server)
 set_tests_properties(storage_fault_test PROPERTIES TIMEOUT 300)
+# The memory estimate the server's budget charges a session, against real
+# resident growth on rigs of several sizes.
+voxcap_add_test(NAME pipeline_memory_test SRCS pipeline_memory_test.cc DEPS voxcap_pipeline voxcap_sim)

@@ -1,5 +1,6 @@
 #include "pipeline/geometry/rig.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -390,12 +391,41 @@ StatusOr<std::string> XmlDocumentToYaml(const std::string& text, const std::stri
   return yaml;
 }
 
+// True when a YAML line is indented less than the document's first content
+// line (invalid YAML: nothing may sit left of the root mapping). OpenCV 4.6's
+// YAML reader loops forever on some such documents ("  s: 3\nx: --\n"), so
+// they are refused before it sees them. Comments, directives and document
+// markers are not content.
+bool DedentsBelowRoot(const std::string& text) {
+  int root = -1;
+  size_t i = 0;
+  while (i < text.size()) {
+    const size_t eol = std::min(text.find('\n', i), text.size());
+    size_t col = i;
+    while (col < eol && (text[col] == ' ' || text[col] == '\t')) ++col;
+    const bool content = col < eol && text[col] != '#' && text[col] != '\r' &&
+                         !(col == i && (text[col] == '%' || text.compare(col, 3, "---") == 0 ||
+                                        text.compare(col, 3, "...") == 0));
+    if (content) {
+      const int indent = static_cast<int>(col - i);
+      if (root < 0) root = indent;
+      else if (indent < root) return true;
+    }
+    i = eol + 1;
+  }
+  return false;
+}
+
 // What OpenCV's in-memory readers cannot take: a NUL byte (the text is read
-// as a C string; one inside crashed the reader) and deep nesting (they
-// recurse once per level: 60,000 levels overflow the stack).
+// as a C string; one inside crashed the reader), a YAML line left of the
+// root (see above) and deep nesting (they recurse once per level: 60,000
+// levels overflow the stack).
 Status CheckDocument(const std::string& text, int fmt, const std::string& name) {
   if (text.find('\0') != std::string::npos) {
     return InvalidArgumentError(name + ": holds a NUL byte (not a text document)");
+  }
+  if (fmt == cv::FileStorage::FORMAT_YAML && DedentsBelowRoot(text)) {
+    return InvalidArgumentError(name + ": a line is indented less than the first one (not valid YAML)");
   }
   if (fmt != cv::FileStorage::FORMAT_XML) {  // XML: tinyxml2's own depth limit
     if (const int depth = NestingDepth(text); depth > kMaxRigDepth) {

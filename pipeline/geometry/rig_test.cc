@@ -252,6 +252,9 @@ TEST(Rig, DuplicateCameraNamesAndDeepDocumentsAreRefused) {
   for (int i = 0; i < 5000; ++i) xml += "<a>";
   for (int i = 0; i < 5000; ++i) xml += "</a>";
   ExpectError(xml + "</opencv_storage>", ".xml", {});
+  // OpenCV's YAML reader looped forever on these (found by rig_fuzz).
+  ExpectError("  s: 3\nx: --\n ", ".yaml", {"indented less"});
+  ExpectError("         s:3\n         t:d\nx --\n ", ".yaml", {"indented less"});
   // A NUL inside the text once crashed OpenCV's in-memory reader.
   ExpectError(std::string("{\"cameras\": [\0\0]}", 17), ".json", {"NUL"});
   // Names are checked text.
