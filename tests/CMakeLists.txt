@@ -57,3 +57,9 @@ set_tests_properties(storage_fault_test PROPERTIES TIMEOUT 300)
 # The memory estimate the server's budget charges a session, against real
 # resident growth on rigs of several sizes.
 voxcap_add_test(NAME pipeline_memory_test SRCS pipeline_memory_test.cc DEPS voxcap_pipeline voxcap_sim)
+# The memory budget against the real server: peak resident set within
+# --memory-budget under sessions at the limits, uploads and body floods.
+voxcap_add_test(NAME memory_budget_test SRCS memory_budget_test.cc DEPS voxcap_proto voxcap_codec)
+target_compile_definitions(memory_budget_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
+add_dependencies(memory_budget_test voxcap-server)
+set_tests_properties(memory_budget_test PROPERTIES TIMEOUT 300)
