@@ -11,6 +11,7 @@ packages=(
   libturbojpeg0-dev libtinyxml2-dev libsqlite3-dev
   libceres-dev libhnswlib-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libboost-dev
+  libssl-dev openssl   # TLS for HTTP/WebSocket (gRPC brings its own); openssl makes the tests' certificates
   python3 python3-grpcio python3-protobuf   # the second, independent API client in the tests
   chromium   # the live page's browser test (driven by playwright-core from npm)
   opencv-doc   # ships vtest.avi (PETS 2009 S2L1 View_001), a real-data test fixture

@@ -7,7 +7,9 @@
 #include <atomic>
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 #include <charconv>
 #include <condition_variable>
 #include <deque>
@@ -33,6 +35,7 @@ namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
 using Request = http::request<http::string_body>;
+using SslStream = beast::ssl_stream<beast::tcp_stream>;
 using Response = http::response<http::string_body>;
 
 std::string ToJson(const google::protobuf::Message& m) {
@@ -200,6 +203,7 @@ struct HttpServer::Impl : std::enable_shared_from_this<HttpServer::Impl> {
   bool EvictIdlest();
 
   std::filesystem::path web_root;  // canonical; empty = no static files
+  std::unique_ptr<net::ssl::context> tls;  // set: every connection is TLS
   void Accept();
   bool Authorized(const Request& req, const Target& t) const;
   Response Handle(const Request& req);
@@ -211,16 +215,18 @@ namespace {
 
 // One HTTP connection: reads requests, hands each to a worker, writes the
 // response, and turns into a WebSocket on an upgrade.
-class Connection : public std::enable_shared_from_this<Connection> {
+// `Stream` is beast::tcp_stream, or SslStream over it when TLS is on.
+template <class Stream>
+class Connection : public std::enable_shared_from_this<Connection<Stream>> {
  public:
-  Connection(tcp::socket socket, std::shared_ptr<HttpServer::Impl> server)
-      : stream_(std::move(socket)), server_(std::move(server)) {
+  Connection(Stream stream, std::shared_ptr<HttpServer::Impl> server)
+      : stream_(std::move(stream)), server_(std::move(server)) {
     ++server_->connections;
   }
   ~Connection() { --server_->connections; }
 
   void Start() {
-    std::weak_ptr<Connection> weak = shared_from_this();
+    std::weak_ptr<Connection> weak = this->shared_from_this();
     {
       std::lock_guard<std::mutex> l(server_->ws_mu);
       auto& closers = server_->conn_closers;
@@ -230,13 +236,24 @@ class Connection : public std::enable_shared_from_this<Connection> {
                            if (auto s = weak.lock()) {
                              net::post(s->stream_.get_executor(), [s] {
                                beast::error_code ignored;
-                               s->stream_.socket().close(ignored);
+                               beast::get_lowest_layer(s->stream_).socket().close(ignored);
                              });
                            }
                          },
                          waiting_since_});
     }
-    Read();
+    if constexpr (std::is_same_v<Stream, SslStream>) {
+      // The TLS handshake counts as waiting for a request (idle eviction and
+      // the header timeout apply to it).
+      waiting_since_->store(std::chrono::steady_clock::now().time_since_epoch().count());
+      beast::get_lowest_layer(stream_).expires_after(std::chrono::milliseconds(server_->options.header_timeout_ms));
+      stream_.async_handshake(net::ssl::stream_base::server, [self = this->shared_from_this()](beast::error_code ec) {
+        if (ec) return;  // not TLS, a bad certificate, or too slow: dropped
+        self->Read();
+      });
+    } else {
+      Read();
+    }
   }
 
  private:
@@ -248,12 +265,13 @@ class Connection : public std::enable_shared_from_this<Connection> {
     parser_->body_limit(server_->options.max_body_bytes);
     parser_->header_limit(server_->options.max_header_bytes);
     waiting_since_->store(std::chrono::steady_clock::now().time_since_epoch().count());
-    stream_.expires_after(std::chrono::milliseconds(server_->options.header_timeout_ms));
-    http::async_read_header(stream_, buffer_, *parser_, [self = shared_from_this()](beast::error_code ec, size_t) {
+    beast::get_lowest_layer(stream_).expires_after(std::chrono::milliseconds(server_->options.header_timeout_ms));
+    http::async_read_header(stream_, buffer_, *parser_, [self = this->shared_from_this()](beast::error_code ec, size_t) {
       self->waiting_since_->store(0);
       if (ec) return self->OnRead(ec);
       if (!self->ChargeBody()) return;
-      self->stream_.expires_after(std::chrono::milliseconds(self->server_->options.body_timeout_ms));
+      beast::get_lowest_layer(self->stream_)
+          .expires_after(std::chrono::milliseconds(self->server_->options.body_timeout_ms));
       http::async_read(self->stream_, self->buffer_, *self->parser_,
                        [self](beast::error_code ec2, size_t) { self->OnRead(ec2); });
     });
@@ -284,19 +302,19 @@ class Connection : public std::enable_shared_from_this<Connection> {
 
   void OnRead(beast::error_code ec);
   void Write(std::shared_ptr<Response> res) {
-    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, size_t) {
+    http::async_write(stream_, *res, [self = this->shared_from_this(), res](beast::error_code ec, size_t) {
       self->body_lease_.Release();
       if (ec) return;
       if (res->need_eof() || self->server_->stopping) {
         beast::error_code ignored;
-        self->stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+        beast::get_lowest_layer(self->stream_).socket().shutdown(tcp::socket::shutdown_send, ignored);
         return;
       }
       self->Read();
     });
   }
 
-  beast::tcp_stream stream_;
+  Stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<HttpServer::Impl> server_;
@@ -307,11 +325,12 @@ class Connection : public std::enable_shared_from_this<Connection> {
 // A WebSocket that sends every FrameResult of one session as a JSON text
 // message. Messages from the browser are read (and ignored) only so that
 // pings and the close handshake are answered.
-class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
+template <class Stream>
+class LiveSocket : public std::enable_shared_from_this<LiveSocket<Stream>> {
  public:
-  LiveSocket(tcp::socket socket, std::shared_ptr<LiveSession> live, std::shared_ptr<Subscription> sub,
+  LiveSocket(Stream stream, std::shared_ptr<LiveSession> live, std::shared_ptr<Subscription> sub,
              std::shared_ptr<HttpServer::Impl> server)
-      : ws_(std::move(socket)), live_(std::move(live)), sub_(std::move(sub)), server_(std::move(server)) {}
+      : ws_(std::move(stream)), live_(std::move(live)), sub_(std::move(sub)), server_(std::move(server)) {}
 
   void Run(Request req, std::string protocol) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
@@ -320,7 +339,7 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
       if (!protocol.empty()) res.set(http::field::sec_websocket_protocol, protocol);
     }));
     ws_.text(true);
-    ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
+    ws_.async_accept(req, [self = this->shared_from_this()](beast::error_code ec) {
       if (ec) return self->Finish();
       std::weak_ptr<LiveSocket> weak = self;
       self->sub_->SetNotify([weak] {
@@ -332,7 +351,7 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
   }
 
   void CloseFromServer() {
-    net::post(ws_.get_executor(), [self = shared_from_this()] {
+    net::post(ws_.get_executor(), [self = this->shared_from_this()] {
       if (self->done_) return;
       self->closing_ = true;
       self->ws_.async_close(websocket::close_code::going_away,
@@ -342,7 +361,7 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
 
  private:
   void ReadLoop() {
-    ws_.async_read(in_, [self = shared_from_this()](beast::error_code ec, size_t) {
+    ws_.async_read(in_, [self = this->shared_from_this()](beast::error_code ec, size_t) {
       if (ec) return self->Finish();
       self->in_.consume(self->in_.size());
       self->ReadLoop();
@@ -358,14 +377,14 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
       copy.set_skipped_for_subscriber(skipped);
       auto msg = std::make_shared<std::string>(ToJson(copy));
       writing_ = true;
-      ws_.async_write(net::buffer(*msg), [self = shared_from_this(), msg](beast::error_code ec, size_t) {
+      ws_.async_write(net::buffer(*msg), [self = this->shared_from_this(), msg](beast::error_code ec, size_t) {
         self->writing_ = false;
         if (ec) return self->Finish();
         self->Pump();
       });
     } else if (sub_->closed()) {
       closing_ = true;
-      ws_.async_close(websocket::close_code::normal, [self = shared_from_this()](beast::error_code) {
+      ws_.async_close(websocket::close_code::normal, [self = this->shared_from_this()](beast::error_code) {
         self->Finish();
       });
     }
@@ -377,7 +396,7 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
     live_->Unsubscribe(sub_);
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Stream> ws_;
   beast::flat_buffer in_;
   std::shared_ptr<LiveSession> live_;
   std::shared_ptr<Subscription> sub_;
@@ -385,10 +404,11 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket> {
   bool writing_ = false, done_ = false, closing_ = false;
 };
 
-void Connection::OnRead(beast::error_code ec) {
+template <class Stream>
+void Connection<Stream>::OnRead(beast::error_code ec) {
   if (ec == http::error::end_of_stream) {
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_send, ignored);
     return;
   }
   if (ec == http::error::body_limit) {
@@ -443,13 +463,13 @@ void Connection::OnRead(beast::error_code ec) {
     std::string protocol;
     const std::string offered(req[http::field::sec_websocket_protocol]);
     if (offered.find("voxcap") != std::string::npos) protocol = "voxcap";
-    stream_.expires_never();
-    auto ws = std::make_shared<LiveSocket>(stream_.release_socket(), *live, *sub, server_);
+    beast::get_lowest_layer(stream_).expires_never();
+    auto ws = std::make_shared<LiveSocket<Stream>>(std::move(stream_), *live, *sub, server_);
     {
       std::lock_guard<std::mutex> l(server_->ws_mu);
       auto& closers = server_->ws_closers;
       std::erase_if(closers, [](const auto& c) { return c.first.expired(); });
-      std::weak_ptr<LiveSocket> weak = ws;
+      std::weak_ptr<LiveSocket<Stream>> weak = ws;
       closers.emplace_back(weak, [weak] {
         if (auto s = weak.lock()) s->CloseFromServer();
       });
@@ -459,7 +479,7 @@ void Connection::OnRead(beast::error_code ec) {
   }
   // Handlers may wait (a frame's result, a close), so they run on a worker.
   auto shared_req = std::make_shared<Request>(std::move(req));
-  net::post(*server_->workers, [self = shared_from_this(), shared_req] {
+  net::post(*server_->workers, [self = this->shared_from_this(), shared_req] {
     auto res = std::make_shared<Response>(self->server_->Handle(*shared_req));
     net::post(self->stream_.get_executor(), [self, res] { self->Write(res); });
   });
@@ -475,8 +495,10 @@ void HttpServer::Impl::Accept() {
       beast::error_code ignored;
       socket.close(ignored);  // every connection is busy with a request: refused at once
       self->sessions->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
+    } else if (self->tls) {
+      std::make_shared<Connection<SslStream>>(SslStream(std::move(socket), *self->tls), self)->Start();
     } else {
-      std::make_shared<Connection>(std::move(socket), self)->Start();
+      std::make_shared<Connection<beast::tcp_stream>>(beast::tcp_stream(std::move(socket)), self)->Start();
     }
     self->Accept();
   });
@@ -807,6 +829,24 @@ StatusOr<std::unique_ptr<HttpServer>> HttpServer::Start(const HttpOptions& o, Se
     if (ec || !std::filesystem::is_directory(impl->web_root)) {
       return InvalidArgumentError("http: web root " + Printable(o.web_root) + " is not a directory");
     }
+  }
+  if (!o.tls_cert_file.empty() || !o.tls_key_file.empty()) {
+    // TLS 1.2 and 1.3 only.
+    auto ctx = std::make_unique<net::ssl::context>(net::ssl::context::tls_server);
+    ctx->set_options(net::ssl::context::default_workarounds | net::ssl::context::no_sslv2 |
+                     net::ssl::context::no_sslv3 | net::ssl::context::no_tlsv1 | net::ssl::context::no_tlsv1_1 |
+                     net::ssl::context::single_dh_use);
+    beast::error_code ec;
+    ctx->use_certificate_chain_file(o.tls_cert_file, ec);
+    if (ec) return InvalidArgumentError("http: TLS certificate " + Printable(o.tls_cert_file) + ": " + ec.message());
+    ctx->use_private_key_file(o.tls_key_file, net::ssl::context::pem, ec);
+    if (ec) return InvalidArgumentError("http: TLS key " + Printable(o.tls_key_file) + ": " + ec.message());
+    if (!o.tls_client_ca_file.empty()) {
+      ctx->load_verify_file(o.tls_client_ca_file, ec);
+      if (ec) return InvalidArgumentError("http: TLS client CA " + Printable(o.tls_client_ca_file) + ": " + ec.message());
+      ctx->set_verify_mode(net::ssl::verify_peer | net::ssl::verify_fail_if_no_peer_cert);
+    }
+    impl->tls = std::move(ctx);
   }
   const size_t colon = o.address.rfind(':');
   if (colon == std::string::npos) return InvalidArgumentError("http: address \"" + o.address + "\" is not host:port");

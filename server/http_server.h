@@ -32,6 +32,10 @@ struct HttpOptions {
   // Charged twice a request's body (the body, then its parsed form) from its
   // headers until its answer is written; null = no budget.
   MemoryBudget* budget = nullptr;
+  // TLS (HTTPS and WSS) when a certificate chain and key are given (PEM
+  // files); with a client CA, every client must present a certificate it
+  // signed (mutual TLS).
+  std::string tls_cert_file, tls_key_file, tls_client_ca_file;
   int workers = 4;
 };
 

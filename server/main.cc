@@ -23,7 +23,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--token", o.token, "API token every call must carry (or set VOXCAP_TOKEN)");
   app.add_flag("--allow-insecure-remote", o.allow_insecure_remote,
-               "allow a non-loopback address without a token");
+               "allow a non-loopback address without a token or without TLS");
+  app.add_option("--tls-cert", o.tls_cert, "TLS certificate chain (PEM) for gRPC and HTTP/WebSocket");
+  app.add_option("--tls-key", o.tls_key, "TLS private key (PEM)");
+  app.add_option("--tls-client-ca", o.tls_client_ca,
+                 "CA certificate (PEM) client certificates must be signed by (mutual TLS)");
   app.add_option("--max-message-bytes", o.max_message_bytes, "largest gRPC message / HTTP body")
       ->capture_default_str();
   app.add_option("--grpc-window-bytes", o.grpc_stream_window_bytes,

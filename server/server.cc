@@ -10,6 +10,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <fstream>
+#include <sstream>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
@@ -37,6 +39,23 @@ bool IsLoopbackAddress(const std::string& host_port) {
   if (inet_pton(AF_INET6, host.c_str(), &v6) == 1) return IN6_IS_ADDR_LOOPBACK(&v6);
   return false;
 }
+
+namespace {
+
+// A PEM file's text; INVALID_ARGUMENT naming the flag when it cannot be read
+// or holds no PEM block.
+StatusOr<std::string> ReadPem(const std::string& path, const std::string& flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return InvalidArgumentError(flag + ": cannot read " + path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  if (ss.str().find("-----BEGIN ") == std::string::npos) {
+    return InvalidArgumentError(flag + ": " + path + " is not a PEM file");
+  }
+  return ss.str();
+}
+
+}  // namespace
 
 struct VoxcapServer::Impl {
   ServerOptions options;
@@ -85,14 +104,38 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
       return InvalidArgumentError("token: use up to 512 characters of A-Z a-z 0-9 - . _ ~ + / =");
     }
   }
-  if (o.token.empty() && !o.allow_insecure_remote) {
+  const bool tls = !o.tls_cert.empty() || !o.tls_key.empty();
+  if (tls && (o.tls_cert.empty() || o.tls_key.empty())) {
+    return InvalidArgumentError("TLS needs both --tls-cert and --tls-key");
+  }
+  if (!o.tls_client_ca.empty() && !tls) return InvalidArgumentError("--tls-client-ca needs --tls-cert and --tls-key");
+  if (!o.allow_insecure_remote) {
     for (const std::string& a : {o.grpc_address, o.http_address}) {
-      if (!a.empty() && !IsLoopbackAddress(a)) {
+      if (a.empty() || IsLoopbackAddress(a)) continue;
+      if (o.token.empty()) {
         return FailedPreconditionError(
             "refusing to listen on " + a + " without an API token: set --token (or VOXCAP_TOKEN), "
             "or pass --allow-insecure-remote");
       }
+      if (!tls) {
+        return FailedPreconditionError("refusing to send the API token in clear text on " + a +
+                                       ": give --tls-cert and --tls-key, or pass --allow-insecure-remote");
+      }
     }
+  }
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (tls) {
+    grpc::SslServerCredentialsOptions so(o.tls_client_ca.empty()
+                                             ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                             : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+    grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+    VOXCAP_ASSIGN_OR_RETURN(pair.private_key, ReadPem(o.tls_key, "--tls-key"));
+    VOXCAP_ASSIGN_OR_RETURN(pair.cert_chain, ReadPem(o.tls_cert, "--tls-cert"));
+    so.pem_key_cert_pairs.push_back(pair);
+    if (!o.tls_client_ca.empty()) {
+      VOXCAP_ASSIGN_OR_RETURN(so.pem_root_certs, ReadPem(o.tls_client_ca, "--tls-client-ca"));
+    }
+    credentials = grpc::SslServerCredentials(so);
   }
   auto impl = std::make_unique<Impl>();
   impl->options = o;
@@ -127,7 +170,7 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder b;
-  b.AddListeningPort(o.grpc_address, grpc::InsecureServerCredentials(), &impl->grpc_port);
+  b.AddListeningPort(o.grpc_address, credentials, &impl->grpc_port);
   b.RegisterService(impl->service.get());
   b.SetMaxReceiveMessageSize(o.max_message_bytes);
   b.SetMaxSendMessageSize(o.max_message_bytes);
@@ -163,6 +206,9 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
     ho.max_connections = o.http_max_connections;
     ho.header_timeout_ms = o.http_header_timeout_ms;
     ho.budget = impl->budget.get();
+    ho.tls_cert_file = o.tls_cert;
+    ho.tls_key_file = o.tls_key;
+    ho.tls_client_ca_file = o.tls_client_ca;
     StatusOr<std::unique_ptr<HttpServer>> http = HttpServer::Start(ho, impl->sessions.get());
     if (!http.ok()) {
       impl->grpc->Shutdown();

@@ -25,7 +25,11 @@ struct ServerOptions {
   std::string codebook_path;  // empty = no skeletons
   std::string web_root;       // static files served at / (empty = none)
   std::string token;          // API token; empty = none
-  bool allow_insecure_remote = false;  // listen beyond loopback without a token
+  // Beyond loopback the server needs a token and TLS (the token must never
+  // cross a network in clear); this allows either to be missing.
+  bool allow_insecure_remote = false;
+  // TLS for gRPC and HTTP/WebSocket (PEM files); with a client CA, mutual TLS.
+  std::string tls_cert, tls_key, tls_client_ca;
   int max_message_bytes = 64 << 20;    // one gRPC message or HTTP body
   int grpc_shutdown_grace_ms = 5000;   // streams still open after this are cancelled
   int grpc_stream_window_bytes = 1 << 20;  // HTTP/2 receive window per stream (0 = gRPC's adaptive)

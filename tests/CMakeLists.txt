@@ -63,3 +63,10 @@ voxcap_add_test(NAME memory_budget_test SRCS memory_budget_test.cc DEPS voxcap_p
 target_compile_definitions(memory_budget_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(memory_budget_test voxcap-server)
 set_tests_properties(memory_budget_test PROPERTIES TIMEOUT 300)
+# TLS against the real server with openssl-made certificates: gRPC, HTTPS,
+# WSS, mutual TLS, and no token in clear text beyond loopback.
+voxcap_add_test(NAME tls_test SRCS tls_test.cc
+  DEPS voxcap_proto voxcap_codec Boost::headers OpenSSL::SSL OpenSSL::Crypto)
+target_compile_definitions(tls_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
+add_dependencies(tls_test voxcap-server)
+set_tests_properties(tls_test PROPERTIES TIMEOUT 300)
