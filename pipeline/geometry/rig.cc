@@ -229,6 +229,7 @@ StatusOr<Rig> ParseRigStorage(cv::FileStorage& fs, const std::string& name) {
     // A single-camera OpenCV calibration file is a one-camera rig.
     if (!fs["camera_matrix"].empty()) {
       VOXCAP_ASSIGN_OR_RETURN(Camera cam, ReadCameraNode(fs.root(), pre, unit));
+      if (cam.name.empty()) cam.name = "cam0";  // as in a list (found by rig_fuzz's round trip)
       rig.cameras.push_back(std::move(cam));
     } else {
       return InvalidArgumentError(pre + "cameras: missing");
