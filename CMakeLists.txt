@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(VOXCAP_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(VOXCAP_TSAN "Build with ThreadSanitizer (the server tests: ctest -L server)" OFF)
 option(VOXCAP_FUZZ "Build the libFuzzer targets (clang; implies VOXCAP_SANITIZE)" OFF)
 if(VOXCAP_FUZZ)
   set(VOXCAP_SANITIZE ON)

@@ -1,13 +1,20 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing, builds, runs every test.
-# VOXCAP_SANITIZE=1 builds into build-asan with ASan + UBSan and runs the same tests.
+# VOXCAP_SANITIZE=1 builds into build-asan with ASan + UBSan and runs the same tests;
+# VOXCAP_TSAN=1 builds into build-tsan with ThreadSanitizer and runs the server tests.
 # Then every fuzzer runs briefly (VOXCAP_FUZZ_SECONDS each, default 20; 0 skips
 # them), from the seed corpora, under ASan + UBSan (scripts/fuzz.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/web-setup.sh
-if [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
+if [ "${VOXCAP_TSAN:-0}" = 1 ]; then
+  # ThreadSanitizer: the server tests only (the rest is single-session code).
+  export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-tsan}
+  export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}
+  scripts/build.sh -DVOXCAP_TSAN=ON
+  exec ctest --test-dir "$VOXCAP_BUILD_DIR" --output-on-failure -j "$(nproc)" -L server
+elif [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-asan}
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
   export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}

@@ -18,7 +18,7 @@ target_compile_definitions(server_test PRIVATE
   VOXCAP_CLIENT_BINARY="$<TARGET_FILE:voxcap>"
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
 add_dependencies(server_test voxcap-server voxcap default_codebook)
-set_tests_properties(server_test PROPERTIES TIMEOUT 900)
+set_tests_properties(server_test PROPERTIES LABELS server TIMEOUT 900)
 # The second, independent client: Python with Debian's python3-grpcio.
 add_test(NAME python_client_test
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py --build ${PROJECT_BINARY_DIR})
@@ -34,7 +34,7 @@ target_compile_definitions(http_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
 add_dependencies(http_test voxcap-server default_codebook)
-set_tests_properties(http_test PROPERTIES TIMEOUT 600)
+set_tests_properties(http_test PROPERTIES LABELS server TIMEOUT 600)
 # Exports (BVH, TRC, CSV, JSON lines) against the studio's true joints.
 voxcap_add_test(NAME export_test SRCS export_test.cc DEPS voxcap_storage voxcap_sim)
 # The hostile-client suite: raw HTTP bytes, WebSocket upgrades and hand-made
@@ -43,7 +43,7 @@ voxcap_add_test(NAME hostile_test SRCS hostile_test.cc
   DEPS voxcap_proto voxcap_geometry voxcap_codec nlohmann_json::nlohmann_json)
 target_compile_definitions(hostile_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(hostile_test voxcap-server)
-set_tests_properties(hostile_test PROPERTIES TIMEOUT 300)
+set_tests_properties(hostile_test PROPERTIES LABELS server TIMEOUT 300)
 if(VOXCAP_FUZZ)
   add_subdirectory(fuzz)
 endif()
@@ -53,7 +53,7 @@ voxcap_add_test(NAME storage_fault_test SRCS storage_fault_test.cc
   DEPS voxcap_proto voxcap_codec SQLite::SQLite3)
 target_compile_definitions(storage_fault_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(storage_fault_test voxcap-server)
-set_tests_properties(storage_fault_test PROPERTIES TIMEOUT 300)
+set_tests_properties(storage_fault_test PROPERTIES LABELS server TIMEOUT 300)
 # The memory estimate the server's budget charges a session, against real
 # resident growth on rigs of several sizes.
 voxcap_add_test(NAME pipeline_memory_test SRCS pipeline_memory_test.cc DEPS voxcap_pipeline voxcap_sim)
@@ -62,11 +62,11 @@ voxcap_add_test(NAME pipeline_memory_test SRCS pipeline_memory_test.cc DEPS voxc
 voxcap_add_test(NAME memory_budget_test SRCS memory_budget_test.cc DEPS voxcap_proto voxcap_codec)
 target_compile_definitions(memory_budget_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(memory_budget_test voxcap-server)
-set_tests_properties(memory_budget_test PROPERTIES TIMEOUT 300)
+set_tests_properties(memory_budget_test PROPERTIES LABELS server TIMEOUT 300)
 # TLS against the real server with openssl-made certificates: gRPC, HTTPS,
 # WSS, mutual TLS, and no token in clear text beyond loopback.
 voxcap_add_test(NAME tls_test SRCS tls_test.cc
   DEPS voxcap_proto voxcap_codec Boost::headers OpenSSL::SSL OpenSSL::Crypto)
 target_compile_definitions(tls_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(tls_test voxcap-server)
-set_tests_properties(tls_test PROPERTIES TIMEOUT 300)
+set_tests_properties(tls_test PROPERTIES LABELS server TIMEOUT 300)
