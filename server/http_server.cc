@@ -572,8 +572,16 @@ Response HttpServer::Impl::Handle(const Request& req) {
   }
   if (t.path == "/metrics") {
     if (!read_only) return only_get();
-    return Make(200, RenderPrometheus(*sessions->metrics(), sessions->Gauges()),
-                "text/plain; version=0.0.4", req);
+    std::string text = RenderPrometheus(*sessions->metrics(), sessions->Gauges());
+    if (const MemoryBudget* b = sessions->budget()) {
+      text += "# HELP voxcap_memory_budget_bytes The memory budget (--memory-budget).\n"
+              "# TYPE voxcap_memory_budget_bytes gauge\nvoxcap_memory_budget_bytes " +
+              std::to_string(b->total()) +
+              "\n# HELP voxcap_memory_reserved_bytes Reserved from the budget now.\n"
+              "# TYPE voxcap_memory_reserved_bytes gauge\nvoxcap_memory_reserved_bytes " +
+              std::to_string(b->used()) + "\n";
+    }
+    return Make(200, text, "text/plain; version=0.0.4", req);
   }
   if (t.path == "/openapi.json") {
     if (!read_only) return only_get();

@@ -51,6 +51,7 @@ class SessionManager {
   std::vector<SessionGauge> Gauges() const;
   Store* store() const { return store_; }
   Metrics* metrics() const { return metrics_; }
+  MemoryBudget* budget() const { return budget_; }  // null: none
   const ServerLimits& limits() const { return limits_; }
 
  private:

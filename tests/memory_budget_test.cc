@@ -112,6 +112,9 @@ TEST_F(Budget, SessionsAtTheLimitsAreRefusedAtOnceAndTheRestFit) {
     else ADD_FAILURE() << st.error_message();
   }
   std::printf("%d sessions created, %d refused\n", created, refused);
+  const RawReply m = Get(server_.http_port(), "/metrics");
+  EXPECT_NE(m.body.find("voxcap_memory_budget_bytes " + std::to_string(kBudget) + "\n"), std::string::npos);
+  EXPECT_NE(m.body.find("voxcap_memory_reserved_bytes "), std::string::npos);
   EXPECT_GT(created, 0);
   EXPECT_GT(refused, 0);
   CheckPeak();
