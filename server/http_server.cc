@@ -291,13 +291,19 @@ class Connection : public std::enable_shared_from_this<Connection<Stream>> {
       body_lease_ = std::move(*l);
       return true;
     }
+    Refuse(l.status(), static_cast<http::status>(HttpStatusFor(l.status().code())));
+    return false;
+  }
+
+  // Answers an error for a request that was not read whole, and closes.
+  void Refuse(const Status& st, http::status code) {
     Request dummy;
     dummy.version(11);
     dummy.keep_alive(false);
-    auto res = std::make_shared<Response>(Error(l.status(), dummy));
+    auto res = std::make_shared<Response>(Error(st, dummy));
+    res->result(code);
     res->keep_alive(false);
     Write(res);
-    return false;
   }
 
   void OnRead(beast::error_code ec);
@@ -412,30 +418,16 @@ void Connection<Stream>::OnRead(beast::error_code ec) {
     return;
   }
   if (ec == http::error::body_limit) {
-    Request dummy;
-    dummy.version(11);
-    dummy.keep_alive(false);
-    auto res = std::make_shared<Response>(
-        Error(Status(StatusCode::kResourceExhausted,
-                     "request body larger than " + std::to_string(server_->options.max_body_bytes) +
-                         " bytes (the server's limit)"),
-              dummy));
-    res->result(http::status::payload_too_large);
-    res->keep_alive(false);
-    return Write(res);
+    return Refuse(Status(StatusCode::kResourceExhausted, "request body larger than " +
+                                                             std::to_string(server_->options.max_body_bytes) +
+                                                             " bytes (the server's limit)"),
+                  http::status::payload_too_large);
   }
   if (ec == http::error::header_limit) {
-    Request dummy;
-    dummy.version(11);
-    dummy.keep_alive(false);
-    auto res = std::make_shared<Response>(
-        Error(Status(StatusCode::kResourceExhausted,
-                     "request headers larger than " + std::to_string(server_->options.max_header_bytes) +
-                         " bytes (the server's limit)"),
-              dummy));
-    res->result(http::status::request_header_fields_too_large);
-    res->keep_alive(false);
-    return Write(res);
+    return Refuse(Status(StatusCode::kResourceExhausted, "request headers larger than " +
+                                                             std::to_string(server_->options.max_header_bytes) +
+                                                             " bytes (the server's limit)"),
+                  http::status::request_header_fields_too_large);
   }
   if (ec) return;
   Request req = parser_->release();

@@ -191,6 +191,13 @@ std::string HealthzBody(int port) {
   return std::to_string(r.status) + " " + r.body;
 }
 
+// A database made by a server that then stopped cleanly.
+void MakeDatabase(const fs::path& db) {
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", ""}).ok());
+  ASSERT_EQ(server.Kill(SIGTERM), 0);
+}
+
 #define REQUIRE_MOUNT(m) \
   if (!(m).mounted()) GTEST_SKIP() << "cannot mount a tmpfs (not root?): the storage fault tests need one"
 
@@ -251,11 +258,7 @@ TEST(StorageFaults, ReadOnlyDatabaseIsRefusedAtStart) {
   TmpMount disk(8);
   REQUIRE_MOUNT(disk);
   const fs::path db = disk.dir() / "voxcap.db";
-  {
-    ServerProcess server;
-    ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", ""}).ok());
-    ASSERT_EQ(server.Kill(SIGTERM), 0);
-  }
+  MakeDatabase(db);
   ASSERT_TRUE(disk.Remount(true));
   int code = 0;
   const std::string out = ServerProcess::RunToExit(
@@ -315,11 +318,7 @@ TEST(StorageFaults, UnwritableShmIsRefusedNotFatal) {
   TmpMount disk(8);
   REQUIRE_MOUNT(disk);
   const fs::path db = disk.dir() / "voxcap.db";
-  {
-    ServerProcess server;
-    ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", ""}).ok());
-    ASSERT_EQ(server.Kill(SIGTERM), 0);
-  }
+  MakeDatabase(db);
   // A read-only -shm (a read-only bind mount of an empty file over it).
   const fs::path shm = db.string() + "-shm";
   std::ofstream(shm).close();
