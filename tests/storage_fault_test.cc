@@ -334,5 +334,38 @@ TEST(StorageFaults, UnwritableShmIsRefusedNotFatal) {
   EXPECT_NE(out.find("-shm cannot be written"), std::string::npos) << out;
 }
 
+TEST(StorageFaults, SigkillMidStreamNeverLosesAnAcknowledgedFrame) {
+  // 20 times: a server on the same database is killed (SIGKILL) while a
+  // client streams; after each, every frame it acknowledged as stored is in
+  // the file and the file passes integrity_check.
+  const fs::path dir = fs::temp_directory_path() / ("voxcap_kill_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const fs::path db = dir / "voxcap.db";
+  int total_acked = 0;
+  for (int round = 0; round < 20; ++round) {
+    ServerProcess server;
+    ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", ""}).ok()) << "round " << round;
+    Client client(server.address());
+    const int64_t session = client.CreateSession();
+    std::vector<std::pair<int64_t, bool>> results;
+    std::thread streamer([&] { results = client.Stream(session, 0, 100000); });
+    std::this_thread::sleep_for(std::chrono::milliseconds(150 + 37 * round));
+    server.Kill(SIGKILL);
+    streamer.join();
+    const std::set<int64_t> stored = StoredFrames(db, session);
+    int acked = 0;
+    for (auto& [f, ok] : results) {
+      if (!ok) continue;
+      ++acked;
+      EXPECT_TRUE(stored.count(f)) << "round " << round << ": frame " << f << " acknowledged, not stored";
+    }
+    EXPECT_GT(acked, 0) << "round " << round;
+    EXPECT_EQ(IntegrityCheck(db), "ok") << "round " << round;
+    total_acked += acked;
+  }
+  std::printf("20 SIGKILLs mid-stream: %d frames acknowledged, all stored, integrity ok\n", total_acked);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace voxcap
