@@ -220,7 +220,7 @@ template <class Stream>
 class Connection : public std::enable_shared_from_this<Connection<Stream>> {
  public:
   Connection(Stream stream, std::shared_ptr<HttpServer::Impl> server)
-      : stream_(std::move(stream)), server_(std::move(server)) {
+      : stream_(std::move(stream)), executor_(stream_.get_executor()), server_(std::move(server)) {
     ++server_->connections;
   }
   ~Connection() { --server_->connections; }
@@ -233,8 +233,12 @@ class Connection : public std::enable_shared_from_this<Connection<Stream>> {
       std::erase_if(closers, [](const auto& c) { return c.conn.expired(); });
       closers.push_back({weak,
                          [weak] {
+                           // On the connection's own strand (its executor, copied at
+                           // construction), so never while OnRead hands the stream to
+                           // a WebSocket; after that the stream is the socket's.
                            if (auto s = weak.lock()) {
-                             net::post(s->stream_.get_executor(), [s] {
+                             net::post(s->executor_, [s] {
+                               if (s->upgraded_) return;
                                beast::error_code ignored;
                                beast::get_lowest_layer(s->stream_).socket().close(ignored);
                              });
@@ -321,6 +325,8 @@ class Connection : public std::enable_shared_from_this<Connection<Stream>> {
   }
 
   Stream stream_;
+  typename Stream::executor_type executor_;
+  bool upgraded_ = false;  // the stream went to a WebSocket (on the strand only)
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<HttpServer::Impl> server_;
@@ -456,6 +462,7 @@ void Connection<Stream>::OnRead(beast::error_code ec) {
     const std::string offered(req[http::field::sec_websocket_protocol]);
     if (offered.find("voxcap") != std::string::npos) protocol = "voxcap";
     beast::get_lowest_layer(stream_).expires_never();
+    upgraded_ = true;
     auto ws = std::make_shared<LiveSocket<Stream>>(std::move(stream_), *live, *sub, server_);
     {
       std::lock_guard<std::mutex> l(server_->ws_mu);
@@ -473,7 +480,7 @@ void Connection<Stream>::OnRead(beast::error_code ec) {
   auto shared_req = std::make_shared<Request>(std::move(req));
   net::post(*server_->workers, [self = this->shared_from_this(), shared_req] {
     auto res = std::make_shared<Response>(self->server_->Handle(*shared_req));
-    net::post(self->stream_.get_executor(), [self, res] { self->Write(res); });
+    net::post(self->executor_, [self, res] { self->Write(res); });
   });
 }
 
