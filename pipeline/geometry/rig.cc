@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -15,6 +16,9 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <tinyxml2.h>
+#include <yaml-cpp/yaml.h>
+
+#include <nlohmann/json.hpp>
 
 #include "pipeline/util/text.h"
 
@@ -23,6 +27,14 @@ namespace {
 
 // Reads a numeric matrix stored either as an OpenCV matrix node (rows/cols/data)
 // or as a plain sequence (flat or nested). `field` names it in errors.
+// YAML's non-finite floats (.nan, .inf, -.inf and their spellings), which
+// reach OpenCV's JSON reader as text.
+bool IsNonFinite(const std::string& t) {
+  std::string l;
+  for (char c : t) l += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return l == ".nan" || l == ".inf" || l == "-.inf" || l == "+.inf" || l == "nan" || l == "inf" || l == "-inf";
+}
+
 StatusOr<Eigen::MatrixXd> ReadMatrix(const cv::FileNode& node, int rows, int cols,
                                      const std::string& field) {
   if (node.empty() || node.isNone()) return InvalidArgumentError(field + ": missing");
@@ -39,6 +51,9 @@ StatusOr<Eigen::MatrixXd> ReadMatrix(const cv::FileNode& node, int rows, int col
     got_cols = static_cast<int>(node["cols"]);
   }
   auto push = [&](const cv::FileNode& v) -> Status {
+    if (v.isString() && IsNonFinite(static_cast<std::string>(v))) {
+      return InvalidArgumentError(field + ": contains NaN or infinity");
+    }
     if (!v.isReal() && !v.isInt()) {
       return InvalidArgumentError(field + ": element is not a number");
     }
@@ -95,6 +110,9 @@ StatusOr<std::vector<double>> ReadDistortion(const cv::FileNode& node, const std
   std::vector<double> values;
   if (data.isSeq()) {
     for (const cv::FileNode& v : data) {
+      if (v.isString() && IsNonFinite(static_cast<std::string>(v))) {
+        return InvalidArgumentError(field + ": contains NaN or infinity");
+      }
       if (!v.isReal() && !v.isInt()) return InvalidArgumentError(field + ": element is not a number");
       values.push_back(static_cast<double>(v));
     }
@@ -417,6 +435,67 @@ bool DedentsBelowRoot(const std::string& text) {
   return false;
 }
 
+// OpenCV 4.6's YAML and JSON readers crash or loop forever on some corrupt
+// documents (a NUL byte, a dedent below the root, an unterminated flow at the
+// end of a line of dashes: all found by rig_fuzz). So no client document
+// reaches them: YAML is parsed by yaml-cpp and JSON by nlohmann::json, and
+// OpenCV reads only the canonical JSON written back from that tree, with
+// "!!opencv-matrix" nodes as OpenCV's JSON form of a matrix (type_id).
+nlohmann::json YamlToJson(const YAML::Node& n) {
+  switch (n.Type()) {
+    case YAML::NodeType::Map: {
+      nlohmann::json out = nlohmann::json::object();
+      if (n.Tag().find("opencv-matrix") != std::string::npos) out["type_id"] = "opencv-matrix";
+      for (const auto& kv : n) out[kv.first.Scalar()] = YamlToJson(kv.second);
+      return out;
+    }
+    case YAML::NodeType::Sequence: {
+      nlohmann::json out = nlohmann::json::array();
+      for (const auto& v : n) out.push_back(YamlToJson(v));
+      return out;
+    }
+    case YAML::NodeType::Scalar: {
+      const std::string& t = n.Scalar();
+      if (n.Tag() != "!" && !t.empty()) {  // plain scalars may be numbers; quoted ones stay text
+        char* end = nullptr;
+        errno = 0;
+        const long long i = std::strtoll(t.c_str(), &end, 10);
+        if (*end == '\0' && errno == 0) return i;
+        const double d = std::strtod(t.c_str(), &end);
+        if (*end == '\0' && std::isfinite(d)) return d;
+      }
+      return t;
+    }
+    default:
+      return nullptr;
+  }
+}
+
+// The document as canonical JSON text for OpenCV's reader.
+StatusOr<std::string> CanonicalJson(const std::string& doc, int fmt, const std::string& name) {
+  nlohmann::json tree;
+  if (fmt == cv::FileStorage::FORMAT_JSON) {
+    tree = nlohmann::json::parse(doc, nullptr, false);
+    if (tree.is_discarded()) return InvalidArgumentError(name + ": parse error: not valid JSON");
+  } else {
+    // OpenCV writes "%YAML:1.0", which is not YAML: directives are dropped.
+    size_t start = 0;
+    while (start < doc.size() && doc[start] == '%') {
+      const size_t eol = doc.find('\n', start);
+      start = eol == std::string::npos ? doc.size() : eol + 1;
+    }
+    const int skipped = static_cast<int>(std::count(doc.begin(), doc.begin() + static_cast<long>(start), '\n'));
+    try {
+      tree = YamlToJson(YAML::Load(doc.substr(start)));
+    } catch (const YAML::Exception& e) {
+      return InvalidArgumentError(name + ": parse error: " + e.msg + " (line " +
+                                  std::to_string(e.mark.line + 1 + skipped) + ")");
+    }
+  }
+  if (!tree.is_object()) return InvalidArgumentError(name + ": the document must be a mapping");
+  return tree.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
 // What OpenCV's in-memory readers cannot take: a NUL byte (the text is read
 // as a C string; one inside crashed the reader), a YAML line left of the
 // root (see above) and deep nesting (they recurse once per level: 60,000
@@ -460,17 +539,15 @@ StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
   // OpenCV's YAML reader insists on a "%YAML" directive; hand-written files often
   // lack it, so add one (and report line numbers of the original text).
   std::string doc = text;
-  int line_shift = 0;
   int read_fmt = fmt;
   if (fmt == cv::FileStorage::FORMAT_XML) {
     VOXCAP_ASSIGN_OR_RETURN(doc, XmlDocumentToYaml(text, name));
     read_fmt = cv::FileStorage::FORMAT_YAML;
-  } else if (fmt == cv::FileStorage::FORMAT_YAML && doc.rfind("%YAML", 0) != 0) {
-    doc = "%YAML:1.0\n" + doc;
-    line_shift = 1;
   }
+  VOXCAP_ASSIGN_OR_RETURN(doc, CanonicalJson(doc, read_fmt, name));
+  const int line_shift = 0;
   try {
-    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | read_fmt);
+    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_JSON);
     if (!fs.isOpened()) return InvalidArgumentError(name + ": not a readable rig document");
     return ParseRigStorage(fs, name);
   } catch (const cv::Exception& e) {
@@ -555,11 +632,10 @@ StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileO
   if (FormatFlag(ext) == cv::FileStorage::FORMAT_XML) {
     VOXCAP_ASSIGN_OR_RETURN(doc, XmlDocumentToYaml(doc, path));
     ext = ".yaml";
-  } else if (FormatFlag(ext) == cv::FileStorage::FORMAT_YAML && doc.rfind("%YAML", 0) != 0) {
-    doc = "%YAML:1.0\n" + doc;
   }
+  VOXCAP_ASSIGN_OR_RETURN(doc, CanonicalJson(doc, FormatFlag(ext), path));
   try {
-    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | FormatFlag(ext));
+    cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_JSON);
     if (!fs.isOpened()) return InvalidArgumentError(path + ": not a readable OpenCV file");
     VOXCAP_ASSIGN_OR_RETURN(Camera cam,
                             ReadCameraNode(fs.root(), path + ": ", options.translation_unit_m));
