@@ -8,7 +8,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <set>
 #include <sstream>
 
@@ -300,21 +299,10 @@ StatusOr<Rig> ParseRigStorage(cv::FileStorage& fs, const std::string& name) {
   return rig;
 }
 
-// OpenCV's message minus its source location, with the document line if given.
-std::string CvParseMessage(const cv::Exception& e, int line_shift) {
-  std::string msg = e.err;
-  static const std::regex kLine(R"(\((\d+)\): )");
-  std::smatch m;
-  const std::string what = e.what();
-  std::string::const_iterator begin = what.begin();
-  int line = -1;
-  while (std::regex_search(begin, what.end(), m, kLine)) {
-    line = std::stoi(m[1]);
-    begin = m[0].second;
-  }
-  if (line >= 0) msg += " (line " + std::to_string(std::max(1, line - line_shift)) + ")";
-  return msg;
-}
+// OpenCV's message minus its source location. (OpenCV reads only the
+// canonical one-line JSON, so its line numbers say nothing about the
+// client's document; yaml-cpp and nlohmann report those.)
+std::string CvParseMessage(const cv::Exception& e) { return e.err; }
 
 // OpenCV 4.6's XML FileStorage reader crashes (SIGSEGV) on some corrupt
 // documents, found by the fuzz test in rig_test. XML is therefore parsed with
@@ -545,13 +533,12 @@ StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
     read_fmt = cv::FileStorage::FORMAT_YAML;
   }
   VOXCAP_ASSIGN_OR_RETURN(doc, CanonicalJson(doc, read_fmt, name));
-  const int line_shift = 0;
   try {
     cv::FileStorage fs(doc, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_JSON);
     if (!fs.isOpened()) return InvalidArgumentError(name + ": not a readable rig document");
     return ParseRigStorage(fs, name);
   } catch (const cv::Exception& e) {
-    return InvalidArgumentError(name + ": parse error: " + CvParseMessage(e, line_shift));
+    return InvalidArgumentError(name + ": parse error: " + CvParseMessage(e));
   } catch (const std::exception& e) {
     // OpenCV's parsers can also throw standard exceptions on corrupt input
     // (seen: std::length_error from a mangled string); input never escapes as one.
@@ -646,7 +633,7 @@ StatusOr<Camera> ReadOpenCvCameraFile(const std::string& path, const CameraFileO
     if (!s.ok()) return s.WithPrefix(path);
     return cam;
   } catch (const cv::Exception& e) {
-    return InvalidArgumentError(path + ": parse error: " + CvParseMessage(e, 0));
+    return InvalidArgumentError(path + ": parse error: " + CvParseMessage(e));
   } catch (const std::exception& e) {
     return InvalidArgumentError(path + ": parse error: " + e.what());
   }
