@@ -136,4 +136,18 @@ Status CapturePipeline::EstimatePoses(FrameOutput* out) {
   return OkStatus();
 }
 
+Status CapturePipeline::RestoreState(std::string_view label_state, std::string_view pose_state,
+                                     int next_track_id) {
+  if (!pose_state.empty() && !poses_) {
+    return FailedPreconditionError("pipeline: a pose state, but this pipeline has no codebook");
+  }
+  // Both are checked before either is replaced.
+  VolumeLabeler labeler(*rig_.volume, options_.label);
+  if (!label_state.empty()) VOXCAP_RETURN_IF_ERROR(labeler.RestoreState(label_state));
+  if (!pose_state.empty()) VOXCAP_RETURN_IF_ERROR(poses_->RestoreState(pose_state));
+  if (!label_state.empty()) VOXCAP_RETURN_IF_ERROR(labeler_->RestoreState(label_state));
+  labeler_->ReserveIds(next_track_id);
+  return OkStatus();
+}
+
 }  // namespace voxcap

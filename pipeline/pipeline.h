@@ -11,6 +11,8 @@
 #pragma once
 
 #include <memory>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -82,6 +84,20 @@ class CapturePipeline {
   // Stage 3: the skeleton of every person in `out` (nothing without a codebook).
   Status EstimatePoses(FrameOutput* out);
   bool has_codebook() const { return codebook_ != nullptr; }
+
+  // Session checkpoints. The stages run different frames at once, so each
+  // stage's state is taken on the stage's own thread right after the frame
+  // it belongs to: LabelState() after CarveAndLabel(), PoseState() after
+  // EstimatePoses() of the same frame (empty without a codebook). The
+  // background model is not in them: it is rebuilt from the stored
+  // empty-room frames (SetBackground), and its slow adaptation to the room
+  // starts again from there.
+  std::string LabelState() const { return labeler_->SaveState(); }
+  std::string PoseState() const { return poses_ ? poses_->SaveState() : std::string(); }
+  // Puts the two back (either may be empty: that stage starts afresh), and
+  // new people get ids from `next_track_id` on at least. DATA_LOSS for
+  // bytes that are not a checkpoint of this rig's volume.
+  Status RestoreState(std::string_view label_state, std::string_view pose_state, int next_track_id);
 
   const Rig& rig() const { return rig_; }
   const Volume& volume() const { return *rig_.volume; }

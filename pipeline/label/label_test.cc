@@ -235,6 +235,131 @@ TEST(Labeler, SmallFragmentsGoToTheirNeighbourOrNobody) {
   for (int64_t p : limb) EXPECT_EQ(label_of(p), out.tracks[0].id) << "a cut-off limb near it is kept";
 }
 
+// The walkers' hull at frame f (0..95), made once.
+const Hull& WalkersHull(const TwoWalkers& s, int f) {
+  static const std::vector<Hull> hulls = [&] {
+    std::vector<Hull> out;
+    for (int k = 0; k < 96; ++k) {
+      std::vector<int64_t> all = s.Body(0, k), b = s.Body(1, k);
+      all.insert(all.end(), b.begin(), b.end());
+      std::sort(all.begin(), all.end());
+      all.erase(std::unique(all.begin(), all.end()), all.end());
+      out.push_back(HullOf(s.vol, all));
+    }
+    return out;
+  }();
+  return hulls.at(f);
+}
+
+void ExpectSameFrame(const LabeledFrame& a, const LabeledFrame& b, int f) {
+  ASSERT_EQ(a.voxel_track, b.voxel_track) << "frame " << f;
+  ASSERT_EQ(a.tracks.size(), b.tracks.size()) << "frame " << f;
+  for (size_t k = 0; k < a.tracks.size(); ++k) {
+    EXPECT_EQ(a.tracks[k].id, b.tracks[k].id) << "frame " << f;
+    EXPECT_EQ(a.tracks[k].floor, b.tracks[k].floor) << "frame " << f;
+    EXPECT_EQ(a.tracks[k].velocity, b.tracks[k].velocity) << "frame " << f;
+  }
+  ASSERT_EQ(a.events.size(), b.events.size()) << "frame " << f;
+  for (size_t k = 0; k < a.events.size(); ++k) {
+    EXPECT_EQ(a.events[k].kind, b.events[k].kind) << "frame " << f;
+    EXPECT_EQ(a.events[k].track, b.events[k].track) << "frame " << f;
+  }
+}
+
+TEST(Labeler, ARestoredStateGoesOnExactlyAsTheOriginal) {
+  // Checkpoints before the people are born, while they touch and after:
+  // a labeler restored from any of them labels the rest of the walk exactly
+  // as the one that never stopped.
+  TwoWalkers s;
+  for (int cut : {1, 2, 10, 40, 48, 55, 70}) {
+    VolumeLabeler original(s.vol, {});
+    std::string state;
+    std::vector<LabeledFrame> want(96);
+    for (int f = 0; f < 96; ++f) {
+      ASSERT_TRUE(original.Label(WalkersHull(s, f), f, f * 33333, &want[f]).ok());
+      if (f == cut) state = original.SaveState();
+    }
+    VolumeLabeler restored(s.vol, {});
+    ASSERT_TRUE(restored.RestoreState(state).ok()) << "cut " << cut;
+    for (int f = cut + 1; f < 96; ++f) {
+      LabeledFrame got;
+      ASSERT_TRUE(restored.Label(WalkersHull(s, f), f, f * 33333, &got).ok());
+      ExpectSameFrame(want[f], got, f);
+    }
+    if (cut == 40) std::printf("label state of two walkers: %zu bytes\n", state.size());
+  }
+}
+
+TEST(Labeler, AfterAGapARestoredStateKeepsTheIds) {
+  // A resumed session loses the frames between its checkpoint and the crash:
+  // 12 frames (0.4 s) are skipped here, the walkers in contact meanwhile.
+  TwoWalkers s;
+  VolumeLabeler original(s.vol, {});
+  LabeledFrame out;
+  std::string state;
+  for (int f = 0; f <= 36; ++f) ASSERT_TRUE(original.Label(WalkersHull(s, f), f, f * 33333, &out).ok());
+  ASSERT_EQ(out.tracks.size(), 2u);
+  const int left_id = out.tracks[0].centroid.x() < out.tracks[1].centroid.x() ? out.tracks[0].id : out.tracks[1].id;
+  state = original.SaveState();
+  VolumeLabeler restored(s.vol, {});
+  ASSERT_TRUE(restored.RestoreState(state).ok());
+  int enters = 0;
+  for (int f = 49; f < 96; ++f) {
+    ASSERT_TRUE(restored.Label(WalkersHull(s, f), f, f * 33333, &out).ok());
+    for (const auto& e : out.events) enters += e.kind == LabelEvent::kEnter;
+    ASSERT_EQ(out.tracks.size(), 2u) << "frame " << f;
+    // Walker 0 walks towards +x: after they pass it is the one on the right.
+    const bool passed = s.Pos(0, f).x() > s.Pos(1, f).x();
+    const TrackState& a = out.tracks[0].centroid.x() < out.tracks[1].centroid.x() ? out.tracks[0] : out.tracks[1];
+    const TrackState& b = &a == &out.tracks[0] ? out.tracks[1] : out.tracks[0];
+    EXPECT_EQ(passed ? b.id : a.id, left_id) << "frame " << f;
+  }
+  EXPECT_EQ(enters, 0) << "nobody is born again";
+}
+
+TEST(Labeler, ADamagedStateIsRefusedAndChangesNothing) {
+  TwoWalkers s;
+  VolumeLabeler original(s.vol, {});
+  LabeledFrame out;
+  for (int f = 0; f <= 20; ++f) ASSERT_TRUE(original.Label(WalkersHull(s, f), f, f * 33333, &out).ok());
+  const std::string state = original.SaveState();
+  VolumeLabeler other(SmallVolume({100, 40, 51}), {});
+  EXPECT_EQ(other.RestoreState(state).code(), StatusCode::kDataLoss) << "another volume";
+  int refused = 0, tried = 0;
+  for (size_t cut = 0; cut < state.size(); cut += std::max<size_t>(1, state.size() / 200)) {
+    VolumeLabeler l(s.vol, {});
+    ++tried;
+    refused += !l.RestoreState(state.substr(0, cut)).ok();
+  }
+  EXPECT_EQ(refused, tried) << "every truncation is refused";
+  // Bytes flipped anywhere: never a crash (ASan / UBSan check the reads), and
+  // a refused state leaves the labeler as it was.
+  for (size_t i = 0; i < state.size(); i += 7) {
+    std::string bad = state;
+    bad[i] = static_cast<char>(bad[i] ^ 0x5a);
+    VolumeLabeler l(s.vol, {});
+    ASSERT_TRUE(l.RestoreState(state).ok());
+    const Status st = l.RestoreState(bad);
+    LabeledFrame a, b;
+    const Status labeled = l.Label(WalkersHull(s, 21), 21, 21 * 33333, &a);  // accepted or not: no crash
+    if (!st.ok()) {
+      EXPECT_EQ(st.code(), StatusCode::kDataLoss);
+      ASSERT_TRUE(labeled.ok());
+      VolumeLabeler ref(s.vol, {});
+      ASSERT_TRUE(ref.RestoreState(state).ok());
+      ASSERT_TRUE(ref.Label(WalkersHull(s, 21), 21, 21 * 33333, &b).ok());
+      ExpectSameFrame(b, a, 21);
+    }
+  }
+  // A resumed session's history may hold ids the state has not seen.
+  VolumeLabeler l(s.vol, {});
+  l.ReserveIds(40);
+  for (int f = 0; f <= 3; ++f) ASSERT_TRUE(l.Label(WalkersHull(s, f), f, f * 33333, &out).ok());
+  ASSERT_EQ(out.tracks.size(), 2u);
+  EXPECT_EQ(out.tracks[0].id, 40);
+  EXPECT_EQ(out.tracks[1].id, 41);
+}
+
 TEST(Labeler, BadInputIsAnError) {
   const Volume vol = SmallVolume({20, 20, 20});
   VolumeLabeler labeler(vol, {});

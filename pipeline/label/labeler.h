@@ -26,6 +26,8 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -92,6 +94,19 @@ class VolumeLabeler {
   const LabelOptions& options() const { return options_; }
   int search_distance_voxels() const { return tv_; }
   int min_person_voxels() const { return min_voxels_; }
+
+  // The state after the last frame (tracks, their filters, the previous
+  // frame's labelled voxels, open contacts), for a session checkpoint.
+  std::string SaveState() const;
+  // Puts a SaveState() back into a labeler of the same volume; the next
+  // Label() goes on from it (a gap in frames is fine: the filters predict
+  // across it). DATA_LOSS when the bytes are not a state this build wrote
+  // for this volume; the labeler is then unchanged.
+  Status RestoreState(std::string_view state);
+  // New people get ids from `next` on (a resumed session's history may
+  // hold ids the restored state has not seen).
+  void ReserveIds(int next);
+  int next_id() const { return next_id_; }
 
  private:
   struct Track;

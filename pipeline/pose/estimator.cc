@@ -2,11 +2,14 @@
 
 #include <algorithm>
 #include <chrono>
+#include <climits>
 #include <cmath>
 #include <deque>
 #include <numbers>
 
 #include <tbb/parallel_for.h>
+
+#include "pipeline/util/bytes.h"
 
 namespace voxcap {
 
@@ -210,6 +213,84 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     VOXCAP_RETURN_IF_ERROR(p->status);
     if (p->produced) out->push_back(p->result);
   }
+  return OkStatus();
+}
+
+// ---------------------------------------------------------------- checkpoints
+
+namespace {
+
+constexpr uint32_t kPoseStateMagic = 0x31455056;  // "VPE1": bump when the layout changes
+constexpr uint64_t kMaxPeople = 0xffff;
+
+}  // namespace
+
+std::string PoseEstimator::SaveState() const {
+  ByteWriter b;
+  b.U32(kPoseStateMagic);
+  b.Varint(kNumJoints);
+  b.Varint(people_.size());
+  for (const auto& [id, p] : people_) {
+    b.Varint(static_cast<uint64_t>(id));
+    b.Varint(p->heights.size());
+    for (float h : p->heights) b.F32(h);
+    for (double s : p->bone_sum) b.F64(s);
+    b.Varint(static_cast<uint64_t>(p->bone_frames));
+    b.F32(p->trunk_scale);
+    b.U8(p->have_previous);
+    for (const Eigen::Vector3f& j : p->previous) {
+      for (int k = 0; k < 3; ++k) b.F32(j[k]);
+    }
+    b.I64(p->previous_us);
+    b.I64(p->last_frame);
+  }
+  return b.Take();
+}
+
+Status PoseEstimator::RestoreState(std::string_view state) {
+  auto bad = [](const std::string& what) {
+    return DataLossError("pose state: " + what + " (not a checkpoint written by this build)");
+  };
+  ByteReader r(state);
+  uint32_t magic = 0;
+  uint64_t joints = 0, count = 0;
+  if (!r.U32(&magic) || magic != kPoseStateMagic) return bad("unknown format");
+  if (!r.Varint(&joints) || joints != kNumJoints) return bad("another joint set");
+  if (!r.Varint(&count) || count > kMaxPeople || count > r.left()) return bad("person count");
+  std::map<int, std::unique_ptr<Person>> people;
+  for (uint64_t i = 0; i < count; ++i) {
+    uint64_t id, nh, bone_frames;
+    if (!r.Varint(&id) || id == 0 || id > INT32_MAX || people.count(static_cast<int>(id))) return bad("person id");
+    auto p = std::make_unique<Person>(cb_, options_.decode);
+    if (!r.Varint(&nh) || nh > static_cast<uint64_t>(std::max(options_.height_window, 0)) || nh * 4 > r.left()) {
+      return bad("heights");
+    }
+    for (uint64_t k = 0; k < nh; ++k) {
+      float h;
+      if (!r.F32(&h) || !std::isfinite(h)) return bad("heights");
+      p->heights.push_back(h);
+    }
+    for (double& s : p->bone_sum) {
+      if (!r.F64(&s) || !std::isfinite(s)) return bad("bone lengths");
+    }
+    if (!r.Varint(&bone_frames) || bone_frames > INT32_MAX) return bad("bone lengths");
+    p->bone_frames = static_cast<int>(bone_frames);
+    uint8_t have_previous = 0;
+    if (!r.F32(&p->trunk_scale) || !std::isfinite(p->trunk_scale) || !r.U8(&have_previous) ||
+        have_previous > 1) {
+      return bad("truncated");
+    }
+    p->have_previous = have_previous != 0;
+    for (Eigen::Vector3f& j : p->previous) {
+      for (int k = 0; k < 3; ++k) {
+        if (!r.F32(&j[k]) || !std::isfinite(j[k])) return bad("previous pose");
+      }
+    }
+    if (!r.I64(&p->previous_us) || !r.I64(&p->last_frame)) return bad("truncated");
+    people[static_cast<int>(id)] = std::move(p);
+  }
+  if (!r.done()) return bad("trailing bytes");
+  people_ = std::move(people);
   return OkStatus();
 }
 

@@ -16,6 +16,8 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "pipeline/carve/carver.h"
@@ -73,6 +75,15 @@ class PoseEstimator {
                   std::vector<PersonPose>* out);
 
   const PoseOptions& options() const { return options_; }
+
+  // What each person's skeleton carries from frame to frame beyond the
+  // decoder (standing-height history, measured bone lengths, trunk
+  // thickness, the last pose), for a session checkpoint. The decoder's own
+  // lattice is not kept: after RestoreState it starts afresh, so the poses
+  // of the frames it had not decided yet (the lag) are not produced.
+  std::string SaveState() const;
+  // DATA_LOSS when the bytes are not a state this build wrote; unchanged then.
+  Status RestoreState(std::string_view state);
 
  private:
   struct Person;
