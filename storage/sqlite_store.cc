@@ -83,6 +83,27 @@ const char* kSchemaV2 = R"sql(
 CREATE TABLE heartbeat (id INTEGER PRIMARY KEY, at_us INTEGER NOT NULL);
 )sql";
 
+// Version 3: what a session needs to be resumed after a restart: its newest
+// pipeline checkpoint, and the empty-room frame sets its background model
+// was built from (opaque to the store).
+const char* kSchemaV3 = R"sql(
+CREATE TABLE checkpoints (
+  session INTEGER PRIMARY KEY REFERENCES sessions(id),
+  frame INTEGER NOT NULL,
+  timestamp_us INTEGER NOT NULL,
+  state BLOB NOT NULL
+);
+CREATE TABLE background_frames (
+  id INTEGER PRIMARY KEY,
+  session INTEGER NOT NULL REFERENCES sessions(id),
+  data BLOB NOT NULL
+);
+CREATE INDEX background_by_session ON background_frames (session, id);
+)sql";
+
+// Schema steps in order: version i + 1 is made by kMigrations[i].
+const char* const kMigrations[] = {kSchemaV1, kSchemaV2, kSchemaV3};
+
 // The status for an SQLite result code: what can pass (disk full, I/O,
 // busy) is UNAVAILABLE, a damaged file DATA_LOSS, a read-only one
 // FAILED_PRECONDITION; the rest INTERNAL.
@@ -166,7 +187,7 @@ struct SqliteStore::Impl {
   sqlite3* reader = nullptr;
   std::mutex write_mu;  // the writer connection
   std::mutex read_mu;   // the reader connection
-  Stmt ins_frame, ins_pose, upsert_track, ins_event;
+  Stmt ins_frame, ins_pose, upsert_track, ins_event, upsert_checkpoint;
 
   std::mutex mu;  // queue state
   std::condition_variable cv, space, done;
@@ -267,6 +288,21 @@ struct SqliteStore::Impl {
     VOXCAP_RETURN_IF_ERROR(ins_event.Prepare(
         writer, "INSERT INTO events (session, frame, timestamp_us, kind, track, other) "
                 "VALUES (?1, ?2, ?3, ?4, ?5, ?6)"));
+    VOXCAP_RETURN_IF_ERROR(upsert_checkpoint.Prepare(
+        writer, "INSERT OR REPLACE INTO checkpoints VALUES (?1, ?2, ?3, ?4)"));
+    return OkStatus();
+  }
+
+  // With write_mu held (inside Transaction).
+  Status WriteCheckpoint(int64_t session, int64_t frame, int64_t timestamp_us, const std::string& state) {
+    sqlite3_stmt* s = upsert_checkpoint.get();
+    sqlite3_bind_int64(s, 1, session);
+    sqlite3_bind_int64(s, 2, frame);
+    sqlite3_bind_int64(s, 3, timestamp_us);
+    sqlite3_bind_blob64(s, 4, state.data(), state.size(), SQLITE_STATIC);
+    const int rc = sqlite3_step(s);
+    upsert_checkpoint.Reset();
+    if (rc != SQLITE_DONE) return SqlError(writer, "write checkpoint");
     return OkStatus();
   }
 
@@ -318,6 +354,9 @@ struct SqliteStore::Impl {
       const int erc = sqlite3_step(s);
       ins_event.Reset();
       if (erc != SQLITE_DONE) return SqlError(writer, "insert event");
+    }
+    if (!f.checkpoint.empty()) {
+      VOXCAP_RETURN_IF_ERROR(WriteCheckpoint(f.session, f.frame, f.timestamp_us, f.checkpoint));
     }
     return OkStatus();
   }
@@ -435,23 +474,15 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA journal_mode = WAL"));
   VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA synchronous = NORMAL"));
   VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA foreign_keys = ON"));
-  if (*version < 1) {
+  static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
+  for (int64_t v = *version; v < kSchemaVersion; ++v) {
     VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "BEGIN IMMEDIATE"));
-    Status s = Exec(impl->writer, kSchemaV1);
-    if (s.ok()) s = Exec(impl->writer, "PRAGMA user_version = 1");
+    Status s = Exec(impl->writer, kMigrations[v]);
+    const std::string bump = "PRAGMA user_version = " + std::to_string(v + 1);
+    if (s.ok()) s = Exec(impl->writer, bump.c_str());
     if (!s.ok()) {
       static_cast<void>(Exec(impl->writer, "ROLLBACK"));
-      return s.WithPrefix(path + ": creating the schema");
-    }
-    VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "COMMIT"));
-  }
-  if (*version < 2) {
-    VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "BEGIN IMMEDIATE"));
-    Status s = Exec(impl->writer, kSchemaV2);
-    if (s.ok()) s = Exec(impl->writer, "PRAGMA user_version = 2");
-    if (!s.ok()) {
-      static_cast<void>(Exec(impl->writer, "ROLLBACK"));
-      return s.WithPrefix(path + ": migrating the schema to version 2");
+      return s.WithPrefix(path + ": migrating the schema to version " + std::to_string(v + 1));
     }
     VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "COMMIT"));
   }
@@ -662,6 +693,81 @@ StatusOr<int64_t> SqliteStore::FrameCount(int64_t session) {
   sqlite3_bind_int64(st.get(), 1, session);
   if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "frame count");
   return sqlite3_column_int64(st.get(), 0);
+}
+
+StatusOr<int64_t> SqliteStore::LastFrame(int64_t session) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(
+      st.Prepare(impl_->reader, "SELECT coalesce(max(frame), -1) FROM frames WHERE session = ?1"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "last frame");
+  return sqlite3_column_int64(st.get(), 0);
+}
+
+Status SqliteStore::SaveCheckpoint(int64_t session, const CheckpointRecord& c) {
+  {
+    std::lock_guard<std::mutex> l(impl_->mu);
+    if (!impl_->error.ok()) return impl_->error;
+  }
+  return impl_->Transaction(
+      [&] { return impl_->WriteCheckpoint(session, c.frame, c.timestamp_us, c.state); });
+}
+
+StatusOr<CheckpointRecord> SqliteStore::Checkpoint(int64_t session) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(
+      impl_->reader, "SELECT frame, timestamp_us, state FROM checkpoints WHERE session = ?1"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  const int rc = sqlite3_step(st.get());
+  if (rc == SQLITE_DONE) return NotFoundError("session " + std::to_string(session) + " has no checkpoint");
+  if (rc != SQLITE_ROW) return SqlError(impl_->reader, "read checkpoint");
+  CheckpointRecord c;
+  c.frame = sqlite3_column_int64(st.get(), 0);
+  c.timestamp_us = sqlite3_column_int64(st.get(), 1);
+  const void* b = sqlite3_column_blob(st.get(), 2);
+  c.state.assign(static_cast<const char*>(b), b ? static_cast<size_t>(sqlite3_column_bytes(st.get(), 2)) : 0);
+  return c;
+}
+
+Status SqliteStore::SaveBackground(int64_t session, const std::vector<std::string>& frame_sets) {
+  {
+    std::lock_guard<std::mutex> l(impl_->mu);
+    if (!impl_->error.ok()) return impl_->error;
+  }
+  return impl_->Transaction([&] {
+    Stmt del, ins;
+    VOXCAP_RETURN_IF_ERROR(del.Prepare(impl_->writer, "DELETE FROM background_frames WHERE session = ?1"));
+    sqlite3_bind_int64(del.get(), 1, session);
+    if (sqlite3_step(del.get()) != SQLITE_DONE) return SqlError(impl_->writer, "replace background");
+    VOXCAP_RETURN_IF_ERROR(
+        ins.Prepare(impl_->writer, "INSERT INTO background_frames (session, data) VALUES (?1, ?2)"));
+    for (const std::string& f : frame_sets) {
+      sqlite3_bind_int64(ins.get(), 1, session);
+      sqlite3_bind_blob64(ins.get(), 2, f.data(), f.size(), SQLITE_STATIC);
+      const int rc = sqlite3_step(ins.get());
+      ins.Reset();
+      if (rc != SQLITE_DONE) return SqlError(impl_->writer, "store background");
+    }
+    return OkStatus();
+  });
+}
+
+StatusOr<std::vector<std::string>> SqliteStore::Background(int64_t session) {
+  std::lock_guard<std::mutex> l(impl_->read_mu);
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(
+      impl_->reader, "SELECT data FROM background_frames WHERE session = ?1 ORDER BY id"));
+  sqlite3_bind_int64(st.get(), 1, session);
+  std::vector<std::string> out;
+  int rc;
+  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+    const void* b = sqlite3_column_blob(st.get(), 0);
+    out.emplace_back(static_cast<const char*>(b), b ? static_cast<size_t>(sqlite3_column_bytes(st.get(), 0)) : 0);
+  }
+  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "read background");
+  return out;
 }
 
 StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, int track,

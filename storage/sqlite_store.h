@@ -41,7 +41,7 @@ struct SqliteOptions {
 
 class SqliteStore : public Store {
  public:
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
   static StatusOr<std::unique_ptr<SqliteStore>> Open(const std::string& path,
                                                      const SqliteOptions& options);
   ~SqliteStore() override;  // commits everything queued, then closes
@@ -60,6 +60,11 @@ class SqliteStore : public Store {
   StatusOr<std::vector<EventRecord>> Events(int64_t session, int64_t from_us,
                                             int64_t to_us) override;
   StatusOr<int64_t> FrameCount(int64_t session) override;
+  StatusOr<int64_t> LastFrame(int64_t session) override;
+  Status SaveCheckpoint(int64_t session, const CheckpointRecord& c) override;
+  StatusOr<CheckpointRecord> Checkpoint(int64_t session) override;
+  Status SaveBackground(int64_t session, const std::vector<std::string>& frame_sets) override;
+  StatusOr<std::vector<std::string>> Background(int64_t session) override;
   StatusOr<std::vector<PresenceInterval>> Presence(int64_t session, int track,
                                                    int max_gap_frames) override;
   // Batches committed so far (for tests and metrics).

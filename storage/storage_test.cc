@@ -192,6 +192,66 @@ TEST_F(StorageTest, PresenceIntervalsBridgeShortGaps) {
   EXPECT_FALSE((*store)->Presence(session, 1, -1).ok());
 }
 
+TEST_F(StorageTest, CheckpointsAndBackgroundsSurviveAReopen) {
+  int64_t session = 0;
+  const std::string big(3 << 20, '\x7f');  // a 3 MiB background frame set
+  {
+    auto store = SqliteStore::Open(Path(), {});
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    session = *(*store)->CreateSession({.name = "resumable"});
+    EXPECT_EQ(*(*store)->LastFrame(session), -1);
+    EXPECT_EQ((*store)->Checkpoint(session).status().code(), StatusCode::kNotFound);
+    EXPECT_TRUE((*store)->Background(session)->empty());
+    ASSERT_TRUE((*store)->SaveBackground(session, {"first", "second"}).ok());
+    ASSERT_TRUE((*store)->SaveBackground(session, {big, std::string("a\0b", 3)}).ok()) << "replaces";
+    for (int f = 0; f < 40; ++f) {
+      FrameRecord r = Frame(session, f, 1);
+      if (f % 15 == 0) r.checkpoint = "state after " + std::to_string(f) + std::string(1, '\0');
+      ASSERT_TRUE((*store)->Append(std::move(r)).ok());
+    }
+    ASSERT_TRUE((*store)->Flush().ok());
+    auto c = (*store)->Checkpoint(session);
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
+    EXPECT_EQ(c->frame, 30);
+    EXPECT_EQ(c->state, "state after 30" + std::string(1, '\0'));
+    ASSERT_TRUE((*store)->SaveCheckpoint(session, {39, 5000, "at stop"}).ok());
+  }
+  auto store = SqliteStore::Open(Path(), {});
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  EXPECT_EQ(*(*store)->LastFrame(session), 39);
+  auto c = (*store)->Checkpoint(session);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->frame, 39);
+  EXPECT_EQ(c->timestamp_us, 5000);
+  EXPECT_EQ(c->state, "at stop");
+  auto b = (*store)->Background(session);
+  ASSERT_TRUE(b.ok());
+  ASSERT_EQ(b->size(), 2u);
+  EXPECT_EQ((*b)[0], big);
+  EXPECT_EQ((*b)[1], std::string("a\0b", 3));
+}
+
+TEST_F(StorageTest, AVersion2FileIsMigrated) {
+  // A database as the previous release left it: schema version 2, a session
+  // with frames; it opens, keeps them, and gains the checkpoint tables.
+  {
+    auto store = SqliteStore::Open(Path(), {});
+    ASSERT_TRUE(store.ok());
+    const int64_t s = *(*store)->CreateSession({.name = "old"});
+    ASSERT_TRUE((*store)->Append(Frame(s, 0, 1)).ok());
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(Path().c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE checkpoints; DROP TABLE background_frames; PRAGMA user_version = 2",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  auto store = SqliteStore::Open(Path(), {});
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  EXPECT_EQ(*(*store)->FrameCount(1), 1);
+  EXPECT_TRUE((*store)->SaveCheckpoint(1, {0, 0, "x"}).ok());
+}
+
 TEST_F(StorageTest, BadFilesAndBadRequestsAreClearErrors) {
   {
     std::ofstream(Path()) << "this is not a database, just some text that is long enough";

@@ -50,6 +50,16 @@ struct FrameRecord {
   std::string timings_json;   // per-stage milliseconds
   std::vector<PoseRecord> poses;
   std::vector<EventRecord> events;
+  // Not empty: the session's pipeline state after this frame (opaque bytes),
+  // committed in the same transaction as the frame, replacing the last one.
+  std::string checkpoint;
+};
+
+// A session's newest pipeline state, for resuming it after a restart.
+struct CheckpointRecord {
+  int64_t frame = -1;  // the frame it is the state after (-1: before any)
+  int64_t timestamp_us = 0;
+  std::string state;
 };
 
 struct TrackRecord {
@@ -103,6 +113,18 @@ class Store {
   virtual StatusOr<std::vector<EventRecord>> Events(int64_t session, int64_t from_us,
                                                     int64_t to_us) = 0;
   virtual StatusOr<int64_t> FrameCount(int64_t session) = 0;
+  // The highest frame index stored for the session; -1 when none is.
+  virtual StatusOr<int64_t> LastFrame(int64_t session) = 0;
+
+  // Resuming sessions. A checkpoint written now (after Flush: a server
+  // stopping), replacing the last one; the newest (NOT_FOUND when the
+  // session has none).
+  virtual Status SaveCheckpoint(int64_t session, const CheckpointRecord& c) = 0;
+  virtual StatusOr<CheckpointRecord> Checkpoint(int64_t session) = 0;
+  // The empty-room frame sets the session's background model was built
+  // from (opaque bytes each), replacing earlier ones; in upload order.
+  virtual Status SaveBackground(int64_t session, const std::vector<std::string>& frame_sets) = 0;
+  virtual StatusOr<std::vector<std::string>> Background(int64_t session) = 0;
   // Presence of one track (track 0 = every track), in track then frame order.
   virtual StatusOr<std::vector<PresenceInterval>> Presence(int64_t session, int track,
                                                            int max_gap_frames) = 0;
