@@ -91,6 +91,14 @@ StatusOr<pb::Session> VoxcapClient::CloseSession(int64_t id) {
   });
 }
 
+StatusOr<pb::Session> VoxcapClient::ResumeSession(int64_t id) {
+  pb::ResumeSessionRequest r;
+  r.set_session_id(id);
+  return Unary<pb::ResumeSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
+    return stub_->ResumeSession(ctx, q, a);
+  });
+}
+
 StatusOr<pb::BackgroundSummary> VoxcapClient::UploadBackground(int64_t session,
                                                               const std::vector<pb::FrameSet>& frames) {
   auto ctx = Context();

@@ -61,6 +61,7 @@ class VoxcapClient {
   StatusOr<pb::Session> GetSession(int64_t id);
   StatusOr<std::vector<pb::Session>> ListSessions();
   StatusOr<pb::Session> CloseSession(int64_t id);
+  StatusOr<pb::Session> ResumeSession(int64_t id);
   StatusOr<pb::BackgroundSummary> UploadBackground(int64_t session, const std::vector<pb::FrameSet>& frames);
 
   // Streams frame sets: `next` fills the next one and returns false at the

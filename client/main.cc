@@ -119,7 +119,21 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
   if (!ds.ok()) return Fail(ds.status());
   Dataset& d = **ds;
   int64_t session = a.session;
-  if (session == 0) {
+  // An existing session goes on where it stopped: resumed if the server was
+  // restarted, frames up to its last one skipped, its background kept.
+  int64_t after = -1;
+  bool need_background = true;
+  if (session != 0) {
+    StatusOr<pb::Session> s = c.GetSession(session);
+    if (!s.ok()) return Fail(s.status());
+    if (s->state() == pb::SESSION_INTERRUPTED) {
+      s = c.ResumeSession(session);
+      if (!s.ok()) return Fail(s.status());
+      std::cout << "session " << session << " resumed after frame " << s->last_frame() << std::endl;
+    }
+    after = s->last_frame();
+    need_background = !s->has_background();
+  } else {
     StatusOr<pb::CreateSessionRequest> req = SessionRequestFor(d, a.name);
     if (!req.ok()) return Fail(req.status());
     if (a.drop_oldest) req->mutable_options()->set_overflow(pb::OVERFLOW_DROP_OLDEST);
@@ -134,7 +148,7 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
     std::cout << "session " << session << " (" << s->name() << ", " << s->cameras_size()
               << " cameras)" << std::endl;
   }
-  if (d.num_background_frames() > 0) {
+  if (need_background && d.num_background_frames() > 0) {
     StatusOr<std::vector<pb::FrameSet>> bg = DatasetBackground(d, 100);
     if (!bg.ok()) return Fail(bg.status());
     StatusOr<pb::BackgroundSummary> b = c.UploadBackground(session, *bg);
@@ -155,9 +169,12 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
   StatusOr<StreamStats> st = c.Stream(
       session,
       [&](pb::FrameSet* fs) {
-        if (next >= total) return false;
-        read_error = DatasetFrameSet(d, next++, fs);
-        return read_error.ok();
+        while (next < total) {
+          read_error = DatasetFrameSet(d, next++, fs);
+          if (!read_error.ok()) return false;
+          if (fs->frame() > after) return true;
+        }
+        return false;
       },
       [&](const pb::FrameResult& r, double latency) {
         latencies.push_back(latency);
@@ -224,12 +241,16 @@ int main(int argc, char** argv) {
   get->add_option("id", id)->required();
   CLI::App* close = app.add_subcommand("close", "close a session (drains and stores its frames)");
   close->add_option("id", id)->required();
+  CLI::App* resume = app.add_subcommand("resume", "resume a session interrupted by a server restart");
+  resume->add_option("id", id)->required();
 
   UploadArgs ua;
   CLI::App* upload = app.add_subcommand(
       "upload", "stream a dataset (studio directory or video manifest) through a session");
   upload->add_option("source", ua.source, "dataset directory or manifest .yaml")->required();
-  upload->add_option("--session", ua.session, "an existing session (default: create one from the dataset's rig)");
+  upload->add_option("--session", ua.session,
+                     "an existing session, continued after its last frame (resumed if interrupted; "
+                     "default: create one from the dataset's rig)");
   upload->add_option("--name", ua.name, "name of the session created");
   upload->add_option("--pace", ua.pace, "capture: send at the capture timestamps; max: as fast as possible")
       ->capture_default_str();
@@ -302,8 +323,8 @@ int main(int argc, char** argv) {
     }
     return 0;
   }
-  if (*get || *close) {
-    StatusOr<pb::Session> s = *get ? c.GetSession(id) : c.CloseSession(id);
+  if (*get || *close || *resume) {
+    StatusOr<pb::Session> s = *get ? c.GetSession(id) : *close ? c.CloseSession(id) : c.ResumeSession(id);
     if (!s.ok()) return Fail(s.status());
     std::cout << Json(*s) << "\n";
     return 0;

@@ -138,9 +138,8 @@ Status CapturePipeline::EstimatePoses(FrameOutput* out) {
 
 Status CapturePipeline::RestoreState(std::string_view label_state, std::string_view pose_state,
                                      int next_track_id) {
-  if (!pose_state.empty() && !poses_) {
-    return FailedPreconditionError("pipeline: a pose state, but this pipeline has no codebook");
-  }
+  // Without a codebook (skeletons off now) the pose state has no use.
+  if (!poses_) pose_state = {};
   // Both are checked before either is replaced.
   VolumeLabeler labeler(*rig_.volume, options_.label);
   if (!label_state.empty()) VOXCAP_RETURN_IF_ERROR(labeler.RestoreState(label_state));

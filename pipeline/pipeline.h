@@ -94,8 +94,9 @@ class CapturePipeline {
   // starts again from there.
   std::string LabelState() const { return labeler_->SaveState(); }
   std::string PoseState() const { return poses_ ? poses_->SaveState() : std::string(); }
-  // Puts the two back (either may be empty: that stage starts afresh), and
-  // new people get ids from `next_track_id` on at least. DATA_LOSS for
+  // Puts the two back (either may be empty: that stage starts afresh; the
+  // pose state is ignored without a codebook), and new people get ids from
+  // `next_track_id` on at least. DATA_LOSS for
   // bytes that are not a checkpoint of this rig's volume.
   Status RestoreState(std::string_view label_state, std::string_view pose_state, int next_track_id);
 

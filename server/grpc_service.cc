@@ -143,6 +143,12 @@ grpc::Status CaptureService::CloseSession(grpc::ServerContext* c, const pb::Clos
   return Reply(out, [&] { return sessions_->Close(r->session_id()); });
 }
 
+grpc::Status CaptureService::ResumeSession(grpc::ServerContext* c, const pb::ResumeSessionRequest* r,
+                                           pb::Session* out) {
+  VOXCAP_AUTHORIZE(c);
+  return Reply(out, [&] { return sessions_->Resume(r->session_id()); });
+}
+
 grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
                                               grpc::ServerReader<pb::FrameSet>* reader,
                                               pb::BackgroundSummary* out) {

@@ -45,6 +45,8 @@ class CaptureService final : public pb::Capture::Service {
                             pb::ListSessionsResponse* out) override;
   grpc::Status CloseSession(grpc::ServerContext* c, const pb::CloseSessionRequest* r,
                             pb::Session* out) override;
+  grpc::Status ResumeSession(grpc::ServerContext* c, const pb::ResumeSessionRequest* r,
+                             pb::Session* out) override;
   grpc::Status UploadBackground(grpc::ServerContext* c, grpc::ServerReader<pb::FrameSet>* reader,
                                 pb::BackgroundSummary* out) override;
   grpc::Status StreamFrames(grpc::ServerContext* c,

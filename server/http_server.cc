@@ -693,6 +693,11 @@ Response HttpServer::Impl::Api(const Request& req, const Target& t) {
     StatusOr<pb::Session> x = sessions->Close(*id);
     return x.ok() ? Json(*x, req) : Error(x.status(), req);
   }
+  if (s.size() == 4 && what == "resume") {
+    if (!post) return not_allowed();
+    StatusOr<pb::Session> x = sessions->Resume(*id);
+    return x.ok() ? Json(*x, req) : Error(x.status(), req);
+  }
   if (s.size() == 4 && what == "background") {
     if (!post) return not_allowed();
     pb::BackgroundUpload up;

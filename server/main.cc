@@ -47,6 +47,10 @@ int main(int argc, char** argv) {
                  "time to receive a request's headers (idle keep-alive included)")
       ->capture_default_str();
   app.add_option("--max-sessions", o.limits.max_sessions, "open sessions at once")->capture_default_str();
+  app.add_option("--checkpoint-frames", o.limits.session.checkpoint_frames,
+                 "a session checkpoint at least this often (frames), and whenever someone enters or leaves")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
   app.add_option("--max-subscribers", o.limits.session.max_subscribers, "live subscribers per session")
       ->capture_default_str();
   app.add_option("--queue-depth", o.limits.session.default_queue_depth,

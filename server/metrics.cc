@@ -53,6 +53,8 @@ std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& 
   counter("voxcap_poses_stored_total", "Skeletons committed to storage.", m.poses_stored);
   counter("voxcap_store_errors_total", "Results that could not be stored.", m.store_errors);
   counter("voxcap_sessions_created_total", "Sessions created.", m.sessions_created);
+  counter("voxcap_sessions_resumed_total", "Interrupted sessions resumed.", m.sessions_resumed);
+  counter("voxcap_checkpoints_total", "Session checkpoints committed.", m.checkpoints);
   counter("voxcap_requests_refused_total", "Calls refused for a bad token or a limit.", m.requests_refused);
   counter("voxcap_http_requests_total", "HTTP requests served.", m.http_requests);
   out += "# HELP voxcap_stage_latency_seconds Per-stage time of each frame set.\n"

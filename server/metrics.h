@@ -35,6 +35,8 @@ struct Metrics {
   std::atomic<uint64_t> poses_stored{0};
   std::atomic<uint64_t> store_errors{0};
   std::atomic<uint64_t> sessions_created{0};
+  std::atomic<uint64_t> sessions_resumed{0};
+  std::atomic<uint64_t> checkpoints{0};  // checkpoints committed
   std::atomic<uint64_t> requests_refused{0};  // bad token, over a limit
   std::atomic<uint64_t> http_requests{0};
   LatencyHistogram queue, decode, segment, carve, label, pose, total;

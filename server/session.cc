@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include "pipeline/codec/codec.h"
+#include "pipeline/util/bytes.h"
 #include "server/convert.h"
 
 namespace voxcap {
@@ -18,6 +19,27 @@ namespace {
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// A session checkpoint as stored: the labeler's and the pose stage's states.
+constexpr uint32_t kCheckpointMagic = 0x314b4356;  // "VCK1"
+
+std::string EncodeCheckpoint(const std::string& label, const std::string& pose) {
+  ByteWriter w;
+  w.U32(kCheckpointMagic);
+  w.Bytes(label);
+  w.Bytes(pose);
+  return w.Take();
+}
+
+Status DecodeCheckpoint(const std::string& bytes, std::string* label, std::string* pose) {
+  ByteReader r(bytes);
+  uint32_t magic = 0;
+  if (!r.U32(&magic) || magic != kCheckpointMagic || !r.Bytes(label, r.left()) ||
+      !r.Bytes(pose, r.left()) || !r.done()) {
+    return DataLossError("the stored checkpoint is not one this server version wrote");
+  }
+  return OkStatus();
 }
 
 }  // namespace
@@ -129,6 +151,10 @@ struct LiveSession::Job {
   std::vector<BitMask> masks;
   FrameOutput out;
   double decode_ms = 0, segment_ms = 0;
+  // A checkpoint goes with this frame's result: each stage's state right
+  // after this frame, taken on the stage's own thread.
+  bool checkpoint = false;
+  std::string label_state, pose_state;
   MemoryBudget::Lease lease;  // the encoded input and its decoded images, until stage 1 is done
 };
 
@@ -315,6 +341,7 @@ void LiveSession::Stage1(Job& j) {
     j.input.clear_views();
     last_frame_ = fs.frame();
     last_timestamp_us_ = fs.timestamp_us();
+    last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
     return;
   }
   // Headers first: a wrong size is refused before anything is decoded.
@@ -365,15 +392,31 @@ void LiveSession::Stage1(Job& j) {
   j.input.clear_views();
   last_frame_ = fs.frame();
   last_timestamp_us_ = fs.timestamp_us();
+  last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
   j.status = pipeline_->Segment(images, &j.masks, &j.segment_ms);
 }
 
 void LiveSession::Stage2(Job& j) {
   j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out);
   j.masks.clear();
+  if (!j.status.ok()) return;
+  // Someone entered or left: the ids a resumed session must know changed.
+  bool people_changed = false;
+  for (const LabelEvent& e : j.out.labels.events) {
+    people_changed |= e.kind == LabelEvent::kEnter || e.kind == LabelEvent::kLeave;
+  }
+  if (people_changed || checkpoint_frame_ < 0 ||
+      j.input.frame() - checkpoint_frame_ >= limits_.checkpoint_frames) {
+    j.checkpoint = true;
+    j.label_state = pipeline_->LabelState();
+    checkpoint_frame_ = j.input.frame();
+  }
 }
 
-void LiveSession::Stage3(Job& j) { j.status = pipeline_->EstimatePoses(&j.out); }
+void LiveSession::Stage3(Job& j) {
+  j.status = pipeline_->EstimatePoses(&j.out);
+  if (j.status.ok() && j.checkpoint) j.pose_state = pipeline_->PoseState();
+}
 
 void LiveSession::Finish(std::shared_ptr<Job> job) {
   Job& j = *job;
@@ -424,11 +467,20 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
   for (const auto& s : subs) s->Push(result);  // live: before the commit
 
   FrameRecord record = ToRecord(id_, *r);
+  const bool checkpoint = j.checkpoint && j.status.ok();
+  if (checkpoint) record.checkpoint = EncodeCheckpoint(j.label_state, j.pose_state);
+  if (j.status.ok()) {
+    std::lock_guard<std::mutex> l(mu_);
+    last_good_frame_ = r->frame();
+    last_good_us_ = r->timestamp_us();
+    checkpointed_ = checkpoint;
+  }
   const int64_t poses = static_cast<int64_t>(record.poses.size());
   std::shared_ptr<ResultQueue> sink = j.sink;
-  Status appended = store_->Append(std::move(record), [this, result, sink, poses](const Status& s) {
+  Status appended = store_->Append(std::move(record), [this, result, sink, poses, checkpoint](const Status& s) {
     ResultPtr reply = result;
     if (s.ok()) {
+      if (checkpoint) metrics_->checkpoints.fetch_add(1, std::memory_order_relaxed);
       metrics_->frames_stored.fetch_add(1, std::memory_order_relaxed);
       metrics_->poses_stored.fetch_add(static_cast<uint64_t>(poses), std::memory_order_relaxed);
     } else {
@@ -488,10 +540,15 @@ Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
     }
     payloads[c] = *p;
   }
+  // Kept as sent (without the session id) to be stored with the model.
+  pb::FrameSet kept = fs;
+  kept.clear_session_id();
+  std::string encoded = kept.SerializeAsString();
   if (s.budget_) {
-    VOXCAP_ASSIGN_OR_RETURN(MemoryBudget::Lease l,
-                            s.budget_->Reserve(CapturePipeline::FrameSetBytes(s.pipeline_->rig()),
-                                               set + " of session " + std::to_string(s.id_)));
+    VOXCAP_ASSIGN_OR_RETURN(
+        MemoryBudget::Lease l,
+        s.budget_->Reserve(CapturePipeline::FrameSetBytes(s.pipeline_->rig()) + static_cast<int64_t>(encoded.size()),
+                           set + " of session " + std::to_string(s.id_)));
     leases_.push_back(std::move(l));
   }
   std::vector<cv::Mat> images(nc);
@@ -509,6 +566,7 @@ Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
     }
   }
   for (int c = 0; c < nc; ++c) per_view_[c].push_back(std::move(images[c]));
+  encoded_.push_back(std::move(encoded));
   ++frames_;
   return OkStatus();
 }
@@ -519,7 +577,9 @@ Status LiveSession::SetBackground(const std::vector<pb::FrameSet>& frames) {
   return SetBackground(std::move(up));
 }
 
-Status LiveSession::SetBackground(BackgroundUpload upload) {
+Status LiveSession::SetBackground(BackgroundUpload upload) { return SetBackground(std::move(upload), true); }
+
+Status LiveSession::SetBackground(BackgroundUpload upload, bool persist) {
   if (upload.session_ != this) return InternalError("background: the upload belongs to another session");
   if (upload.frames_ == 0) return InvalidArgumentError("background: no frame sets");
   // Pause the graph and wait until it is empty, so stage 1 never runs on
@@ -530,11 +590,52 @@ Status LiveSession::SetBackground(BackgroundUpload upload) {
   cv_.wait(l, [&] { return in_graph_ == 0; });
   l.unlock();
   Status s = pipeline_->SetBackground(upload.per_view_);
+  upload.per_view_.clear();  // (its leases go when the upload does, after the store)
+  Status stored = OkStatus();
+  if (s.ok() && persist) stored = store_->SaveBackground(id_, upload.encoded_);
   l.lock();
   if (s.ok()) has_background_ = true;
   paused_ = false;
   FeedLocked();
-  return s.ok() ? s : Status(StatusCode::kInvalidArgument, s.message());
+  if (!s.ok()) return Status(StatusCode::kInvalidArgument, s.message());
+  if (!stored.ok()) {
+    return UnavailableError("the background model is built and in use, but its frames could not be stored "
+                            "(a resumed session would have no background): " + stored.message());
+  }
+  return OkStatus();
+}
+
+Status LiveSession::Resume(const std::vector<std::string>& background, const CheckpointRecord* checkpoint,
+                           int next_track_id, int64_t last_frame) {
+  const std::string where = "session " + std::to_string(id_);
+  if (!background.empty()) {
+    BackgroundUpload up = StartBackground();
+    for (const std::string& bytes : background) {
+      pb::FrameSet fs;
+      if (!fs.ParseFromString(bytes)) return DataLossError(where + ": a stored background frame set is unreadable");
+      Status s = up.Add(fs);
+      if (!s.ok()) {
+        // Budget refusals pass as they are; the rest means the stored frames are bad.
+        if (s.code() == StatusCode::kResourceExhausted) return s;
+        return DataLossError(where + ": the stored background: " + s.message());
+      }
+    }
+    VOXCAP_RETURN_IF_ERROR(SetBackground(std::move(up), false));
+  }
+  int64_t after = last_frame;
+  if (checkpoint) {
+    std::string label, pose;
+    VOXCAP_RETURN_IF_ERROR(DecodeCheckpoint(checkpoint->state, &label, &pose).WithPrefix(where));
+    VOXCAP_RETURN_IF_ERROR(pipeline_->RestoreState(label, pose, next_track_id).WithPrefix(where));
+    after = std::max(after, checkpoint->frame);
+    last_timestamp_us_ = checkpoint->timestamp_us;
+    checkpoint_frame_ = checkpoint->frame;
+  } else {
+    VOXCAP_RETURN_IF_ERROR(pipeline_->RestoreState({}, {}, next_track_id));
+  }
+  last_frame_ = after;
+  last_frame_seen_.store(after, std::memory_order_relaxed);
+  return OkStatus();
 }
 
 Status LiveSession::Close(bool mark_closed) {
@@ -547,6 +648,13 @@ Status LiveSession::Close(bool mark_closed) {
   graph_->g.wait_for_all();
   Status s = store_->Flush();
   if (s.ok() && mark_closed) s = store_->CloseSession(id_);
+  // Stopped by the server: the stages are idle now, so their state is that
+  // of the last frame, and a resume goes on from exactly there.
+  if (s.ok() && !mark_closed && !checkpointed_ && last_good_frame_ >= 0) {
+    s = store_->SaveCheckpoint(
+        id_, {last_good_frame_, last_good_us_, EncodeCheckpoint(pipeline_->LabelState(), pipeline_->PoseState())});
+    if (s.ok()) metrics_->checkpoints.fetch_add(1, std::memory_order_relaxed);
+  }
   l.lock();
   closed_ = true;
   for (const auto& sub : subscribers_) sub->Close();

@@ -14,6 +14,7 @@
 // with `error` set; nothing in it can stop another session.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <climits>
@@ -44,6 +45,11 @@ struct SessionLimits {
   int subscriber_buffer = 64;       // results buffered per subscriber before the oldest go
   int max_background_frames = 100;  // per upload; decoded as they arrive, charged to the budget
   int64_t max_volume_voxels = int64_t{16} << 20;
+  // A checkpoint (tracks, skeleton history) goes with every frame in which
+  // someone enters or leaves, and at least every this many frames; the
+  // store writes only the newest of each batch, so with 1 (the default) a
+  // resumed session goes on from exactly its last stored frame.
+  int checkpoint_frames = 1;
 };
 
 // The results one uploading stream is owed, in order. The session pushes;
@@ -133,15 +139,25 @@ class LiveSession {
     explicit BackgroundUpload(const LiveSession* s);
     const LiveSession* session_;
     std::vector<std::vector<cv::Mat>> per_view_;
+    std::vector<std::string> encoded_;  // each frame set as sent, to be stored
     std::vector<MemoryBudget::Lease> leases_;
     int frames_ = 0;
   };
   BackgroundUpload StartBackground() const { return BackgroundUpload(this); }
-  // Builds the background model from an upload. Waits until the frames in
-  // flight are through, so no frame is segmented half and half.
+  // Builds the background model from an upload and stores the upload's
+  // frame sets (a resumed session rebuilds it from them). Waits until the
+  // frames in flight are through, so no frame is segmented half and half.
   Status SetBackground(BackgroundUpload upload);
   // The same from whole frame sets at once (the HTTP mirror's one request).
   Status SetBackground(const std::vector<pb::FrameSet>& frames);
+  // Puts a session that was interrupted back where its store left it,
+  // before any frame set is submitted: the background model rebuilt from
+  // the stored frame sets, the tracks and skeleton history from the newest
+  // checkpoint (none: they start afresh), new people numbered from
+  // `next_track_id` on, and frames accepted after `last_frame` only.
+  // DATA_LOSS when what was stored cannot be read back.
+  Status Resume(const std::vector<std::string>& background, const CheckpointRecord* checkpoint,
+                int next_track_id, int64_t last_frame);
   // Stops accepting, lets everything queued through, commits it. With
   // `mark_closed` the session is closed in the store (a client's close);
   // without, it stays open there (server shutdown: it will read as interrupted).
@@ -154,6 +170,8 @@ class LiveSession {
   void FillInfo(pb::Session* out) const;
   int queue_depth() const;
   int in_flight() const;
+  // Frames must come after this one (-1: any).
+  int64_t last_frame() const { return last_frame_seen_.load(std::memory_order_relaxed); }
   // Results per second over the last (up to 32) results; 0 when idle for 2 s.
   double fps() const;
   int subscribers() const;
@@ -171,6 +189,7 @@ class LiveSession {
   void Stage2(Job& job);
   void Stage3(Job& job);
   void Finish(std::shared_ptr<Job> job);
+  Status SetBackground(BackgroundUpload upload, bool persist);
   // Moves queued jobs into the graph while fewer than kInFlight are in it.
   void FeedLocked();
 
@@ -187,6 +206,9 @@ class LiveSession {
   // Stage 1's own state: the last frame set accepted.
   int64_t last_frame_ = -1;
   int64_t last_timestamp_us_ = INT64_MIN;
+  std::atomic<int64_t> last_frame_seen_{-1};  // last_frame_, for other threads
+  // Stage 2's own state: the frame of the last checkpoint taken.
+  int64_t checkpoint_frame_ = -1;
 
   mutable std::mutex mu_;
   std::condition_variable cv_;  // queue space, idle
@@ -196,6 +218,10 @@ class LiveSession {
   bool has_background_ = false;
   int64_t received_ = 0, processed_ = 0, dropped_ = 0, failed_ = 0, stored_ = 0;
   int64_t unstored_ = 0;  // results appended, commit not yet confirmed
+  // The newest good result, and whether a checkpoint went with it: a
+  // session stopped by the server checkpoints there if not.
+  int64_t last_good_frame_ = -1, last_good_us_ = 0;
+  bool checkpointed_ = true;
   std::vector<std::shared_ptr<Subscription>> subscribers_;
   std::deque<Clock::time_point> finished_at_;  // the last results' times
 };

@@ -18,6 +18,18 @@ constexpr int kMaxPageSize = 10000;
 
 int64_t EndOfTime(int64_t to_us) { return to_us == 0 ? INT64_MAX : to_us; }
 
+// The CreateSessionRequest a stored session was made with, rig included.
+StatusOr<pb::CreateSessionRequest> StoredRequest(const SessionRecord& record) {
+  pb::CreateSessionRequest request;
+  google::protobuf::util::JsonParseOptions po;
+  po.ignore_unknown_fields = true;
+  if (!google::protobuf::util::JsonStringToMessage(record.options_json, &request, po).ok()) {
+    return DataLossError("session " + std::to_string(record.id) + ": stored options are not readable");
+  }
+  request.set_rig(record.rig);
+  return request;
+}
+
 }  // namespace
 
 SessionManager::SessionManager(Store* store, std::shared_ptr<const Codebook> codebook,
@@ -33,15 +45,6 @@ StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& req
     }
   }
   VOXCAP_ASSIGN_OR_RETURN(Rig rig, RigFromRequest(request));
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    if (shut_down_) return UnavailableError("the server is shutting down");
-    if (static_cast<int>(live_.size()) >= limits_.max_sessions) {
-      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
-      return ResourceExhaustedError(std::to_string(live_.size()) +
-                                    " sessions are open (the server's limit); close one first");
-    }
-  }
   // What is stored: the request without the rig (the rig has its own column).
   pb::CreateSessionRequest stored = request;
   stored.clear_rig();
@@ -51,24 +54,8 @@ StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& req
   if (!google::protobuf::util::MessageToJsonString(stored, &options_json, jo).ok()) {
     return InternalError("session options: cannot encode");
   }
-  // The session's memory is reserved before anything is built (a session
-  // that does not fit costs nothing), and the pipeline is built before
-  // anything is stored (a bad rig or volume leaves no trace).
-  MemoryBudget::Lease lease;
-  if (budget_) {
-    const int64_t need = CapturePipeline::EstimateBytes(rig, LiveSession::kInFlight);
-    StatusOr<MemoryBudget::Lease> l = budget_->Reserve(
-        need, "a session of " + std::to_string(rig.cameras.size()) + " cameras and " +
-                  std::to_string(rig.volume->NumVoxels()) + " voxels");
-    if (!l.ok()) {
-      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
-      return l.status();
-    }
-    lease = std::move(*l);
-  }
-  VOXCAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveSession> live,
-                          LiveSession::Create(request, rig, codebook_, store_, metrics_,
-                                              limits_.session, budget_, std::move(lease)));
+  // The pipeline is built before anything is stored (a bad rig or volume leaves no trace).
+  VOXCAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveSession> live, Build(request, rig));
   SessionRecord rec;
   rec.name = request.name();
   rec.rig = request.rig();
@@ -83,18 +70,84 @@ StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& req
   return Get(id);
 }
 
+StatusOr<std::shared_ptr<LiveSession>> SessionManager::Build(const pb::CreateSessionRequest& request,
+                                                            const Rig& rig) {
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    if (shut_down_) return UnavailableError("the server is shutting down");
+    if (static_cast<int>(live_.size()) >= limits_.max_sessions) {
+      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
+      return ResourceExhaustedError(std::to_string(live_.size()) +
+                                    " sessions are open (the server's limit); close one first");
+    }
+  }
+  // The session's memory is reserved before anything is built (a session
+  // that does not fit costs nothing).
+  MemoryBudget::Lease lease;
+  if (budget_) {
+    const int64_t need = CapturePipeline::EstimateBytes(rig, LiveSession::kInFlight);
+    StatusOr<MemoryBudget::Lease> l = budget_->Reserve(
+        need, "a session of " + std::to_string(rig.cameras.size()) + " cameras and " +
+                  std::to_string(rig.volume->NumVoxels()) + " voxels");
+    if (!l.ok()) {
+      metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
+      return l.status();
+    }
+    lease = std::move(*l);
+  }
+  return LiveSession::Create(request, rig, codebook_, store_, metrics_, limits_.session, budget_,
+                             std::move(lease));
+}
+
+StatusOr<pb::Session> SessionManager::Resume(int64_t id) {
+  std::lock_guard<std::mutex> one(resume_mu_);
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    if (shut_down_) return UnavailableError("the server is shutting down");
+  }
+  if (Live(id).ok()) return Get(id);  // open already: nothing to do
+  VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
+  const std::string name = "session " + std::to_string(id);
+  if (rec.closed) {
+    return FailedPreconditionError(name + " was closed by a client; its history is kept, but it "
+                                          "cannot capture again");
+  }
+  VOXCAP_ASSIGN_OR_RETURN(pb::CreateSessionRequest request, StoredRequest(rec));
+  StatusOr<Rig> rig = RigFromRequest(request);
+  if (!rig.ok()) return rig.status().WithPrefix(name + ": the stored rig");
+  VOXCAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveSession> live, Build(request, *rig));
+  live->set_id(id);
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<std::string> background, store_->Background(id));
+  StatusOr<CheckpointRecord> checkpoint = store_->Checkpoint(id);
+  if (!checkpoint.ok() && checkpoint.status().code() != StatusCode::kNotFound) return checkpoint.status();
+  // Ids already in the history are never handed out again.
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<TrackRecord> tracks, store_->Tracks(id));
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<EventRecord> events, store_->Events(id, INT64_MIN, INT64_MAX));
+  int next_id = 1;
+  for (const TrackRecord& t : tracks) next_id = std::max(next_id, t.track + 1);
+  for (const EventRecord& e : events) next_id = std::max({next_id, e.track + 1, e.other + 1});
+  VOXCAP_ASSIGN_OR_RETURN(int64_t last_frame, store_->LastFrame(id));
+  VOXCAP_RETURN_IF_ERROR(
+      live->Resume(background, checkpoint.ok() ? &*checkpoint : nullptr, next_id, last_frame));
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    if (shut_down_) return UnavailableError("the server is shutting down");
+    if (static_cast<int>(live_.size()) >= limits_.max_sessions) {
+      return ResourceExhaustedError(std::to_string(live_.size()) +
+                                    " sessions are open (the server's limit); close one first");
+    }
+    live_[id] = live;
+  }
+  metrics_->sessions_resumed.fetch_add(1, std::memory_order_relaxed);
+  return Get(id);
+}
+
 StatusOr<pb::Session> SessionManager::Describe(const SessionRecord& record) {
   pb::Session s;
   s.set_id(record.id);
   s.set_name(record.name);
   s.set_created_us(record.created_us);
-  pb::CreateSessionRequest request;
-  google::protobuf::util::JsonParseOptions po;
-  po.ignore_unknown_fields = true;
-  if (!google::protobuf::util::JsonStringToMessage(record.options_json, &request, po).ok()) {
-    return DataLossError("session " + std::to_string(record.id) + ": stored options are not readable");
-  }
-  request.set_rig(record.rig);
+  VOXCAP_ASSIGN_OR_RETURN(pb::CreateSessionRequest request, StoredRequest(record));
   *s.mutable_options() = request.options();
   StatusOr<Rig> rig = RigFromRequest(request);
   if (rig.ok()) {
@@ -115,8 +168,11 @@ StatusOr<pb::Session> SessionManager::Describe(const SessionRecord& record) {
   }
   if (live) {
     live->FillInfo(&s);
+    s.set_last_frame(live->last_frame());
   } else {
     s.set_state(record.closed ? pb::SESSION_CLOSED : pb::SESSION_INTERRUPTED);
+    VOXCAP_ASSIGN_OR_RETURN(int64_t last, store_->LastFrame(record.id));
+    s.set_last_frame(last);
   }
   VOXCAP_ASSIGN_OR_RETURN(int64_t stored, store_->FrameCount(record.id));
   s.set_frames_stored(stored);
@@ -147,8 +203,8 @@ StatusOr<std::shared_ptr<LiveSession>> SessionManager::Live(int64_t id) {
   VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
   if (rec.closed) return FailedPreconditionError("session " + std::to_string(id) + " is closed");
   return FailedPreconditionError("session " + std::to_string(id) +
-                                 " was interrupted by a server restart; its history is kept, "
-                                 "create a new session to capture again");
+                                 " was interrupted by a server restart; resume it (ResumeSession) "
+                                 "to capture again");
 }
 
 StatusOr<pb::Session> SessionManager::Close(int64_t id) {

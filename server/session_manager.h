@@ -35,6 +35,11 @@ class SessionManager {
   StatusOr<pb::Session> Get(int64_t id);
   StatusOr<std::vector<pb::Session>> List();
   StatusOr<pb::Session> Close(int64_t id);
+  // An interrupted session (open when the server stopped) made live again
+  // from what its store holds: background, checkpoint, ids. The session as
+  // it is when already open; FAILED_PRECONDITION for a closed one; the
+  // limits and the budget as for Create.
+  StatusOr<pb::Session> Resume(int64_t id);
   // The live session; NOT_FOUND for an unknown id, FAILED_PRECONDITION for a
   // closed or interrupted one.
   StatusOr<std::shared_ptr<LiveSession>> Live(int64_t id);
@@ -56,12 +61,16 @@ class SessionManager {
 
  private:
   StatusOr<pb::Session> Describe(const SessionRecord& record);
+  // A live session for a validated request, within the session limit and
+  // the memory budget (not yet listed).
+  StatusOr<std::shared_ptr<LiveSession>> Build(const pb::CreateSessionRequest& request, const Rig& rig);
 
   Store* store_;
   std::shared_ptr<const Codebook> codebook_;
   ServerLimits limits_;
   Metrics* metrics_;
   MemoryBudget* budget_;
+  std::mutex resume_mu_;  // one resume at a time (a session is never built twice)
   mutable std::mutex mu_;
   std::map<int64_t, std::shared_ptr<LiveSession>> live_;
   bool shut_down_ = false;

@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <cstring>
 #include <deque>
+#include <map>
 #include <mutex>
 #include <thread>
 
@@ -355,15 +356,21 @@ struct SqliteStore::Impl {
       ins_event.Reset();
       if (erc != SQLITE_DONE) return SqlError(writer, "insert event");
     }
-    if (!f.checkpoint.empty()) {
-      VOXCAP_RETURN_IF_ERROR(WriteCheckpoint(f.session, f.frame, f.timestamp_us, f.checkpoint));
-    }
     return OkStatus();
   }
 
   Status Commit(const std::vector<Queued>& batch) {
     return Transaction([&] {
       for (const Queued& q : batch) VOXCAP_RETURN_IF_ERROR(WriteOne(q.frame));
+      // Only each session's newest checkpoint of the batch is written: it
+      // replaces the others anyway.
+      std::map<int64_t, const FrameRecord*> newest;
+      for (const Queued& q : batch) {
+        if (!q.frame.checkpoint.empty()) newest[q.frame.session] = &q.frame;
+      }
+      for (const auto& [session, f] : newest) {
+        VOXCAP_RETURN_IF_ERROR(WriteCheckpoint(session, f->frame, f->timestamp_us, f->checkpoint));
+      }
       return OkStatus();
     });
   }

@@ -51,7 +51,8 @@ struct FrameRecord {
   std::vector<PoseRecord> poses;
   std::vector<EventRecord> events;
   // Not empty: the session's pipeline state after this frame (opaque bytes),
-  // committed in the same transaction as the frame, replacing the last one.
+  // committed in the same transaction as the frame, replacing the last one
+  // (of several in one batch, only the newest is written).
   std::string checkpoint;
 };
 

@@ -7,7 +7,10 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <climits>
+#include <cmath>
 #include <map>
+#include <set>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -834,6 +837,149 @@ TEST(Server, AfterSigkillEveryAnsweredFrameIsStored) {
   ASSERT_FALSE(stream.ok());
   EXPECT_EQ(CodeOf(stream.status()), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_NE(stream.status().message().find("interrupted"), std::string::npos);
+}
+
+// Ground-truth person id -> the track ids the results gave them (a person
+// is the one whose pelvis is nearest the track's centroid on the floor).
+std::map<int, std::set<int>> IdsByPerson(const Recording& rec, const std::vector<pb::FrameResult>& results) {
+  std::map<int, std::set<int>> out;
+  for (const pb::FrameResult& r : results) {
+    if (r.has_error() || r.frame() < 0 || r.frame() >= static_cast<int64_t>(rec.truth.size())) continue;
+    for (const pb::Person& p : r.people()) {
+      if (p.centroid_size() < 2) continue;
+      int best = 0;
+      double best_d = 0.5;  // metres
+      for (const PersonTruth& t : rec.truth[r.frame()].people) {
+        const double d = std::hypot(t.points[kPelvis].x() - p.centroid(0), t.points[kPelvis].y() - p.centroid(1));
+        if (d < best_d) best = t.id, best_d = d;
+      }
+      if (best) out[best].insert(p.id());
+    }
+  }
+  return out;
+}
+
+// Every person kept one id, and no two people shared one.
+void ExpectOneIdPerPerson(const std::map<int, std::set<int>>& ids, size_t people) {
+  EXPECT_EQ(ids.size(), people);
+  std::set<int> all;
+  for (const auto& [person, tracks] : ids) {
+    EXPECT_EQ(tracks.size(), 1u) << "person " << person << " had " << tracks.size() << " ids";
+    all.insert(tracks.begin(), tracks.end());
+  }
+  EXPECT_EQ(all.size(), ids.size()) << "two people shared an id";
+}
+
+TEST(Server, AnInterruptedSessionResumesWithItsIdsBackgroundAndSkeletons) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  std::vector<pb::FrameResult> before, after;
+  int64_t id = 0;
+  {
+    ServerProcess server;
+    ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+    auto c = Connect(server);
+    id = NewSession(*c, rec);
+    ASSERT_GT(id, 0);
+    auto st = StreamRange(*c, id, rec, 0, kFrames, &before, {}, [&](const pb::FrameResult&) {
+      if (before.size() == 90) server.Kill(SIGKILL);
+    });
+    ASSERT_FALSE(st.ok());
+  }
+  ServerProcess restarted;
+  ASSERT_TRUE(restarted.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto c = Connect(restarted);
+  auto info = c->GetSession(id);
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->state(), pb::SESSION_INTERRUPTED);
+  EXPECT_GE(info->last_frame(), before.back().frame());
+  EXPECT_EQ(CodeOf(c->ResumeSession(id + 100).status()), grpc::StatusCode::NOT_FOUND);
+  auto resumed = c->ResumeSession(id);
+  ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
+  EXPECT_EQ(resumed->state(), pb::SESSION_OPEN);
+  EXPECT_TRUE(resumed->has_background()) << "rebuilt from the stored empty-room frames";
+  EXPECT_EQ(resumed->last_frame(), info->last_frame());
+  auto again = c->ResumeSession(id);
+  ASSERT_TRUE(again.ok()) << "resuming an open session returns it as it is";
+  EXPECT_EQ(again->state(), pb::SESSION_OPEN);
+  // A frame that is not after the last one is refused; the rest go on.
+  auto st = StreamRange(*c, id, rec, static_cast<int>(resumed->last_frame()), kFrames, &after);
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_FALSE(after.empty());
+  EXPECT_TRUE(after.front().has_error()) << "frame " << after.front().frame() << " came again";
+  after.erase(after.begin());
+  int skeletons = 0, people = 0;
+  for (const pb::FrameResult& r : after) {
+    EXPECT_FALSE(r.has_error()) << "frame " << r.frame() << ": " << r.error().message();
+    for (const pb::Person& p : r.people()) {
+      ++people;
+      skeletons += p.joints_size() > 0;
+    }
+  }
+  EXPECT_GT(people, 0);
+  EXPECT_GE(skeletons, people * 9 / 10) << "skeletons go on after the resume";
+  std::vector<pb::FrameResult> all = before;
+  all.insert(all.end(), after.begin(), after.end());
+  ExpectOneIdPerPerson(IdsByPerson(rec, all), 2);
+  auto tracks = c->Tracks(id);
+  ASSERT_TRUE(tracks.ok());
+  EXPECT_EQ(tracks->size(), 2u) << "nobody was born again";
+  ASSERT_TRUE(c->CloseSession(id).ok());
+  EXPECT_EQ(CodeOf(c->ResumeSession(id).status()), grpc::StatusCode::FAILED_PRECONDITION);
+}
+
+TEST(Server, TwentySigkillsMidStreamAndTheSessionGoesOnWithItsIds) {
+  // 20 times: the server is killed (SIGKILL) while a client streams the
+  // two-person take; each time every answered frame is in the file, the file
+  // passes integrity_check, and the session is resumed and goes on after its
+  // last frame. At the end each person has had one id all along.
+  const Recording& rec = Studio200();
+  TempDir dir;
+  std::vector<pb::FrameResult> answered;
+  int64_t id = 0;
+  int64_t next = 0;
+  int kills = 0;
+  for (int round = 0; round <= 20 && next < kFrames; ++round) {
+    ServerProcess server;
+    ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", ""}).ok()) << "round " << round;
+    auto c = Connect(server);
+    if (round == 0) {
+      id = NewSession(*c, rec);
+      ASSERT_GT(id, 0);
+    } else {
+      auto s = c->ResumeSession(id);
+      ASSERT_TRUE(s.ok()) << "round " << round << ": " << s.status().ToString();
+      ASSERT_TRUE(s->has_background());
+      next = s->last_frame() + 1;
+    }
+    const size_t mark = answered.size();
+    const size_t kill_after = round < 20 ? 3 + (round * 7) % 13 : SIZE_MAX;  // 3..15 frames
+    auto st = StreamRange(*c, id, rec, static_cast<int>(next), kFrames, &answered, {}, [&](const pb::FrameResult&) {
+      if (answered.size() - mark == kill_after) server.Kill(SIGKILL);
+    });
+    if (round < 20 && answered.size() - mark >= kill_after) {
+      ++kills;
+      ASSERT_FALSE(st.ok());
+    }
+    Db db(dir / "voxcap.db");
+    ASSERT_EQ(db.Text("PRAGMA integrity_check"), "ok") << "round " << round;
+    for (size_t k = mark; k < answered.size(); ++k) {
+      const pb::FrameResult& r = answered[k];
+      EXPECT_FALSE(r.has_error()) << "round " << round << ", frame " << r.frame() << ": " << r.error().message();
+      ASSERT_EQ(db.Int("SELECT count(*) FROM frames WHERE session = " + std::to_string(id) +
+                       " AND frame = " + std::to_string(r.frame())),
+                1)
+          << "round " << round << ": frame " << r.frame() << " was answered";
+    }
+    if (round == 20 || next >= kFrames) break;
+  }
+  EXPECT_EQ(kills, 20);
+  ExpectOneIdPerPerson(IdsByPerson(rec, answered), 2);
+  Db db(dir / "voxcap.db");
+  EXPECT_EQ(db.Int("SELECT count(*) FROM events WHERE kind = 'enter' AND session = " + std::to_string(id)), 2)
+      << "each person entered once";
+  std::printf("20 SIGKILLs mid-stream: %zu frames answered, all stored, integrity ok, ids kept\n",
+              answered.size());
 }
 
 }  // namespace

@@ -103,6 +103,13 @@ class Client {
       : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
         stub_(pb::Capture::NewStub(channel_)) {}
 
+  grpc::Status Resume(int64_t session, pb::Session* out) {
+    grpc::ClientContext c;
+    pb::ResumeSessionRequest r;
+    r.set_session_id(session);
+    return stub_->ResumeSession(&c, r, out);
+  }
+
   int64_t CreateSession() {
     grpc::ClientContext c;
     pb::CreateSessionRequest r;
@@ -364,6 +371,68 @@ TEST(StorageFaults, SigkillMidStreamNeverLosesAnAcknowledgedFrame) {
     total_acked += acked;
   }
   std::printf("20 SIGKILLs mid-stream: %d frames acknowledged, all stored, integrity ok\n", total_acked);
+  fs::remove_all(dir);
+}
+
+TEST(StorageFaults, ACleanStopCheckpointsAndADamagedCheckpointIsRefused) {
+  const fs::path dir = fs::temp_directory_path() / ("voxcap_resume_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const fs::path db = dir / "voxcap.db";
+  int64_t session = 0;
+  {
+    ServerProcess server;
+    // Checkpoints only every 1000 frames: the one a clean stop writes is what counts.
+    ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", "", "--checkpoint-frames", "1000"}).ok());
+    Client client(server.address());
+    session = client.CreateSession();
+    ASSERT_EQ(client.Stream(session, 0, 25).size(), 25u);
+    ASSERT_EQ(server.Kill(SIGTERM), 0);
+  }
+  auto checkpoint_frame = [&] {
+    sqlite3* h = nullptr;
+    sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr);
+    sqlite3_stmt* st = nullptr;
+    sqlite3_prepare_v2(h, "SELECT frame FROM checkpoints WHERE session = ?1", -1, &st, nullptr);
+    sqlite3_bind_int64(st, 1, session);
+    const int64_t f = sqlite3_step(st) == SQLITE_ROW ? sqlite3_column_int64(st, 0) : -2;
+    sqlite3_finalize(st);
+    sqlite3_close(h);
+    return f;
+  };
+  EXPECT_EQ(checkpoint_frame(), 24) << "the stop checkpoints the last frame";
+  {
+    ServerProcess server;
+    ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", ""}).ok());
+    // GET is not how a session is resumed; POST is.
+    EXPECT_EQ(Get(server.http_port(), "/v1/sessions/" + std::to_string(session) + "/resume").status, 405);
+    const RawReply r = Raw(server.http_port(), "POST /v1/sessions/" + std::to_string(session) +
+                                                   "/resume HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n"
+                                                   "Connection: close\r\n\r\n");
+    EXPECT_EQ(r.status, 200) << r.body;
+    EXPECT_NE(r.body.find("\"last_frame\":\"24\""), std::string::npos) << r.body;
+    Client client(server.address());
+    ASSERT_EQ(client.Stream(session, 25, 5).size(), 5u);
+    server.Kill(SIGKILL);
+  }
+  // The checkpoint's bytes damaged (as a bad disk would): the resume is
+  // refused with DATA_LOSS and says why; the history stays readable.
+  {
+    sqlite3* h = nullptr;
+    ASSERT_EQ(sqlite3_open(db.c_str(), &h), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(h, "UPDATE checkpoints SET state = substr(state, 1, length(state) / 2)", nullptr,
+                           nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(h);
+  }
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", db.string(), "--codebook", ""}).ok());
+  Client client(server.address());
+  pb::Session out;
+  const grpc::Status st = client.Resume(session, &out);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::DATA_LOSS) << st.error_message();
+  EXPECT_NE(st.error_message().find("checkpoint"), std::string::npos) << st.error_message();
+  EXPECT_EQ(Get(server.http_port(), "/v1/sessions/" + std::to_string(session)).status, 200);
+  EXPECT_TRUE(client.Serving()) << "one bad session does not make the server unhealthy";
   fs::remove_all(dir);
 }
 
