@@ -22,3 +22,4 @@ if(VOXCAP_SANITIZE)
   # off, for the one file that instantiates the flow graph.
   set_source_files_properties(session.cc PROPERTIES COMPILE_OPTIONS "-fno-sanitize=vptr")
 endif()
+voxcap_add_test(NAME session_test SRCS session_test.cc DEPS voxcap_server)

@@ -44,6 +44,22 @@ Status DecodeCheckpoint(const std::string& bytes, std::string* label, std::strin
 
 }  // namespace
 
+std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t cap) {
+  int64_t total = 0;
+  for (const std::string& f : all) total += static_cast<int64_t>(f.size());
+  if (total <= cap || all.empty()) return all;
+  const size_t keep = std::max<size_t>(1, static_cast<size_t>(static_cast<double>(all.size()) * cap / total));
+  std::vector<std::string> out;
+  int64_t used = 0;
+  for (size_t k = 0; k < keep; ++k) {
+    const std::string& f = all[k * all.size() / keep];
+    if (!out.empty() && used + static_cast<int64_t>(f.size()) > cap) break;
+    used += static_cast<int64_t>(f.size());
+    out.push_back(f);
+  }
+  return out;
+}
+
 // ---------------------------------------------------------------- queues
 
 void ResultQueue::Expect() {
@@ -592,7 +608,7 @@ Status LiveSession::SetBackground(BackgroundUpload upload, bool persist) {
   Status s = pipeline_->SetBackground(upload.per_view_);
   upload.per_view_.clear();  // (its leases go when the upload does, after the store)
   Status stored = OkStatus();
-  if (s.ok() && persist) stored = store_->SaveBackground(id_, upload.encoded_);
+  if (s.ok() && persist) stored = store_->SaveBackground(id_, KeepWithin(upload.encoded_, limits_.max_stored_background_bytes));
   l.lock();
   if (s.ok()) has_background_ = true;
   paused_ = false;

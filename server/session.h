@@ -50,7 +50,15 @@ struct SessionLimits {
   // store writes only the newest of each batch, so with 1 (the default) a
   // resumed session goes on from exactly its last stored frame.
   int checkpoint_frames = 1;
+  // The empty-room frame sets stored for a resume take at most this much of
+  // the database per session; a larger upload keeps evenly spaced ones.
+  int64_t max_stored_background_bytes = int64_t{256} << 20;
 };
+
+// Evenly spaced items of `all` whose sizes add up to at most `cap` (the
+// first one at least, whatever its size), in order: the background frame
+// sets a session keeps for a resume.
+std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t cap);
 
 // The results one uploading stream is owed, in order. The session pushes;
 // the stream's writer pops. Never blocks the session: the number owed is
