@@ -5,6 +5,8 @@
 #include <optional>
 #include <thread>
 
+#include <grpcpp/support/method_handler.h>
+
 #include "storage/export.h"
 
 namespace voxcap {
@@ -44,8 +46,60 @@ class CaptureService::StreamSlot {
 
 CaptureService::CaptureService(SessionManager* sessions, std::string token, StreamLimits limits)
     : sessions_(sessions), token_(std::move(token)), limits_(limits) {
+  // The generated service adds its methods in the proto's order, so a
+  // method's index is its index in the service descriptor.
+  const google::protobuf::ServiceDescriptor* service =
+      pb::FrameSet::descriptor()->file()->FindServiceByName("Capture");
+  MarkMethodStreamed(
+      service->FindMethodByName("UploadBackground")->index(),
+      new grpc::internal::BidiStreamingHandler<CaptureService, grpc::ByteBuffer, pb::BackgroundSummary>(
+          [](CaptureService* s, grpc::ServerContext* c,
+             grpc::ServerReaderWriter<pb::BackgroundSummary, grpc::ByteBuffer>* stream) {
+            return s->UploadBackgroundBytes(c, stream);
+          },
+          this));
+  MarkMethodStreamed(
+      service->FindMethodByName("StreamFrames")->index(),
+      new grpc::internal::BidiStreamingHandler<CaptureService, grpc::ByteBuffer, pb::FrameResult>(
+          [](CaptureService* s, grpc::ServerContext* c,
+             grpc::ServerReaderWriter<pb::FrameResult, grpc::ByteBuffer>* stream) {
+            return s->StreamFramesBytes(c, stream);
+          },
+          this));
   reaper_ = std::thread([this] { ReapIdle(); });
 }
+
+namespace {
+
+// Reads a stream's messages as FrameSets: false at the end of the stream,
+// or with `error` set when a message cannot be parsed.
+template <typename Stream>
+class FrameSetReader {
+ public:
+  explicit FrameSetReader(Stream* s) : stream_(s) {}
+  bool Next(pb::FrameSet* fs) {
+    grpc::ByteBuffer bytes;
+    if (!stream_->Read(&bytes)) return false;
+    ++count_;
+    fs->Clear();
+    const grpc::Status parsed = grpc::SerializationTraits<pb::FrameSet>::Deserialize(&bytes, fs);
+    if (!parsed.ok()) {
+      error_ = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                            "message " + std::to_string(count_) +
+                                " of the stream is not a FrameSet (it cannot be parsed); the stream ends there");
+      return false;
+    }
+    return true;
+  }
+  const grpc::Status& error() const { return error_; }
+
+ private:
+  Stream* stream_;
+  int64_t count_ = 0;
+  grpc::Status error_;
+};
+
+}  // namespace
 
 CaptureService::~CaptureService() {
   {
@@ -149,9 +203,8 @@ grpc::Status CaptureService::ResumeSession(grpc::ServerContext* c, const pb::Res
   return Reply(out, [&] { return sessions_->Resume(r->session_id()); });
 }
 
-grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
-                                              grpc::ServerReader<pb::FrameSet>* reader,
-                                              pb::BackgroundSummary* out) {
+grpc::Status CaptureService::UploadBackgroundBytes(
+    grpc::ServerContext* c, grpc::ServerReaderWriter<pb::BackgroundSummary, grpc::ByteBuffer>* stream) {
   VOXCAP_AUTHORIZE(c);
   StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
   if (!slot.ok()) return ToGrpc(slot.status());
@@ -162,7 +215,8 @@ grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
   int64_t session = 0;
   std::shared_ptr<LiveSession> live;
   std::optional<LiveSession::BackgroundUpload> upload;
-  while (reader->Read(&fs)) {
+  FrameSetReader reader(stream);
+  while (reader.Next(&fs)) {
     (*slot)->Touch();
     if (session == 0) {
       session = fs.session_id();
@@ -183,25 +237,29 @@ grpc::Status CaptureService::UploadBackground(grpc::ServerContext* c,
     fs.Clear();
   }
   if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "background: upload cancelled");
+  if (!reader.error().ok()) return reader.error();
   if (!upload || upload->frames() == 0) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "background: no frame sets");
   }
   const int frames = upload->frames();
   if (Status s = live->SetBackground(std::move(*upload)); !s.ok()) return ToGrpc(s);
-  out->set_session_id(session);
-  out->set_frames(frames);
+  pb::BackgroundSummary out;
+  out.set_session_id(session);
+  out.set_frames(frames);
+  if (!stream->Write(out)) return grpc::Status(grpc::StatusCode::CANCELLED, "background: the client went away");
   return grpc::Status::OK;
 }
 
-grpc::Status CaptureService::StreamFrames(
-    grpc::ServerContext* c, grpc::ServerReaderWriter<pb::FrameResult, pb::FrameSet>* stream) {
+grpc::Status CaptureService::StreamFramesBytes(
+    grpc::ServerContext* c, grpc::ServerReaderWriter<pb::FrameResult, grpc::ByteBuffer>* stream) {
   VOXCAP_AUTHORIZE(c);
   StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
   if (!slot.ok()) return ToGrpc(slot.status());
   pb::FrameSet fs;
-  if (!stream->Read(&fs)) {
+  FrameSetReader reader(stream);
+  if (!reader.Next(&fs)) {
     if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled (idle or gone)");
-    return grpc::Status::OK;  // an empty stream
+    return reader.error();  // OK: an empty stream
   }
   (*slot)->Touch();
   const int64_t session = fs.session_id();
@@ -237,13 +295,14 @@ grpc::Status CaptureService::StreamFrames(
       final_status = s;
       break;
     }
-    fs.Clear();
-    if (c->IsCancelled() || !stream->Read(&fs)) break;
+    if (c->IsCancelled() || !reader.Next(&fs)) break;
     (*slot)->Touch();
   } while (true);
+  // The results of what was accepted are still sent, then the status.
   sink->Finish();
   writer.join();
   if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "the client went away");
+  if (final_status.ok() && !reader.error().ok()) return reader.error();
   return ToGrpc(final_status);
 }
 

@@ -47,10 +47,15 @@ class CaptureService final : public pb::Capture::Service {
                             pb::Session* out) override;
   grpc::Status ResumeSession(grpc::ServerContext* c, const pb::ResumeSessionRequest* r,
                              pb::Session* out) override;
-  grpc::Status UploadBackground(grpc::ServerContext* c, grpc::ServerReader<pb::FrameSet>* reader,
-                                pb::BackgroundSummary* out) override;
-  grpc::Status StreamFrames(grpc::ServerContext* c,
-                            grpc::ServerReaderWriter<pb::FrameResult, pb::FrameSet>* stream) override;
+  // UploadBackground and StreamFrames read each message as bytes and parse
+  // it here (the constructor installs them in place of the generated
+  // handlers): gRPC's synchronous reader reports a message that cannot be
+  // parsed exactly as it reports the end of the stream, so a broken message
+  // would end an upload or a stream with OK. Here it is INVALID_ARGUMENT.
+  grpc::Status UploadBackgroundBytes(grpc::ServerContext* c,
+                                     grpc::ServerReaderWriter<pb::BackgroundSummary, grpc::ByteBuffer>* stream);
+  grpc::Status StreamFramesBytes(grpc::ServerContext* c,
+                                 grpc::ServerReaderWriter<pb::FrameResult, grpc::ByteBuffer>* stream);
   grpc::Status Subscribe(grpc::ServerContext* c, const pb::SubscribeRequest* r,
                          grpc::ServerWriter<pb::FrameResult>* writer) override;
   grpc::Status ListTracks(grpc::ServerContext* c, const pb::ListTracksRequest* r,

@@ -400,6 +400,93 @@ TEST_F(Hostile, MethodsHeadAndNotFound) {
   EXPECT_EQ(Get(port, "/v1/sessions/" + std::to_string(s.id()) + "/tracks/7/poses", Bearer()).status, 404);
 }
 
+// ------------------------------------------ 9. unparsable stream messages
+
+// A FrameSet stream of raw bytes, as a client that sends anything would.
+class RawStream {
+ public:
+  RawStream(const std::string& address, const std::string& method)
+      : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())) {
+    ctx_.AddMetadata("authorization", std::string("Bearer ") + kToken);
+    ctx_.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    rw_.reset(grpc::internal::ClientReaderWriterFactory<grpc::ByteBuffer, grpc::ByteBuffer>::Create(
+        channel_.get(), grpc::internal::RpcMethod(method.c_str(), grpc::internal::RpcMethod::BIDI_STREAMING),
+        &ctx_));
+  }
+  bool Write(const std::string& bytes) {
+    grpc::Slice slice(bytes);
+    grpc::ByteBuffer b(&slice, 1);
+    return rw_->Write(b);
+  }
+  // Half-closes, reads every reply, returns the status.
+  grpc::Status Finish(int* replies) {
+    rw_->WritesDone();
+    grpc::ByteBuffer b;
+    *replies = 0;
+    while (rw_->Read(&b)) ++*replies;
+    return rw_->Finish();
+  }
+
+ private:
+  std::shared_ptr<grpc::Channel> channel_;
+  grpc::ClientContext ctx_;
+  std::unique_ptr<grpc::ClientReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>> rw_;
+};
+
+pb::FrameSet MaskFrameSet(int64_t session, int64_t frame) {
+  pb::FrameSet f;
+  f.set_session_id(session);
+  f.set_frame(frame);
+  f.set_timestamp_us(frame * 33333);
+  for (int v = 0; v < 2; ++v) {
+    pb::Mask* m = f.add_views()->mutable_mask();
+    m->set_width(64);
+    m->set_height(48);
+    m->set_bits(std::string(8 * 48, '\0'));
+  }
+  return f;
+}
+
+TEST_F(Hostile, UnparsableMessagesEndStreamsAndUploadsWithInvalidArgument) {
+  pb::Session a;
+  ASSERT_TRUE(CreateWithRig(SmallRigYaml(), &a).ok());
+  // A length-delimited field whose length runs past the message's end.
+  const std::string broken("\x22\x40views", 7);
+  pb::FrameSet probe;
+  ASSERT_FALSE(probe.ParseFromString(broken)) << "the bytes must really be unparsable";
+  {
+    RawStream s(server_->address(), "/voxcap.v1.Capture/StreamFrames");
+    ASSERT_TRUE(s.Write(MaskFrameSet(a.id(), 0).SerializeAsString()));
+    s.Write(broken);
+    s.Write(MaskFrameSet(a.id(), 1).SerializeAsString());  // never read: the stream ended
+    int replies = 0;
+    const grpc::Status st = s.Finish(&replies);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    EXPECT_NE(st.error_message().find("message 2 of the stream is not a FrameSet"), std::string::npos)
+        << st.error_message();
+    EXPECT_EQ(replies, 1) << "the good frame set before it is answered";
+  }
+  {
+    RawStream s(server_->address(), "/voxcap.v1.Capture/UploadBackground");
+    s.Write(broken);
+    int replies = 0;
+    const grpc::Status st = s.Finish(&replies);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    EXPECT_NE(st.error_message().find("message 1"), std::string::npos) << st.error_message();
+    EXPECT_EQ(replies, 0);
+  }
+  // The session takes the next good stream.
+  {
+    RawStream s(server_->address(), "/voxcap.v1.Capture/StreamFrames");
+    ASSERT_TRUE(s.Write(MaskFrameSet(a.id(), 2).SerializeAsString()));
+    int replies = 0;
+    const grpc::Status st = s.Finish(&replies);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    EXPECT_EQ(replies, 1);
+  }
+  ExpectAlive();
+}
+
 TEST(HostileStart, HostNamesThatLookLikeLoopbackNeedAToken) {
   int code = 0;
   const std::string out = ServerProcess::RunToExit(
