@@ -5,6 +5,11 @@ voxcap_add_test(NAME real_data_test SRCS real_data_test.cc
 # Labeling accuracy through the whole front end on studio scenes.
 voxcap_add_test(NAME label_accuracy_test SRCS label_accuracy_test.cc
   DEPS voxcap_label_score voxcap_label voxcap_carve voxcap_segment voxcap_sim TBB::tbb)
+# A session checkpoint through carving, labeling and skeletons.
+voxcap_add_test(NAME checkpoint_test SRCS checkpoint_test.cc DEPS voxcap_pipeline voxcap_sim TBB::tbb)
+target_compile_definitions(checkpoint_test PRIVATE
+  VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
+add_dependencies(checkpoint_test default_codebook)
 # The codebook builder and the articulated refinement on studio bodies.
 voxcap_add_test(NAME pose_model_test SRCS pose_model_test.cc DEPS voxcap_pose voxcap_sim)
 # Skeleton accuracy through the whole pipeline on studio scenes.

@@ -1,6 +1,7 @@
 #include "pipeline/pose/decoder.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <limits>
 
@@ -113,6 +114,43 @@ bool PoseDecoder::Decided(PoseCandidate* out) const {
     idx = layers_[k][idx].back;
   if (idx < 0) return false;
   *out = layers_.front()[idx].c;
+  return true;
+}
+
+void PoseDecoder::SaveNewest(ByteWriter* w) const {
+  if (layers_.empty()) {
+    w->Varint(0);
+    return;
+  }
+  const std::vector<State>& l = layers_.back();
+  w->Varint(l.size());
+  for (const State& s : l) {
+    w->Varint(static_cast<uint64_t>(s.c.entry));
+    w->Varint(static_cast<uint64_t>(s.c.shift));
+    w->F32(s.c.bc);
+    w->F32(s.score);
+  }
+}
+
+bool PoseDecoder::RestoreNewest(ByteReader* r) {
+  uint64_t n;
+  // Each state takes at least 10 bytes.
+  if (!r->Varint(&n) || n > r->left() / 10) return false;
+  std::vector<State> layer(n);
+  for (State& s : layer) {
+    uint64_t entry, shift;
+    if (!r->Varint(&entry) || entry >= static_cast<uint64_t>(cb_->size())) return false;
+    if (!r->Varint(&shift) || shift >= static_cast<uint64_t>(kAngleBins)) return false;
+    if (!r->F32(&s.c.bc) || !std::isfinite(s.c.bc) || !r->F32(&s.score) || !std::isfinite(s.score)) return false;
+    s.c.entry = static_cast<int>(entry);
+    s.c.shift = static_cast<int>(shift);
+  }
+  layers_.clear();
+  frames_ = 0;
+  if (!layer.empty()) {
+    layers_.push_back(std::move(layer));
+    frames_ = 1;
+  }
   return true;
 }
 

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "pipeline/pose/codebook.h"
+#include "pipeline/util/bytes.h"
 
 namespace voxcap {
 
@@ -47,6 +48,11 @@ class PoseDecoder {
   // The final state of frame (newest - lag), once that many frames were pushed.
   bool Decided(PoseCandidate* out) const;
   void Reset() { layers_.clear(); }
+  // The newest layer (where the next frame's transitions start), for a
+  // checkpoint; RestoreNewest makes it the only layer, as if it were the
+  // first frame. False (decoder unchanged) for bytes that are not one.
+  void SaveNewest(ByteWriter* w) const;
+  bool RestoreNewest(ByteReader* r);
   int frames() const { return frames_; }
 
  private:

@@ -220,7 +220,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
 
 namespace {
 
-constexpr uint32_t kPoseStateMagic = 0x31455056;  // "VPE1": bump when the layout changes
+constexpr uint32_t kPoseStateMagic = 0x32455056;  // "VPE2": bump when the layout changes
 constexpr uint64_t kMaxPeople = 0xffff;
 
 }  // namespace
@@ -243,6 +243,11 @@ std::string PoseEstimator::SaveState() const {
     }
     b.I64(p->previous_us);
     b.I64(p->last_frame);
+    // The decoder's newest layer, with lag 0 only: with a lag, the frames it
+    // has not decided would need their voxels too, which are not kept.
+    const bool decoder = options_.decode.lag == 0;
+    b.U8(decoder);
+    if (decoder) p->decoder.SaveNewest(&b);
   }
   return b.Take();
 }
@@ -287,6 +292,10 @@ Status PoseEstimator::RestoreState(std::string_view state) {
       }
     }
     if (!r.I64(&p->previous_us) || !r.I64(&p->last_frame)) return bad("truncated");
+    uint8_t decoder = 0;
+    if (!r.U8(&decoder) || decoder > 1) return bad("truncated");
+    if (decoder && !p->decoder.RestoreNewest(&r)) return bad("decoder");
+    if (decoder && options_.decode.lag != 0) p->decoder.Reset();  // a lag now: start afresh
     people[static_cast<int>(id)] = std::move(p);
   }
   if (!r.done()) return bad("trailing bytes");

@@ -76,11 +76,11 @@ class PoseEstimator {
 
   const PoseOptions& options() const { return options_; }
 
-  // What each person's skeleton carries from frame to frame beyond the
-  // decoder (standing-height history, measured bone lengths, trunk
-  // thickness, the last pose), for a session checkpoint. The decoder's own
-  // lattice is not kept: after RestoreState it starts afresh, so the poses
-  // of the frames it had not decided yet (the lag) are not produced.
+  // What each person's skeleton carries from frame to frame (standing-height
+  // history, measured bone lengths, trunk thickness, the last pose, and with
+  // lag 0 the decoder's newest layer), for a session checkpoint. With a lag
+  // the decoder starts afresh after RestoreState, so the poses of the frames
+  // it had not decided yet are not produced.
   std::string SaveState() const;
   // DATA_LOSS when the bytes are not a state this build wrote; unchanged then.
   Status RestoreState(std::string_view state);
