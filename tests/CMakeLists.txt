@@ -24,6 +24,9 @@ target_compile_definitions(server_test PRIVATE
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
 add_dependencies(server_test voxcap-server voxcap default_codebook)
 set_tests_properties(server_test PROPERTIES LABELS server TIMEOUT 900)
+if(VOXCAP_SANITIZE OR VOXCAP_TSAN)
+  set_tests_properties(server_test PROPERTIES TIMEOUT 3600)  # every frame is several times slower
+endif()
 # The second, independent client: Python with Debian's python3-grpcio.
 add_test(NAME python_client_test
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py --build ${PROJECT_BINARY_DIR})

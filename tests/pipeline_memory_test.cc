@@ -18,6 +18,20 @@
 namespace voxcap {
 namespace {
 
+// Under ASan or TSan every allocation carries redzones and shadow memory, so
+// resident growth says nothing about what the pipeline itself holds.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+#else
+constexpr bool kSanitized = false;
+#endif
+
 int64_t Resident() {
   std::ifstream statm("/proc/self/statm");
   int64_t size = 0, resident = 0;
@@ -33,6 +47,7 @@ struct Case {
 class EstimateCoversReality : public ::testing::TestWithParam<Case> {};
 
 TEST_P(EstimateCoversReality, OnARealPipeline) {
+  if (kSanitized) GTEST_SKIP() << "a sanitizer build: resident memory includes its shadow and redzones";
   const Case c = GetParam();
   RingSpec ring;
   ring.cameras = c.cameras;

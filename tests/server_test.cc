@@ -638,14 +638,16 @@ TEST(Server, SessionLimitAndGracefulShutdownMidStream) {
   EXPECT_NE(third.status().message().find("limit"), std::string::npos);
   // SIGTERM while a client streams at capture pace: the server stops taking
   // frame sets, finishes and stores what it took, and exits 0.
+  // (After 20 answers, not after a fixed time: a sanitizer build is slow.)
   std::vector<pb::FrameResult> answered;
+  std::atomic<int> answers{0};
   std::thread stopper([&] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    for (int k = 0; k < 1200 && answers.load() < 20; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     EXPECT_EQ(server->Kill(SIGTERM), 0) << "graceful shutdown exits 0";
   });
   StreamOptions pace;
   pace.capture_pace = true;
-  auto st = StreamRange(*c, a, rec, 0, kFrames, &answered, pace);
+  auto st = StreamRange(*c, a, rec, 0, kFrames, &answered, pace, [&](const pb::FrameResult&) { ++answers; });
   stopper.join();
   EXPECT_FALSE(st.ok()) << "the stream ended with the server";
   ASSERT_GT(answered.size(), 10u);
