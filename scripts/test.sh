@@ -11,8 +11,11 @@ scripts/web-setup.sh
 if [ "${VOXCAP_TSAN:-0}" = 1 ]; then
   # ThreadSanitizer: the server tests only (the rest is single-session code).
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-tsan}
-  export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}
-  scripts/build.sh -DVOXCAP_TSAN=ON
+  export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp}
+  # The codebook is data: a plain build's is copied when there is one.
+  prebuilt=()
+  if [ -f build/codebook/default.vxcb ]; then prebuilt=(-DVOXCAP_PREBUILT_CODEBOOK="$PWD/build/codebook/default.vxcb"); fi
+  scripts/build.sh -DVOXCAP_TSAN=ON "${prebuilt[@]}"
   exec ctest --test-dir "$VOXCAP_BUILD_DIR" --output-on-failure -j "$(nproc)" -L server
 elif [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-asan}

@@ -15,10 +15,31 @@ voxcap_add_executable(NAME voxcap-codebook SRCS codebook_main.cc DEPS voxcap_sim
 # demo load it from here.
 file(GLOB VOXCAP_DEFAULT_CLIPS ${PROJECT_SOURCE_DIR}/data/mocap/cmu/*.bvh)
 set(VOXCAP_DEFAULT_CODEBOOK ${PROJECT_BINARY_DIR}/codebook/default.vxcb)
-add_custom_command(OUTPUT ${VOXCAP_DEFAULT_CODEBOOK}
-  COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/codebook
-  COMMAND voxcap-codebook build ${PROJECT_SOURCE_DIR}/data/mocap/cmu --fps 120 --render hull -o ${VOXCAP_DEFAULT_CODEBOOK}
-  DEPENDS voxcap-codebook ${VOXCAP_DEFAULT_CLIPS}
-  COMMENT "Building the default pose codebook"
-  VERBATIM)
+# A sanitizer build may take the codebook a plain build made (the file does
+# not depend on instrumentation; under TSan building it takes most of an
+# hour): -DVOXCAP_PREBUILT_CODEBOOK=build/codebook/default.vxcb.
+set(VOXCAP_PREBUILT_CODEBOOK "" CACHE FILEPATH "copy this default codebook instead of building it")
+if(VOXCAP_PREBUILT_CODEBOOK)
+  # Its index sidecar too, when there is one (else the first load builds it).
+  set(copy_sidecar "")
+  if(EXISTS "${VOXCAP_PREBUILT_CODEBOOK}.hnsw")
+    set(copy_sidecar COMMAND ${CMAKE_COMMAND} -E copy ${VOXCAP_PREBUILT_CODEBOOK}.hnsw ${VOXCAP_DEFAULT_CODEBOOK}.hnsw)
+  endif()
+  add_custom_command(OUTPUT ${VOXCAP_DEFAULT_CODEBOOK}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/codebook
+    COMMAND ${CMAKE_COMMAND} -E copy ${VOXCAP_PREBUILT_CODEBOOK} ${VOXCAP_DEFAULT_CODEBOOK}
+    ${copy_sidecar}
+    DEPENDS ${VOXCAP_PREBUILT_CODEBOOK}
+    COMMENT "Copying the default pose codebook from ${VOXCAP_PREBUILT_CODEBOOK}"
+    VERBATIM)
+else()
+  add_custom_command(OUTPUT ${VOXCAP_DEFAULT_CODEBOOK}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/codebook
+    COMMAND ${CMAKE_COMMAND} -E env TSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/tsan.supp
+            $<TARGET_FILE:voxcap-codebook> build ${PROJECT_SOURCE_DIR}/data/mocap/cmu --fps 120 --render hull
+            -o ${VOXCAP_DEFAULT_CODEBOOK}
+    DEPENDS voxcap-codebook ${VOXCAP_DEFAULT_CLIPS}
+    COMMENT "Building the default pose codebook"
+    VERBATIM)
+endif()
 add_custom_target(default_codebook ALL DEPENDS ${VOXCAP_DEFAULT_CODEBOOK})
