@@ -50,22 +50,14 @@ CaptureService::CaptureService(SessionManager* sessions, std::string token, Stre
   // method's index is its index in the service descriptor.
   const google::protobuf::ServiceDescriptor* service =
       pb::FrameSet::descriptor()->file()->FindServiceByName("Capture");
-  MarkMethodStreamed(
-      service->FindMethodByName("UploadBackground")->index(),
-      new grpc::internal::BidiStreamingHandler<CaptureService, grpc::ByteBuffer, pb::BackgroundSummary>(
-          [](CaptureService* s, grpc::ServerContext* c,
-             grpc::ServerReaderWriter<pb::BackgroundSummary, grpc::ByteBuffer>* stream) {
-            return s->UploadBackgroundBytes(c, stream);
-          },
-          this));
-  MarkMethodStreamed(
-      service->FindMethodByName("StreamFrames")->index(),
-      new grpc::internal::BidiStreamingHandler<CaptureService, grpc::ByteBuffer, pb::FrameResult>(
-          [](CaptureService* s, grpc::ServerContext* c,
-             grpc::ServerReaderWriter<pb::FrameResult, grpc::ByteBuffer>* stream) {
-            return s->StreamFramesBytes(c, stream);
-          },
-          this));
+  auto index = [&](const char* name) { return service->FindMethodByName(name)->index(); };
+  using grpc::ByteBuffer;
+  using grpc::internal::BidiStreamingHandler;
+  MarkMethodStreamed(index("UploadBackground"),
+                     new BidiStreamingHandler<CaptureService, ByteBuffer, pb::BackgroundSummary>(
+                         &CaptureService::UploadBackgroundBytes, this));
+  MarkMethodStreamed(index("StreamFrames"), new BidiStreamingHandler<CaptureService, ByteBuffer, pb::FrameResult>(
+                                                &CaptureService::StreamFramesBytes, this));
   reaper_ = std::thread([this] { ReapIdle(); });
 }
 
