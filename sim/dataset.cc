@@ -304,7 +304,7 @@ StatusOr<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
     const std::string kind = y["kind"] ? y["kind"].as<std::string>() : "";
     ds->name_ = y["name"] ? y["name"].as<std::string>() : fs::path(ds->dir_).filename().string();
     if (y["fps"]) ds->fps_ = y["fps"].as<double>();
-    if (!(ds->fps_ > 0)) return InvalidArgumentError(index + ": fps: must be > 0");
+    if (!(ds->fps_ >= 0.01 && ds->fps_ <= 10000)) return InvalidArgumentError(index + ": fps: must be in [0.01, 10000]");
     if (!y["rig"]) return InvalidArgumentError(index + ": rig: missing");
     VOXCAP_ASSIGN_OR_RETURN(ds->rig_, ReadRig(InDir(ds->dir_, y["rig"].as<std::string>())));
     if (kind == "studio") {

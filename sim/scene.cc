@@ -8,6 +8,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include "pipeline/util/text.h"
+
 #ifndef VOXCAP_SOURCE_DIR
 #define VOXCAP_SOURCE_DIR "."
 #endif
@@ -16,6 +18,9 @@ namespace voxcap {
 namespace {
 
 namespace fs = std::filesystem;
+
+// Voxels along one axis of a scene's volume (the total is capped by Volume::Check).
+constexpr int kMaxDim = 1 << 16;
 
 // Field readers that turn yaml-cpp's exceptions into errors naming the field.
 class Reader {
@@ -151,7 +156,9 @@ StatusOr<SceneSpec> ParseSceneUnguarded(const std::string& text, const std::stri
   if (root["duration_s"].IsDefined()) {
     double d = 0;
     VOXCAP_RETURN_IF_ERROR(r.Get(root, "duration_s", "duration_s", &d));
-    s.num_frames = static_cast<int>(std::lround(d * s.fps));
+    if (!DoubleToInt(std::round(d * s.fps), 1, 1000000, &s.num_frames)) {
+      return r.Error(root["duration_s"], "duration_s", "must give 1..1000000 frames at this fps");
+    }
   }
   if (s.num_frames < 1 || s.num_frames > 1000000) {
     return r.Error(root["frames"], "frames", "must be between 1 and 1000000");
@@ -208,14 +215,27 @@ StatusOr<SceneSpec> ParseSceneUnguarded(const std::string& text, const std::stri
     Volume v;
     VOXCAP_RETURN_IF_ERROR(r.GetVec<3>(vol, "min_corner", "volume.min_corner", &v.min_corner));
     VOXCAP_RETURN_IF_ERROR(r.Get(vol, "voxel_size_m", "volume.voxel_size_m", &v.voxel_size));
+    if (!(v.voxel_size > 0) || !std::isfinite(v.voxel_size)) {
+      return r.Error(vol["voxel_size_m"], "volume.voxel_size_m", "must be a positive number of metres");
+    }
     if (vol["dims"].IsDefined()) {
       Eigen::Vector3d d;
       VOXCAP_RETURN_IF_ERROR(r.GetVec<3>(vol, "dims", "volume.dims", &d));
-      v.dims = d.array().round().cast<int>().matrix();
+      for (int i = 0; i < 3; ++i) {
+        if (!DoubleToInt(std::round(d[i]), 1, kMaxDim, &v.dims[i])) {
+          return r.Error(vol["dims"], "volume.dims", "each must be 1.." + std::to_string(kMaxDim));
+        }
+      }
     } else if (vol["max_corner"].IsDefined()) {
       Eigen::Vector3d mx;
       VOXCAP_RETURN_IF_ERROR(r.GetVec<3>(vol, "max_corner", "volume.max_corner", &mx));
-      v.dims = ((mx - v.min_corner) / v.voxel_size).array().ceil().cast<int>().matrix();
+      for (int i = 0; i < 3; ++i) {
+        const double n = std::ceil((mx[i] - v.min_corner[i]) / v.voxel_size);
+        if (!DoubleToInt(n, 1, kMaxDim, &v.dims[i])) {
+          return r.Error(vol["max_corner"], "volume.max_corner",
+                         "must lie above min_corner, within " + std::to_string(kMaxDim) + " voxels");
+        }
+      }
     } else {
       return r.Error(vol, "volume", "give dims or max_corner");
     }

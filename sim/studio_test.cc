@@ -231,6 +231,19 @@ TEST(Scene, BadScenesNameTheField) {
                 .find("build"),
             std::string::npos);
   EXPECT_NE(err("rig: [\n").find("bad.yaml:"), std::string::npos);
+  // Numbers too big for an int are refused by name, not cast (the fuzzer's find).
+  EXPECT_NE(err("rig: {ring: {}}\nvolume: {min_corner: [0, 0, 0], voxel_size_m: 0.03, "
+                "dims: [1.3e93, 10, 10]}\n")
+                .find("volume.dims"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nvolume: {min_corner: [-1e300, 0, 0], voxel_size_m: 1e-300, "
+                "max_corner: [1, 1, 1]}\n")
+                .find("volume.max_corner"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nvolume: {min_corner: [0, 0, 0], voxel_size_m: 0, dims: [1, 1, 1]}\n")
+                .find("volume.voxel_size_m"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nduration_s: 1e300\n").find("duration_s"), std::string::npos);
 }
 
 }  // namespace

@@ -286,10 +286,9 @@ StatusOr<Rig> ParseRigStorage(cv::FileStorage& fs, const std::string& name) {
     v.voxel_size = static_cast<double>(vol["voxel_size"]);
     VOXCAP_ASSIGN_OR_RETURN(Eigen::MatrixXd d, ReadMatrix(vol["dims"], 3, 1, pre + "volume.dims"));
     for (int i = 0; i < 3; ++i) {
-      if (d(i) != std::floor(d(i)) || d(i) > 1e6) {
-        return InvalidArgumentError(pre + "volume.dims: must be whole numbers");
+      if (d(i) != std::floor(d(i)) || !DoubleToInt(d(i), 1, 1000000, &v.dims[i])) {
+        return InvalidArgumentError(pre + "volume.dims: must be whole numbers 1..1000000");
       }
-      v.dims[i] = static_cast<int>(d(i));
     }
     Status s = v.Check();
     if (!s.ok()) return s.WithPrefix(name);
@@ -667,9 +666,14 @@ StatusOr<Volume> VolumeSeenByAllCameras(const Rig& rig, double voxel_m, double h
   Volume v;
   v.min_corner = Eigen::Vector3d(lo.x(), lo.y(), 0);
   v.voxel_size = voxel_m;
-  v.dims = Eigen::Vector3i(static_cast<int>((hi.x() - lo.x()) / voxel_m) + 1,
-                           static_cast<int>((hi.y() - lo.y()) / voxel_m) + 1,
-                           static_cast<int>(height_m / voxel_m));
+  const Eigen::Vector3d cells(std::floor((hi.x() - lo.x()) / voxel_m) + 1,
+                              std::floor((hi.y() - lo.y()) / voxel_m) + 1, std::floor(height_m / voxel_m));
+  for (int i = 0; i < 3; ++i) {
+    if (!DoubleToInt(cells[i], 1, 1000000, &v.dims[i])) {
+      return InvalidArgumentError("volume: " + std::to_string(voxel_m) + " m voxels give " +
+                                  std::to_string(cells[i]) + " voxels along an axis (1..1000000)");
+    }
+  }
   VOXCAP_RETURN_IF_ERROR(v.Check());
   return v;
 }

@@ -96,6 +96,13 @@ bool CheckedMul(std::initializer_list<int64_t> factors, int64_t* out) {
   return true;
 }
 
+bool DoubleToInt(double v, int lo, int hi, int* out) {
+  // NaN fails both comparisons.
+  if (!(v >= static_cast<double>(lo) && v <= static_cast<double>(hi))) return false;
+  *out = static_cast<int>(v);
+  return true;
+}
+
 int NestingDepth(std::string_view text) {
   int flow = 0, deepest = 0, flow_base = 0;
   std::vector<size_t> indents;  // open block levels (indentation columns)

@@ -6,6 +6,7 @@
 //
 //   return InvalidArgumentError("format: " + Printable(name) + " (expected csv)");
 //   int64_t n;  if (!CheckedMul({nx, ny, nz}, &n)) return ...overflow...;
+//   int frames;  if (!DoubleToInt(std::round(x), 1, 1000000, &frames)) return ...range...;
 #pragma once
 
 #include <cstdint>
@@ -30,6 +31,12 @@ std::string CheckName(std::string_view s, size_t max_bytes);
 
 // a * b * ... into *out; false (and *out untouched) on overflow or a negative factor.
 bool CheckedMul(std::initializer_list<int64_t> factors, int64_t* out);
+
+// `v` (already rounded as the caller wants) into *out when it is finite and
+// within [lo, hi]; false (and *out untouched) otherwise. A bare static_cast
+// of an out-of-range double is undefined behaviour, and parsed numbers are
+// whatever a client wrote.
+bool DoubleToInt(double v, int lo, int hi, int* out);
 
 // Deepest nesting of a YAML or JSON document, counted conservatively (flow
 // brackets, block indentation levels and "- " sequence entries; quoted

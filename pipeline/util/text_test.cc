@@ -1,5 +1,8 @@
 #include "pipeline/util/text.h"
 
+#include <cmath>
+#include <cstdint>
+
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -50,6 +53,17 @@ TEST(CheckedMul, Overflow) {
   EXPECT_FALSE(CheckedMul({-1, 5}, &n));
   EXPECT_TRUE(CheckedMul({}, &n));
   EXPECT_EQ(n, 1);
+}
+
+TEST(DoubleToInt, RangeAndNaN) {
+  int n = -1;
+  EXPECT_TRUE(DoubleToInt(42.0, 1, 100, &n));
+  EXPECT_EQ(n, 42);
+  EXPECT_FALSE(DoubleToInt(1.34e93, 1, 100, &n));
+  EXPECT_FALSE(DoubleToInt(-1.34e93, INT32_MIN, INT32_MAX, &n));
+  EXPECT_FALSE(DoubleToInt(std::nan(""), 1, 100, &n));
+  EXPECT_FALSE(DoubleToInt(0.5, 1, 100, &n));
+  EXPECT_EQ(n, 42);
 }
 
 TEST(NestingDepth, FlowBlockAndQuotes) {
