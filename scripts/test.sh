@@ -15,7 +15,11 @@ if [ "${VOXCAP_TSAN:-0}" = 1 ]; then
   # The codebook is data: a plain build's is copied when there is one.
   prebuilt=()
   if [ -f build/codebook/default.vxcb ]; then prebuilt=(-DVOXCAP_PREBUILT_CODEBOOK="$PWD/build/codebook/default.vxcb"); fi
-  scripts/build.sh -DVOXCAP_TSAN=ON "${prebuilt[@]}"
+  # oneTBB rebuilt with TSan (scripts/tsan-deps.sh), found first and loaded
+  # in place of Debian's libtbb.so.12 (OpenCV's too: one soname, one copy).
+  deps=$(scripts/tsan-deps.sh)
+  export LD_LIBRARY_PATH=$deps/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
+  scripts/build.sh -DVOXCAP_TSAN=ON -DCMAKE_PREFIX_PATH="$deps" -DTBB_DIR="$deps/lib/cmake/TBB" "${prebuilt[@]}"
   exec ctest --test-dir "$VOXCAP_BUILD_DIR" --output-on-failure -j "$(nproc)" -L server
 elif [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-asan}
