@@ -29,6 +29,21 @@ namespace fs = std::filesystem;
 
 constexpr int64_t kBudget = int64_t{1} << 30;
 
+// Under ThreadSanitizer the server's resident set includes TSan's shadow
+// memory (several times the application's), so the peak says nothing about
+// what the budget holds; the refusals are still checked.
+#if defined(__SANITIZE_THREAD__)
+constexpr bool kThreadSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+constexpr bool kThreadSanitized = true;
+#else
+constexpr bool kThreadSanitized = false;
+#endif
+#else
+constexpr bool kThreadSanitized = false;
+#endif
+
 // VmHWM of a process (peak resident set), bytes.
 int64_t PeakResident(pid_t pid) {
   std::ifstream f("/proc/" + std::to_string(pid) + "/status");
@@ -84,7 +99,7 @@ class Budget : public ::testing::Test {
     const int64_t peak = PeakResident(server_.pid());
     std::printf("peak resident set %.1f MiB of a %.0f MiB budget\n", peak / 1048576.0, kBudget / 1048576.0);
     EXPECT_GT(peak, 0);
-    EXPECT_LE(peak, kBudget);
+    if (!kThreadSanitized) EXPECT_LE(peak, kBudget);
   }
 
   fs::path dir_;
