@@ -45,7 +45,9 @@ enable_testing()
 # Where tests find the project's data (mocap clips, real recordings).
 set(VOXCAP_SOURCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}")
 
+add_subdirectory(core)
 add_subdirectory(pipeline)
+add_subdirectory(io)
 add_subdirectory(sim)
 add_subdirectory(storage)
 add_subdirectory(proto)

@@ -1,5 +1,5 @@
 // Carving benchmarks (one thread unless the name says otherwise):
-//   - the papers/000 volume (120x120x68 at 35 mm), 8 VGA views: table carver
+//   - the Shimosaka et al. volume (120x120x68 at 35 mm), 8 VGA views: table carver
 //     (coarse-to-fine and flat) against the straightforward per-voxel loop;
 //   - segmentation + carving of an 8-view frame set against decoding its 8 JPEGs;
 //   - scaling with views (4, 8, 16), resolution (VGA, 720p) and voxel size.
@@ -13,8 +13,9 @@
 #include <tbb/global_control.h>
 
 #include "pipeline/carve/carver.h"
+#include "pipeline/codec/codec.h"
 #include "pipeline/segment/segmenter.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 
@@ -42,7 +43,7 @@ const Setup& Get(int views, int width, int voxel_mm) {
   slot = std::make_unique<Setup>();
   const int height = width == 640 ? 480 : 720;
   const double vs = voxel_mm / 1000.0;
-  // 4.2 x 4.2 x 2.38 m: 120 x 120 x 68 voxels at 35 mm, as in papers/000.
+  // 4.2 x 4.2 x 2.38 m: 120 x 120 x 68 voxels at 35 mm, as in Shimosaka et al..
   const std::string yaml =
       "name: carve_bench\nseed: 3\nfps: 30\nframes: 40\nbackground_frames: 10\n"
       "rig:\n  ring: {cameras: " + std::to_string(views) + ", radius_m: 4.2, height_m: 2.6, "
@@ -175,9 +176,11 @@ void BM_SparseSegmentAndCarve8(benchmark::State& state) {
   }
   Carver carver(s.table.get(), {});
   Hull hull;
+  std::vector<BitMask> masks;
   size_t f = 0;
   for (auto _ : state) {
-    if (!carver.CarveFromImages(segs, s.clip_images[f], &hull).ok()) std::abort();
+    if (!SegmentViewsSparse(segs, s.clip_images[f], &masks).ok()) std::abort();
+    if (!carver.Carve(masks, &hull).ok()) std::abort();
     f = (f + 1) % s.clip_images.size();
   }
   state.counters["voxels"] = static_cast<double>(hull.voxels.size());
@@ -231,8 +234,10 @@ void BM_SparseScaling(benchmark::State& state) {
   for (const auto& p : s.frozen) segs.push_back(static_cast<ColourDistortionSegmenter*>(p.get()));
   Carver carver(s.table.get(), {});
   Hull hull;
+  std::vector<BitMask> masks;
   for (auto _ : state) {
-    if (!carver.CarveFromImages(segs, images, &hull).ok()) std::abort();
+    if (!SegmentViewsSparse(segs, images, &masks).ok()) std::abort();
+    if (!carver.Carve(masks, &hull).ok()) std::abort();
   }
   // The decode of the same views, timed here so the ratio is from this run.
   const auto t0 = std::chrono::steady_clock::now();

@@ -17,10 +17,11 @@
 #include "bench/label_score.h"
 #include "bench/pose_score.h"
 #include "pipeline/carve/carver.h"
+#include "pipeline/codec/codec.h"
 #include "pipeline/label/components.h"
 #include "pipeline/label/labeler.h"
 #include "pipeline/segment/segmenter.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
 #include "sim/progress.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
@@ -73,7 +74,7 @@ int main(int argc, char** argv) {
   // Background models per view from the empty-room frames, through JPEG like
   // everything a client sends.
   // `sparse`: a second set of our models for the pipeline's path
-  // (Carver::CarveFromImages, SegmentSparse), so each set sees every frame once.
+  // (SegmentViewsSparse, then Carver::Carve), so each set sees every frame once.
   std::vector<std::unique_ptr<Segmenter>> ours, mog2;
   std::vector<std::unique_ptr<ColourDistortionSegmenter>> sparse;
   {
@@ -212,10 +213,12 @@ int main(int argc, char** argv) {
     carve_ms.Add(MsSince(t0));
     hull_voxels.Add(static_cast<double>(hull.voxels.size()));
     hull_total += static_cast<int64_t>(hull.voxels.size());
-    // The pipeline's path: sparse segmentation + carving in one call.
+    // The pipeline's path: sparse segmentation, then carving.
     Hull sparse_hull;
+    std::vector<BitMask> sparse_masks;
     t0 = Clock::now();
-    if (!carver.CarveFromImages(sparse_segs, decoded, &sparse_hull).ok()) return 1;
+    if (!SegmentViewsSparse(sparse_segs, decoded, &sparse_masks).ok()) return 1;
+    if (!carver.Carve(sparse_masks, &sparse_hull).ok()) return 1;
     sparse_ms.Add(MsSince(t0));
     sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
     {

@@ -7,21 +7,16 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/stats.h"
+
 namespace voxcap {
 
 class Samples {
  public:
   void Add(double v) { v_.push_back(v); }
   size_t size() const { return v_.size(); }
-  double Percentile(double q) const {
-    if (v_.empty()) return 0;
-    std::vector<double> s = v_;
-    std::sort(s.begin(), s.end());
-    const double pos = q * (s.size() - 1);
-    const size_t i = static_cast<size_t>(pos);
-    const size_t k = std::min(i + 1, s.size() - 1);
-    return s[i] + (pos - i) * (s[k] - s[i]);
-  }
+  // NaN (null in JSON) when nothing was measured.
+  double Percentile(double q) const { return voxcap::Percentile(v_, q); }
   double Median() const { return Percentile(0.5); }
   double Sum() const {
     double t = 0;

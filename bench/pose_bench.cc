@@ -17,7 +17,8 @@
 #include <tbb/global_control.h>
 
 #include "bench/pose_score.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
+#include "pipeline/codec/codec.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 

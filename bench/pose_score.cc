@@ -8,7 +8,8 @@
 #include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
-#include "sim/jpeg.h"
+#include "io/files.h"
+#include "pipeline/codec/codec.h"
 #include "sim/mocap.h"
 #include "sim/scene.h"
 

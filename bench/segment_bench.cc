@@ -6,7 +6,8 @@
 #include <opencv2/core/utility.hpp>
 
 #include "pipeline/segment/segmenter.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
+#include "pipeline/codec/codec.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 

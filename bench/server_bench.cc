@@ -24,7 +24,7 @@
 
 #include "client/client.h"
 #include "bench/eval_report.h"
-#include "client/studio_source.h"
+#include "tests/support/studio_recording.h"
 #include "pipeline/codec/codec.h"
 #include "tests/server_process.h"
 
@@ -32,18 +32,6 @@ namespace voxcap {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double Median(const std::vector<double>& v) {
-  Samples s;
-  for (double x : v) s.Add(x);
-  return s.Median();
-}
-
-double Percentile(const std::vector<double>& v, double q) {
-  Samples s;
-  for (double x : v) s.Add(x);
-  return s.Percentile(q);
-}
 
 // utime + stime of a process, seconds.
 double ProcessCpuSeconds(pid_t pid) {

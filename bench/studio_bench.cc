@@ -3,7 +3,8 @@
 //   build/bench/studio_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
 #include <benchmark/benchmark.h>
 
-#include "sim/jpeg.h"
+#include "io/files.h"
+#include "pipeline/codec/codec.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 

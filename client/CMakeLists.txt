@@ -1,4 +1,7 @@
+# The client library and the `voxcap` CLI: gRPC, the file and dataset readers
+# (io/), the codec, the rig. No simulator and no pipeline stage (the include
+# graph is checked by scripts/check-layers.sh).
 voxcap_add_library(NAME voxcap_client
-  SRCS client.cc dataset_source.cc studio_source.cc
-  DEPS voxcap_proto voxcap_sim voxcap_codec voxcap_util gRPC::grpc++ TBB::tbb)
+  SRCS client.cc dataset_source.cc
+  DEPS voxcap_proto voxcap_io voxcap_geometry voxcap_codec voxcap_core gRPC::grpc++)
 voxcap_add_executable(NAME voxcap SRCS main.cc DEPS voxcap_client CLI11::CLI11)

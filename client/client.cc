@@ -4,6 +4,8 @@
 #include <mutex>
 #include <thread>
 
+#include "core/text.h"
+
 namespace voxcap {
 
 namespace {
@@ -30,7 +32,25 @@ void PackMask(const cv::Mat& mask8, pb::Mask* out) {
   out->set_bits(std::move(bits));
 }
 
+Status ClientOptions::Check() const {
+  if (server.empty() || server.rfind(':') == std::string::npos) {
+    return InvalidArgumentError("server \"" + Printable(server) + "\" is not host:port");
+  }
+  if (max_message_bytes < 1024) {
+    return InvalidArgumentError("max_message_bytes is " + std::to_string(max_message_bytes) + " (at least 1024)");
+  }
+  if (connect_timeout_ms < 1) {
+    return InvalidArgumentError("connect_timeout_ms is " + std::to_string(connect_timeout_ms) + " (at least 1)");
+  }
+  // Sent in a header: no line breaks or control bytes.
+  for (unsigned char ch : token) {
+    if (ch < 0x20 || ch == 0x7f) return InvalidArgumentError("token: control characters are not allowed");
+  }
+  return OkStatus();
+}
+
 StatusOr<std::unique_ptr<VoxcapClient>> VoxcapClient::Connect(const ClientOptions& o) {
+  VOXCAP_RETURN_IF_ERROR(o.Check());
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(o.max_message_bytes);
   args.SetMaxSendMessageSize(o.max_message_bytes);

@@ -17,7 +17,7 @@
 #include <grpcpp/grpcpp.h>
 #include <opencv2/core.hpp>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 #include "proto/voxcap.grpc.pb.h"
 
 namespace voxcap {
@@ -29,6 +29,8 @@ struct ClientOptions {
   std::string token;                  // sent as "authorization: Bearer <token>"
   int max_message_bytes = 64 << 20;
   int connect_timeout_ms = 5000;
+  // INVALID_ARGUMENT naming the first field out of range (Connect checks).
+  Status Check() const;
 };
 
 struct StreamOptions {

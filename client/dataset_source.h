@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "proto/voxcap.pb.h"
-#include "sim/dataset.h"
+#include "io/dataset.h"
 
 namespace voxcap {
 

@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -13,8 +14,9 @@
 
 #include "client/client.h"
 #include "client/dataset_source.h"
+#include "core/stats.h"
 #include "pipeline/geometry/rig.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
 
 namespace voxcap {
 namespace {
@@ -30,13 +32,6 @@ std::string Json(const google::protobuf::Message& m) {
   o.preserve_proto_field_names = true;
   static_cast<void>(google::protobuf::util::MessageToJsonString(m, &out, o));
   return out;
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
 }
 
 const char* StateName(pb::SessionState s) {
@@ -96,12 +91,15 @@ Status ParseVolume(const std::string& text, const Rig& rig, pb::Volume* out) {
   return OkStatus();
 }
 
+// "csv" -> EXPORT_CSV: the API's enum names are the list of formats.
 StatusOr<pb::ExportFormat> ParseFormat(const std::string& f) {
-  if (f == "csv") return pb::EXPORT_CSV;
-  if (f == "jsonl") return pb::EXPORT_JSONL;
-  if (f == "trc") return pb::EXPORT_TRC;
-  if (f == "bvh") return pb::EXPORT_BVH;
-  return InvalidArgumentError("--format " + f + ": expected csv, jsonl, trc or bvh");
+  std::string upper = "EXPORT_";
+  for (char ch : f) upper += static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
+  pb::ExportFormat out = pb::EXPORT_FORMAT_UNSPECIFIED;
+  if (f.empty() || !pb::ExportFormat_Parse(upper, &out) || out == pb::EXPORT_FORMAT_UNSPECIFIED) {
+    return InvalidArgumentError("--format " + f + ": expected csv, jsonl, trc or bvh");
+  }
+  return out;
 }
 
 struct UploadArgs {

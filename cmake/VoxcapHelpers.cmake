@@ -1,5 +1,5 @@
 # Two small helpers so every module is declared the same way (COLMAP style):
-#   voxcap_add_library(NAME voxcap_geometry SRCS a.cc b.cc DEPS voxcap_util Eigen3::Eigen)
+#   voxcap_add_library(NAME voxcap_geometry SRCS a.cc b.cc DEPS voxcap_core Eigen3::Eigen)
 #   voxcap_add_test(NAME camera_test SRCS camera_test.cc DEPS voxcap_geometry)
 
 function(voxcap_setup_flags)

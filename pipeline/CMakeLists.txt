@@ -1,4 +1,3 @@
-add_subdirectory(util)
 add_subdirectory(codec)
 add_subdirectory(geometry)
 add_subdirectory(segment)

@@ -79,6 +79,8 @@ Status CapturePipeline::SetBackground(const std::vector<std::vector<cv::Mat>>& f
   });
   for (const Status& s : errors) VOXCAP_RETURN_IF_ERROR(s);
   segmenters_ = std::move(segs);
+  segmenter_ptrs_.clear();
+  for (auto& seg : segmenters_) segmenter_ptrs_.push_back(seg.get());
   return OkStatus();
 }
 
@@ -95,18 +97,8 @@ Status CapturePipeline::Process(const std::vector<cv::Mat>& images, int64_t fram
 Status CapturePipeline::Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
                                 double* ms) {
   if (segmenters_.empty()) return FailedPreconditionError("pipeline: no background set");
-  const int nc = static_cast<int>(segmenters_.size());
-  if (static_cast<int>(images.size()) != nc) {
-    return InvalidArgumentError("segment: " + std::to_string(images.size()) + " images for " +
-                                std::to_string(nc) + " cameras");
-  }
   const auto t0 = std::chrono::steady_clock::now();
-  masks->resize(nc);
-  std::vector<Status> st(nc);
-  tbb::parallel_for(0, nc, [&](int c) { st[c] = segmenters_[c]->SegmentSparse(images[c], &(*masks)[c]); });
-  for (int c = 0; c < nc; ++c) {
-    if (!st[c].ok()) return st[c].WithPrefix("view " + std::to_string(c));
-  }
+  VOXCAP_RETURN_IF_ERROR(SegmentViewsSparse(segmenter_ptrs_, images, masks));
   if (ms) *ms = Ms(t0, std::chrono::steady_clock::now());
   return OkStatus();
 }

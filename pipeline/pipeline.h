@@ -1,4 +1,4 @@
-// The whole pipeline for one capture session (DESIGN.md data flow): per frame
+// The whole pipeline for one capture session (docs/architecture.md): per frame
 // set, segmentation of all views, carving + person labeling with identities,
 // then every person's skeleton. Process() runs the stages one after another;
 // the server calls the three stage functions itself, overlapping them across
@@ -113,6 +113,7 @@ class CapturePipeline {
   std::unique_ptr<ProjectionTable> table_;
   std::unique_ptr<Carver> carver_;
   std::vector<std::unique_ptr<ColourDistortionSegmenter>> segmenters_;
+  std::vector<ColourDistortionSegmenter*> segmenter_ptrs_;  // the same, for SegmentViewsSparse
   std::unique_ptr<VolumeLabeler> labeler_;
   std::unique_ptr<PoseEstimator> poses_;
 };

@@ -1,8 +1,9 @@
 #include "server/convert.h"
 
 #include <nlohmann/json.hpp>
+#include <tbb/parallel_for.h>
 
-#include "pipeline/pose/joints.h"
+#include "core/joints.h"
 
 namespace voxcap {
 
@@ -79,6 +80,49 @@ StatusOr<ViewPayload> ImagePayload(const pb::View& view) {
       break;
   }
   return InvalidArgumentError("view carries no data (jpeg, png, raw or mask)");
+}
+
+namespace {
+std::string ViewName(const std::string& prefix, const std::vector<Camera>& cams, size_t c) {
+  return prefix + "view " + std::to_string(c) + " (" + cams[c].name + ")";
+}
+}  // namespace
+
+StatusOr<std::vector<ViewPayload>> ProbeViews(const pb::FrameSet& fs, const std::vector<Camera>& cams,
+                                              const std::string& prefix) {
+  if (static_cast<size_t>(fs.views_size()) != cams.size()) {
+    return InvalidArgumentError(prefix + "frame set has " + std::to_string(fs.views_size()) +
+                                " views, the rig has " + std::to_string(cams.size()) + " cameras");
+  }
+  std::vector<ViewPayload> payloads(cams.size());
+  for (size_t c = 0; c < cams.size(); ++c) {
+    const std::string where = ViewName(prefix, cams, c);
+    StatusOr<ViewPayload> p = ImagePayload(fs.views(static_cast<int>(c)));
+    if (!p.ok()) return p.status().WithPrefix(where);
+    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
+    if (!info.ok()) return info.status().WithPrefix(where);
+    if (info->width != cams[c].width || info->height != cams[c].height) {
+      return InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
+                                  std::to_string(info->height) + ", the camera is " +
+                                  std::to_string(cams[c].width) + "x" + std::to_string(cams[c].height));
+    }
+    payloads[c] = *p;
+  }
+  return payloads;
+}
+
+Status DecodeViews(const std::vector<ViewPayload>& payloads, const std::vector<Camera>& cams,
+                   const std::string& prefix, std::vector<cv::Mat>* images) {
+  images->assign(payloads.size(), cv::Mat());
+  std::vector<Status> st(payloads.size());
+  tbb::parallel_for(size_t{0}, payloads.size(), [&](size_t c) {
+    const ViewPayload& p = payloads[c];
+    StatusOr<cv::Mat> m = DecodeImage(p.encoding, p.data, p.size, p.raw_width, p.raw_height);
+    if (m.ok()) (*images)[c] = std::move(*m);
+    else st[c] = m.status().WithPrefix(ViewName(prefix, cams, c));
+  });
+  for (const Status& s : st) VOXCAP_RETURN_IF_ERROR(s);
+  return OkStatus();
 }
 
 Status MaskFromProto(const pb::Mask& mask, int width, int height, BitMask* out) {
@@ -161,24 +205,29 @@ std::string TimingsJson(const pb::StageTimings& t, const pb::Error* error) {
   return j.dump();
 }
 
-FrameRecord ToRecord(int64_t session, const pb::FrameResult& r) {
+FrameRecord ToRecord(int64_t session, const FrameOutput& out) {
   FrameRecord rec;
   rec.session = session;
-  rec.frame = r.frame();
-  rec.timestamp_us = r.timestamp_us();
-  rec.timings_json = TimingsJson(r.timings(), r.has_error() ? &r.error() : nullptr);
-  for (const pb::Person& p : r.people()) {
-    if (p.joints_size() == 0) continue;  // a person without a skeleton this frame
-    PoseRecord pose;
-    pose.track = p.id();
-    pose.joints.assign(p.joints().begin(), p.joints().end());
-    pose.confidence.assign(p.confidence().begin(), p.confidence().end());
-    for (int k = 0; k < 3 && k < p.centroid_size(); ++k) pose.centroid[k] = p.centroid(k);
-    pose.voxels = p.voxels();
-    rec.poses.push_back(std::move(pose));
+  rec.frame = out.frame;
+  rec.timestamp_us = out.timestamp_us;
+  for (const TrackState& t : out.labels.tracks) {
+    for (const PersonPose& p : out.poses) {
+      // As in FillResult: the skeleton of this frame, the person's blob.
+      if (p.track != t.id || p.frame != out.frame) continue;
+      PoseRecord pose;
+      pose.track = t.id;
+      pose.joints.reserve(3 * kNumJoints);
+      for (int j = 0; j < kNumJoints; ++j) {
+        for (int k = 0; k < 3; ++k) pose.joints.push_back(static_cast<float>(p.joints[j][k]));
+      }
+      pose.confidence.assign(p.confidence.begin(), p.confidence.end());
+      for (int k = 0; k < 3; ++k) pose.centroid[k] = static_cast<float>(t.centroid[k]);
+      pose.voxels = t.voxels;
+      rec.poses.push_back(std::move(pose));
+    }
   }
-  for (const pb::Event& e : r.events()) {
-    rec.events.push_back({e.frame(), e.timestamp_us(), e.kind(), e.track(), e.other()});
+  for (const LabelEvent& e : out.labels.events) {
+    rec.events.push_back({e.frame, out.timestamp_us, EventKindName(e.kind), e.track, e.other});
   }
   return rec;
 }

@@ -1,5 +1,5 @@
 // Conversions between the API's protobuf messages and the pipeline's and the
-// store's types: the one place where the two meet (DESIGN.md layering).
+// store's types: the one place where the two meet (docs/architecture.md).
 #pragma once
 
 #include <string>
@@ -31,13 +31,21 @@ struct ViewPayload {
 };
 // INVALID_ARGUMENT for a view without data or with a mask (masks are not images).
 StatusOr<ViewPayload> ImagePayload(const pb::View& view);
+// Every view of `fs` is an image whose header gives its camera's size
+// (nothing is decoded); errors are prefixed `prefix` + "view c (name)".
+StatusOr<std::vector<ViewPayload>> ProbeViews(const pb::FrameSet& fs, const std::vector<Camera>& cams,
+                                              const std::string& prefix);
+// Decodes the probed views, in parallel; the lowest failing view's error.
+Status DecodeViews(const std::vector<ViewPayload>& payloads, const std::vector<Camera>& cams,
+                   const std::string& prefix, std::vector<cv::Mat>* images);
 // A client mask of the given size (width/height must match, bits must be complete).
 Status MaskFromProto(const pb::Mask& mask, int width, int height, BitMask* out);
 
 // The result of one frame set. `poses` may hold fewer people than the labels.
 void FillResult(const FrameOutput& out, pb::FrameResult* result);
-// What the store keeps of a result (every person with a skeleton, events, timings).
-FrameRecord ToRecord(int64_t session, const pb::FrameResult& result);
+// What the store keeps of a frame's output: every person with a skeleton this
+// frame, the events; the caller adds the timings (TimingsJson).
+FrameRecord ToRecord(int64_t session, const FrameOutput& out);
 
 std::string TimingsJson(const pb::StageTimings& t, const pb::Error* error);
 const char* EventKindName(int kind);  // LabelEvent::Kind -> "enter", ...

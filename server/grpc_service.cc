@@ -1,6 +1,7 @@
 #include "server/grpc_service.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <optional>
 #include <thread>
@@ -8,11 +9,13 @@
 #include <grpcpp/support/method_handler.h>
 
 #include "storage/export.h"
+#include "server/log.h"
 
 namespace voxcap {
 
 grpc::Status ToGrpc(const Status& s) {
   if (s.ok()) return grpc::Status::OK;
+  LogFailure("grpc_error", s);
   return grpc::Status(static_cast<grpc::StatusCode>(s.code()), s.message());
 }
 
@@ -43,6 +46,14 @@ class CaptureService::StreamSlot {
   CaptureService* owner_;
   std::list<Open>::iterator it_;
 };
+
+Status StreamLimits::Check() const {
+  if (max_streams < 1) return InvalidArgumentError("--max-streams is " + std::to_string(max_streams) + " (at least 1)");
+  if (idle_timeout_ms < 1) {
+    return InvalidArgumentError("--stream-idle-ms is " + std::to_string(idle_timeout_ms) + " (at least 1)");
+  }
+  return OkStatus();
+}
 
 CaptureService::CaptureService(SessionManager* sessions, std::string token, StreamLimits limits)
     : sessions_(sessions), token_(std::move(token)), limits_(limits) {
@@ -352,14 +363,16 @@ grpc::Status CaptureService::ListEvents(grpc::ServerContext* c, const pb::ListEv
   return Reply(out, [&] { return sessions_->Events(*r); });
 }
 
+// The API's enum by its name (EXPORT_CSV -> "csv"): one list of formats, the storage's.
 StatusOr<ExportFormat> ToExportFormat(pb::ExportFormat f) {
-  switch (f) {
-    case pb::EXPORT_CSV: return ExportFormat::kCsv;
-    case pb::EXPORT_JSONL: return ExportFormat::kJsonLines;
-    case pb::EXPORT_TRC: return ExportFormat::kTrc;
-    case pb::EXPORT_BVH: return ExportFormat::kBvh;
-    default: return InvalidArgumentError("export: format not set (csv, jsonl, trc or bvh)");
+  const std::string& name = pb::ExportFormat_Name(f);
+  std::string lower;
+  if (f != pb::EXPORT_FORMAT_UNSPECIFIED && name.rfind("EXPORT_", 0) == 0) {
+    for (char ch : name.substr(7)) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
   }
+  StatusOr<ExportFormat> format = ParseExportFormat(lower);
+  if (!format.ok()) return format.status().WithPrefix("export");
+  return format;
 }
 
 grpc::Status CaptureService::Export(grpc::ServerContext* c, const pb::ExportRequest* r,

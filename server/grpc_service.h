@@ -29,6 +29,7 @@ struct StreamLimits {
   // A StreamFrames or UploadBackground that receives nothing for this long
   // is cancelled (a client at capture pace sends every 33 ms).
   int idle_timeout_ms = 60000;
+  Status Check() const;
 };
 
 class CaptureService final : public pb::Capture::Service {

@@ -19,8 +19,10 @@
 #include <sstream>
 #include <thread>
 
-#include "pipeline/util/text.h"
+#include "core/text.h"
 #include "server/grpc_service.h"
+#include "server/http_api.h"
+#include "server/http_message.h"
 #include "storage/export.h"
 
 namespace voxcap {
@@ -30,149 +32,12 @@ extern const char* const kOpenApiJson;  // openapi.cc, generated from proto/open
 namespace {
 
 namespace beast = boost::beast;
-namespace http = beast::http;
 namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
-using Request = http::request<http::string_body>;
 using SslStream = beast::ssl_stream<beast::tcp_stream>;
-using Response = http::response<http::string_body>;
-
-std::string ToJson(const google::protobuf::Message& m) {
-  std::string out;
-  google::protobuf::util::JsonPrintOptions o;
-  o.preserve_proto_field_names = true;
-  o.always_print_primitive_fields = true;
-  static_cast<void>(google::protobuf::util::MessageToJsonString(m, &out, o));
-  return out;
-}
-
-Status FromJson(const std::string& body, google::protobuf::Message* m) {
-  if (body.empty()) return InvalidArgumentError("the request needs a JSON body");
-  google::protobuf::util::JsonParseOptions o;
-  o.ignore_unknown_fields = false;
-  auto s = google::protobuf::util::JsonStringToMessage(body, m, o);
-  if (!s.ok()) return InvalidArgumentError("request body: " + std::string(s.message()));
-  return OkStatus();
-}
-
-std::string PercentDecode(std::string_view s) {
-  std::string out;
-  for (size_t i = 0; i < s.size(); ++i) {
-    if (s[i] == '%' && i + 2 < s.size()) {
-      int v = 0;
-      auto [p, ec] = std::from_chars(s.data() + i + 1, s.data() + i + 3, v, 16);
-      if (ec == std::errc() && p == s.data() + i + 3) {
-        out += static_cast<char>(v);
-        i += 2;
-        continue;
-      }
-    }
-    out += s[i] == '+' ? ' ' : s[i];
-  }
-  return out;
-}
-
-struct Target {
-  std::vector<std::string> segments;  // path split at '/', decoded
-  std::map<std::string, std::string> query;
-  std::string path;
-};
-
-Target ParseTarget(std::string_view t) {
-  Target out;
-  const size_t q = t.find('?');
-  out.path = std::string(t.substr(0, q));
-  std::string_view path = t.substr(0, q);
-  size_t i = 0;
-  while (i < path.size()) {
-    const size_t j = path.find('/', i);
-    const std::string_view seg = path.substr(i, j == std::string_view::npos ? path.npos : j - i);
-    if (!seg.empty()) out.segments.push_back(PercentDecode(seg));
-    if (j == std::string_view::npos) break;
-    i = j + 1;
-  }
-  if (q != std::string_view::npos) {
-    std::string_view qs = t.substr(q + 1);
-    while (!qs.empty()) {
-      const size_t amp = qs.find('&');
-      const std::string_view kv = qs.substr(0, amp);
-      const size_t eq = kv.find('=');
-      out.query[PercentDecode(kv.substr(0, eq))] =
-          eq == std::string_view::npos ? "" : PercentDecode(kv.substr(eq + 1));
-      if (amp == std::string_view::npos) break;
-      qs = qs.substr(amp + 1);
-    }
-  }
-  return out;
-}
-
-StatusOr<int64_t> ParseInt(const std::string& name, const std::string& v) {
-  int64_t out = 0;
-  auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), out);
-  if (ec != std::errc() || p != v.data() + v.size()) {
-    return InvalidArgumentError(name + ": " + Printable(v) + " is not an integer");
-  }
-  return out;
-}
-
-StatusOr<int64_t> QueryInt(const Target& t, const std::string& name, int64_t fallback) {
-  auto it = t.query.find(name);
-  if (it == t.query.end() || it->second.empty()) return fallback;
-  return ParseInt(name, it->second);
-}
-
-Response Make(int status, std::string body, const std::string& type, const Request& req) {
-  Response res{static_cast<http::status>(status), req.version()};
-  res.set(http::field::server, "voxcap");
-  res.set(http::field::content_type, type);
-  res.keep_alive(req.keep_alive());
-  if (req.method() == http::verb::head) {
-    // The headers a GET would get, no body.
-    res.content_length(body.size());
-  } else {
-    res.body() = std::move(body);
-    res.prepare_payload();
-  }
-  return res;
-}
-
-Response Json(const google::protobuf::Message& m, const Request& req) {
-  return Make(200, ToJson(m), "application/json", req);
-}
-
-Response Error(const Status& s, const Request& req) {
-  const std::string body = std::string("{\"error\":{\"code\":") + std::to_string(static_cast<int>(s.code())) +
-                           ",\"status\":\"" + StatusCodeName(s.code()) + "\",\"message\":" +
-                           // Messages quote client input through Printable; `replace` is the
-                           // second line: invalid UTF-8 can never make the encoder throw.
-                           nlohmann::json(s.message()).dump(-1, ' ', false,
-                                                            nlohmann::json::error_handler_t::replace) +
-                           "}}";
-  return Make(HttpStatusFor(s.code()), body, "application/json", req);
-}
 
 }  // namespace
-
-int HttpStatusFor(StatusCode code) {
-  switch (code) {
-    case StatusCode::kOk: return 200;
-    case StatusCode::kCancelled: return 499;
-    case StatusCode::kInvalidArgument: return 400;
-    case StatusCode::kOutOfRange: return 400;
-    case StatusCode::kDeadlineExceeded: return 504;
-    case StatusCode::kNotFound: return 404;
-    case StatusCode::kAlreadyExists: return 409;
-    case StatusCode::kPermissionDenied: return 403;
-    case StatusCode::kUnauthenticated: return 401;
-    case StatusCode::kResourceExhausted: return 429;
-    case StatusCode::kFailedPrecondition: return 409;
-    case StatusCode::kAborted: return 409;
-    case StatusCode::kUnimplemented: return 501;
-    case StatusCode::kUnavailable: return 503;
-    default: return 500;
-  }
-}
 
 struct HttpServer::Impl : std::enable_shared_from_this<HttpServer::Impl> {
   HttpOptions options;
@@ -205,10 +70,10 @@ struct HttpServer::Impl : std::enable_shared_from_this<HttpServer::Impl> {
   std::filesystem::path web_root;  // canonical; empty = no static files
   std::unique_ptr<net::ssl::context> tls;  // set: every connection is TLS
   void Accept();
-  bool Authorized(const Request& req, const Target& t) const;
-  Response Handle(const Request& req);
-  Response Static(const Request& req, const Target& t);
-  Response Api(const Request& req, const Target& t);
+  bool Authorized(const HttpRequest& req, const Target& t) const;
+  HttpResponse Handle(const HttpRequest& req);
+  HttpResponse Static(const HttpRequest& req, const Target& t);
+  std::unique_ptr<HttpApi> api;  // the REST routes under /v1/
 };
 
 namespace {
@@ -301,17 +166,17 @@ class Connection : public std::enable_shared_from_this<Connection<Stream>> {
 
   // Answers an error for a request that was not read whole, and closes.
   void Refuse(const Status& st, http::status code) {
-    Request dummy;
+    HttpRequest dummy;
     dummy.version(11);
     dummy.keep_alive(false);
-    auto res = std::make_shared<Response>(Error(st, dummy));
+    auto res = std::make_shared<HttpResponse>(ErrorResponse(st, dummy));
     res->result(code);
     res->keep_alive(false);
     Write(res);
   }
 
   void OnRead(beast::error_code ec);
-  void Write(std::shared_ptr<Response> res) {
+  void Write(std::shared_ptr<HttpResponse> res) {
     http::async_write(stream_, *res, [self = this->shared_from_this(), res](beast::error_code ec, size_t) {
       self->body_lease_.Release();
       if (ec) return;
@@ -344,7 +209,7 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket<Stream>> {
              std::shared_ptr<HttpServer::Impl> server)
       : ws_(std::move(stream)), live_(std::move(live)), sub_(std::move(sub)), server_(std::move(server)) {}
 
-  void Run(Request req, std::string protocol) {
+  void Run(HttpRequest req, std::string protocol) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.set_option(websocket::stream_base::decorator([protocol](websocket::response_type& res) {
       res.set(http::field::server, "voxcap");
@@ -436,11 +301,11 @@ void Connection<Stream>::OnRead(beast::error_code ec) {
                   http::status::request_header_fields_too_large);
   }
   if (ec) return;
-  Request req = parser_->release();
+  HttpRequest req = parser_->release();
   server_->sessions->metrics()->http_requests.fetch_add(1, std::memory_order_relaxed);
   if (websocket::is_upgrade(req)) {
     const Target t = ParseTarget(std::string_view(req.target().data(), req.target().size()));
-    auto fail = [&](const Status& s) { Write(std::make_shared<Response>(Error(s, req))); };
+    auto fail = [&](const Status& s) { Write(std::make_shared<HttpResponse>(ErrorResponse(s, req))); };
     if (!(t.segments.size() == 4 && t.segments[0] == "v1" && t.segments[1] == "sessions" &&
           t.segments[3] == "live")) {
       return fail(NotFoundError("no WebSocket at " + Printable(t.path) + " (use /v1/sessions/{id}/live)"));
@@ -477,9 +342,9 @@ void Connection<Stream>::OnRead(beast::error_code ec) {
     return;
   }
   // Handlers may wait (a frame's result, a close), so they run on a worker.
-  auto shared_req = std::make_shared<Request>(std::move(req));
+  auto shared_req = std::make_shared<HttpRequest>(std::move(req));
   net::post(*server_->workers, [self = this->shared_from_this(), shared_req] {
-    auto res = std::make_shared<Response>(self->server_->Handle(*shared_req));
+    auto res = std::make_shared<HttpResponse>(self->server_->Handle(*shared_req));
     net::post(self->executor_, [self, res] { self->Write(res); });
   });
 }
@@ -521,7 +386,7 @@ bool HttpServer::Impl::EvictIdlest() {
   return true;
 }
 
-bool HttpServer::Impl::Authorized(const Request& req, const Target& t) const {
+bool HttpServer::Impl::Authorized(const HttpRequest& req, const Target& t) const {
   const std::string& token = options.token;
   if (token.empty()) return true;
   const std::string auth(req[http::field::authorization]);
@@ -542,35 +407,27 @@ bool HttpServer::Impl::Authorized(const Request& req, const Target& t) const {
   return false;
 }
 
-Response HttpServer::Impl::Handle(const Request& req) {
+HttpResponse HttpServer::Impl::Handle(const HttpRequest& req) {
   const Target t = ParseTarget(std::string_view(req.target().data(), req.target().size()));
   const bool read_only = req.method() == http::verb::get || req.method() == http::verb::head;
-  auto only_get = [&] {
-    Response res = Error(Status(StatusCode::kUnimplemented,
-                                Printable(std::string(req.method_string())) + " is not allowed on " + Printable(t.path) +
-                                    " (GET or HEAD)"),
-                         req);
-    res.result(http::status::method_not_allowed);
-    res.set(http::field::allow, "GET, HEAD");
-    return res;
-  };
+
   if (t.path == "/healthz") {
     // Open without a token: orchestrators probe it.
-    if (!read_only) return only_get();
+    if (!read_only) return MethodNotAllowed(req, t, "GET, HEAD");
     // Not serving while the store cannot write (the reason in the body).
     const std::string problem = stopping ? "stopping" : sessions->store()->Health();
-    return problem.empty() ? Make(200, "ok\n", "text/plain", req)
-                           : Make(503, Printable(problem, 1000) + "\n", "text/plain; charset=utf-8", req);
+    return problem.empty() ? MakeResponse(200, "ok\n", "text/plain", req)
+                           : MakeResponse(503, Printable(problem, 1000) + "\n", "text/plain; charset=utf-8", req);
   }
   if (!Authorized(req, t)) {
     sessions->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
-    return Error(Status(StatusCode::kUnauthenticated,
+    return ErrorResponse(Status(StatusCode::kUnauthenticated,
                         "this server needs an API token: send \"Authorization: Bearer <token>\" "
                         "(or ?token= / the voxcap_token cookie)"),
                  req);
   }
   if (t.path == "/metrics") {
-    if (!read_only) return only_get();
+    if (!read_only) return MethodNotAllowed(req, t, "GET, HEAD");
     std::string text = RenderPrometheus(*sessions->metrics(), sessions->Gauges());
     if (const MemoryBudget* b = sessions->budget()) {
       text += "# HELP voxcap_memory_budget_bytes The memory budget (--memory-budget).\n"
@@ -580,14 +437,14 @@ Response HttpServer::Impl::Handle(const Request& req) {
               "# TYPE voxcap_memory_reserved_bytes gauge\nvoxcap_memory_reserved_bytes " +
               std::to_string(b->used()) + "\n";
     }
-    return Make(200, text, "text/plain; version=0.0.4", req);
+    return MakeResponse(200, text, "text/plain; version=0.0.4", req);
   }
   if (t.path == "/openapi.json") {
-    if (!read_only) return only_get();
-    return Make(200, kOpenApiJson, "application/json", req);
+    if (!read_only) return MethodNotAllowed(req, t, "GET, HEAD");
+    return MakeResponse(200, kOpenApiJson, "application/json", req);
   }
-  if (!t.segments.empty() && t.segments[0] == "v1") return Api(req, t);
-  Response res = Static(req, t);
+  if (!t.segments.empty() && t.segments[0] == "v1") return api->Handle(req, t);
+  HttpResponse res = Static(req, t);
   // A page opened with ?token= keeps it in a cookie, so the page's own
   // requests (scripts, the WebSocket) carry it too. Only the server's own
   // token is ever written (never the query's bytes), and only when the query
@@ -628,186 +485,25 @@ StatusOr<std::filesystem::path> ResolveStaticPath(const std::filesystem::path& r
   return real;
 }
 
-Response HttpServer::Impl::Static(const Request& req, const Target& t) {
+HttpResponse HttpServer::Impl::Static(const HttpRequest& req, const Target& t) {
   if (req.method() != http::verb::get && req.method() != http::verb::head) {
-    Response res = Error(Status(StatusCode::kUnimplemented, "only GET for static files"), req);
-    res.result(http::status::method_not_allowed);
-    res.set(http::field::allow, "GET, HEAD");
-    return res;
+    return MethodNotAllowed(req, t, "GET, HEAD");
   }
-  if (web_root.empty()) return Error(NotFoundError("no web root is configured"), req);
+  if (web_root.empty()) return ErrorResponse(NotFoundError("no web root is configured"), req);
   StatusOr<std::filesystem::path> p = ResolveStaticPath(web_root, t.segments);
-  if (!p.ok()) return Error(NotFoundError(Printable(t.path) + " not found"), req);
+  if (!p.ok()) return ErrorResponse(NotFoundError(Printable(t.path) + " not found"), req);
   std::ifstream in(*p, std::ios::binary);
-  if (!in) return Error(NotFoundError(Printable(t.path) + " not found"), req);
+  if (!in) return ErrorResponse(NotFoundError(Printable(t.path) + " not found"), req);
   std::string body((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   static const std::map<std::string, std::string> kTypes = {
       {".html", "text/html; charset=utf-8"}, {".js", "text/javascript"},  {".mjs", "text/javascript"},
       {".css", "text/css"},                  {".json", "application/json"}, {".png", "image/png"},
       {".svg", "image/svg+xml"},             {".ico", "image/x-icon"},    {".map", "application/json"}};
   auto type = kTypes.find(p->extension().string());
-  Response res = Make(200, std::move(body), type == kTypes.end() ? "application/octet-stream" : type->second, req);
+  HttpResponse res = MakeResponse(200, std::move(body), type == kTypes.end() ? "application/octet-stream" : type->second, req);
   res.set(http::field::cache_control, "no-cache");
   res.set("X-Content-Type-Options", "nosniff");
   return res;
-}
-
-Response HttpServer::Impl::Api(const Request& req, const Target& t) {
-  const auto& s = t.segments;  // s[0] == "v1"
-  const bool get = req.method() == http::verb::get, post = req.method() == http::verb::post;
-  auto not_allowed = [&] {
-    Response res = Error(Status(StatusCode::kUnimplemented,
-                                Printable(std::string(req.method_string())) + " is not allowed on " + Printable(t.path)),
-                         req);
-    res.result(http::status::method_not_allowed);
-    return res;
-  };
-  if (s.size() < 2 || s[1] != "sessions") return Error(NotFoundError("no API at " + Printable(t.path)), req);
-  if (s.size() == 2) {
-    if (get) {
-      StatusOr<std::vector<pb::Session>> all = sessions->List();
-      if (!all.ok()) return Error(all.status(), req);
-      pb::ListSessionsResponse out;
-      for (pb::Session& x : *all) *out.add_sessions() = std::move(x);
-      return Json(out, req);
-    }
-    if (post) {
-      pb::CreateSessionRequest r;
-      Status st = FromJson(req.body(), &r);
-      if (!st.ok()) return Error(st, req);
-      StatusOr<pb::Session> created = sessions->Create(r);
-      return created.ok() ? Json(*created, req) : Error(created.status(), req);
-    }
-    return not_allowed();
-  }
-  StatusOr<int64_t> id = ParseInt("session id", s[2]);
-  if (!id.ok()) return Error(id.status(), req);
-  if (s.size() == 3) {
-    if (!get) return not_allowed();
-    StatusOr<pb::Session> x = sessions->Get(*id);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  const std::string& what = s[3];
-  if (s.size() == 4 && what == "close") {
-    if (!post) return not_allowed();
-    StatusOr<pb::Session> x = sessions->Close(*id);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  if (s.size() == 4 && what == "resume") {
-    if (!post) return not_allowed();
-    StatusOr<pb::Session> x = sessions->Resume(*id);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  if (s.size() == 4 && what == "background") {
-    if (!post) return not_allowed();
-    pb::BackgroundUpload up;
-    Status st = FromJson(req.body(), &up);
-    if (!st.ok()) return Error(st, req);
-    StatusOr<std::shared_ptr<LiveSession>> live = sessions->Live(*id);
-    if (!live.ok()) return Error(live.status(), req);
-    std::vector<pb::FrameSet> frames(up.frame_sets().begin(), up.frame_sets().end());
-    st = (*live)->SetBackground(frames);
-    if (!st.ok()) return Error(st, req);
-    pb::BackgroundSummary out;
-    out.set_session_id(*id);
-    out.set_frames(static_cast<int32_t>(frames.size()));
-    return Json(out, req);
-  }
-  if (s.size() == 4 && what == "frames") {
-    if (!post) return not_allowed();
-    pb::FrameSet fs;
-    Status st = FromJson(req.body(), &fs);
-    if (!st.ok()) return Error(st, req);
-    StatusOr<std::shared_ptr<LiveSession>> live = sessions->Live(*id);
-    if (!live.ok()) return Error(live.status(), req);
-    fs.set_session_id(*id);
-    auto sink = std::make_shared<ResultQueue>();
-    st = (*live)->Submit(std::move(fs), sink);
-    if (!st.ok()) return Error(st, req);
-    sink->Finish();
-    ResultPtr r;
-    if (!sink->Pop(&r)) {
-      return Error(Status(StatusCode::kAborted, "the frame set was dropped (drop-oldest session)"), req);
-    }
-    if (r->has_error() && r->error().code() != 0) {
-      return Error(Status(static_cast<StatusCode>(r->error().code()),
-                          "frame " + std::to_string(r->frame()) + ": " + r->error().message()),
-                   req);
-    }
-    return Json(*r, req);
-  }
-  if (!get) return not_allowed();
-  if (s.size() == 4 && what == "tracks") {
-    pb::ListTracksRequest r;
-    r.set_session_id(*id);
-    auto x = sessions->Tracks(r);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  if (s.size() == 6 && what == "tracks" && s[5] == "poses") {
-    pb::GetPosesRequest r;
-    r.set_session_id(*id);
-    StatusOr<int64_t> track = ParseInt("track", s[4]);
-    StatusOr<int64_t> from = QueryInt(t, "from_us", 0), to = QueryInt(t, "to_us", 0),
-                      size = QueryInt(t, "page_size", 0);
-    for (const Status& e : {track.status(), from.status(), to.status(), size.status()}) {
-      if (!e.ok()) return Error(e, req);
-    }
-    r.set_track(static_cast<int32_t>(*track));
-    r.set_from_us(*from);
-    r.set_to_us(*to);
-    r.set_page_size(static_cast<int32_t>(*size));
-    if (auto p = t.query.find("page_token"); p != t.query.end()) r.set_page_token(p->second);
-    auto x = sessions->Poses(r);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  if (s.size() == 4 && what == "presence") {
-    pb::GetPresenceRequest r;
-    r.set_session_id(*id);
-    StatusOr<int64_t> track = QueryInt(t, "track", 0), gap = QueryInt(t, "max_gap_frames", 0);
-    if (!track.ok()) return Error(track.status(), req);
-    if (!gap.ok()) return Error(gap.status(), req);
-    r.set_track(static_cast<int32_t>(*track));
-    r.set_max_gap_frames(static_cast<int32_t>(*gap));
-    auto x = sessions->Presence(r);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  if (s.size() == 4 && what == "events") {
-    pb::ListEventsRequest r;
-    r.set_session_id(*id);
-    StatusOr<int64_t> from = QueryInt(t, "from_us", 0), to = QueryInt(t, "to_us", 0);
-    if (!from.ok()) return Error(from.status(), req);
-    if (!to.ok()) return Error(to.status(), req);
-    r.set_from_us(*from);
-    r.set_to_us(*to);
-    auto x = sessions->Events(r);
-    return x.ok() ? Json(*x, req) : Error(x.status(), req);
-  }
-  if (s.size() == 4 && what == "export") {
-    const auto f = t.query.find("format");
-    const std::string name = f == t.query.end() ? "" : f->second;
-    static const std::map<std::string, ExportFormat> kFormats = {
-        {"csv", ExportFormat::kCsv}, {"jsonl", ExportFormat::kJsonLines},
-        {"trc", ExportFormat::kTrc}, {"bvh", ExportFormat::kBvh}};
-    auto format = kFormats.find(name);
-    if (format == kFormats.end()) {
-      return Error(InvalidArgumentError("format: " + Printable(name) + " (expected csv, jsonl, trc or bvh)"), req);
-    }
-    StatusOr<int64_t> track = QueryInt(t, "track", 0);
-    if (!track.ok()) return Error(track.status(), req);
-    StatusOr<ExportInfo> info = DescribeExport(*id, static_cast<int>(*track), format->second);
-    if (!info.ok()) return Error(info.status(), req);
-    std::string body;
-    Status st = WriteExport(*sessions->store(), *id, static_cast<int>(*track), format->second,
-                            [&](const std::string& chunk) {
-                              body += chunk;
-                              return body.size() <= options.max_body_bytes * 4;
-                            });
-    if (!st.ok()) return Error(st, req);
-    Response res = Make(200, std::move(body), info->content_type, req);
-    res.set(http::field::content_disposition, "attachment; filename=\"" + info->filename + "\"");
-    return res;
-  }
-  return Error(NotFoundError("no API at " + Printable(t.path)), req);
 }
 
 std::string HttpServer::Respond(std::string_view request) {
@@ -819,8 +515,8 @@ std::string HttpServer::Respond(std::string_view request) {
   parser.put(net::buffer(request.data(), request.size()), ec);
   if (!ec && !parser.is_done()) parser.put_eof(ec);
   if (ec || !parser.is_done()) return "";
-  const Request req = parser.release();
-  Response res = impl_->Handle(req);
+  const HttpRequest req = parser.release();
+  HttpResponse res = impl_->Handle(req);
   std::ostringstream out;
   out << res;
   return out.str();
@@ -830,10 +526,31 @@ HttpServer::HttpServer(std::shared_ptr<Impl> impl) : impl_(std::move(impl)) {}
 HttpServer::~HttpServer() { Shutdown(); }
 int HttpServer::port() const { return impl_->port; }
 
+Status HttpOptions::Check() const {
+  if (address.empty()) return InvalidArgumentError("http: no address");
+  if (max_body_bytes < 1024) return InvalidArgumentError("http: max_body_bytes is " + std::to_string(max_body_bytes) + " (at least 1024)");
+  if (max_header_bytes < 1024) {
+    return InvalidArgumentError("http: max_header_bytes is " + std::to_string(max_header_bytes) + " (at least 1024)");
+  }
+  if (max_connections < 1) {
+    return InvalidArgumentError("--http-connections is " + std::to_string(max_connections) + " (at least 1)");
+  }
+  if (header_timeout_ms < 1) {
+    return InvalidArgumentError("--http-header-timeout-ms is " + std::to_string(header_timeout_ms) + " (at least 1)");
+  }
+  if (body_timeout_ms < 1) return InvalidArgumentError("http: body_timeout_ms is " + std::to_string(body_timeout_ms) + " (at least 1)");
+  if (workers < 1 || workers > 1024) return InvalidArgumentError("http: workers is " + std::to_string(workers) + " (1 to 1024)");
+  if (tls_cert_file.empty() != tls_key_file.empty()) return InvalidArgumentError("http: TLS needs both a certificate and a key");
+  if (!tls_client_ca_file.empty() && tls_cert_file.empty()) return InvalidArgumentError("http: a client CA needs TLS");
+  return OkStatus();
+}
+
 StatusOr<std::unique_ptr<HttpServer>> HttpServer::Start(const HttpOptions& o, SessionManager* sessions) {
+  VOXCAP_RETURN_IF_ERROR(o.Check());
   auto impl = std::make_shared<Impl>();
   impl->options = o;
   impl->sessions = sessions;
+  impl->api = std::make_unique<HttpApi>(sessions, o.max_body_bytes);
   impl->workers = std::make_unique<net::thread_pool>(std::max(1, o.workers));
   if (!o.web_root.empty()) {
     std::error_code ec;

@@ -37,6 +37,8 @@ struct HttpOptions {
   // signed (mutual TLS).
   std::string tls_cert_file, tls_key_file, tls_client_ca_file;
   int workers = 4;
+  // INVALID_ARGUMENT naming the first field out of range.
+  Status Check() const;
 };
 
 // The file a static request names: `segments` (percent-decoded path parts)
@@ -46,8 +48,6 @@ struct HttpOptions {
 StatusOr<std::filesystem::path> ResolveStaticPath(const std::filesystem::path& root,
                                                   const std::vector<std::string>& segments);
 
-// HTTP status for a status code (INVALID_ARGUMENT -> 400, NOT_FOUND -> 404, ...).
-int HttpStatusFor(StatusCode code);
 
 class HttpServer {
  public:

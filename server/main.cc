@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "server/log.h"
 #include "server/server.h"
 
 int main(int argc, char** argv) {
@@ -63,7 +64,13 @@ int main(int argc, char** argv) {
   std::string memory_budget;
   app.add_option("--memory-budget", memory_budget,
                  "memory the whole server may use, e.g. 8G (default: 75% of the machine's)");
+  std::string log_level = "info";
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (voxcap::Status s = voxcap::InitLog(log_level); !s.ok()) {
+    std::cerr << "voxcap-server: --log-level: " << s.message() << "\n";
+    return 1;
+  }
   if (!memory_budget.empty()) {
     auto bytes = voxcap::ParseBytes(memory_budget);
     if (!bytes.ok()) {
@@ -86,23 +93,29 @@ int main(int argc, char** argv) {
 
   auto server = voxcap::VoxcapServer::Start(o);
   if (!server.ok()) {
+    voxcap::LogFailure("start_failed", server.status());
     std::cerr << "voxcap-server: " << server.status().ToString() << "\n";
     return 1;
   }
+  // The listening lines and then `ready` (the last start-up line): scripts
+  // and tests wait for "database" and read the ports from "gRPC on host:port".
   const std::string host = o.grpc_address.substr(0, o.grpc_address.rfind(':'));
-  std::cout << "voxcap-server: gRPC on " << host << ":" << (*server)->grpc_port() << std::endl;
+  voxcap::LogInfo("gRPC on " + host + ":" + std::to_string((*server)->grpc_port()),
+                  {{"tls", o.tls_cert.empty() ? "off" : "on"}});
   if (!o.http_address.empty() && (*server)->http_port() > 0) {
     const std::string hh = o.http_address.substr(0, o.http_address.rfind(':'));
-    std::cout << "voxcap-server: HTTP on " << hh << ":" << (*server)->http_port() << std::endl;
+    voxcap::LogInfo("HTTP on " + hh + ":" + std::to_string((*server)->http_port()),
+                    {{"web_root", o.web_root.empty() ? "none" : o.web_root}});
   }
-  std::cout << "voxcap-server: memory budget " << voxcap::FormatBytes((*server)->budget().total()) << " ("
-            << voxcap::FormatBytes((*server)->budget().used()) << " for the server itself)" << std::endl;
-  std::cout << "voxcap-server: database " << o.db_path << (o.token.empty() ? "" : ", token required")
-            << std::endl;
+  voxcap::LogInfo("ready", {{"database", o.db_path},
+                            {"token", o.token.empty() ? "none" : "required"},
+                            {"memory_budget", voxcap::FormatBytes((*server)->budget().total())},
+                            {"memory_used", voxcap::FormatBytes((*server)->budget().used())},
+                            {"codebook", o.codebook_path.empty() ? "none" : o.codebook_path}});
   int sig = 0;
   sigwait(&signals, &sig);
-  std::cout << "voxcap-server: signal " << sig << ", draining sessions" << std::endl;
+  voxcap::LogInfo("shutdown", {{"signal", std::to_string(sig)}, {"action", "draining sessions"}});
   (*server)->Shutdown();
-  std::cout << "voxcap-server: stopped" << std::endl;
+  voxcap::LogInfo("stopped");
   return 0;
 }

@@ -7,7 +7,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "pipeline/util/text.h"
+#include "core/text.h"
 
 namespace voxcap {
 

@@ -13,7 +13,7 @@
 #include <mutex>
 #include <string>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

@@ -16,6 +16,7 @@
 #include <mutex>
 #include <thread>
 
+#include "core/text.h"
 #include "server/grpc_service.h"
 #include "server/http_server.h"
 
@@ -93,26 +94,54 @@ struct VoxcapServer::Impl {
 VoxcapServer::VoxcapServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 VoxcapServer::~VoxcapServer() { Shutdown(); }
 
-StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions& o) {
-  if (!o.token.empty()) {
+Status ServerOptions::Check() const {
+  auto at_least = [](const char* flag, int64_t v, int64_t lo) {
+    return v >= lo ? OkStatus()
+                   : InvalidArgumentError(std::string(flag) + " is " + std::to_string(v) + " (at least " +
+                                          std::to_string(lo) + ")");
+  };
+  if (grpc_address.empty() || grpc_address.rfind(':') == std::string::npos) {
+    return InvalidArgumentError("--grpc \"" + Printable(grpc_address) + "\" is not host:port");
+  }
+  if (!http_address.empty() && http_address.rfind(':') == std::string::npos) {
+    return InvalidArgumentError("--http \"" + Printable(http_address) + "\" is not host:port");
+  }
+  if (db_path.empty()) return InvalidArgumentError("--db: no database file");
+  VOXCAP_RETURN_IF_ERROR(at_least("--max-message-bytes", max_message_bytes, 1024));
+  VOXCAP_RETURN_IF_ERROR(at_least("grpc_shutdown_grace_ms", grpc_shutdown_grace_ms, 0));
+  VOXCAP_RETURN_IF_ERROR(at_least("--grpc-window-bytes", grpc_stream_window_bytes, 0));
+  VOXCAP_RETURN_IF_ERROR(at_least("--grpc-threads", grpc_max_threads, 2));
+  VOXCAP_RETURN_IF_ERROR(at_least("grpc_max_streams_per_connection", grpc_max_streams_per_connection, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("--http-connections", http_max_connections, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("--http-header-timeout-ms", http_header_timeout_ms, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("--memory-budget", memory_budget, 0));
+  VOXCAP_RETURN_IF_ERROR(limits.Check());
+  VOXCAP_RETURN_IF_ERROR(streams.Check());
+  VOXCAP_RETURN_IF_ERROR(storage.Check());
+  if (streams.max_streams >= grpc_max_threads) {
+    return InvalidArgumentError("--max-streams (" + std::to_string(streams.max_streams) +
+                                ") must be below --grpc-threads (" + std::to_string(grpc_max_threads) +
+                                "): unary calls and health checks need threads too");
+  }
+  if (!token.empty()) {
     // The token travels in a header, a URL and a cookie: only characters
     // that are safe in all three (the cookie is then never built from
     // anything a client sent).
     static const std::string kSafe =
         "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~+/=";
-    if (o.token.size() > 512 || o.token.find_first_not_of(kSafe) != std::string::npos) {
+    if (token.size() > 512 || token.find_first_not_of(kSafe) != std::string::npos) {
       return InvalidArgumentError("token: use up to 512 characters of A-Z a-z 0-9 - . _ ~ + / =");
     }
   }
-  const bool tls = !o.tls_cert.empty() || !o.tls_key.empty();
-  if (tls && (o.tls_cert.empty() || o.tls_key.empty())) {
+  const bool tls = !tls_cert.empty() || !tls_key.empty();
+  if (tls && (tls_cert.empty() || tls_key.empty())) {
     return InvalidArgumentError("TLS needs both --tls-cert and --tls-key");
   }
-  if (!o.tls_client_ca.empty() && !tls) return InvalidArgumentError("--tls-client-ca needs --tls-cert and --tls-key");
-  if (!o.allow_insecure_remote) {
-    for (const std::string& a : {o.grpc_address, o.http_address}) {
+  if (!tls_client_ca.empty() && !tls) return InvalidArgumentError("--tls-client-ca needs --tls-cert and --tls-key");
+  if (!allow_insecure_remote) {
+    for (const std::string& a : {grpc_address, http_address}) {
       if (a.empty() || IsLoopbackAddress(a)) continue;
-      if (o.token.empty()) {
+      if (token.empty()) {
         return FailedPreconditionError(
             "refusing to listen on " + a + " without an API token: set --token (or VOXCAP_TOKEN), "
             "or pass --allow-insecure-remote");
@@ -123,6 +152,12 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
       }
     }
   }
+  return OkStatus();
+}
+
+StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions& o) {
+  VOXCAP_RETURN_IF_ERROR(o.Check());
+  const bool tls = !o.tls_cert.empty() || !o.tls_key.empty();
   std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
   if (tls) {
     grpc::SslServerCredentialsOptions so(o.tls_client_ca.empty()
@@ -160,11 +195,6 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   }
   impl->sessions = std::make_unique<SessionManager>(impl->store.get(), impl->codebook, o.limits,
                                                     &impl->metrics, impl->budget.get());
-  if (o.streams.max_streams >= o.grpc_max_threads) {
-    return InvalidArgumentError("--max-streams (" + std::to_string(o.streams.max_streams) +
-                                ") must be below --grpc-threads (" + std::to_string(o.grpc_max_threads) +
-                                "): unary calls and health checks need threads too");
-  }
   impl->service = std::make_unique<CaptureService>(impl->sessions.get(), o.token, o.streams);
 
   grpc::EnableDefaultHealthCheckService(true);

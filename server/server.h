@@ -48,6 +48,10 @@ struct ServerOptions {
   // part of every frame's latency: 5 ms here (the store's own default, 100 ms,
   // suits bulk loads). Under load batches still fill up to batch_frames.
   SqliteOptions storage = {.batch_frames = 30, .batch_ms = 5, .queue_limit = 1024};
+  // Every field against its range and the others (TLS files in pairs, a
+  // token of safe characters, a token and TLS beyond loopback, streams below
+  // threads); INVALID_ARGUMENT or FAILED_PRECONDITION naming the flag.
+  Status Check() const;
 };
 
 // True for 127.0.0.0/8, ::1 and "localhost" (host part of host:port).

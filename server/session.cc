@@ -6,7 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include "pipeline/codec/codec.h"
-#include "pipeline/util/bytes.h"
+#include "core/bytes.h"
 #include "server/convert.h"
 
 namespace voxcap {
@@ -43,6 +43,23 @@ Status DecodeCheckpoint(const std::string& bytes, std::string* label, std::strin
 }
 
 }  // namespace
+
+Status SessionLimits::Check() const {
+  auto at_least = [](const char* name, int64_t v, int64_t lo) {
+    return v >= lo ? OkStatus()
+                   : InvalidArgumentError(std::string("session limits: ") + name + " is " + std::to_string(v) +
+                                          " (at least " + std::to_string(lo) + ")");
+  };
+  VOXCAP_RETURN_IF_ERROR(at_least("max_views", max_views, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("default_queue_depth", default_queue_depth, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_queue_depth", max_queue_depth, default_queue_depth));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_subscribers", max_subscribers, 0));
+  VOXCAP_RETURN_IF_ERROR(at_least("subscriber_buffer", subscriber_buffer, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_background_frames", max_background_frames, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_volume_voxels", max_volume_voxels, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("checkpoint_frames", checkpoint_frames, 1));
+  return at_least("max_stored_background_bytes", max_stored_background_bytes, 0);
+}
 
 std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t cap) {
   int64_t total = 0;
@@ -361,27 +378,10 @@ void LiveSession::Stage1(Job& j) {
     return;
   }
   // Headers first: a wrong size is refused before anything is decoded.
-  std::vector<ViewPayload> payloads(nc);
-  for (int c = 0; c < nc; ++c) {
-    const std::string where = "view " + std::to_string(c) + " (" + cams[c].name + ")";
-    StatusOr<ViewPayload> p = ImagePayload(fs.views(c));
-    if (!p.ok()) {
-      j.status = p.status().WithPrefix(where);
-      return;
-    }
-    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
-    if (!info.ok()) {
-      j.status = info.status().WithPrefix(where);
-      return;
-    }
-    if (info->width != cams[c].width || info->height != cams[c].height) {
-      j.status = InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
-                                      std::to_string(info->height) + ", the camera is " +
-                                      std::to_string(cams[c].width) + "x" +
-                                      std::to_string(cams[c].height));
-      return;
-    }
-    payloads[c] = *p;
+  StatusOr<std::vector<ViewPayload>> payloads = ProbeViews(fs, cams, "");
+  if (!payloads.ok()) {
+    j.status = payloads.status();
+    return;
   }
   if (!pipeline_->has_background()) {
     j.status = FailedPreconditionError(
@@ -389,21 +389,13 @@ void LiveSession::Stage1(Job& j) {
         "(UploadBackground), or send masks");
     return;
   }
-  std::vector<cv::Mat> images(nc);
-  std::vector<Status> st(nc);
+  std::vector<cv::Mat> images;
   const auto t0 = Clock::now();
-  tbb::parallel_for(0, nc, [&](int c) {
-    StatusOr<cv::Mat> m = DecodeImage(payloads[c].encoding, payloads[c].data, payloads[c].size,
-                                      payloads[c].raw_width, payloads[c].raw_height);
-    if (m.ok()) images[c] = std::move(*m);
-    else st[c] = m.status().WithPrefix("view " + std::to_string(c) + " (" + cams[c].name + ")");
-  });
+  Status decoded = DecodeViews(*payloads, cams, "", &images);
   j.decode_ms = Ms(t0, Clock::now());
-  for (const Status& s : st) {
-    if (!s.ok()) {
-      j.status = s;
-      return;
-    }
+  if (!decoded.ok()) {
+    j.status = decoded;
+    return;
   }
   j.input.clear_views();
   last_frame_ = fs.frame();
@@ -453,6 +445,16 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
   t->set_decode_ms(j.decode_ms);
   t->set_segment_ms(j.segment_ms);
   t->set_total_ms(Ms(j.received, now));
+  // The store keeps the pipeline's output (a failed frame: its timings and error).
+  FrameRecord record;
+  if (j.status.ok()) {
+    record = ToRecord(id_, j.out);
+  } else {
+    record.session = id_;
+    record.frame = r->frame();
+    record.timestamp_us = r->timestamp_us();
+  }
+  record.timings_json = TimingsJson(*t, r->has_error() ? &r->error() : nullptr);
   j.out = FrameOutput();  // the hull and labels are not needed any more
 
   std::vector<std::shared_ptr<Subscription>> subs;
@@ -482,7 +484,6 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
   ResultPtr result = r;
   for (const auto& s : subs) s->Push(result);  // live: before the commit
 
-  FrameRecord record = ToRecord(id_, *r);
   const bool checkpoint = j.checkpoint && j.status.ok();
   if (checkpoint) record.checkpoint = EncodeCheckpoint(j.label_state, j.pose_state);
   if (j.status.ok()) {
@@ -542,20 +543,7 @@ Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
                                 std::to_string(nc) + " cameras");
   }
   // Headers first, so a wrong size is refused before anything is decoded or charged.
-  std::vector<ViewPayload> payloads(nc);
-  for (int c = 0; c < nc; ++c) {
-    const std::string where = set + ", view " + std::to_string(c) + " (" + cams[c].name + ")";
-    StatusOr<ViewPayload> p = ImagePayload(fs.views(c));
-    if (!p.ok()) return p.status().WithPrefix(where);
-    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
-    if (!info.ok()) return info.status().WithPrefix(where);
-    if (info->width != cams[c].width || info->height != cams[c].height) {
-      return InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
-                                  std::to_string(info->height) + ", the camera is " +
-                                  std::to_string(cams[c].width) + "x" + std::to_string(cams[c].height));
-    }
-    payloads[c] = *p;
-  }
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<ViewPayload> payloads, ProbeViews(fs, cams, set + ", "));
   // Kept as sent (without the session id) to be stored with the model.
   pb::FrameSet kept = fs;
   kept.clear_session_id();
@@ -567,19 +555,11 @@ Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
                            set + " of session " + std::to_string(s.id_)));
     leases_.push_back(std::move(l));
   }
-  std::vector<cv::Mat> images(nc);
-  std::vector<Status> st(nc);
-  tbb::parallel_for(0, nc, [&](int c) {
-    StatusOr<cv::Mat> m = DecodeImage(payloads[c].encoding, payloads[c].data, payloads[c].size,
-                                      payloads[c].raw_width, payloads[c].raw_height);
-    if (m.ok()) images[c] = std::move(*m);
-    else st[c] = m.status().WithPrefix(set + ", view " + std::to_string(c) + " (" + cams[c].name + ")");
-  });
-  for (const Status& e : st) {
-    if (!e.ok()) {
-      if (!leases_.empty()) leases_.pop_back();
-      return e;
-    }
+  std::vector<cv::Mat> images;
+  Status decoded = DecodeViews(payloads, cams, set + ", ", &images);
+  if (!decoded.ok()) {
+    if (!leases_.empty()) leases_.pop_back();
+    return decoded;
   }
   for (int c = 0; c < nc; ++c) per_view_[c].push_back(std::move(images[c]));
   encoded_.push_back(std::move(encoded));

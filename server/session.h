@@ -1,4 +1,4 @@
-// One live capture session: its pipeline run as DESIGN.md's three
+// One live capture session: its pipeline run as docs/architecture.md's three
 // overlapping stages, its bounded input queue, and the fan-out of every
 // result to the stream that sent the frame set (once the result is stored),
 // to live subscribers and to the store.
@@ -53,6 +53,8 @@ struct SessionLimits {
   // The empty-room frame sets stored for a resume take at most this much of
   // the database per session; a larger upload keeps evenly spaced ones.
   int64_t max_stored_background_bytes = int64_t{256} << 20;
+  // INVALID_ARGUMENT naming the first field out of range.
+  Status Check() const;
 };
 
 // Evenly spaced items of `all` whose sizes add up to at most `cap` (the

@@ -5,9 +5,10 @@
 #include <charconv>
 #include <climits>
 
-#include "pipeline/pose/joints.h"
-#include "pipeline/util/text.h"
+#include "core/joints.h"
+#include "core/text.h"
 #include "server/convert.h"
+#include "server/log.h"
 
 namespace voxcap {
 
@@ -38,6 +39,11 @@ SessionManager::SessionManager(Store* store, std::shared_ptr<const Codebook> cod
 
 SessionManager::~SessionManager() { Shutdown(); }
 
+Status ServerLimits::Check() const {
+  if (max_sessions < 1) return InvalidArgumentError("max_sessions is " + std::to_string(max_sessions) + " (at least 1)");
+  return session.Check();
+}
+
 StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& request) {
   if (!request.name().empty()) {
     if (std::string bad = CheckName(request.name(), kMaxSessionNameBytes); !bad.empty()) {
@@ -67,6 +73,13 @@ StatusOr<pb::Session> SessionManager::Create(const pb::CreateSessionRequest& req
     live_[id] = live;
   }
   metrics_->sessions_created.fetch_add(1, std::memory_order_relaxed);
+  const Volume& v = *rig.volume;
+  LogInfo("session_open", {{"id", std::to_string(id)},
+                           {"name", request.name()},
+                           {"cameras", std::to_string(rig.cameras.size())},
+                           {"volume", std::to_string(v.dims[0]) + "x" + std::to_string(v.dims[1]) + "x" +
+                                          std::to_string(v.dims[2])},
+                           {"voxel_m", std::to_string(v.voxel_size)}});
   return Get(id);
 }
 
@@ -139,6 +152,9 @@ StatusOr<pb::Session> SessionManager::Resume(int64_t id) {
     live_[id] = live;
   }
   metrics_->sessions_resumed.fetch_add(1, std::memory_order_relaxed);
+  LogInfo("session_resume", {{"id", std::to_string(id)},
+                             {"last_frame", std::to_string(last_frame)},
+                             {"checkpoint", checkpoint.ok() ? std::to_string(checkpoint->frame) : "none"}});
   return Get(id);
 }
 
@@ -159,7 +175,10 @@ StatusOr<pb::Session> SessionManager::Describe(const SessionRecord& record) {
     }
     FromVolume(*rig->volume, s.mutable_volume());
   }
-  for (int j = 0; j < kNumJoints; ++j) s.add_joint_names(std::string(JointName(j)));
+  for (int j = 0; j < kNumJoints; ++j) {
+    s.add_joint_names(std::string(JointName(j)));
+    s.add_joint_parents(JointParent(j));
+  }
   std::shared_ptr<LiveSession> live;
   {
     std::lock_guard<std::mutex> l(mu_);
@@ -227,7 +246,13 @@ StatusOr<pb::Session> SessionManager::Close(int64_t id) {
     VOXCAP_ASSIGN_OR_RETURN(SessionRecord rec, store_->GetSession(id));
     if (!rec.closed) VOXCAP_RETURN_IF_ERROR(store_->CloseSession(id));
   }
-  return Get(id);
+  StatusOr<pb::Session> closed = Get(id);
+  if (closed.ok()) {
+    LogInfo("session_close", {{"id", std::to_string(id)},
+                              {"frames_stored", std::to_string(closed->frames_stored())},
+                              {"frames_failed", std::to_string(closed->frames_failed())}});
+  }
+  return closed;
 }
 
 void SessionManager::Shutdown() {
@@ -237,8 +262,12 @@ void SessionManager::Shutdown() {
     shut_down_ = true;
     live.swap(live_);
   }
-  for (auto& [id, s] : live) static_cast<void>(s->Close(false));
-  static_cast<void>(store_->Flush());
+  for (auto& [id, s] : live) {
+    Status st = s->Close(false);
+    if (st.ok()) LogInfo("session_interrupted", {{"id", std::to_string(id)}, {"resumable", "yes"}});
+    else LogFailure("session_interrupted", st, {{"id", std::to_string(id)}});
+  }
+  if (Status st = store_->Flush(); !st.ok()) LogFailure("store_flush", st);
 }
 
 StatusOr<pb::ListTracksResponse> SessionManager::Tracks(const pb::ListTracksRequest& r) {

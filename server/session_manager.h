@@ -22,6 +22,7 @@ constexpr size_t kMaxSessionNameBytes = 256;
 struct ServerLimits {
   SessionLimits session;
   int max_sessions = 16;  // open sessions at once
+  Status Check() const;
 };
 
 class SessionManager {

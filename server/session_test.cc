@@ -2,7 +2,14 @@
 // against the real server binary in tests/).
 #include "server/session.h"
 
+#include <atomic>
+#include <thread>
+
 #include <gtest/gtest.h>
+
+#include "server/grpc_service.h"
+#include "server/http_server.h"
+#include "server/server.h"
 
 namespace voxcap {
 namespace {
@@ -29,6 +36,139 @@ TEST(KeepWithin, KeepsEverythingThatFitsAndEvenlySpacedSetsOtherwise) {
   const std::vector<std::string> one = KeepWithin(all, 10);
   ASSERT_EQ(one.size(), 1u);
   EXPECT_EQ(one[0], all[0]);
+}
+
+ResultPtr Result(int64_t frame) {
+  auto r = std::make_shared<pb::FrameResult>();
+  r->set_frame(frame);
+  return r;
+}
+
+TEST(ResultQueue, DeliversInOrderAndEndsWhenNothingIsOwed) {
+  ResultQueue q;
+  for (int f = 0; f < 3; ++f) q.Expect();
+  EXPECT_EQ(q.owed(), 3);
+  std::thread producer([&] {
+    for (int f = 0; f < 3; ++f) q.Push(Result(f));
+  });
+  q.Finish();
+  std::vector<int64_t> got;
+  ResultPtr r;
+  while (q.Pop(&r)) got.push_back(r->frame());
+  producer.join();
+  EXPECT_EQ(got, (std::vector<int64_t>{0, 1, 2}));
+  EXPECT_EQ(q.owed(), 0);
+}
+
+TEST(ResultQueue, ForgetAndCancelRelease) {
+  ResultQueue q;
+  q.Expect();
+  q.Expect();
+  q.Forget();  // one was dropped by the session: no result will come
+  q.Push(Result(9));
+  q.Finish();
+  ResultPtr r;
+  ASSERT_TRUE(q.Pop(&r));
+  EXPECT_EQ(r->frame(), 9);
+  EXPECT_FALSE(q.Pop(&r));
+  // A cancelled queue wakes a waiting reader, and drops what comes later.
+  ResultQueue c;
+  c.Expect();
+  std::thread reader([&] {
+    ResultPtr x;
+    EXPECT_FALSE(c.Pop(&x));
+  });
+  c.Cancel();
+  reader.join();
+  c.Push(Result(1));
+  ResultPtr x;
+  EXPECT_FALSE(c.Pop(&x));
+}
+
+TEST(Subscription, KeepsTheNewestAndCountsWhatItSkipped) {
+  Subscription s(3);
+  std::atomic<int> notified{0};
+  s.SetNotify([&] { notified.fetch_add(1); });
+  for (int f = 0; f < 5; ++f) s.Push(Result(f));
+  EXPECT_EQ(notified.load(), 5);
+  ResultPtr r;
+  int64_t skipped = -1;
+  ASSERT_TRUE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));
+  EXPECT_EQ(r->frame(), 2);  // 0 and 1 went when the buffer was full
+  EXPECT_EQ(skipped, 2);
+  ASSERT_TRUE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));
+  EXPECT_EQ(r->frame(), 3);
+  EXPECT_EQ(skipped, 2);  // the running total
+  ASSERT_TRUE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));
+  EXPECT_FALSE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));  // empty: a timeout
+  EXPECT_FALSE(s.closed());
+  s.Close();
+  EXPECT_TRUE(s.closed());
+  EXPECT_EQ(notified.load(), 6);
+  EXPECT_FALSE(s.Pop(&r, &skipped, std::chrono::milliseconds(1000)));  // closed: at once
+}
+
+TEST(TokenMatches, ExactBytesOnly) {
+  EXPECT_TRUE(TokenMatches("s3cret", "s3cret"));
+  EXPECT_FALSE(TokenMatches("s3cre", "s3cret"));
+  EXPECT_FALSE(TokenMatches("s3cretX", "s3cret"));
+  EXPECT_FALSE(TokenMatches("S3cret", "s3cret"));
+  EXPECT_FALSE(TokenMatches("", "s3cret"));
+  EXPECT_FALSE(TokenMatches(std::string("s3cret\0", 7), "s3cret"));
+}
+
+TEST(OptionChecks, DefaultsPassAndEachBadFieldIsNamed) {
+  EXPECT_TRUE(ServerOptions{}.Check().ok());
+  EXPECT_TRUE(HttpOptions{}.Check().ok());
+  EXPECT_TRUE(SessionLimits{}.Check().ok());
+  EXPECT_TRUE(StreamLimits{}.Check().ok());
+  auto fails = [](const Status& s, const std::string& names) {
+    EXPECT_FALSE(s.ok()) << names;
+    EXPECT_NE(s.message().find(names), std::string::npos) << s.message();
+  };
+  ServerOptions o;
+  o.grpc_max_threads = 0;
+  fails(o.Check(), "--grpc-threads");
+  o = {};
+  o.streams.max_streams = o.grpc_max_threads;
+  fails(o.Check(), "--max-streams");
+  o = {};
+  o.limits.session.checkpoint_frames = 0;
+  fails(o.Check(), "checkpoint_frames");
+  o = {};
+  o.limits.max_sessions = 0;
+  fails(o.Check(), "max_sessions");
+  o = {};
+  o.tls_cert = "cert.pem";
+  fails(o.Check(), "--tls-key");
+  o = {};
+  o.grpc_address = "0.0.0.0:50051";
+  fails(o.Check(), "without an API token");
+  o.token = "t";
+  fails(o.Check(), "clear text");
+  o.allow_insecure_remote = true;
+  EXPECT_TRUE(o.Check().ok());
+  o = {};
+  o.token = "a\r\nb";
+  fails(o.Check(), "token");
+  o = {};
+  o.grpc_address = "nocolon";
+  fails(o.Check(), "--grpc");
+  o = {};
+  o.storage.batch_frames = 0;
+  fails(o.Check(), "batch_frames");
+  SessionLimits l;
+  l.max_queue_depth = l.default_queue_depth - 1;
+  fails(l.Check(), "max_queue_depth");
+  HttpOptions h;
+  h.workers = 0;
+  fails(h.Check(), "workers");
+  h = {};
+  h.tls_key_file = "key.pem";
+  fails(h.Check(), "certificate and a key");
+  StreamLimits st;
+  st.idle_timeout_ms = 0;
+  fails(st.Check(), "--stream-idle-ms");
 }
 
 }  // namespace

@@ -12,7 +12,7 @@
 
 #include <Eigen/Core>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 #include "sim/mocap.h"
 
 namespace voxcap {

@@ -11,7 +11,7 @@
 
 #include <Eigen/Core>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

@@ -3,7 +3,7 @@
 // to the canonical frame (facing +x, scaled to the reference height), drops
 // near-duplicates, renders each kept pose into voxels with the studio's body
 // model at the session's voxel size, and records the clip order as sparse
-// binary transitions (papers/000 eq. 2-3).
+// binary transitions (Shimosaka et al. eq. 2-3).
 //
 //   CodebookBuildOptions o;
 //   o.clips = {"data/mocap/cmu/131_01.bvh"};

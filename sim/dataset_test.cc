@@ -1,4 +1,5 @@
-#include "sim/dataset.h"
+#include "io/dataset.h"
+#include "sim/studio_dataset.h"
 
 #include <filesystem>
 #include <fstream>

@@ -1,5 +1,7 @@
 #include "sim/mocap.h"
 
+#include "core/stats.h"
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -53,13 +55,6 @@ std::string Expand(const std::string& pattern, bool left) {
 int RightOf(int left_point) {
   if (left_point == kLToe) return kRToe;
   return JointMirror(left_point);
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
 }
 
 }  // namespace

@@ -13,8 +13,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "pipeline/pose/joints.h"
-#include "pipeline/util/status.h"
+#include "core/joints.h"
+#include "core/status.h"
 #include "sim/bvh.h"
 
 namespace voxcap {

@@ -8,7 +8,7 @@
 
 #include <yaml-cpp/yaml.h>
 
-#include "pipeline/util/text.h"
+#include "core/text.h"
 
 #ifndef VOXCAP_SOURCE_DIR
 #define VOXCAP_SOURCE_DIR "."

@@ -12,7 +12,7 @@
 #include <Eigen/Core>
 
 #include "pipeline/geometry/rig.h"
-#include "pipeline/util/status.h"
+#include "core/status.h"
 #include "sim/body.h"
 #include "sim/mocap.h"
 

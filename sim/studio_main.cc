@@ -6,7 +6,8 @@
 #include <CLI/CLI.hpp>
 #include <tbb/global_control.h>
 
-#include "sim/dataset.h"
+#include "io/dataset.h"
+#include "sim/studio_dataset.h"
 #include "sim/progress.h"
 #include "sim/scene.h"
 #include "sim/studio.h"

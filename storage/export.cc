@@ -8,9 +8,19 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
-#include "pipeline/pose/joints.h"
+#include "core/joints.h"
+#include "core/text.h"
 
 namespace voxcap {
+
+StatusOr<ExportFormat> ParseExportFormat(std::string_view name) {
+  if (name == "csv") return ExportFormat::kCsv;
+  if (name == "jsonl") return ExportFormat::kJsonLines;
+  if (name == "trc") return ExportFormat::kTrc;
+  if (name == "bvh") return ExportFormat::kBvh;
+  return InvalidArgumentError("format: " + (name.empty() ? std::string("not set") : Printable(name)) +
+                              " (expected csv, jsonl, trc or bvh)");
+}
 
 namespace {
 

@@ -10,12 +10,18 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <string_view>
 
 #include "storage/store.h"
 
 namespace voxcap {
 
 enum class ExportFormat { kCsv, kJsonLines, kTrc, kBvh };
+
+// The format's name as users write it ("csv", "jsonl", "trc", "bvh"; the
+// API's enum names are EXPORT_ + the name in capitals). INVALID_ARGUMENT
+// naming the choices for anything else.
+StatusOr<ExportFormat> ParseExportFormat(std::string_view name);
 
 struct ExportInfo {
   std::string content_type;

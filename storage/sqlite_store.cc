@@ -150,6 +150,26 @@ class Stmt {
   sqlite3_stmt* s_ = nullptr;
 };
 
+// Checked binds (a statement's parameters are bound one at a time and every
+// result is looked at: SQLITE_RANGE from a wrong index, SQLITE_TOOBIG from a
+// blob over the limit). Text and blobs carry their length, so a NUL inside
+// a string is stored, not cut. Blobs are bound SQLITE_STATIC: the caller
+// keeps them alive until the statement is stepped.
+Status BindResult(sqlite3_stmt* s, int i, int rc) {
+  if (rc == SQLITE_OK) return OkStatus();
+  return FromSqlite(rc, "bind parameter " + std::to_string(i) + " of \"" +
+                            std::string(sqlite3_sql(s) ? sqlite3_sql(s) : "") + "\": " + sqlite3_errstr(rc));
+}
+Status BindInt(sqlite3_stmt* s, int i, int v) { return BindResult(s, i, sqlite3_bind_int(s, i, v)); }
+Status BindInt64(sqlite3_stmt* s, int i, int64_t v) { return BindResult(s, i, sqlite3_bind_int64(s, i, v)); }
+Status BindDouble(sqlite3_stmt* s, int i, double v) { return BindResult(s, i, sqlite3_bind_double(s, i, v)); }
+Status BindText(sqlite3_stmt* s, int i, const std::string& v) {
+  return BindResult(s, i, sqlite3_bind_text64(s, i, v.data(), v.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
+}
+Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size) {
+  return BindResult(s, i, sqlite3_bind_blob64(s, i, data, size, SQLITE_STATIC));
+}
+
 Status Exec(sqlite3* db, const char* sql) {
   char* err = nullptr;
   if (const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err); rc != SQLITE_OK) {
@@ -297,10 +317,10 @@ struct SqliteStore::Impl {
   // With write_mu held (inside Transaction).
   Status WriteCheckpoint(int64_t session, int64_t frame, int64_t timestamp_us, const std::string& state) {
     sqlite3_stmt* s = upsert_checkpoint.get();
-    sqlite3_bind_int64(s, 1, session);
-    sqlite3_bind_int64(s, 2, frame);
-    sqlite3_bind_int64(s, 3, timestamp_us);
-    sqlite3_bind_blob64(s, 4, state.data(), state.size(), SQLITE_STATIC);
+    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, session));
+    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 2, frame));
+    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, timestamp_us));
+    VOXCAP_RETURN_IF_ERROR(BindBlob(s, 4, state.data(), state.size()));
     const int rc = sqlite3_step(s);
     upsert_checkpoint.Reset();
     if (rc != SQLITE_DONE) return SqlError(writer, "write checkpoint");
@@ -309,49 +329,48 @@ struct SqliteStore::Impl {
 
   Status WriteOne(const FrameRecord& f) {
     sqlite3_stmt* s = ins_frame.get();
-    sqlite3_bind_int64(s, 1, f.session);
-    sqlite3_bind_int64(s, 2, f.frame);
-    sqlite3_bind_int64(s, 3, f.timestamp_us);
-    sqlite3_bind_int(s, 4, static_cast<int>(f.poses.size()));
-    sqlite3_bind_text(s, 5, f.timings_json.empty() ? "{}" : f.timings_json.c_str(), -1, SQLITE_TRANSIENT);
+    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
+    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 2, f.frame));
+    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, f.timestamp_us));
+    VOXCAP_RETURN_IF_ERROR(BindInt(s, 4, static_cast<int>(f.poses.size())));
+    VOXCAP_RETURN_IF_ERROR(BindText(s, 5, f.timings_json.empty() ? std::string("{}") : f.timings_json));
     const int rc = sqlite3_step(s);
     ins_frame.Reset();
     if (rc != SQLITE_DONE) return SqlError(writer, "insert frame");
     for (const PoseRecord& p : f.poses) {
       s = ins_pose.get();
-      sqlite3_bind_int64(s, 1, f.session);
-      sqlite3_bind_int(s, 2, p.track);
-      sqlite3_bind_int64(s, 3, f.frame);
-      sqlite3_bind_int64(s, 4, f.timestamp_us);
-      sqlite3_bind_blob(s, 5, p.joints.data(), static_cast<int>(p.joints.size() * sizeof(float)), SQLITE_STATIC);
-      sqlite3_bind_blob(s, 6, p.confidence.data(), static_cast<int>(p.confidence.size() * sizeof(float)),
-                        SQLITE_STATIC);
-      for (int k = 0; k < 3; ++k) sqlite3_bind_double(s, 7 + k, p.centroid[k]);
-      sqlite3_bind_int(s, 10, p.voxels);
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
+      VOXCAP_RETURN_IF_ERROR(BindInt(s, 2, p.track));
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, f.frame));
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 4, f.timestamp_us));
+      VOXCAP_RETURN_IF_ERROR(BindBlob(s, 5, p.joints.data(), p.joints.size() * sizeof(float)));
+      VOXCAP_RETURN_IF_ERROR(BindBlob(s, 6, p.confidence.data(), p.confidence.size() * sizeof(float)));
+      for (int k = 0; k < 3; ++k) VOXCAP_RETURN_IF_ERROR(BindDouble(s, 7 + k, p.centroid[k]));
+      VOXCAP_RETURN_IF_ERROR(BindInt(s, 10, p.voxels));
       const int prc = sqlite3_step(s);
       ins_pose.Reset();
       if (prc != SQLITE_DONE) return SqlError(writer, "insert pose");
       s = upsert_track.get();
-      sqlite3_bind_int64(s, 1, f.session);
-      sqlite3_bind_int(s, 2, p.track);
-      sqlite3_bind_int64(s, 3, f.frame);
-      sqlite3_bind_int64(s, 4, f.timestamp_us);
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
+      VOXCAP_RETURN_IF_ERROR(BindInt(s, 2, p.track));
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, f.frame));
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 4, f.timestamp_us));
       // Height: the highest joint (head top) above the floor.
       float top = 0;
       for (size_t j = 2; j < p.joints.size(); j += 3) top = std::max(top, p.joints[j]);
-      sqlite3_bind_double(s, 5, top);
+      VOXCAP_RETURN_IF_ERROR(BindDouble(s, 5, top));
       const int trc = sqlite3_step(s);
       upsert_track.Reset();
       if (trc != SQLITE_DONE) return SqlError(writer, "update track");
     }
     for (const EventRecord& e : f.events) {
       s = ins_event.get();
-      sqlite3_bind_int64(s, 1, f.session);
-      sqlite3_bind_int64(s, 2, e.frame);
-      sqlite3_bind_int64(s, 3, e.timestamp_us);
-      sqlite3_bind_text(s, 4, e.kind.c_str(), -1, SQLITE_TRANSIENT);
-      sqlite3_bind_int(s, 5, e.track);
-      sqlite3_bind_int(s, 6, e.other);
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 2, e.frame));
+      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, e.timestamp_us));
+      VOXCAP_RETURN_IF_ERROR(BindText(s, 4, e.kind));
+      VOXCAP_RETURN_IF_ERROR(BindInt(s, 5, e.track));
+      VOXCAP_RETURN_IF_ERROR(BindInt(s, 6, e.other));
       const int erc = sqlite3_step(s);
       ins_event.Reset();
       if (erc != SQLITE_DONE) return SqlError(writer, "insert event");
@@ -519,14 +538,14 @@ StatusOr<int64_t> SqliteStore::CreateSession(const SessionRecord& r) {
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->writer,
                                     "INSERT INTO sessions (name, created_us, rig, options, closed) "
                                     "VALUES (?1, ?2, ?3, ?4, 0)"));
-  sqlite3_bind_text(st.get(), 1, r.name.c_str(), -1, SQLITE_TRANSIENT);
+  VOXCAP_RETURN_IF_ERROR(BindText(st.get(), 1, r.name));
   const int64_t now = r.created_us ? r.created_us
                                    : std::chrono::duration_cast<std::chrono::microseconds>(
                                          std::chrono::system_clock::now().time_since_epoch())
                                          .count();
-  sqlite3_bind_int64(st.get(), 2, now);
-  sqlite3_bind_text(st.get(), 3, r.rig.c_str(), -1, SQLITE_TRANSIENT);
-  sqlite3_bind_text(st.get(), 4, r.options_json.empty() ? "{}" : r.options_json.c_str(), -1, SQLITE_TRANSIENT);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 2, now));
+  VOXCAP_RETURN_IF_ERROR(BindText(st.get(), 3, r.rig));
+  VOXCAP_RETURN_IF_ERROR(BindText(st.get(), 4, r.options_json.empty() ? std::string("{}") : r.options_json));
   if (sqlite3_step(st.get()) != SQLITE_DONE) return SqlError(impl_->writer, "create session");
   return sqlite3_last_insert_rowid(impl_->writer);
 }
@@ -548,7 +567,7 @@ StatusOr<SessionRecord> SqliteStore::GetSession(int64_t id) {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions WHERE id = ?1"));
-  sqlite3_bind_int64(st.get(), 1, id);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, id));
   const int rc = sqlite3_step(st.get());
   if (rc == SQLITE_DONE) return NotFoundError("session " + std::to_string(id) + " does not exist");
   if (rc != SQLITE_ROW) return SqlError(impl_->reader, "get session");
@@ -571,7 +590,7 @@ Status SqliteStore::CloseSession(int64_t id) {
   std::lock_guard<std::mutex> l(impl_->write_mu);
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->writer, "UPDATE sessions SET closed = 1 WHERE id = ?1"));
-  sqlite3_bind_int64(st.get(), 1, id);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, id));
   if (sqlite3_step(st.get()) != SQLITE_DONE) return SqlError(impl_->writer, "close session");
   if (sqlite3_changes(impl_->writer) == 0) {
     return NotFoundError("session " + std::to_string(id) + " does not exist");
@@ -615,7 +634,7 @@ StatusOr<std::vector<TrackRecord>> SqliteStore::Tracks(int64_t session) {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM tracks WHERE session = ?1 ORDER BY track"));
-  sqlite3_bind_int64(st.get(), 1, session);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   std::vector<TrackRecord> out;
   int rc;
   while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
@@ -644,12 +663,12 @@ StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track,
       "SELECT frame, timestamp_us, joints, confidence, cx, cy, cz, voxels FROM poses "
       "WHERE session = ?1 AND track = ?2 AND timestamp_us BETWEEN ?3 AND ?4 AND frame > ?5 "
       "ORDER BY frame LIMIT ?6"));
-  sqlite3_bind_int64(st.get(), 1, session);
-  sqlite3_bind_int(st.get(), 2, track);
-  sqlite3_bind_int64(st.get(), 3, from_us);
-  sqlite3_bind_int64(st.get(), 4, to_us);
-  sqlite3_bind_int64(st.get(), 5, after_frame);
-  sqlite3_bind_int(st.get(), 6, limit);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
+  VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 2, track));
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 3, from_us));
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 4, to_us));
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 5, after_frame));
+  VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 6, limit));
   std::vector<StoredPose> out;
   int rc;
   while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
@@ -675,9 +694,9 @@ StatusOr<std::vector<EventRecord>> SqliteStore::Events(int64_t session, int64_t 
       impl_->reader,
       "SELECT frame, timestamp_us, kind, track, other FROM events "
       "WHERE session = ?1 AND timestamp_us BETWEEN ?2 AND ?3 ORDER BY timestamp_us, id"));
-  sqlite3_bind_int64(st.get(), 1, session);
-  sqlite3_bind_int64(st.get(), 2, from_us);
-  sqlite3_bind_int64(st.get(), 3, to_us);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 2, from_us));
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 3, to_us));
   std::vector<EventRecord> out;
   int rc;
   while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
@@ -697,7 +716,7 @@ StatusOr<int64_t> SqliteStore::FrameCount(int64_t session) {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT count(*) FROM frames WHERE session = ?1"));
-  sqlite3_bind_int64(st.get(), 1, session);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "frame count");
   return sqlite3_column_int64(st.get(), 0);
 }
@@ -707,7 +726,7 @@ StatusOr<int64_t> SqliteStore::LastFrame(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(
       st.Prepare(impl_->reader, "SELECT coalesce(max(frame), -1) FROM frames WHERE session = ?1"));
-  sqlite3_bind_int64(st.get(), 1, session);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "last frame");
   return sqlite3_column_int64(st.get(), 0);
 }
@@ -726,7 +745,7 @@ StatusOr<CheckpointRecord> SqliteStore::Checkpoint(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(
       impl_->reader, "SELECT frame, timestamp_us, state FROM checkpoints WHERE session = ?1"));
-  sqlite3_bind_int64(st.get(), 1, session);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   const int rc = sqlite3_step(st.get());
   if (rc == SQLITE_DONE) return NotFoundError("session " + std::to_string(session) + " has no checkpoint");
   if (rc != SQLITE_ROW) return SqlError(impl_->reader, "read checkpoint");
@@ -746,13 +765,13 @@ Status SqliteStore::SaveBackground(int64_t session, const std::vector<std::strin
   return impl_->Transaction([&] {
     Stmt del, ins;
     VOXCAP_RETURN_IF_ERROR(del.Prepare(impl_->writer, "DELETE FROM background_frames WHERE session = ?1"));
-    sqlite3_bind_int64(del.get(), 1, session);
+    VOXCAP_RETURN_IF_ERROR(BindInt64(del.get(), 1, session));
     if (sqlite3_step(del.get()) != SQLITE_DONE) return SqlError(impl_->writer, "replace background");
     VOXCAP_RETURN_IF_ERROR(
         ins.Prepare(impl_->writer, "INSERT INTO background_frames (session, data) VALUES (?1, ?2)"));
     for (const std::string& f : frame_sets) {
-      sqlite3_bind_int64(ins.get(), 1, session);
-      sqlite3_bind_blob64(ins.get(), 2, f.data(), f.size(), SQLITE_STATIC);
+      VOXCAP_RETURN_IF_ERROR(BindInt64(ins.get(), 1, session));
+      VOXCAP_RETURN_IF_ERROR(BindBlob(ins.get(), 2, f.data(), f.size()));
       const int rc = sqlite3_step(ins.get());
       ins.Reset();
       if (rc != SQLITE_DONE) return SqlError(impl_->writer, "store background");
@@ -766,7 +785,7 @@ StatusOr<std::vector<std::string>> SqliteStore::Background(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(
       impl_->reader, "SELECT data FROM background_frames WHERE session = ?1 ORDER BY id"));
-  sqlite3_bind_int64(st.get(), 1, session);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   std::vector<std::string> out;
   int rc;
   while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
@@ -785,8 +804,8 @@ StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, i
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader,
                                     "SELECT track, frame, timestamp_us FROM poses "
                                     "WHERE session = ?1 AND (?2 = 0 OR track = ?2) ORDER BY track, frame"));
-  sqlite3_bind_int64(st.get(), 1, session);
-  sqlite3_bind_int(st.get(), 2, track);
+  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
+  VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 2, track));
   std::vector<PresenceInterval> out;
   int rc;
   while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {

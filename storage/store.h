@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

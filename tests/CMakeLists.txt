@@ -1,3 +1,4 @@
+add_subdirectory(support)
 # Integration tests on real recordings (no ground truth: consistency checks).
 voxcap_add_test(NAME real_data_test SRCS real_data_test.cc
   DEPS voxcap_carve voxcap_segment voxcap_sim voxcap_pipeline voxcap_pose_score tinyxml2::tinyxml2
@@ -16,7 +17,7 @@ voxcap_add_test(NAME pose_model_test SRCS pose_model_test.cc DEPS voxcap_pose vo
 voxcap_add_test(NAME pose_accuracy_test SRCS pose_accuracy_test.cc DEPS voxcap_pose_score voxcap_sim)
 # The service end to end: the real server binary, gRPC, a real SQLite file.
 voxcap_add_test(NAME server_test SRCS server_test.cc
-  DEPS voxcap_client voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs
+  DEPS voxcap_client voxcap_test_recording voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs
        opencv_imgproc)
 target_compile_definitions(server_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
@@ -37,7 +38,7 @@ add_test(NAME web_live_page_test
 set_tests_properties(web_live_page_test PROPERTIES TIMEOUT 300)
 # The HTTP front end: REST mirror, live WebSocket, statuses (Beast client).
 voxcap_add_test(NAME http_test SRCS http_test.cc
-  DEPS voxcap_client Boost::headers nlohmann_json::nlohmann_json)
+  DEPS voxcap_client voxcap_test_recording Boost::headers nlohmann_json::nlohmann_json)
 target_compile_definitions(http_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
@@ -78,3 +79,6 @@ voxcap_add_test(NAME tls_test SRCS tls_test.cc
 target_compile_definitions(tls_test PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(tls_test voxcap-server)
 set_tests_properties(tls_test PROPERTIES LABELS server TIMEOUT 300)
+# The layering: the include graph and what the CLI links (scripts/check-layers.sh).
+add_test(NAME layering_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/../scripts/check-layers.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(layering_test PROPERTIES TIMEOUT 60)

@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "pipeline/pose/joints.h"
+#include "core/joints.h"
 #include "sim/bvh.h"
 #include "sim/scene.h"
 #include "sim/studio.h"

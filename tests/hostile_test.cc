@@ -22,7 +22,7 @@
 
 #include "pipeline/codec/codec.h"
 #include "pipeline/geometry/rig.h"
-#include "pipeline/util/text.h"
+#include "core/text.h"
 #include "proto/voxcap.grpc.pb.h"
 #include "tests/raw_http.h"
 #include "tests/server_process.h"

@@ -13,7 +13,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "client/studio_source.h"
+#include "core/joints.h"
+#include "tests/support/studio_recording.h"
 #include "tests/server_process.h"
 
 namespace voxcap {
@@ -109,6 +110,16 @@ TEST_F(HttpTest, ARestSessionWithTheLiveWebSocket) {
   ASSERT_EQ(created.status, 200) << created.body;
   const std::string id = created.Json()["id"];
   EXPECT_EQ(created.Json()["state"], "SESSION_OPEN");
+  // The skeleton a viewer draws: names and the parent of each, from the server.
+  Reply got = Call(port_, http::verb::get, "/v1/sessions/" + id);
+  ASSERT_EQ(got.status, 200) << got.body;
+  const nlohmann::json names = got.Json()["joint_names"], parents = got.Json()["joint_parents"];
+  ASSERT_EQ(names.size(), static_cast<size_t>(kNumJoints));
+  ASSERT_EQ(parents.size(), static_cast<size_t>(kNumJoints));
+  for (int j = 0; j < kNumJoints; ++j) {
+    EXPECT_EQ(names[j].get<std::string>(), std::string(JointName(j)));
+    EXPECT_EQ(parents[j].get<int>(), JointParent(j)) << JointName(j);
+  }
   pb::BackgroundUpload up;
   for (const pb::FrameSet& fs : rec.Background()) *up.add_frame_sets() = fs;
   Reply bg = Call(port_, http::verb::post, "/v1/sessions/" + id + "/background", ToJson(up));

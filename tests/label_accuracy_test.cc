@@ -11,9 +11,10 @@
 
 #include "bench/label_score.h"
 #include "pipeline/carve/carver.h"
+#include "pipeline/codec/codec.h"
 #include "pipeline/label/labeler.h"
 #include "pipeline/segment/segmenter.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 
@@ -92,7 +93,9 @@ SceneRun RunScene(const std::string& file) {
       images[v] = ThroughJpeg(img, scene->jpeg_quality);
     });
     Hull hull;
-    EXPECT_TRUE(carver.CarveFromImages(seg_ptrs, images, &hull).ok());
+    std::vector<BitMask> masks;
+    EXPECT_TRUE(SegmentViewsSparse(seg_ptrs, images, &masks).ok());
+    EXPECT_TRUE(carver.Carve(masks, &hull).ok());
     LabeledFrame out;
     EXPECT_TRUE(labeler.Label(hull, f, static_cast<int64_t>(f * 1e6 / scene->fps), &out).ok());
     scorer.AddFrame(hull, studio.Voxels(truth), out.voxel_track);

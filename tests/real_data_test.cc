@@ -19,7 +19,7 @@
 #include "pipeline/pipeline.h"
 #include "pipeline/segment/segmenter.h"
 #include "sim/codebook_builder.h"
-#include "sim/dataset.h"
+#include "io/dataset.h"
 
 namespace voxcap {
 namespace {

@@ -19,7 +19,7 @@
 #include <thread>
 #include <vector>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

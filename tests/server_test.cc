@@ -19,11 +19,12 @@
 #include <tbb/parallel_for.h>
 
 #include "client/client.h"
-#include "client/studio_source.h"
+#include "tests/support/studio_recording.h"
 #include "pipeline/codec/codec.h"
 #include "pipeline/pipeline.h"
-#include "pipeline/pose/joints.h"
-#include "sim/dataset.h"
+#include "core/joints.h"
+#include "io/dataset.h"
+#include "sim/studio_dataset.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 #include "tests/server_process.h"

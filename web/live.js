@@ -4,8 +4,9 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
-// docs/skeleton.md: the 17 joints' parents (-1 = root).
-const PARENTS = [-1, 0, 1, 2, 3, 2, 2, 5, 6, 7, 8, 0, 0, 11, 12, 13, 14];
+// The joints' parents (-1 = root), from the session (Session.joint_parents):
+// set by connect() before the first figure is made.
+let PARENTS = [];
 const COLORS = [0xff6b6b, 0x4dabf7, 0x69db7c, 0xffd43b, 0xda77f2, 0xff922b, 0x3bc9db, 0xf783ac];
 
 const params = new URLSearchParams(location.search);
@@ -136,9 +137,33 @@ async function pickSession() {
   }
 }
 
+// The session's skeleton tree; null when the server does not answer.
+async function fetchParents(id, token) {
+  try {
+    const r = await fetch(`/v1/sessions/${id}` + (token ? `?token=${encodeURIComponent(token)}` : ''));
+    if (!r.ok) return null;
+    const s = await r.json();
+    return Array.isArray(s.joint_parents) && s.joint_parents.length ? s.joint_parents : null;
+  } catch (e) {
+    return null;
+  }
+}
+
 async function connect() {
   const id = await pickSession();
   hud.title.textContent = `session ${id}`;
+  const parents = await fetchParents(id, params.get('token'));
+  if (!parents) {
+    hud.state.textContent = `session ${id}: no skeleton description; retrying…`;
+    setTimeout(connect, 2000);
+    return;
+  }
+  if (parents.length !== PARENTS.length) {
+    // A new tree: figures made for the old one are dropped.
+    for (const f of figures.values()) scene.remove(f.group);
+    figures.clear();
+  }
+  PARENTS = parents;
   const proto = location.protocol === 'https:' ? 'wss' : 'ws';
   const token = params.get('token');
   const url = `${proto}://${location.host}/v1/sessions/${id}/live` + (token ? `?token=${encodeURIComponent(token)}` : '');

@@ -2,8 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline/codec/codec.h"
 #include "pipeline/segment/segmenter.h"
-#include "sim/jpeg.h"
+#include "io/files.h"
 #include "sim/studio.h"
 
 namespace voxcap {
@@ -195,7 +196,9 @@ TEST(Carve, HullFromSegmentedImagesKeepsTheBody) {
       }
       Hull hull, sparse_hull;
       ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &hull).ok());
-      ASSERT_TRUE(Carver(&*table, {}).CarveFromImages(sparse, images, &sparse_hull).ok());
+      std::vector<BitMask> sparse_masks;
+      ASSERT_TRUE(SegmentViewsSparse(sparse, images, &sparse_masks).ok());
+      ASSERT_TRUE(Carver(&*table, {}).Carve(sparse_masks, &sparse_hull).ok());
       const VoxelTruth vt = studio->Voxels(t);
       for (const auto& list : vt.per_person) {
         for (uint32_t v : list) kept += hull.Get(v), sparse_kept += sparse_hull.Get(v);

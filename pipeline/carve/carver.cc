@@ -1,6 +1,6 @@
 #include "pipeline/carve/carver.h"
 
-#include "pipeline/segment/segmenter.h"
+#include "pipeline/segment/morphology.h"
 
 #include <algorithm>
 #include <atomic>
@@ -283,22 +283,6 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const 
               hull->occupancy.data());
   FinishHull(vol, hull);
   return OkStatus();
-}
-
-Status Carver::CarveFromImages(const std::vector<ColourDistortionSegmenter*>& segmenters,
-                               const std::vector<cv::Mat>& images, Hull* hull) const {
-  const int nc = table_->num_cameras();
-  if (static_cast<int>(segmenters.size()) != nc || static_cast<int>(images.size()) != nc) {
-    return InvalidArgumentError("carve: " + std::to_string(images.size()) + " images for " +
-                                std::to_string(nc) + " cameras");
-  }
-  std::vector<BitMask> masks(nc);
-  std::vector<Status> st(nc);
-  tbb::parallel_for(0, nc, [&](int c) { st[c] = segmenters[c]->SegmentSparse(images[c], &masks[c]); });
-  for (int c = 0; c < nc; ++c) {
-    if (!st[c].ok()) return st[c].WithPrefix("view " + std::to_string(c));
-  }
-  return Carve(masks, hull);
 }
 
 Status CarveNaive(const Rig& rig, const Volume& volume, const std::vector<BitMask>& input_masks,

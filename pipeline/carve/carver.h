@@ -1,6 +1,6 @@
 // Voxel carving (visual hull): a voxel is kept when the cameras that see it
 // agree it projects onto foreground. Projections come from tables built once
-// per rig + volume (papers/001), lens distortion included; whole blocks of
+// per rig + volume (Feldmann et al.), lens distortion included; whole blocks of
 // voxels are rejected early from a coarse "any foreground" tile map of each
 // mask, and the rest is carved in parallel over the volume.
 //
@@ -15,8 +15,7 @@
 
 #include "pipeline/geometry/rig.h"
 #include "pipeline/segment/bitmask.h"
-#include "pipeline/segment/segmenter.h"
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 
@@ -92,11 +91,6 @@ class Carver {
       : table_(table), options_(options) {}
   // `masks[c]` must match camera c's image size.
   Status Carve(const std::vector<BitMask>& masks, Hull* hull) const;
-  // Segments and carves: each view with SegmentSparse() (only the tiles near
-  // a stride-4 foreground sample are classified), views in parallel, then
-  // Carve(). The pipeline's fast path; the segmenters' models adapt as usual.
-  Status CarveFromImages(const std::vector<ColourDistortionSegmenter*>& segmenters,
-                         const std::vector<cv::Mat>& images, Hull* hull) const;
 
  private:
   const ProjectionTable* table_;

@@ -14,7 +14,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

@@ -13,7 +13,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

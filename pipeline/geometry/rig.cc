@@ -19,7 +19,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/util/text.h"
+#include "core/text.h"
 
 namespace voxcap {
 namespace {

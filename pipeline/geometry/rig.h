@@ -13,7 +13,7 @@
 
 #include "pipeline/geometry/camera.h"
 #include "pipeline/geometry/volume.h"
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

@@ -1,6 +1,6 @@
 #include "pipeline/geometry/volume.h"
 
-#include "pipeline/util/text.h"
+#include "core/text.h"
 
 #include <cmath>
 #include <cstdint>

@@ -8,7 +8,7 @@
 #include <Eigen/Dense>
 
 #include "pipeline/label/components.h"
-#include "pipeline/util/bytes.h"
+#include "core/bytes.h"
 
 namespace voxcap {
 
@@ -26,7 +26,7 @@ Status LabelOptions::Check() const {
   return OkStatus();
 }
 
-// Constant-velocity Kalman filter on the floor position (papers/002).
+// Constant-velocity Kalman filter on the floor position (Gammeter et al.).
 struct KalmanCv {
   Eigen::Vector4d s = Eigen::Vector4d::Zero();  // x, y, vx, vy
   Eigen::Matrix4d p = Eigen::Matrix4d::Identity();

@@ -1,11 +1,11 @@
 // People in the volume: per-frame voxel labels with identities that survive
-// contact (papers/000 §3.2–3.3), and the tracks behind them (papers/002).
+// contact (Shimosaka et al. §3.2–3.3), and the tracks behind them (Gammeter et al.).
 //
 // Per frame, on the carved hull:
 //  1. Search type volume labeling: every occupied voxel takes the label of the
 //     nearest labeled voxel of the previous frame, nearest by 6-connected path
 //     length through voxels occupied in either frame, if that length is at most
-//     T_v (papers/000: 7 at 35 mm; here `search_distance_m`, 0.245 m). One
+//     T_v (Shimosaka et al.: 7 at 35 mm; here `search_distance_m`, 0.245 m). One
 //     multi-source breadth-first pass from all labeled voxels of t - 1.
 //  2. Outlier elimination: a small fragment of a label, cut off from its main
 //     body, goes to the person it touches most, or becomes unlabeled.
@@ -34,12 +34,12 @@
 
 #include "pipeline/carve/carver.h"
 #include "pipeline/geometry/volume.h"
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 
 struct LabelOptions {
-  // Smallest component that may be a person: papers/000's ~1000 voxels at 35 mm.
+  // Smallest component that may be a person: Shimosaka et al.'s ~1000 voxels at 35 mm.
   double min_person_volume_m3 = 1000 * 0.035 * 0.035 * 0.035;
   int birth_frames = 3;              // consecutive frames before a candidate is a person
   double search_distance_m = 0.245;  // T_v: 7 voxels at 35 mm, scaled to the voxel size

@@ -14,7 +14,7 @@
 #include <utility>
 #include <vector>
 
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 namespace voxcap {
 

@@ -1,4 +1,4 @@
-// The pose codebook (papers/000 §2): example poses from motion capture, each
+// The pose codebook (Shimosaka et al. §2): example poses from motion capture, each
 // with the cylindrical histogram of its voxels, its joints, and the sparse
 // binary transitions between examples seen in the clips (eq. 2-3).
 //
@@ -28,8 +28,8 @@
 #include <Eigen/Core>
 
 #include "pipeline/pose/feature.h"
-#include "pipeline/pose/joints.h"
-#include "pipeline/util/status.h"
+#include "core/joints.h"
+#include "core/status.h"
 
 namespace voxcap {
 

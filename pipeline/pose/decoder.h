@@ -1,4 +1,4 @@
-// Temporal decoding of one person's pose (papers/000 eq. 2-3, papers/002):
+// Temporal decoding of one person's pose (Shimosaka et al. eq. 2-3, Gammeter et al.):
 // Viterbi over the top-K codebook candidates of each frame, with the
 // codebook's sparse binary transitions (an entry may follow itself or any
 // entry that followed it in a clip within a few frames) and a penalty for
@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "pipeline/pose/codebook.h"
-#include "pipeline/util/bytes.h"
+#include "core/bytes.h"
 
 namespace voxcap {
 

@@ -9,7 +9,7 @@
 
 #include <tbb/parallel_for.h>
 
-#include "pipeline/util/bytes.h"
+#include "core/bytes.h"
 
 namespace voxcap {
 

@@ -1,4 +1,4 @@
-// Stage 3 of the pipeline (DESIGN.md): every tracked person's skeleton, per
+// Stage 3 of the pipeline (docs/architecture.md): every tracked person's skeleton, per
 // frame, people in parallel. Per person: cylindrical feature of the person's
 // voxels -> codebook retrieval (rotation-invariant ANN + shift re-ranking) ->
 // Viterbi decoding with a fixed lag -> articulated refinement on the voxels.

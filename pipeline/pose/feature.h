@@ -1,8 +1,8 @@
-// The cylindrical histogram feature (papers/000 §4): a person's voxels voted
+// The cylindrical histogram feature (Shimosaka et al. §4): a person's voxels voted
 // into 18 angle x 8 height x 3 radius bins about the vertical axis through
 // their centroid, normalised to sum 1 and stored square-rooted, so that the
 // inner product of two features is their Bhattacharyya coefficient and
-// ||a - b||^2 = 2 - 2 BC (DESIGN.md).
+// ||a - b||^2 = 2 - 2 BC (so an L2 index ranks by BC).
 //
 // Normalisation: heights are divided by the person's standing height (bins
 // span floor .. standing height; higher voxels go to the top bin), radii by the

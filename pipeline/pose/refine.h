@@ -1,4 +1,4 @@
-// Articulated refinement (papers/001 §ICP): the skeleton's root position and
+// Articulated refinement (Feldmann et al. §ICP): the skeleton's root position and
 // bone directions (ball joints; bone lengths are the person's, held fixed)
 // fitted to the person's voxels with Ceres Levenberg-Marquardt, starting from
 // the decoded codebook pose.
@@ -25,8 +25,8 @@
 
 #include <Eigen/Core>
 
-#include "pipeline/pose/joints.h"
-#include "pipeline/util/status.h"
+#include "core/joints.h"
+#include "core/status.h"
 
 namespace voxcap {
 

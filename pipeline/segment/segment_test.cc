@@ -5,7 +5,8 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "sim/jpeg.h"
+#include "io/files.h"
+#include "pipeline/codec/codec.h"
 #include "sim/studio.h"
 
 namespace voxcap {

@@ -1,21 +1,21 @@
 #include "pipeline/segment/segmenter.h"
 
+#include "pipeline/segment/colour_kernels.h"
+
 #include <algorithm>
 #include <array>
 #include <bit>
 #include <cmath>
 #include <mutex>
 
-#if defined(__x86_64__)
-#include <cpuid.h>
-#include <immintrin.h>
-#endif
 
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
 #include <tbb/parallel_for.h>
 
 namespace voxcap {
+
+using namespace segment_kernels;  // NOLINT(google-build-using-namespace): this module's own kernels
 
 Status SegmentOptions::Check() const {
   if (!(chroma_threshold > 0)) return InvalidArgumentError("chroma_threshold must be > 0");
@@ -37,56 +37,6 @@ Status SegmentOptions::Check() const {
   return OkStatus();
 }
 
-namespace {
-
-// IEEE half <-> float, round to nearest even: the same results as the F16C
-// instructions the vector kernels use, so both paths read identical models.
-inline float HalfToFloat(uint16_t h) {
-  const uint32_t sign = static_cast<uint32_t>(h & 0x8000u) << 16;
-  const uint32_t exp = (h >> 10) & 0x1f, man = h & 0x3ffu;
-  uint32_t bits;
-  if (exp == 0) {
-    if (man == 0) {
-      bits = sign;
-    } else {  // subnormal: normalise
-      int e = -1;
-      uint32_t m = man;
-      do {
-        ++e;
-        m <<= 1;
-      } while (!(m & 0x400u));
-      bits = sign | ((112u - e) << 23) | ((m & 0x3ffu) << 13);
-    }
-  } else if (exp == 31) {
-    bits = sign | 0x7f800000u | (man << 13);
-  } else {
-    bits = sign | ((exp + 112u) << 23) | (man << 13);
-  }
-  return std::bit_cast<float>(bits);
-}
-
-inline uint16_t FloatToHalf(float f) {
-  const uint32_t x = std::bit_cast<uint32_t>(f);
-  const uint32_t sign = (x >> 16) & 0x8000u;
-  const uint32_t ax = x & 0x7fffffffu;
-  if (ax >= 0x7f800000u) return static_cast<uint16_t>(sign | 0x7c00u | (ax > 0x7f800000u ? 0x200u : 0));
-  if (ax >= 0x477ff000u) return static_cast<uint16_t>(sign | 0x7c00u);  // rounds to infinity
-  if (ax < 0x38800000u) {  // below the smallest normal half: subnormal or zero
-    if (ax < 0x33000000u) return static_cast<uint16_t>(sign);
-    const uint32_t e = ax >> 23, m = (ax & 0x7fffffu) | 0x800000u;
-    const uint32_t shift = 126 - e;  // 14..24
-    uint32_t h = m >> shift;
-    const uint32_t rem = m & ((1u << shift) - 1), half = 1u << (shift - 1);
-    if (rem > half || (rem == half && (h & 1))) ++h;
-    return static_cast<uint16_t>(sign | h);
-  }
-  uint32_t h = ((ax - 0x38000000u) >> 13);
-  const uint32_t rem = ax & 0x1fffu;
-  if (rem > 0x1000u || (rem == 0x1000u && (h & 1))) ++h;
-  return static_cast<uint16_t>(sign | h);
-}
-
-}  // namespace
 
 // Per-pixel model, structure of arrays so the classification loop vectorises.
 //
@@ -194,13 +144,6 @@ Status CheckFrames(const std::vector<cv::Mat>& frames) {
   return OkStatus();
 }
 
-float Median(std::vector<float>* v) {
-  if (v->empty()) return 1.0f;
-  auto mid = v->begin() + v->size() / 2;
-  std::nth_element(v->begin(), mid, v->end());
-  return *mid;
-}
-
 // The mask clean-up every segmenter shares: majority vote, then blob/hole removal.
 void ApplyCleanUp(const SegmentOptions& o, BitMask* raw, BitMask* mask) {
   if (o.majority_filter) {
@@ -211,329 +154,6 @@ void ApplyCleanUp(const SegmentOptions& o, BitMask* raw, BitMask* mask) {
     *mask = std::move(*raw);
   }
   if (o.min_blob_px > 0 || o.max_hole_px > 0) CleanBlobs(mask, o.min_blob_px, o.max_hole_px);
-}
-
-struct ClassifyParams {
-  float inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed;
-};
-
-using Planes = const uint16_t* const*;  // the 8 packed half planes, see Model
-
-// The rule for one pixel. The vector kernel below evaluates the same
-// expressions in the same order on the same (exactly converted) inputs, with
-// no fused multiply-adds (the library builds with -ffp-contract=off), so both
-// give bit-identical answers.
-inline bool ClassifyOne(const uint8_t* px, Planes m, int x, const ClassifyParams& p,
-                        float* an_out) {
-  const float j0 = HalfToFloat(m[0][x]) * px[0], j1 = HalfToFloat(m[1][x]) * px[1];
-  const float j2 = HalfToFloat(m[2][x]) * px[2];
-  const float u0 = HalfToFloat(m[3][x]), u1 = HalfToFloat(m[4][x]), u2 = HalfToFloat(m[5][x]);
-  const float t = u0 * j0 + u1 * j1 + u2 * j2;
-  const float r0 = j0 - t * u0, r1 = j1 - t * u1, r2 = j2 - t * u2;
-  const float cd2 = r0 * r0 + r1 * r1 + r2 * r2;
-  const float ratio = HalfToFloat(m[6][x]) * t * p.inv_g;
-  const float an = (ratio - 1.0f) * HalfToFloat(m[7][x]);
-  const bool same = an > -p.bleed && an < p.bleed;
-  const float thr = same ? p.cd_strong2 : p.cd_t2;
-  if (an_out) *an_out = an;
-  return (cd2 > thr) | (ratio < p.smin) | (ratio > p.hmax);
-}
-
-// Classifies n interleaved BGR pixels into packed bits: byte k of `bits`
-// holds pixels 8k..8k+7 (the BitMask row layout, little-endian), a partial
-// last byte has its unused high bits clear.
-void ClassifySpanScalar(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
-                        uint8_t* bits) {
-  for (int x0 = 0; x0 < n; x0 += 8) {
-    unsigned byte = 0;
-    const int x1 = std::min(n, x0 + 8);
-    for (int x = x0; x < x1; ++x) {
-      byte |= static_cast<unsigned>(ClassifyOne(bgr + 3 * x, m, x, p, nullptr)) << (x - x0);
-    }
-    bits[x0 / 8] = static_cast<uint8_t>(byte);
-  }
-}
-
-// Brightness factors alpha = k t of n pixels (the gain estimate's input).
-void AlphaSpanScalar(const uint8_t* bgr, Planes m, int n, float* out) {
-  for (int x = 0; x < n; ++x) {
-    const uint8_t* px = bgr + 3 * x;
-    const float j0 = HalfToFloat(m[0][x]) * px[0], j1 = HalfToFloat(m[1][x]) * px[1];
-    const float j2 = HalfToFloat(m[2][x]) * px[2];
-    const float t = HalfToFloat(m[3][x]) * j0 + HalfToFloat(m[4][x]) * j1 + HalfToFloat(m[5][x]) * j2;
-    out[x] = HalfToFloat(m[6][x]) * t;
-  }
-}
-
-// Median of values that cluster near 1 (brightness factors): a histogram over
-// [0, 4) finds the median's bin, nth_element within that bin the exact value.
-// Three times cheaper than nth_element over all of them.
-float MedianNearOne(std::vector<float>* v) {
-  if (v->empty()) return 1.0f;
-  constexpr int kBins = 4096;
-  constexpr float kScale = kBins / 4.0f;
-  thread_local std::vector<uint32_t> hist;  // per frame and view: no allocation
-  hist.assign(kBins + 1, 0);
-  for (float a : *v) {
-    const float c = std::clamp(a * kScale, 0.0f, static_cast<float>(kBins));
-    ++hist[static_cast<int>(c)];
-  }
-  const size_t rank = v->size() / 2;
-  size_t below = 0;
-  int bin = 0;
-  while (below + hist[bin] <= rank) below += hist[bin++];
-  if (bin == kBins) return Median(v);  // the median is above 4: rare, do it the slow way
-  std::vector<float> in_bin;
-  in_bin.reserve(hist[bin]);
-  for (float a : *v) {
-    if (static_cast<int>(std::clamp(a * kScale, 0.0f, static_cast<float>(kBins))) == bin) {
-      in_bin.push_back(a);
-    }
-  }
-  auto mid = in_bin.begin() + (rank - below);
-  std::nth_element(in_bin.begin(), mid, in_bin.end());
-  return *mid;
-}
-
-// The background update of one row: pixels that are background (not in
-// `fg_bits`, brightness within [lo, hi]) move their mean a step rho towards
-// the gain-corrected colour, and their packed u and k are recomputed (s and
-// 1/a depend on the spreads only). Same formulas as Model::Pack.
-struct UpdatePlanes {
-  float* e[3];
-  const float* is[3];
-  const float* inv_b;
-  const uint16_t* packed[8];
-  uint16_t* u[3];
-  uint16_t* k;
-};
-
-struct UpdateParams {
-  float rho, inv_g, lo, hi;
-};
-
-void UpdateRowScalar(const uint8_t* bgr, const uint8_t* fg_bits, int n, const UpdatePlanes& m,
-                     const UpdateParams& p) {
-  ClassifyParams cp{};
-  cp.inv_g = p.inv_g;
-  for (int x = 0; x < n; ++x) {
-    if ((fg_bits[x >> 3] >> (x & 7)) & 1) continue;
-    const uint8_t* px = bgr + 3 * x;
-    float an = 0;
-    ClassifyOne(px, m.packed, x, cp, &an);
-    if (an < p.lo || an > p.hi) continue;
-    float mm[3], d = 0;
-    for (int c = 0; c < 3; ++c) {
-      m.e[c][x] += p.rho * (px[c] * p.inv_g - m.e[c][x]);
-      mm[c] = m.e[c][x] * m.is[c][x];
-      d += mm[c] * mm[c];
-    }
-    const float norm = std::sqrt(std::max(d, 1e-12f));
-    for (int c = 0; c < 3; ++c) m.u[c][x] = FloatToHalf(mm[c] / norm);
-    *(m.k + x) = FloatToHalf(std::min(1.0f / (norm * m.inv_b[x]), 60000.0f));
-  }
-}
-
-#if defined(__x86_64__) && defined(__GNUC__)
-#define VOXCAP_AVX2 __attribute__((target("avx2,f16c")))
-
-VOXCAP_AVX2 inline __m256 BytesToFloats(__m128i v) {
-  return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(v));
-}
-VOXCAP_AVX2 inline __m256 LoadHalves(const uint16_t* p) {
-  return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
-}
-VOXCAP_AVX2 inline void StoreHalves(uint16_t* p, __m256 v) {
-  _mm_storeu_si128(reinterpret_cast<__m128i*>(p), _mm256_cvtps_ph(v, _MM_FROUND_TO_NEAREST_INT));
-}
-
-// B, G and R of 8 interleaved pixels (24 bytes, read as 16 + 8) as floats.
-VOXCAP_AVX2 inline void LoadBgr8(const uint8_t* s, __m256 out[3]) {
-  const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s));
-  const __m128i hi = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(s + 16));
-  const __m128i b_lo = _mm_setr_epi8(0, 3, 6, 9, 12, 15, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
-  const __m128i b_hi = _mm_setr_epi8(-1, -1, -1, -1, -1, -1, 2, 5, -1, -1, -1, -1, -1, -1, -1, -1);
-  const __m128i g_lo = _mm_setr_epi8(1, 4, 7, 10, 13, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
-  const __m128i g_hi = _mm_setr_epi8(-1, -1, -1, -1, -1, 0, 3, 6, -1, -1, -1, -1, -1, -1, -1, -1);
-  const __m128i r_lo = _mm_setr_epi8(2, 5, 8, 11, 14, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
-  const __m128i r_hi = _mm_setr_epi8(-1, -1, -1, -1, -1, 1, 4, 7, -1, -1, -1, -1, -1, -1, -1, -1);
-  out[0] = BytesToFloats(_mm_or_si128(_mm_shuffle_epi8(lo, b_lo), _mm_shuffle_epi8(hi, b_hi)));
-  out[1] = BytesToFloats(_mm_or_si128(_mm_shuffle_epi8(lo, g_lo), _mm_shuffle_epi8(hi, g_hi)));
-  out[2] = BytesToFloats(_mm_or_si128(_mm_shuffle_epi8(lo, r_lo), _mm_shuffle_epi8(hi, r_hi)));
-}
-
-// t, the chroma distortion^2 and the normalised brightness of 8 pixels (as ClassifyOne).
-VOXCAP_AVX2 inline void Distortions8(const uint8_t* bgr, Planes m, int x, __m256 inv_g,
-                                     __m256* t_out, __m256* cd2_out, __m256* ratio_out,
-                                     __m256* an_out) {
-  __m256 in[3];
-  LoadBgr8(bgr + 3 * x, in);
-  const __m256 j0 = _mm256_mul_ps(LoadHalves(m[0] + x), in[0]);
-  const __m256 j1 = _mm256_mul_ps(LoadHalves(m[1] + x), in[1]);
-  const __m256 j2 = _mm256_mul_ps(LoadHalves(m[2] + x), in[2]);
-  const __m256 u0 = LoadHalves(m[3] + x), u1 = LoadHalves(m[4] + x), u2 = LoadHalves(m[5] + x);
-  const __m256 t = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(u0, j0), _mm256_mul_ps(u1, j1)),
-                                 _mm256_mul_ps(u2, j2));
-  const __m256 r0 = _mm256_sub_ps(j0, _mm256_mul_ps(t, u0));
-  const __m256 r1 = _mm256_sub_ps(j1, _mm256_mul_ps(t, u1));
-  const __m256 r2 = _mm256_sub_ps(j2, _mm256_mul_ps(t, u2));
-  *cd2_out = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(r0, r0), _mm256_mul_ps(r1, r1)),
-                           _mm256_mul_ps(r2, r2));
-  const __m256 ratio = _mm256_mul_ps(_mm256_mul_ps(LoadHalves(m[6] + x), t), inv_g);
-  *ratio_out = ratio;
-  *an_out = _mm256_mul_ps(_mm256_sub_ps(ratio, _mm256_set1_ps(1.0f)), LoadHalves(m[7] + x));
-  *t_out = t;
-}
-
-VOXCAP_AVX2 void AlphaSpanAvx2(const uint8_t* bgr, Planes m, int n, float* out) {
-  int x = 0;
-  for (; x + 8 <= n; x += 8) {
-    __m256 t, cd2, ratio, an;
-    Distortions8(bgr, m, x, _mm256_set1_ps(1.0f), &t, &cd2, &ratio, &an);
-    _mm256_storeu_ps(out + x, ratio);
-  }
-  if (x < n) {
-    const uint16_t* rest[8];
-    for (int c = 0; c < 8; ++c) rest[c] = m[c] + x;
-    AlphaSpanScalar(bgr + 3 * x, rest, n - x, out + x);
-  }
-}
-
-// Hand-written AVX2 rather than left to the auto-vectoriser: gcc 12 turned the
-// scalar rule into branchy scalar code (the ternary and the bool ORs), at
-// ~5 ns a pixel. Here 8 pixels go through at once, straight from the
-// interleaved decoder output, and come out as one mask byte.
-VOXCAP_AVX2 void ClassifySpanAvx2(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
-                                  uint8_t* bits) {
-  const __m256 inv_g = _mm256_set1_ps(p.inv_g);
-  const __m256 bleed = _mm256_set1_ps(p.bleed), nbleed = _mm256_set1_ps(-p.bleed);
-  const __m256 cd_t2 = _mm256_set1_ps(p.cd_t2), cd_strong2 = _mm256_set1_ps(p.cd_strong2);
-  const __m256 smin = _mm256_set1_ps(p.smin), hmax = _mm256_set1_ps(p.hmax);
-  int x = 0;
-  for (; x + 8 <= n; x += 8) {
-    __m256 t, cd2, ratio, an;
-    Distortions8(bgr, m, x, inv_g, &t, &cd2, &ratio, &an);
-    const __m256 same = _mm256_and_ps(_mm256_cmp_ps(an, nbleed, _CMP_GT_OQ),
-                                      _mm256_cmp_ps(an, bleed, _CMP_LT_OQ));
-    const __m256 thr = _mm256_blendv_ps(cd_t2, cd_strong2, same);
-    const __m256 fg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(cd2, thr, _CMP_GT_OQ),
-                                                _mm256_cmp_ps(ratio, smin, _CMP_LT_OQ)),
-                                   _mm256_cmp_ps(ratio, hmax, _CMP_GT_OQ));
-    bits[x / 8] = static_cast<uint8_t>(_mm256_movemask_ps(fg));
-  }
-  if (x < n) {
-    const uint16_t* rest[8];
-    for (int c = 0; c < 8; ++c) rest[c] = m[c] + x;
-    ClassifySpanScalar(bgr + 3 * x, rest, n - x, p, bits + x / 8);
-  }
-}
-
-// The update, 8 pixels at a time, masked: scalar it cost more than
-// classifying the whole frame (a square root and divisions a pixel).
-VOXCAP_AVX2 void UpdateRowAvx2(const uint8_t* bgr, const uint8_t* fg_bits, int n,
-                               const UpdatePlanes& m, const UpdateParams& p) {
-  const __m256 rho = _mm256_set1_ps(p.rho), inv_g = _mm256_set1_ps(p.inv_g);
-  const __m256 lo = _mm256_set1_ps(p.lo), hi = _mm256_set1_ps(p.hi);
-  const __m256 one = _mm256_set1_ps(1.0f), tiny = _mm256_set1_ps(1e-12f);
-  const __m256 kmax = _mm256_set1_ps(60000.0f);
-  const __m256i bit_of_lane = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-  int x = 0;
-  for (; x + 8 <= n; x += 8) {
-    const unsigned fg = fg_bits[x / 8];
-    if (fg == 0xff) continue;
-    __m256 t, cd2, ratio, an;
-    Distortions8(bgr, m.packed, x, inv_g, &t, &cd2, &ratio, &an);
-    const __m256i fg_lanes = _mm256_cmpeq_epi32(
-        _mm256_and_si256(_mm256_set1_epi32(static_cast<int>(fg)), bit_of_lane), bit_of_lane);
-    const __m256 upd = _mm256_andnot_ps(
-        _mm256_castsi256_ps(fg_lanes),
-        _mm256_and_ps(_mm256_cmp_ps(an, lo, _CMP_GE_OQ), _mm256_cmp_ps(an, hi, _CMP_LE_OQ)));
-    if (_mm256_movemask_ps(upd) == 0) continue;
-    __m256 in[3], mm[3];
-    LoadBgr8(bgr + 3 * x, in);
-    __m256 d = _mm256_setzero_ps();
-    for (int c = 0; c < 3; ++c) {
-      __m256 e = _mm256_loadu_ps(m.e[c] + x);
-      const __m256 step = _mm256_mul_ps(rho, _mm256_sub_ps(_mm256_mul_ps(in[c], inv_g), e));
-      e = _mm256_blendv_ps(e, _mm256_add_ps(e, step), upd);
-      _mm256_storeu_ps(m.e[c] + x, e);
-      mm[c] = _mm256_mul_ps(e, _mm256_loadu_ps(m.is[c] + x));
-      d = _mm256_add_ps(d, _mm256_mul_ps(mm[c], mm[c]));
-    }
-    const __m256 norm = _mm256_sqrt_ps(_mm256_max_ps(d, tiny));
-    for (int c = 0; c < 3; ++c) {
-      const __m256 old = LoadHalves(m.u[c] + x);
-      StoreHalves(m.u[c] + x, _mm256_blendv_ps(old, _mm256_div_ps(mm[c], norm), upd));
-    }
-    const __m256 k = _mm256_min_ps(
-        _mm256_div_ps(one, _mm256_mul_ps(norm, _mm256_loadu_ps(m.inv_b + x))), kmax);
-    StoreHalves(m.k + x, _mm256_blendv_ps(LoadHalves(m.k + x), k, upd));
-  }
-  if (x < n) {
-    UpdatePlanes rest = m;
-    for (int c = 0; c < 3; ++c) rest.e[c] += x, rest.is[c] += x, rest.u[c] += x;
-    for (auto& plane : rest.packed) plane += x;
-    rest.inv_b += x, rest.k += x;
-    UpdateRowScalar(bgr + 3 * x, fg_bits + x / 8, n - x, rest, p);
-  }
-}
-#endif
-
-bool HasAvx2() {
-#if defined(__x86_64__) && defined(__GNUC__)
-  // F16C from CPUID leaf 1 (ECX bit 29): clang 14's __builtin_cpu_supports
-  // does not know "f16c".
-  static const bool yes = [] {
-    unsigned a = 0, b = 0, c = 0, d = 0;
-    return __builtin_cpu_supports("avx2") && __get_cpuid(1, &a, &b, &c, &d) && (c & (1u << 29)) != 0;
-  }();
-  return yes;
-#else
-  return false;
-#endif
-}
-
-using SpanKernel = void (*)(const uint8_t*, Planes, int, const ClassifyParams&, uint8_t*);
-using AlphaKernel = void (*)(const uint8_t*, Planes, int, float*);
-using UpdateKernel = void (*)(const uint8_t*, const uint8_t*, int, const UpdatePlanes&,
-                              const UpdateParams&);
-
-// Chosen once at run time, so binaries stay portable to CPUs without AVX2.
-SpanKernel ClassifySpan() {
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (HasAvx2()) return &ClassifySpanAvx2;
-#endif
-  return &ClassifySpanScalar;
-}
-
-AlphaKernel AlphaSpan() {
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (HasAvx2()) return &AlphaSpanAvx2;
-#endif
-  return &AlphaSpanScalar;
-}
-
-UpdateKernel UpdateRow() {
-#if defined(__x86_64__) && defined(__GNUC__)
-  if (HasAvx2()) return &UpdateRowAvx2;
-#endif
-  return &UpdateRowScalar;
-}
-
-// The slow path that also reports each pixel's class (tests, evaluation).
-void ClassifyRowClasses(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
-                        uint8_t* bits, uint8_t* cls) {
-  for (int x0 = 0; x0 < n; x0 += 8) {
-    unsigned byte = 0;
-    for (int x = x0; x < std::min(n, x0 + 8); ++x) {
-      float an = 0;
-      const bool fg = ClassifyOne(bgr + 3 * x, m, x, p, &an);
-      byte |= static_cast<unsigned>(fg) << (x - x0);
-      cls[x] = fg ? kClassForeground
-                  : (an < p.lo ? kClassShadow : (an > p.hi ? kClassHighlight : kClassBackground));
-    }
-    bits[x0 / 8] = static_cast<uint8_t>(byte);
-  }
 }
 
 }  // namespace
@@ -873,152 +493,45 @@ Status Mog2Segmenter::Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classe
   return OkStatus();
 }
 
-// ------------------------------- clean-up ---------------------------------
 
 namespace {
 
-// Adds one bit-plane into a 4-bit bit-sliced counter (counts up to 15).
-inline void AddBit(uint64_t b, uint64_t& c0, uint64_t& c1, uint64_t& c2, uint64_t& c3) {
-  const uint64_t k0 = c0 & b;
-  c0 ^= b;
-  const uint64_t k1 = c1 & k0;
-  c1 ^= k0;
-  const uint64_t k2 = c2 & k1;
-  c2 ^= k1;
-  c3 |= k2;
+// Runs `segment(v)` for every view in parallel; the lowest failing view's
+// error, prefixed with its number (the same answer whatever the schedule).
+template <typename Fn>
+Status ForEachView(size_t views, Fn&& segment) {
+  std::vector<Status> st(views);
+  tbb::parallel_for(size_t{0}, views, [&](size_t v) { st[v] = segment(v); });
+  for (size_t v = 0; v < views; ++v) {
+    if (!st[v].ok()) return st[v].WithPrefix("view " + std::to_string(v));
+  }
+  return OkStatus();
+}
+
+Status CheckViewCount(size_t segmenters, size_t images) {
+  if (segmenters == images) return OkStatus();
+  return InvalidArgumentError("segment: " + std::to_string(images) + " images for " +
+                              std::to_string(segmenters) + " cameras");
 }
 
 }  // namespace
-
-namespace {
-
-// Counts, for 64 pixels at a time, how many of the 3x3 neighbourhood (centre
-// included or not) are set, as a 4-bit bit-sliced counter, and lets `rule`
-// turn (centre, counter bits) into the output word.
-template <typename Rule>
-void Neighbourhood3x3(const BitMask& in, bool count_centre, Rule rule, BitMask* out) {
-  const int w = in.width(), h = in.height(), nw = in.words_per_row();
-  out->Reset(w, h);
-  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
-  const bool empty_is_empty = rule(0, 0, 0, 0, 0) == 0;
-  for (int y = 0; y < h; ++y) {
-    const uint64_t* rows[3] = {y > 0 ? in.Row(y - 1) : nullptr, in.Row(y),
-                               y + 1 < h ? in.Row(y + 1) : nullptr};
-    uint64_t* dst = out->Row(y);
-    for (int k = 0; k < nw; ++k) {
-      uint64_t any = 0;
-      for (int r = 0; r < 3; ++r) {
-        if (!rows[r]) continue;
-        any |= rows[r][k] | (k > 0 ? rows[r][k - 1] >> 63 : 0) | (k + 1 < nw ? rows[r][k + 1] << 63 : 0);
-      }
-      if (!any && empty_is_empty) {  // masks are mostly empty: skip the counting
-        dst[k] = 0;
-        continue;
-      }
-      uint64_t c0 = 0, c1 = 0, c2 = 0, c3 = 0;
-      for (int r = 0; r < 3; ++r) {
-        if (!rows[r]) continue;
-        const uint64_t mid = rows[r][k];
-        const uint64_t prev = k > 0 ? rows[r][k - 1] : 0;
-        const uint64_t next = k + 1 < nw ? rows[r][k + 1] : 0;
-        if (r != 1 || count_centre) AddBit(mid, c0, c1, c2, c3);
-        AddBit((mid << 1) | (prev >> 63), c0, c1, c2, c3);  // neighbour at x-1
-        AddBit((mid >> 1) | (next << 63), c0, c1, c2, c3);  // neighbour at x+1
-      }
-      uint64_t v = rule(rows[1][k], c0, c1, c2, c3);
-      if (k == nw - 1) v &= last_mask;
-      dst[k] = v;
-    }
-  }
-}
-
-}  // namespace
-
-void MajorityFilter3x3(const BitMask& in, BitMask* out) {
-  // count >= 5 of 9  <=>  c3 | (c2 & (c1 | c0))
-  Neighbourhood3x3(in, true, [](uint64_t, uint64_t c0, uint64_t c1, uint64_t c2,
-                                uint64_t c3) { return c3 | (c2 & (c1 | c0)); }, out);
-}
-
-void SpeckleFilter3x3(const BitMask& in, BitMask* out) {
-  // Keep set pixels with >= 2 of 8 neighbours set, set clear ones with >= 6.
-  Neighbourhood3x3(in, false, [](uint64_t centre, uint64_t, uint64_t c1, uint64_t c2,
-                                 uint64_t c3) {
-    const uint64_t ge2 = c1 | c2 | c3, ge6 = c3 | (c2 & c1);
-    return (centre & ge2) | (~centre & ge6);
-  }, out);
-}
-
-
-void Dilate3x3(const BitMask& in, BitMask* out) {
-  const int w = in.width(), h = in.height(), nw = in.words_per_row();
-  out->Reset(w, h);
-  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
-  std::vector<uint64_t> horiz(static_cast<size_t>(nw) * h);
-  for (int y = 0; y < h; ++y) {
-    const uint64_t* r = in.Row(y);
-    for (int k = 0; k < nw; ++k) {
-      const uint64_t prev = k > 0 ? r[k - 1] : 0, next = k + 1 < nw ? r[k + 1] : 0;
-      horiz[static_cast<size_t>(y) * nw + k] =
-          r[k] | (r[k] << 1) | (prev >> 63) | (r[k] >> 1) | (next << 63);
-    }
-  }
-  for (int y = 0; y < h; ++y) {
-    uint64_t* dst = out->Row(y);
-    for (int k = 0; k < nw; ++k) {
-      uint64_t v = horiz[static_cast<size_t>(y) * nw + k];
-      if (y > 0) v |= horiz[static_cast<size_t>(y - 1) * nw + k];
-      if (y + 1 < h) v |= horiz[static_cast<size_t>(y + 1) * nw + k];
-      if (k == nw - 1) v &= last_mask;
-      dst[k] = v;
-    }
-  }
-}
-
-void CleanBlobs(BitMask* mask, int min_blob, int max_hole) {
-  cv::Mat m = mask->ToMat();
-  cv::Mat labels, stats, centroids;
-  if (min_blob > 0) {
-    const int n = cv::connectedComponentsWithStats(m, labels, stats, centroids, 8, CV_32S);
-    for (int y = 0; y < m.rows; ++y) {
-      const int* l = labels.ptr<int>(y);
-      uint8_t* r = m.ptr<uint8_t>(y);
-      for (int x = 0; x < m.cols; ++x) {
-        if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < min_blob) r[x] = 0;
-      }
-    }
-  }
-  if (max_hole > 0) {
-    cv::Mat inv = m == 0;
-    const int n = cv::connectedComponentsWithStats(inv, labels, stats, centroids, 4, CV_32S);
-    for (int y = 0; y < m.rows; ++y) {
-      const int* l = labels.ptr<int>(y);
-      uint8_t* r = m.ptr<uint8_t>(y);
-      for (int x = 0; x < m.cols; ++x) {
-        if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < max_hole) r[x] = 255;
-      }
-    }
-  }
-  *mask = BitMask::FromMat(m);
-}
 
 Status SegmentViews(const std::vector<Segmenter*>& segmenters, const std::vector<cv::Mat>& images,
                     std::vector<BitMask>* masks) {
-  if (segmenters.size() != images.size()) {
-    return InvalidArgumentError("segment: " + std::to_string(images.size()) + " images for " +
-                                std::to_string(segmenters.size()) + " cameras");
-  }
+  VOXCAP_RETURN_IF_ERROR(CheckViewCount(segmenters.size(), images.size()));
   masks->resize(images.size());
-  std::mutex mu;
-  Status first;
-  tbb::parallel_for(size_t{0}, images.size(), [&](size_t v) {
-    Status s = segmenters[v]->Segment(images[v], &(*masks)[v], nullptr);
-    if (!s.ok()) {
-      std::lock_guard<std::mutex> lock(mu);
-      if (first.ok()) first = s.WithPrefix("view " + std::to_string(v));
-    }
+  return ForEachView(images.size(), [&](size_t v) {
+    return segmenters[v]->Segment(images[v], &(*masks)[v], nullptr);
   });
-  return first;
+}
+
+Status SegmentViewsSparse(const std::vector<ColourDistortionSegmenter*>& segmenters,
+                          const std::vector<cv::Mat>& images, std::vector<BitMask>* masks) {
+  VOXCAP_RETURN_IF_ERROR(CheckViewCount(segmenters.size(), images.size()));
+  masks->resize(images.size());
+  return ForEachView(images.size(), [&](size_t v) {
+    return segmenters[v]->SegmentSparse(images[v], &(*masks)[v]);
+  });
 }
 
 }  // namespace voxcap

@@ -2,7 +2,7 @@
 // image into a bit-packed foreground mask.
 //
 // The default model is the brightness / chroma distortion model of
-// Horprasert et al. as used in papers/001: per pixel a mean colour E and
+// Horprasert et al. as used in Feldmann et al.: per pixel a mean colour E and
 // spread s are learned; a new colour I is split into a brightness factor
 // alpha (I ~ alpha E) and a chroma distortion CD = |(I - alpha E) / s|, both
 // normalised by the pixel's own variation over the training frames, so a
@@ -23,7 +23,8 @@
 #include <opencv2/core.hpp>
 
 #include "pipeline/segment/bitmask.h"
-#include "pipeline/util/status.h"
+#include "pipeline/segment/morphology.h"
+#include "core/status.h"
 
 namespace voxcap {
 
@@ -127,18 +128,12 @@ class Mog2Segmenter : public Segmenter {
   SegmentOptions options_;
 };
 
-// 3x3 majority vote, 64 pixels per word operation (removes speckle, fills pinholes).
-void MajorityFilter3x3(const BitMask& in, BitMask* out);
-// Drops foreground pixels with < 2 foreground neighbours, fills background
-// pixels with >= 6 (of 8), 64 pixels per word operation.
-void SpeckleFilter3x3(const BitMask& in, BitMask* out);
-// 3x3 dilation (OR of the 8-neighbourhood), 64 pixels per word operation.
-void Dilate3x3(const BitMask& in, BitMask* out);
-// Removes foreground blobs below min_blob pixels and fills holes below max_hole.
-void CleanBlobs(BitMask* mask, int min_blob, int max_hole);
-
-// Segments view v of `images` with segmenters[v], views in parallel.
+// Segments view v of `images` with segmenters[v], views in parallel; the
+// failure of the lowest-numbered view is returned, prefixed "view v".
 Status SegmentViews(const std::vector<Segmenter*>& segmenters, const std::vector<cv::Mat>& images,
                     std::vector<BitMask>* masks);
+// The same with ColourDistortionSegmenter::SegmentSparse (the pipeline's path).
+Status SegmentViewsSparse(const std::vector<ColourDistortionSegmenter*>& segmenters,
+                          const std::vector<cv::Mat>& images, std::vector<BitMask>* masks);
 
 }  // namespace voxcap

@@ -1,4 +1,4 @@
-#include "client/studio_source.h"
+#include "tests/support/studio_recording.h"
 
 #include <tbb/parallel_for.h>
 

@@ -1,4 +1,4 @@
-#include "sim/jpeg.h"
+#include "io/files.h"
 
 #include <cstdio>
 #include <filesystem>
@@ -26,6 +26,13 @@ StatusOr<std::vector<uint8_t>> ReadFileBytes(const std::string& path) {
   if (!in) return NotFoundError(path + ": cannot open");
   std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   return bytes;
+}
+
+Status MakeDirs(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return UnavailableError(dir + ": cannot create directory: " + ec.message());
+  return OkStatus();
 }
 
 }  // namespace voxcap

@@ -1,4 +1,4 @@
-#include "pipeline/util/status.h"
+#include "core/status.h"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "pipeline/util/text.h"
+#include "core/text.h"
 
 #include <cmath>
 #include <cstdint>

@@ -1,4 +1,4 @@
-#include "pipeline/pose/joints.h"
+#include "core/joints.h"
 
 namespace voxcap {
 namespace {

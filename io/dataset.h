@@ -1,9 +1,9 @@
-// Datasets on disk (docs/dataset-format.md): what the studio writes (rig,
-// background frames, per-frame per-view images, ground truth) and what a real
-// user has (one video file per camera plus a rig file, listed in a manifest).
-// One reader serves both, so every later stage runs the same way on each.
+// Reading recordings on disk (docs/dataset-format.md): a dataset directory
+// (what the studio writes: rig, background frames, per-frame per-view images,
+// ground truth) and what a real user has (one video file per camera plus a
+// rig file, listed in a manifest). One reader serves both, so every later
+// stage runs the same way on each; the client and the studio both use it.
 //
-//   Status s = WriteStudioDataset(*studio, "out/demo", {});
 //   StatusOr<std::unique_ptr<Dataset>> ds = Dataset::Open("out/demo");
 //   std::vector<cv::Mat> views;
 //   (*ds)->ReadFrame(0, &views);
@@ -15,33 +15,20 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "core/joints.h"
+#include "core/status.h"
 #include "pipeline/geometry/rig.h"
-#include "pipeline/util/status.h"
-#include "sim/studio.h"
 
 namespace voxcap {
 
-struct WriteOptions {
-  int max_frames = -1;         // -1 = the scene's frame count
-  bool write_masks = true;
-  bool write_voxels = true;
-  // Called after each frame with (frames done, frames total).
-  std::function<void(int, int)> progress;
-};
-
-struct WriteStats {
-  int frames = 0;
-  int views = 0;
-  double render_seconds = 0;  // summed over threads: render only (no encode/IO)
-  double encode_seconds = 0;
-  double wall_seconds = 0;
-  int64_t bytes = 0;
-};
-
-StatusOr<WriteStats> WriteStudioDataset(const Studio& studio, const std::string& dir,
-                                        const WriteOptions& options);
+// Where the layout keeps a view's image (sub: "frames", "background",
+// "gt/masks") and a frame's voxel truth; the studio writer uses the same.
+std::string DatasetImagePath(const std::string& dir, const std::string& sub, const std::string& view,
+                             int frame, const char* ext);
+std::string DatasetVoxelPath(const std::string& dir, int frame);
 
 struct TruthPerson {
   int id = 0;
