@@ -5,7 +5,7 @@ configure_file(openapi.cc.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${VOXCAP_OPENAPI_FILE})
 
 voxcap_add_library(NAME voxcap_server
-  SRCS convert.cc memory_budget.cc metrics.cc session.cc session_manager.cc grpc_service.cc http_message.cc http_api.cc log.cc http_server.cc server.cc
+  SRCS convert.cc memory_budget.cc metrics.cc result_queue.cc session.cc session_manager.cc grpc_service.cc http_message.cc http_api.cc log.cc http_server.cc server.cc
        ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc
   DEPS voxcap_pipeline voxcap_codec voxcap_storage voxcap_proto TBB::tbb gRPC::grpc++
   PRIVATE_DEPS gRPC::grpc++_reflection nlohmann_json::nlohmann_json Boost::headers spdlog::spdlog OpenSSL::SSL
@@ -23,4 +23,5 @@ if(VOXCAP_SANITIZE)
   set_source_files_properties(session.cc PROPERTIES COMPILE_OPTIONS "-fno-sanitize=vptr")
 endif()
 voxcap_add_test(NAME session_test SRCS session_test.cc DEPS voxcap_server)
+voxcap_add_test(NAME result_queue_test SRCS result_queue_test.cc DEPS voxcap_server)
 voxcap_add_test(NAME http_message_test SRCS http_message_test.cc DEPS voxcap_server Boost::headers nlohmann_json::nlohmann_json)

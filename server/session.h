@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "pipeline/pipeline.h"
+#include "server/result_queue.h"
 #include "proto/voxcap.pb.h"
 #include "server/memory_budget.h"
 #include "server/metrics.h"
@@ -35,7 +36,6 @@
 namespace voxcap {
 
 namespace pb = ::voxcap::v1;
-using ResultPtr = std::shared_ptr<const pb::FrameResult>;
 
 struct SessionLimits {
   int max_views = 64;               // views per frame set (and cameras per rig)
@@ -61,53 +61,6 @@ struct SessionLimits {
 // first one at least, whatever its size), in order: the background frame
 // sets a session keeps for a resume.
 std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t cap);
-
-// The results one uploading stream is owed, in order. The session pushes;
-// the stream's writer pops. Never blocks the session: the number owed is
-// bounded by the session's queue depth plus the frames in flight.
-class ResultQueue {
- public:
-  void Expect();                  // one more frame set submitted
-  void Forget();                  // a submitted frame set was dropped (no result)
-  void Push(ResultPtr r);         // its result
-  // Waits for the next result; false when nothing is owed any more and
-  // `finished` was called, or on Cancel().
-  bool Pop(ResultPtr* r);
-  void Finish();                  // no more Expect() calls
-  void Cancel();                  // the stream is gone: drop what comes
-  int64_t owed() const;
-
- private:
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<ResultPtr> ready_;
-  int64_t owed_ = 0;
-  bool finished_ = false, cancelled_ = false;
-};
-
-// A live subscriber's bounded buffer: the oldest results go when it is full.
-class Subscription {
- public:
-  explicit Subscription(int capacity) : capacity_(capacity) {}
-  void Push(const ResultPtr& r);
-  // Waits up to `timeout` for a result; false on timeout or when closed and
-  // empty (check closed()). `skipped` gets the results lost before this one.
-  bool Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout);
-  void Close();
-  bool closed() const;
-  // Called (outside the lock, on the pushing thread) after each Push and on
-  // Close: lets an event-driven writer (the WebSocket) wake up.
-  void SetNotify(std::function<void()> notify);
-
- private:
-  const int capacity_;
-  std::function<void()> notify_;
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<ResultPtr> buf_;
-  int64_t skipped_ = 0;
-  bool closed_ = false;
-};
 
 class LiveSession {
  public:

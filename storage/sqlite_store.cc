@@ -15,6 +15,9 @@
 #include <mutex>
 #include <thread>
 
+#include "storage/sqlite_schema.h"
+#include "storage/sqlite_util.h"
+
 namespace voxcap {
 
 Status SqliteOptions::Check() const {
@@ -24,182 +27,6 @@ Status SqliteOptions::Check() const {
   if (probe_ms < 1) return InvalidArgumentError("sqlite: probe_ms must be >= 1");
   return OkStatus();
 }
-
-namespace {
-
-// Version 1 of the schema. Later versions add migration steps after it.
-const char* kSchemaV1 = R"sql(
-CREATE TABLE sessions (
-  id INTEGER PRIMARY KEY,
-  name TEXT NOT NULL,
-  created_us INTEGER NOT NULL,
-  rig TEXT NOT NULL,
-  options TEXT NOT NULL,
-  closed INTEGER NOT NULL DEFAULT 0
-);
-CREATE TABLE frames (
-  session INTEGER NOT NULL REFERENCES sessions(id),
-  frame INTEGER NOT NULL,
-  timestamp_us INTEGER NOT NULL,
-  people INTEGER NOT NULL,
-  timings TEXT NOT NULL,
-  PRIMARY KEY (session, frame)
-) WITHOUT ROWID;
-CREATE TABLE tracks (
-  session INTEGER NOT NULL REFERENCES sessions(id),
-  track INTEGER NOT NULL,
-  first_frame INTEGER NOT NULL, last_frame INTEGER NOT NULL,
-  first_us INTEGER NOT NULL, last_us INTEGER NOT NULL,
-  frames INTEGER NOT NULL,
-  height_m REAL NOT NULL,
-  PRIMARY KEY (session, track)
-) WITHOUT ROWID;
-CREATE TABLE poses (
-  session INTEGER NOT NULL REFERENCES sessions(id),
-  track INTEGER NOT NULL,
-  frame INTEGER NOT NULL,
-  timestamp_us INTEGER NOT NULL,
-  joints BLOB NOT NULL,       -- float32 x y z per joint
-  confidence BLOB NOT NULL,   -- float32 per joint
-  cx REAL NOT NULL, cy REAL NOT NULL, cz REAL NOT NULL,
-  voxels INTEGER NOT NULL,
-  PRIMARY KEY (session, track, frame)
-) WITHOUT ROWID;
-CREATE INDEX poses_by_time ON poses (session, track, timestamp_us);
-CREATE TABLE events (
-  id INTEGER PRIMARY KEY,
-  session INTEGER NOT NULL REFERENCES sessions(id),
-  frame INTEGER NOT NULL,
-  timestamp_us INTEGER NOT NULL,
-  kind TEXT NOT NULL,
-  track INTEGER NOT NULL,
-  other INTEGER NOT NULL
-);
-CREATE INDEX events_by_time ON events (session, timestamp_us);
-)sql";
-
-// Version 2: a one-row table the writer rewrites to test that the file can
-// be written (at start-up, and while a fault lasts).
-const char* kSchemaV2 = R"sql(
-CREATE TABLE heartbeat (id INTEGER PRIMARY KEY, at_us INTEGER NOT NULL);
-)sql";
-
-// Version 3: what a session needs to be resumed after a restart: its newest
-// pipeline checkpoint, and the empty-room frame sets its background model
-// was built from (opaque to the store).
-const char* kSchemaV3 = R"sql(
-CREATE TABLE checkpoints (
-  session INTEGER PRIMARY KEY REFERENCES sessions(id),
-  frame INTEGER NOT NULL,
-  timestamp_us INTEGER NOT NULL,
-  state BLOB NOT NULL
-);
-CREATE TABLE background_frames (
-  id INTEGER PRIMARY KEY,
-  session INTEGER NOT NULL REFERENCES sessions(id),
-  data BLOB NOT NULL
-);
-CREATE INDEX background_by_session ON background_frames (session, id);
-)sql";
-
-// Schema steps in order: version i + 1 is made by kMigrations[i].
-const char* const kMigrations[] = {kSchemaV1, kSchemaV2, kSchemaV3};
-
-// The status for an SQLite result code: what can pass (disk full, I/O,
-// busy) is UNAVAILABLE, a damaged file DATA_LOSS, a read-only one
-// FAILED_PRECONDITION; the rest INTERNAL.
-Status FromSqlite(int rc, const std::string& message) {
-  switch (rc & 0xff) {
-    case SQLITE_FULL: return UnavailableError("sqlite: disk full: " + message);
-    case SQLITE_IOERR: return UnavailableError("sqlite: I/O error: " + message);
-    case SQLITE_BUSY:
-    case SQLITE_LOCKED: return UnavailableError("sqlite: busy: " + message);
-    case SQLITE_CANTOPEN: return UnavailableError("sqlite: cannot open: " + message);
-    case SQLITE_READONLY: return FailedPreconditionError("sqlite: read-only: " + message);
-    case SQLITE_CORRUPT:
-    case SQLITE_NOTADB: return DataLossError("sqlite: damaged: " + message);
-    default: return InternalError("sqlite: " + message);
-  }
-}
-
-Status SqlError(sqlite3* db, const std::string& what) {
-  if (!db) return InternalError("sqlite: " + what + ": no connection");
-  return FromSqlite(sqlite3_extended_errcode(db), what + ": " + sqlite3_errmsg(db));
-}
-
-// A prepared statement, finalized on destruction.
-class Stmt {
- public:
-  Stmt() = default;
-  Stmt(const Stmt&) = delete;
-  Stmt& operator=(const Stmt&) = delete;
-  ~Stmt() { sqlite3_finalize(s_); }
-  Status Prepare(sqlite3* db, const char* sql) {
-    sqlite3_finalize(s_);
-    s_ = nullptr;
-    if (sqlite3_prepare_v2(db, sql, -1, &s_, nullptr) != SQLITE_OK) return SqlError(db, sql);
-    return OkStatus();
-  }
-  sqlite3_stmt* get() { return s_; }
-  void Reset() {
-    sqlite3_reset(s_);
-    sqlite3_clear_bindings(s_);
-  }
-
- private:
-  sqlite3_stmt* s_ = nullptr;
-};
-
-// Checked binds (a statement's parameters are bound one at a time and every
-// result is looked at: SQLITE_RANGE from a wrong index, SQLITE_TOOBIG from a
-// blob over the limit). Text and blobs carry their length, so a NUL inside
-// a string is stored, not cut. Blobs are bound SQLITE_STATIC: the caller
-// keeps them alive until the statement is stepped.
-Status BindResult(sqlite3_stmt* s, int i, int rc) {
-  if (rc == SQLITE_OK) return OkStatus();
-  return FromSqlite(rc, "bind parameter " + std::to_string(i) + " of \"" +
-                            std::string(sqlite3_sql(s) ? sqlite3_sql(s) : "") + "\": " + sqlite3_errstr(rc));
-}
-Status BindInt(sqlite3_stmt* s, int i, int v) { return BindResult(s, i, sqlite3_bind_int(s, i, v)); }
-Status BindInt64(sqlite3_stmt* s, int i, int64_t v) { return BindResult(s, i, sqlite3_bind_int64(s, i, v)); }
-Status BindDouble(sqlite3_stmt* s, int i, double v) { return BindResult(s, i, sqlite3_bind_double(s, i, v)); }
-Status BindText(sqlite3_stmt* s, int i, const std::string& v) {
-  return BindResult(s, i, sqlite3_bind_text64(s, i, v.data(), v.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
-}
-Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size) {
-  return BindResult(s, i, sqlite3_bind_blob64(s, i, data, size, SQLITE_STATIC));
-}
-
-Status Exec(sqlite3* db, const char* sql) {
-  char* err = nullptr;
-  if (const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err); rc != SQLITE_OK) {
-    const std::string m = err ? err : sqlite3_errstr(rc);
-    sqlite3_free(err);
-    return FromSqlite(sqlite3_extended_errcode(db), m);
-  }
-  return OkStatus();
-}
-
-StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
-  Stmt st;
-  VOXCAP_RETURN_IF_ERROR(st.Prepare(db, sql));
-  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(db, sql);
-  return sqlite3_column_int64(st.get(), 0);
-}
-
-std::string ColumnText(sqlite3_stmt* s, int i) {
-  const unsigned char* t = sqlite3_column_text(s, i);
-  return t ? reinterpret_cast<const char*>(t) : "";
-}
-
-std::vector<float> ColumnFloats(sqlite3_stmt* s, int i) {
-  const int bytes = sqlite3_column_bytes(s, i);
-  std::vector<float> out(static_cast<size_t>(bytes) / sizeof(float));
-  if (!out.empty()) std::memcpy(out.data(), sqlite3_column_blob(s, i), out.size() * sizeof(float));
-  return out;
-}
-
-}  // namespace
 
 struct SqliteStore::Impl {
   std::string path;
@@ -500,7 +327,7 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA journal_mode = WAL"));
   VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA synchronous = NORMAL"));
   VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "PRAGMA foreign_keys = ON"));
-  static_assert(std::size(kMigrations) == kSchemaVersion, "one migration per schema version");
+  static_assert(kNumMigrations == kSchemaVersion, "one migration per schema version");
   for (int64_t v = *version; v < kSchemaVersion; ++v) {
     VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "BEGIN IMMEDIATE"));
     Status s = Exec(impl->writer, kMigrations[v]);

@@ -9,6 +9,7 @@
 
 #include "pipeline/label/components.h"
 #include "core/bytes.h"
+#include "pipeline/label/labeler_internal.h"
 
 namespace voxcap {
 
@@ -25,85 +26,6 @@ Status LabelOptions::Check() const {
   }
   return OkStatus();
 }
-
-// Constant-velocity Kalman filter on the floor position (Gammeter et al.).
-struct KalmanCv {
-  Eigen::Vector4d s = Eigen::Vector4d::Zero();  // x, y, vx, vy
-  Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
-
-  void Init(const Eigen::Vector2d& z, double pos_sigma) {
-    s << z.x(), z.y(), 0, 0;
-    p = Eigen::Matrix4d::Zero();
-    p(0, 0) = p(1, 1) = pos_sigma * pos_sigma;
-    p(2, 2) = p(3, 3) = 1.0;  // (1 m/s)^2: a person's speed is not known at first
-  }
-  void Predict(double dt, double accel_sigma) {
-    Eigen::Matrix4d f = Eigen::Matrix4d::Identity();
-    f(0, 2) = f(1, 3) = dt;
-    const double q = accel_sigma * accel_sigma;
-    Eigen::Matrix4d qm = Eigen::Matrix4d::Zero();
-    qm(0, 0) = qm(1, 1) = q * dt * dt * dt * dt / 4;
-    qm(0, 2) = qm(2, 0) = qm(1, 3) = qm(3, 1) = q * dt * dt * dt / 2;
-    qm(2, 2) = qm(3, 3) = q * dt * dt;
-    s = f * s;
-    p = f * p * f.transpose() + qm;
-  }
-  // Squared Mahalanobis distance of a measurement from the prediction.
-  double Distance2(const Eigen::Vector2d& z, double pos_sigma) const {
-    const Eigen::Vector2d y = z - s.head<2>();
-    const Eigen::Matrix2d sm = p.topLeftCorner<2, 2>() + pos_sigma * pos_sigma * Eigen::Matrix2d::Identity();
-    return y.dot(sm.ldlt().solve(y));
-  }
-  void Update(const Eigen::Vector2d& z, double pos_sigma) {
-    const Eigen::Vector2d y = z - s.head<2>();
-    const Eigen::Matrix2d sm = p.topLeftCorner<2, 2>() + pos_sigma * pos_sigma * Eigen::Matrix2d::Identity();
-    const Eigen::Matrix<double, 4, 2> k = p.leftCols<2>() * sm.inverse();
-    s += k * y;
-    p = (Eigen::Matrix4d::Identity() - k * (Eigen::Matrix<double, 2, 4>() << 1, 0, 0, 0, 0, 1, 0, 0).finished()) * p;
-  }
-};
-
-struct VolumeLabeler::Track {
-  int label = 0;        // internal label (voxel grid value)
-  int id = 0;           // public id once confirmed
-  int consecutive = 0;  // frames in a row at or above the minimum volume
-  int missing = 0;      // frames in a row below it
-  int64_t first_seen = 0, last_seen = 0;
-  KalmanCv kf;
-  // This frame's statistics.
-  int voxels = 0;
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  Eigen::Vector3i lo, hi;
-};
-
-namespace {
-
-struct Node {  // a breadth-first frontier entry: voxel index and its coordinates
-  uint32_t v;
-  uint16_t x, y, z;
-};
-
-constexpr int32_t kUnlabeledClass = 0x7fffffff;
-
-}  // namespace
-
-struct VolumeLabeler::Workspace {
-  // Dense label of a voxel (0 = none), 16 bits (labels are recycled): half
-  // the memory of 32 per session (2.5 MB at 30 mm); no speed change measured.
-  std::vector<uint16_t> grid;
-  std::vector<uint64_t> domain;         // occupied at t - 1 or t
-  std::vector<uint64_t> prev_occupancy;
-  std::vector<uint32_t> prev_voxels;
-  std::vector<int32_t> prev_labels;
-  std::vector<Eigen::Matrix<uint16_t, 3, 1>> coord, prev_coord;  // voxel coordinates
-  std::vector<int32_t> lab, cls;
-  std::vector<Track*> by_label;
-  Components parts;
-  std::vector<Node> frontier, next;
-  std::vector<uint32_t> touched;
-  std::vector<int32_t> scratch;
-  std::set<std::pair<int, int>> contacts;  // public ids, first < second
-};
 
 VolumeLabeler::VolumeLabeler(const Volume& volume, const LabelOptions& options)
     : volume_(volume), options_(options), ws_(std::make_unique<Workspace>()) {
@@ -188,8 +110,8 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   for (size_t k = 0; k < hull.occupancy.size(); ++k) {
     w.domain[k] = hull.occupancy[k] | w.prev_occupancy[k];
   }
-  std::vector<Node>& frontier = w.frontier;
-  std::vector<Node>& next = w.next;
+  std::vector<LabelerNode>& frontier = w.frontier;
+  std::vector<LabelerNode>& next = w.next;
   frontier.clear();
   w.touched.clear();
   for (size_t i = 0; i < w.prev_voxels.size(); ++i) {
@@ -256,7 +178,7 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   w.scratch.clear();
   for (int depth = 1; depth < tv_ && !frontier.empty(); ++depth) {
     next.clear();
-    for (const Node& nd : frontier) {
+    for (const LabelerNode& nd : frontier) {
       const int64_t v = nd.v;
       const int x = nd.x, y = nd.y, z = nd.z;
       const int32_t l = grid[v];
@@ -531,173 +453,6 @@ Status VolumeLabeler::Label(const Hull& hull, int64_t frame, int64_t timestamp_u
   w.prev_occupancy = hull.occupancy;
   have_prev_ = true;
   prev_time_us_ = timestamp_us;
-  return OkStatus();
-}
-
-// ---------------------------------------------------------------- checkpoints
-
-namespace {
-
-constexpr uint32_t kLabelStateMagic = 0x31424c56;  // "VLB1": bump when the layout changes
-constexpr int kMaxTracks = 0xffff;
-
-}  // namespace
-
-void VolumeLabeler::ReserveIds(int next) { next_id_ = std::max(next_id_, next); }
-
-std::string VolumeLabeler::SaveState() const {
-  const Workspace& w = *ws_;
-  ByteWriter b;
-  b.U32(kLabelStateMagic);
-  for (int k = 0; k < 3; ++k) b.U32(static_cast<uint32_t>(volume_.dims[k]));
-  b.F64(volume_.voxel_size);
-  b.Varint(static_cast<uint64_t>(next_id_));
-  b.Varint(static_cast<uint64_t>(next_label_));
-  b.Varints(free_labels_);
-  b.U8(have_prev_);
-  b.I64(prev_time_us_);
-  b.Varint(tracks_.size());
-  for (const auto& t : tracks_) {
-    b.Varint(static_cast<uint64_t>(t->label));
-    b.Varint(static_cast<uint64_t>(t->id));
-    b.Varint(static_cast<uint64_t>(t->consecutive));
-    b.Varint(static_cast<uint64_t>(t->missing));
-    b.I64(t->first_seen);
-    b.I64(t->last_seen);
-    for (int k = 0; k < 4; ++k) b.F64(t->kf.s[k]);
-    for (int k = 0; k < 16; ++k) b.F64(t->kf.p.data()[k]);
-  }
-  // The previous frame: ascending voxel indices as deltas, labels as runs
-  // (a person's voxels are mostly consecutive in the list), so a frame of
-  // tens of thousands of voxels takes a few tens of kB.
-  b.Varint(w.prev_voxels.size());
-  uint32_t last = 0;
-  for (uint32_t v : w.prev_voxels) {
-    b.Varint(v - last);
-    last = v;
-  }
-  for (size_t i = 0; i < w.prev_labels.size();) {
-    size_t j = i;
-    while (j < w.prev_labels.size() && w.prev_labels[j] == w.prev_labels[i]) ++j;
-    b.Varint(static_cast<uint64_t>(w.prev_labels[i]));
-    b.Varint(j - i);
-    i = j;
-  }
-  b.Varint(w.contacts.size());
-  for (const auto& [a, c] : w.contacts) {
-    b.Varint(static_cast<uint64_t>(a));
-    b.Varint(static_cast<uint64_t>(c));
-  }
-  return b.Take();
-}
-
-Status VolumeLabeler::RestoreState(std::string_view state) {
-  auto bad = [](const std::string& what) {
-    return DataLossError("label state: " + what + " (not a checkpoint of this volume written by this build)");
-  };
-  ByteReader r(state);
-  uint32_t magic = 0, dims[3];
-  double voxel_size = 0;
-  if (!r.U32(&magic) || magic != kLabelStateMagic) return bad("unknown format");
-  for (uint32_t& d : dims) {
-    if (!r.U32(&d)) return bad("truncated");
-  }
-  if (!r.F64(&voxel_size)) return bad("truncated");
-  if (static_cast<int>(dims[0]) != volume_.dims.x() || static_cast<int>(dims[1]) != volume_.dims.y() ||
-      static_cast<int>(dims[2]) != volume_.dims.z() || voxel_size != volume_.voxel_size) {
-    return bad("another volume");
-  }
-  uint64_t next_id, next_label, have_prev_u = 0, count;
-  std::vector<int> free_labels;
-  uint8_t have_prev = 0;
-  int64_t prev_time = 0;
-  if (!r.Varint(&next_id) || next_id < 1 || next_id > INT32_MAX) return bad("next id");
-  if (!r.Varint(&next_label) || next_label < 1 || next_label > 0x10000) return bad("next label");
-  if (!r.Varints(&free_labels, kMaxTracks, next_label - 1)) return bad("free labels");
-  if (!r.U8(&have_prev) || have_prev > 1 || !r.I64(&prev_time)) return bad("truncated");
-  have_prev_u = have_prev;
-  if (!r.Varint(&count) || count > kMaxTracks) return bad("track count");
-  std::vector<std::unique_ptr<Track>> tracks;
-  std::vector<bool> used(next_label, false);
-  for (uint64_t i = 0; i < count; ++i) {
-    auto t = std::make_unique<Track>();
-    uint64_t label, id, consecutive, missing;
-    if (!r.Varint(&label) || label < 1 || label >= next_label || used[label]) return bad("track label");
-    used[label] = true;
-    if (!r.Varint(&id) || id >= next_id) return bad("track id");
-    if (!r.Varint(&consecutive) || consecutive > INT32_MAX || !r.Varint(&missing) || missing > INT32_MAX) {
-      return bad("track counters");
-    }
-    t->label = static_cast<int>(label);
-    t->id = static_cast<int>(id);
-    t->consecutive = static_cast<int>(consecutive);
-    t->missing = static_cast<int>(missing);
-    if (!r.I64(&t->first_seen) || !r.I64(&t->last_seen)) return bad("truncated");
-    for (int k = 0; k < 4; ++k) {
-      if (!r.F64(&t->kf.s[k]) || !std::isfinite(t->kf.s[k])) return bad("track filter");
-    }
-    for (int k = 0; k < 16; ++k) {
-      if (!r.F64(&t->kf.p.data()[k]) || !std::isfinite(t->kf.p.data()[k])) return bad("track filter");
-    }
-    t->lo = volume_.dims;
-    t->hi = Eigen::Vector3i(-1, -1, -1);
-    tracks.push_back(std::move(t));
-  }
-  for (int l : free_labels) {
-    if (l < 1 || used[l]) return bad("free labels");
-    used[l] = true;  // each free once
-  }
-  for (int l : free_labels) used[l] = false;
-  const uint64_t nv = static_cast<uint64_t>(volume_.NumVoxels());
-  uint64_t n;
-  // Each voxel's delta takes at least a byte.
-  if (!r.Varint(&n) || n > nv || n > r.left()) return bad("voxel count");
-  std::vector<uint32_t> voxels(n);
-  uint64_t v = 0;
-  for (uint64_t i = 0; i < n; ++i) {
-    uint64_t d;
-    if (!r.Varint(&d) || (i > 0 && d == 0) || d >= nv || v + d >= nv) return bad("voxels");
-    v += d;
-    voxels[i] = static_cast<uint32_t>(v);
-  }
-  std::vector<int32_t> labels;
-  labels.reserve(n);
-  while (labels.size() < n) {
-    uint64_t l, run;
-    if (!r.Varint(&l) || (l != 0 && (l >= next_label || !used[l]))) return bad("voxel labels");
-    if (!r.Varint(&run) || run == 0 || run > n - labels.size()) return bad("voxel labels");
-    labels.insert(labels.end(), run, static_cast<int32_t>(l));
-  }
-  uint64_t ncontacts;
-  std::set<std::pair<int, int>> contacts;
-  if (!r.Varint(&ncontacts) || ncontacts > r.left()) return bad("contacts");
-  for (uint64_t i = 0; i < ncontacts; ++i) {
-    uint64_t a, c;
-    if (!r.Varint(&a) || !r.Varint(&c) || a == 0 || a >= c || c >= next_id) return bad("contacts");
-    contacts.insert({static_cast<int>(a), static_cast<int>(c)});
-  }
-  if (!r.done()) return bad("trailing bytes");
-
-  // Checked: now it replaces the state.
-  Workspace& w = *ws_;
-  next_id_ = static_cast<int>(next_id);
-  next_label_ = static_cast<int>(next_label);
-  free_labels_ = std::move(free_labels);
-  have_prev_ = have_prev_u != 0;
-  prev_time_us_ = prev_time;
-  tracks_ = std::move(tracks);
-  w.prev_voxels = std::move(voxels);
-  w.prev_labels = std::move(labels);
-  w.prev_coord.resize(n);
-  std::fill(w.prev_occupancy.begin(), w.prev_occupancy.end(), 0);
-  for (size_t i = 0; i < n; ++i) {
-    const int64_t u = w.prev_voxels[i];
-    const int64_t x = u % volume_.dims.x(), row = u / volume_.dims.x();
-    w.prev_coord[i] = {static_cast<uint16_t>(x), static_cast<uint16_t>(row % volume_.dims.y()),
-                       static_cast<uint16_t>(row / volume_.dims.y())};
-    w.prev_occupancy[u >> 6] |= uint64_t{1} << (u & 63);
-  }
-  w.contacts = std::move(contacts);
   return OkStatus();
 }
 

@@ -1,5 +1,5 @@
 voxcap_add_library(NAME voxcap_pose
-  SRCS feature.cc ann.cc codebook.cc decoder.cc refine.cc estimator.cc
+  SRCS feature.cc ann.cc codebook.cc decoder.cc distance_field.cc refine.cc estimator.cc
   DEPS voxcap_core voxcap_label Eigen3::Eigen TBB::tbb
   PRIVATE_DEPS Ceres::ceres)
 target_compile_options(voxcap_pose PRIVATE -O3)

@@ -1,0 +1,74 @@
+#include "storage/sqlite_util.h"
+
+#include <cstring>
+
+namespace voxcap {
+
+Status FromSqlite(int rc, const std::string& message) {
+  switch (rc & 0xff) {
+    case SQLITE_FULL: return UnavailableError("sqlite: disk full: " + message);
+    case SQLITE_IOERR: return UnavailableError("sqlite: I/O error: " + message);
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED: return UnavailableError("sqlite: busy: " + message);
+    case SQLITE_CANTOPEN: return UnavailableError("sqlite: cannot open: " + message);
+    case SQLITE_READONLY: return FailedPreconditionError("sqlite: read-only: " + message);
+    case SQLITE_CORRUPT:
+    case SQLITE_NOTADB: return DataLossError("sqlite: damaged: " + message);
+    default: return InternalError("sqlite: " + message);
+  }
+}
+
+Status SqlError(sqlite3* db, const std::string& what) {
+  if (!db) return InternalError("sqlite: " + what + ": no connection");
+  return FromSqlite(sqlite3_extended_errcode(db), what + ": " + sqlite3_errmsg(db));
+}
+
+
+namespace {
+Status BindResult(sqlite3_stmt* s, int i, int rc) {
+  if (rc == SQLITE_OK) return OkStatus();
+  return FromSqlite(rc, "bind parameter " + std::to_string(i) + " of \"" +
+                            std::string(sqlite3_sql(s) ? sqlite3_sql(s) : "") + "\": " + sqlite3_errstr(rc));
+}
+}  // namespace
+
+Status BindInt(sqlite3_stmt* s, int i, int v) { return BindResult(s, i, sqlite3_bind_int(s, i, v)); }
+Status BindInt64(sqlite3_stmt* s, int i, int64_t v) { return BindResult(s, i, sqlite3_bind_int64(s, i, v)); }
+Status BindDouble(sqlite3_stmt* s, int i, double v) { return BindResult(s, i, sqlite3_bind_double(s, i, v)); }
+Status BindText(sqlite3_stmt* s, int i, const std::string& v) {
+  return BindResult(s, i, sqlite3_bind_text64(s, i, v.data(), v.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
+}
+Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size) {
+  return BindResult(s, i, sqlite3_bind_blob64(s, i, data, size, SQLITE_STATIC));
+}
+
+Status Exec(sqlite3* db, const char* sql) {
+  char* err = nullptr;
+  if (const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err); rc != SQLITE_OK) {
+    const std::string m = err ? err : sqlite3_errstr(rc);
+    sqlite3_free(err);
+    return FromSqlite(sqlite3_extended_errcode(db), m);
+  }
+  return OkStatus();
+}
+
+StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
+  Stmt st;
+  VOXCAP_RETURN_IF_ERROR(st.Prepare(db, sql));
+  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(db, sql);
+  return sqlite3_column_int64(st.get(), 0);
+}
+
+std::string ColumnText(sqlite3_stmt* s, int i) {
+  const unsigned char* t = sqlite3_column_text(s, i);
+  return t ? std::string(reinterpret_cast<const char*>(t), static_cast<size_t>(sqlite3_column_bytes(s, i))) : "";
+}
+
+std::vector<float> ColumnFloats(sqlite3_stmt* s, int i) {
+  const int bytes = sqlite3_column_bytes(s, i);
+  std::vector<float> out(static_cast<size_t>(bytes) / sizeof(float));
+  if (!out.empty()) std::memcpy(out.data(), sqlite3_column_blob(s, i), out.size() * sizeof(float));
+  return out;
+}
+
+}  // namespace voxcap

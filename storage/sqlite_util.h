@@ -1,0 +1,62 @@
+// SQLite helpers the store's files share (internal to voxcap_storage):
+// result codes as statuses, prepared statements, checked binds, columns.
+#pragma once
+
+#include <sqlite3.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+
+namespace voxcap {
+
+// The status for an SQLite result code: what can pass (disk full, I/O,
+// busy) is UNAVAILABLE, a damaged file DATA_LOSS, a read-only one
+// FAILED_PRECONDITION; the rest INTERNAL.
+Status FromSqlite(int rc, const std::string& message);
+// The connection's last error, prefixed `what`.
+Status SqlError(sqlite3* db, const std::string& what);
+
+// A prepared statement, finalized on destruction.
+class Stmt {
+ public:
+  Stmt() = default;
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  ~Stmt() { sqlite3_finalize(s_); }
+  Status Prepare(sqlite3* db, const char* sql) {
+    sqlite3_finalize(s_);
+    s_ = nullptr;
+    if (sqlite3_prepare_v2(db, sql, -1, &s_, nullptr) != SQLITE_OK) return SqlError(db, sql);
+    return OkStatus();
+  }
+  sqlite3_stmt* get() { return s_; }
+  void Reset() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
+
+ private:
+  sqlite3_stmt* s_ = nullptr;
+};
+
+// Checked binds: every result is looked at (SQLITE_RANGE from a wrong index,
+// SQLITE_TOOBIG past the limit). Text and blobs carry their length, so a NUL
+// inside a string is stored, not cut. Blobs are bound SQLITE_STATIC: the
+// caller keeps them alive until the statement is stepped.
+Status BindInt(sqlite3_stmt* s, int i, int v);
+Status BindInt64(sqlite3_stmt* s, int i, int64_t v);
+Status BindDouble(sqlite3_stmt* s, int i, double v);
+Status BindText(sqlite3_stmt* s, int i, const std::string& v);
+Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size);
+
+Status Exec(sqlite3* db, const char* sql);
+// The first column of the first row of `sql`.
+StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql);
+// Column `i` of the current row, its whole length.
+std::string ColumnText(sqlite3_stmt* s, int i);
+std::vector<float> ColumnFloats(sqlite3_stmt* s, int i);
+
+}  // namespace voxcap
