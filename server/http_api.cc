@@ -1,9 +1,10 @@
 #include "server/http_api.h"
 
+#include "storage/export.h"
+
 #include <memory>
 
 #include "core/text.h"
-#include "storage/export.h"
 
 namespace voxcap {
 
@@ -23,9 +24,12 @@ std::vector<std::string> Pattern(std::string_view p) {
   return out;
 }
 
-bool IsParam(const std::string& seg) { return seg.size() >= 2 && seg.front() == '{' && seg.back() == '}'; }
+bool IsParam(const std::string& seg) {
+  return seg.size() >= 2 && seg.front() == '{' && seg.back() == '}';
+}
 
-bool PathMatches(const std::vector<std::string>& pattern, const std::vector<std::string>& segments) {
+bool PathMatches(const std::vector<std::string>& pattern,
+                 const std::vector<std::string>& segments) {
   if (pattern.size() != segments.size()) return false;
   for (size_t k = 0; k < pattern.size(); ++k) {
     if (!IsParam(pattern[k]) && pattern[k] != segments[k]) return false;
@@ -105,9 +109,15 @@ HttpResponse HttpApi::CreateSession(const Call& c) const {
   return Reply(sessions_->Create(r), c.req);
 }
 
-HttpResponse HttpApi::GetSession(const Call& c) const { return Reply(sessions_->Get(c.session), c.req); }
-HttpResponse HttpApi::CloseSession(const Call& c) const { return Reply(sessions_->Close(c.session), c.req); }
-HttpResponse HttpApi::ResumeSession(const Call& c) const { return Reply(sessions_->Resume(c.session), c.req); }
+HttpResponse HttpApi::GetSession(const Call& c) const {
+  return Reply(sessions_->Get(c.session), c.req);
+}
+HttpResponse HttpApi::CloseSession(const Call& c) const {
+  return Reply(sessions_->Close(c.session), c.req);
+}
+HttpResponse HttpApi::ResumeSession(const Call& c) const {
+  return Reply(sessions_->Resume(c.session), c.req);
+}
 
 HttpResponse HttpApi::UploadBackground(const Call& c) const {
   pb::BackgroundUpload up;
@@ -137,12 +147,14 @@ HttpResponse HttpApi::SubmitFrames(const Call& c) const {
   sink->Finish();
   ResultPtr r;
   if (!sink->Pop(&r)) {
-    return ErrorResponse(Status(StatusCode::kAborted, "the frame set was dropped (drop-oldest session)"), c.req);
+    return ErrorResponse(
+        Status(StatusCode::kAborted, "the frame set was dropped (drop-oldest session)"), c.req);
   }
   if (r->has_error() && r->error().code() != 0) {
-    return ErrorResponse(Status(static_cast<StatusCode>(r->error().code()),
-                                "frame " + std::to_string(r->frame()) + ": " + r->error().message()),
-                         c.req);
+    return ErrorResponse(
+        Status(static_cast<StatusCode>(r->error().code()),
+               "frame " + std::to_string(r->frame()) + ": " + r->error().message()),
+        c.req);
   }
   return JsonResponse(*r, c.req);
 }

@@ -7,12 +7,12 @@
 //   HttpResponse res = api.Handle(req, ParseTarget(req.target()));
 #pragma once
 
+#include "server/http_message.h"
+#include "server/session_manager.h"
+
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include "server/http_message.h"
-#include "server/session_manager.h"
 
 namespace voxcap {
 

@@ -1,12 +1,13 @@
 #include "server/http_message.h"
 
-#include <charconv>
+#include "server/log.h"
 
-#include <google/protobuf/util/json_util.h>
+#include <charconv>
 #include <nlohmann/json.hpp>
 
+#include <google/protobuf/util/json_util.h>
+
 #include "core/text.h"
-#include "server/log.h"
 
 namespace voxcap {
 
@@ -44,7 +45,6 @@ std::string PercentDecode(std::string_view s, bool plus_is_space) {
   }
   return out;
 }
-
 
 Target ParseTarget(std::string_view t) {
   Target out;
@@ -89,7 +89,8 @@ StatusOr<int64_t> QueryInt(const Target& t, const std::string& name, int64_t fal
   return ParseInt(name, it->second);
 }
 
-HttpResponse MakeResponse(int status, std::string body, const std::string& type, const HttpRequest& req) {
+HttpResponse MakeResponse(int status, std::string body, const std::string& type,
+                          const HttpRequest& req) {
   HttpResponse res{static_cast<http::status>(status), req.version()};
   res.set(http::field::server, "voxcap");
   res.set(http::field::content_type, type);
@@ -109,22 +110,24 @@ HttpResponse JsonResponse(const google::protobuf::Message& m, const HttpRequest&
 }
 
 HttpResponse ErrorResponse(const Status& s, const HttpRequest& req) {
-  LogFailure("http_error", s, {{"method", std::string(req.method_string())}, {"target", std::string(req.target())}});
-  const std::string body = std::string("{\"error\":{\"code\":") + std::to_string(static_cast<int>(s.code())) +
-                           ",\"status\":\"" + StatusCodeName(s.code()) + "\",\"message\":" +
-                           // Messages quote client input through Printable; `replace` is the
-                           // second line: invalid UTF-8 can never make the encoder throw.
-                           nlohmann::json(s.message()).dump(-1, ' ', false,
-                                                            nlohmann::json::error_handler_t::replace) +
-                           "}}";
+  LogFailure("http_error", s,
+             {{"method", std::string(req.method_string())}, {"target", std::string(req.target())}});
+  const std::string body =
+      std::string("{\"error\":{\"code\":") + std::to_string(static_cast<int>(s.code())) +
+      ",\"status\":\"" + StatusCodeName(s.code()) + "\",\"message\":" +
+      // Messages quote client input through Printable; `replace` is the
+      // second line: invalid UTF-8 can never make the encoder throw.
+      nlohmann::json(s.message()).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
+      "}}";
   return MakeResponse(HttpStatusFor(s.code()), body, "application/json", req);
 }
 
 HttpResponse MethodNotAllowed(const HttpRequest& req, const Target& t, const std::string& allow) {
-  HttpResponse res = ErrorResponse(Status(StatusCode::kUnimplemented, Printable(std::string(req.method_string())) +
-                                                                          " is not allowed on " + Printable(t.path) +
-                                                                          " (" + allow + ")"),
-                                   req);
+  HttpResponse res =
+      ErrorResponse(Status(StatusCode::kUnimplemented, Printable(std::string(req.method_string())) +
+                                                           " is not allowed on " +
+                                                           Printable(t.path) + " (" + allow + ")"),
+                    req);
   res.result(http::status::method_not_allowed);
   res.set(http::field::allow, allow);
   return res;
@@ -132,21 +135,36 @@ HttpResponse MethodNotAllowed(const HttpRequest& req, const Target& t, const std
 
 int HttpStatusFor(StatusCode code) {
   switch (code) {
-    case StatusCode::kOk: return 200;
-    case StatusCode::kCancelled: return 499;
-    case StatusCode::kInvalidArgument: return 400;
-    case StatusCode::kOutOfRange: return 400;
-    case StatusCode::kDeadlineExceeded: return 504;
-    case StatusCode::kNotFound: return 404;
-    case StatusCode::kAlreadyExists: return 409;
-    case StatusCode::kPermissionDenied: return 403;
-    case StatusCode::kUnauthenticated: return 401;
-    case StatusCode::kResourceExhausted: return 429;
-    case StatusCode::kFailedPrecondition: return 409;
-    case StatusCode::kAborted: return 409;
-    case StatusCode::kUnimplemented: return 501;
-    case StatusCode::kUnavailable: return 503;
-    default: return 500;
+    case StatusCode::kOk:
+      return 200;
+    case StatusCode::kCancelled:
+      return 499;
+    case StatusCode::kInvalidArgument:
+      return 400;
+    case StatusCode::kOutOfRange:
+      return 400;
+    case StatusCode::kDeadlineExceeded:
+      return 504;
+    case StatusCode::kNotFound:
+      return 404;
+    case StatusCode::kAlreadyExists:
+      return 409;
+    case StatusCode::kPermissionDenied:
+      return 403;
+    case StatusCode::kUnauthenticated:
+      return 401;
+    case StatusCode::kResourceExhausted:
+      return 429;
+    case StatusCode::kFailedPrecondition:
+      return 409;
+    case StatusCode::kAborted:
+      return 409;
+    case StatusCode::kUnimplemented:
+      return 501;
+    case StatusCode::kUnavailable:
+      return 503;
+    default:
+      return 500;
   }
 }
 

@@ -4,13 +4,13 @@
 // error is always the same JSON shape and never carries raw client bytes.
 #pragma once
 
+#include <boost/beast/http.hpp>
 #include <cstdint>
 #include <map>
 #include <string>
 #include <string_view>
 #include <vector>
 
-#include <boost/beast/http.hpp>
 #include <google/protobuf/message.h>
 
 #include "core/status.h"
@@ -47,7 +47,8 @@ StatusOr<int64_t> QueryInt(const Target& t, const std::string& name, int64_t fal
 int HttpStatusFor(StatusCode code);
 
 // A response to `req` (its version and keep-alive; HEAD gets the headers only).
-HttpResponse MakeResponse(int status, std::string body, const std::string& type, const HttpRequest& req);
+HttpResponse MakeResponse(int status, std::string body, const std::string& type,
+                          const HttpRequest& req);
 HttpResponse JsonResponse(const google::protobuf::Message& m, const HttpRequest& req);
 // {"error": {"code", "status", "message"}} with the status code's HTTP status.
 HttpResponse ErrorResponse(const Status& s, const HttpRequest& req);

@@ -1,7 +1,8 @@
 #include "server/http_message.h"
 
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+
+#include <gtest/gtest.h>
 
 #include "proto/voxcap.pb.h"
 
@@ -18,7 +19,7 @@ TEST(ParseTarget, SegmentsAreDecodedOneByOne) {
   EXPECT_EQ(t.segments[3], "a+b");          // '+' is a plus in a path
   EXPECT_EQ(t.segments[4], "c%zz");         // a malformed escape is kept
   EXPECT_EQ(t.path, "/v1/sessions/%2fetc%2Fpasswd/a+b//c%zz");
-  EXPECT_EQ(t.query.at("x"), "1 2");        // and a space in a query
+  EXPECT_EQ(t.query.at("x"), "1 2");  // and a space in a query
   EXPECT_EQ(t.query.at("y"), "A");
   EXPECT_EQ(t.query.at("flag"), "");
   EXPECT_TRUE(ParseTarget("").segments.empty());

@@ -43,15 +43,17 @@ void Log(spdlog::level::level_enum level, std::string_view event, const LogField
 
 Status InitLog(const std::string& level) {
   static const std::pair<const char*, spdlog::level::level_enum> kLevels[] = {
-      {"trace", spdlog::level::trace}, {"debug", spdlog::level::debug}, {"info", spdlog::level::info},
-      {"warn", spdlog::level::warn},   {"error", spdlog::level::err},   {"off", spdlog::level::off}};
+      {"trace", spdlog::level::trace}, {"debug", spdlog::level::debug},
+      {"info", spdlog::level::info},   {"warn", spdlog::level::warn},
+      {"error", spdlog::level::err},   {"off", spdlog::level::off}};
   for (const auto& [name, value] : kLevels) {
     if (level == name) {
       Logger().set_level(value);
       return OkStatus();
     }
   }
-  return InvalidArgumentError("log level " + Printable(level) + " (expected trace, debug, info, warn, error or off)");
+  return InvalidArgumentError("log level " + Printable(level) +
+                              " (expected trace, debug, info, warn, error or off)");
 }
 
 std::string LogLine(std::string_view event, const LogFields& fields) {
@@ -75,17 +77,25 @@ std::string LogLine(std::string_view event, const LogFields& fields) {
   return line;
 }
 
-void LogDebug(std::string_view event, const LogFields& fields) { Log(spdlog::level::debug, event, fields); }
-void LogInfo(std::string_view event, const LogFields& fields) { Log(spdlog::level::info, event, fields); }
-void LogWarn(std::string_view event, const LogFields& fields) { Log(spdlog::level::warn, event, fields); }
-void LogError(std::string_view event, const LogFields& fields) { Log(spdlog::level::err, event, fields); }
+void LogDebug(std::string_view event, const LogFields& fields) {
+  Log(spdlog::level::debug, event, fields);
+}
+void LogInfo(std::string_view event, const LogFields& fields) {
+  Log(spdlog::level::info, event, fields);
+}
+void LogWarn(std::string_view event, const LogFields& fields) {
+  Log(spdlog::level::warn, event, fields);
+}
+void LogError(std::string_view event, const LogFields& fields) {
+  Log(spdlog::level::err, event, fields);
+}
 
 void LogFailure(std::string_view event, const Status& s, LogFields fields) {
   fields.emplace_back("code", StatusCodeName(s.code()));
   fields.emplace_back("message", s.message());
   const StatusCode c = s.code();
-  const bool ours = c == StatusCode::kInternal || c == StatusCode::kUnavailable || c == StatusCode::kDataLoss ||
-                    c == StatusCode::kUnknown;
+  const bool ours = c == StatusCode::kInternal || c == StatusCode::kUnavailable ||
+                    c == StatusCode::kDataLoss || c == StatusCode::kUnknown;
   Log(ours ? spdlog::level::warn : spdlog::level::debug, event, fields);
 }
 

@@ -24,14 +24,14 @@ using ResultPtr = std::shared_ptr<const pb::FrameResult>;
 // bounded by the session's queue depth plus the frames in flight.
 class ResultQueue {
  public:
-  void Expect();                  // one more frame set submitted
-  void Forget();                  // a submitted frame set was dropped (no result)
-  void Push(ResultPtr r);         // its result
+  void Expect();           // one more frame set submitted
+  void Forget();           // a submitted frame set was dropped (no result)
+  void Push(ResultPtr r);  // its result
   // Waits for the next result; false when nothing is owed any more and
   // `finished` was called, or on Cancel().
   bool Pop(ResultPtr* r);
-  void Finish();                  // no more Expect() calls
-  void Cancel();                  // the stream is gone: drop what comes
+  void Finish();  // no more Expect() calls
+  void Cancel();  // the stream is gone: drop what comes
   int64_t owed() const;
 
  private:

@@ -406,9 +406,8 @@ StatusOr<std::vector<SessionRecord>> SqliteStore::ListSessions() {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions ORDER BY id"));
   std::vector<SessionRecord> out;
-  int rc;
-  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) out.push_back(ReadSession(st.get()));
-  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "list sessions");
+  VOXCAP_RETURN_IF_ERROR(
+      ForEachRow(impl_->reader, st.get(), "list sessions", [&](sqlite3_stmt* r) { out.push_back(ReadSession(r)); }));
   return out;
 }
 
@@ -463,20 +462,18 @@ StatusOr<std::vector<TrackRecord>> SqliteStore::Tracks(int64_t session) {
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM tracks WHERE session = ?1 ORDER BY track"));
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   std::vector<TrackRecord> out;
-  int rc;
-  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "tracks", [&](sqlite3_stmt* r) {
     TrackRecord t;
-    t.session = sqlite3_column_int64(st.get(), 0);
-    t.track = sqlite3_column_int(st.get(), 1);
-    t.first_frame = sqlite3_column_int64(st.get(), 2);
-    t.last_frame = sqlite3_column_int64(st.get(), 3);
-    t.first_us = sqlite3_column_int64(st.get(), 4);
-    t.last_us = sqlite3_column_int64(st.get(), 5);
-    t.frames = sqlite3_column_int64(st.get(), 6);
-    t.height_m = static_cast<float>(sqlite3_column_double(st.get(), 7));
+    t.session = sqlite3_column_int64(r, 0);
+    t.track = sqlite3_column_int(r, 1);
+    t.first_frame = sqlite3_column_int64(r, 2);
+    t.last_frame = sqlite3_column_int64(r, 3);
+    t.first_us = sqlite3_column_int64(r, 4);
+    t.last_us = sqlite3_column_int64(r, 5);
+    t.frames = sqlite3_column_int64(r, 6);
+    t.height_m = static_cast<float>(sqlite3_column_double(r, 7));
     out.push_back(t);
-  }
-  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "tracks");
+  }));
   return out;
 }
 
@@ -497,19 +494,17 @@ StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track,
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 5, after_frame));
   VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 6, limit));
   std::vector<StoredPose> out;
-  int rc;
-  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "poses", [&](sqlite3_stmt* r) {
     StoredPose p;
-    p.frame = sqlite3_column_int64(st.get(), 0);
-    p.timestamp_us = sqlite3_column_int64(st.get(), 1);
+    p.frame = sqlite3_column_int64(r, 0);
+    p.timestamp_us = sqlite3_column_int64(r, 1);
     p.pose.track = track;
-    p.pose.joints = ColumnFloats(st.get(), 2);
-    p.pose.confidence = ColumnFloats(st.get(), 3);
-    for (int k = 0; k < 3; ++k) p.pose.centroid[k] = static_cast<float>(sqlite3_column_double(st.get(), 4 + k));
-    p.pose.voxels = sqlite3_column_int(st.get(), 7);
+    p.pose.joints = ColumnFloats(r, 2);
+    p.pose.confidence = ColumnFloats(r, 3);
+    for (int k = 0; k < 3; ++k) p.pose.centroid[k] = static_cast<float>(sqlite3_column_double(r, 4 + k));
+    p.pose.voxels = sqlite3_column_int(r, 7);
     out.push_back(std::move(p));
-  }
-  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "poses");
+  }));
   return out;
 }
 
@@ -525,17 +520,15 @@ StatusOr<std::vector<EventRecord>> SqliteStore::Events(int64_t session, int64_t 
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 2, from_us));
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 3, to_us));
   std::vector<EventRecord> out;
-  int rc;
-  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
+  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "events", [&](sqlite3_stmt* r) {
     EventRecord e;
-    e.frame = sqlite3_column_int64(st.get(), 0);
-    e.timestamp_us = sqlite3_column_int64(st.get(), 1);
-    e.kind = ColumnText(st.get(), 2);
-    e.track = sqlite3_column_int(st.get(), 3);
-    e.other = sqlite3_column_int(st.get(), 4);
+    e.frame = sqlite3_column_int64(r, 0);
+    e.timestamp_us = sqlite3_column_int64(r, 1);
+    e.kind = ColumnText(r, 2);
+    e.track = sqlite3_column_int(r, 3);
+    e.other = sqlite3_column_int(r, 4);
     out.push_back(std::move(e));
-  }
-  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "events");
+  }));
   return out;
 }
 
@@ -614,12 +607,10 @@ StatusOr<std::vector<std::string>> SqliteStore::Background(int64_t session) {
       impl_->reader, "SELECT data FROM background_frames WHERE session = ?1 ORDER BY id"));
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   std::vector<std::string> out;
-  int rc;
-  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
-    const void* b = sqlite3_column_blob(st.get(), 0);
-    out.emplace_back(static_cast<const char*>(b), b ? static_cast<size_t>(sqlite3_column_bytes(st.get(), 0)) : 0);
-  }
-  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "read background");
+  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "read background", [&](sqlite3_stmt* r) {
+    const void* b = sqlite3_column_blob(r, 0);
+    out.emplace_back(static_cast<const char*>(b), b ? static_cast<size_t>(sqlite3_column_bytes(r, 0)) : 0);
+  }));
   return out;
 }
 
@@ -634,10 +625,9 @@ StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, i
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 2, track));
   std::vector<PresenceInterval> out;
-  int rc;
-  while ((rc = sqlite3_step(st.get())) == SQLITE_ROW) {
-    const int t = sqlite3_column_int(st.get(), 0);
-    const int64_t f = sqlite3_column_int64(st.get(), 1), us = sqlite3_column_int64(st.get(), 2);
+  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "presence", [&](sqlite3_stmt* r) {
+    const int t = sqlite3_column_int(r, 0);
+    const int64_t f = sqlite3_column_int64(r, 1), us = sqlite3_column_int64(r, 2);
     if (out.empty() || out.back().track != t || f - out.back().last_frame > max_gap_frames + 1) {
       out.push_back({t, f, f, us, us, 0});
     }
@@ -645,8 +635,7 @@ StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, i
     p.last_frame = f;
     p.last_us = us;
     ++p.frames;
-  }
-  if (rc != SQLITE_DONE) return SqlError(impl_->reader, "presence");
+  }));
   return out;
 }
 

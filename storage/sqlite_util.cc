@@ -6,15 +6,22 @@ namespace voxcap {
 
 Status FromSqlite(int rc, const std::string& message) {
   switch (rc & 0xff) {
-    case SQLITE_FULL: return UnavailableError("sqlite: disk full: " + message);
-    case SQLITE_IOERR: return UnavailableError("sqlite: I/O error: " + message);
+    case SQLITE_FULL:
+      return UnavailableError("sqlite: disk full: " + message);
+    case SQLITE_IOERR:
+      return UnavailableError("sqlite: I/O error: " + message);
     case SQLITE_BUSY:
-    case SQLITE_LOCKED: return UnavailableError("sqlite: busy: " + message);
-    case SQLITE_CANTOPEN: return UnavailableError("sqlite: cannot open: " + message);
-    case SQLITE_READONLY: return FailedPreconditionError("sqlite: read-only: " + message);
+    case SQLITE_LOCKED:
+      return UnavailableError("sqlite: busy: " + message);
+    case SQLITE_CANTOPEN:
+      return UnavailableError("sqlite: cannot open: " + message);
+    case SQLITE_READONLY:
+      return FailedPreconditionError("sqlite: read-only: " + message);
     case SQLITE_CORRUPT:
-    case SQLITE_NOTADB: return DataLossError("sqlite: damaged: " + message);
-    default: return InternalError("sqlite: " + message);
+    case SQLITE_NOTADB:
+      return DataLossError("sqlite: damaged: " + message);
+    default:
+      return InternalError("sqlite: " + message);
   }
 }
 
@@ -23,23 +30,38 @@ Status SqlError(sqlite3* db, const std::string& what) {
   return FromSqlite(sqlite3_extended_errcode(db), what + ": " + sqlite3_errmsg(db));
 }
 
-
 namespace {
 Status BindResult(sqlite3_stmt* s, int i, int rc) {
   if (rc == SQLITE_OK) return OkStatus();
   return FromSqlite(rc, "bind parameter " + std::to_string(i) + " of \"" +
-                            std::string(sqlite3_sql(s) ? sqlite3_sql(s) : "") + "\": " + sqlite3_errstr(rc));
+                            std::string(sqlite3_sql(s) ? sqlite3_sql(s) : "") +
+                            "\": " + sqlite3_errstr(rc));
 }
 }  // namespace
 
-Status BindInt(sqlite3_stmt* s, int i, int v) { return BindResult(s, i, sqlite3_bind_int(s, i, v)); }
-Status BindInt64(sqlite3_stmt* s, int i, int64_t v) { return BindResult(s, i, sqlite3_bind_int64(s, i, v)); }
-Status BindDouble(sqlite3_stmt* s, int i, double v) { return BindResult(s, i, sqlite3_bind_double(s, i, v)); }
+Status BindInt(sqlite3_stmt* s, int i, int v) {
+  return BindResult(s, i, sqlite3_bind_int(s, i, v));
+}
+Status BindInt64(sqlite3_stmt* s, int i, int64_t v) {
+  return BindResult(s, i, sqlite3_bind_int64(s, i, v));
+}
+Status BindDouble(sqlite3_stmt* s, int i, double v) {
+  return BindResult(s, i, sqlite3_bind_double(s, i, v));
+}
 Status BindText(sqlite3_stmt* s, int i, const std::string& v) {
-  return BindResult(s, i, sqlite3_bind_text64(s, i, v.data(), v.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
+  return BindResult(s, i,
+                    sqlite3_bind_text64(s, i, v.data(), v.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
 }
 Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size) {
   return BindResult(s, i, sqlite3_bind_blob64(s, i, data, size, SQLITE_STATIC));
+}
+
+Status ForEachRow(sqlite3* db, sqlite3_stmt* s, const char* what,
+                  const std::function<void(sqlite3_stmt*)>& row) {
+  int rc;
+  while ((rc = sqlite3_step(s)) == SQLITE_ROW) row(s);
+  if (rc != SQLITE_DONE) return SqlError(db, what);
+  return OkStatus();
 }
 
 Status Exec(sqlite3* db, const char* sql) {
@@ -61,7 +83,9 @@ StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
 
 std::string ColumnText(sqlite3_stmt* s, int i) {
   const unsigned char* t = sqlite3_column_text(s, i);
-  return t ? std::string(reinterpret_cast<const char*>(t), static_cast<size_t>(sqlite3_column_bytes(s, i))) : "";
+  return t ? std::string(reinterpret_cast<const char*>(t),
+                         static_cast<size_t>(sqlite3_column_bytes(s, i)))
+           : "";
 }
 
 std::vector<float> ColumnFloats(sqlite3_stmt* s, int i) {

@@ -2,11 +2,12 @@
 // result codes as statuses, prepared statements, checked binds, columns.
 #pragma once
 
-#include <sqlite3.h>
-
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
+
+#include <sqlite3.h>
 
 #include "core/status.h"
 
@@ -51,6 +52,11 @@ Status BindInt64(sqlite3_stmt* s, int i, int64_t v);
 Status BindDouble(sqlite3_stmt* s, int i, double v);
 Status BindText(sqlite3_stmt* s, int i, const std::string& v);
 Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size);
+
+// Steps `s` to the end, calling `row` on each row; the connection's error
+// (prefixed `what`) when a step fails.
+Status ForEachRow(sqlite3* db, sqlite3_stmt* s, const char* what,
+                  const std::function<void(sqlite3_stmt*)>& row);
 
 Status Exec(sqlite3* db, const char* sql);
 // The first column of the first row of `sql`.
