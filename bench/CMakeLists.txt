@@ -27,6 +27,6 @@ voxcap_add_executable(NAME pose_bench SRCS pose_bench.cc
   DEPS voxcap_pose_score voxcap_sim benchmark::benchmark TBB::tbb)
 # End to end: the server binary and the client over loopback gRPC.
 voxcap_add_executable(NAME server_bench SRCS server_bench.cc
-  DEPS voxcap_client voxcap_test_recording voxcap_codec CLI11::CLI11 nlohmann_json::nlohmann_json)
+  DEPS voxcap_client voxcap_test_recording voxcap_codec CLI11::CLI11 nlohmann_json::nlohmann_json Boost::headers)
 target_compile_definitions(server_bench PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(server_bench voxcap-server default_codebook)

@@ -318,17 +318,17 @@ grpc::Status CaptureService::Subscribe(grpc::ServerContext* c, const pb::Subscri
   if (!live.ok()) return ToGrpc(live.status());
   StatusOr<std::shared_ptr<Subscription>> sub = (*live)->Subscribe();
   if (!sub.ok()) return ToGrpc(sub.status());
-  ResultPtr res;
+  PublishedPtr res;
   int64_t skipped = 0;
   while (!c->IsCancelled()) {
     if ((*sub)->Pop(&res, &skipped, std::chrono::milliseconds(200))) {
       bool ok;
       if (skipped > 0) {
-        pb::FrameResult copy = *res;
+        pb::FrameResult copy = res->result();
         copy.set_skipped_for_subscriber(skipped);
         ok = writer->Write(copy);
       } else {
-        ok = writer->Write(*res);
+        ok = writer->Write(res->result());
       }
       if (!ok) break;
     } else if ((*sub)->closed()) {

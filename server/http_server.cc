@@ -247,14 +247,24 @@ class LiveSocket : public std::enable_shared_from_this<LiveSocket<Stream>> {
 
   void Pump() {
     if (writing_ || done_ || closing_) return;
-    ResultPtr r;
+    PublishedPtr r;
     int64_t skipped = 0;
     if (sub_->Pop(&r, &skipped, std::chrono::milliseconds(0))) {
-      pb::FrameResult copy = *r;
-      copy.set_skipped_for_subscriber(skipped);
-      auto msg = std::make_shared<std::string>(ToJson(copy));
+      // The JSON every viewer shares, made once; a viewer that lost results
+      // gets its own copy saying how many.
+      std::shared_ptr<const std::string> own;
+      const std::string* msg;
+      if (skipped == 0) {
+        msg = &r->Json([](const pb::FrameResult& m) { return ToJson(m); });
+      } else {
+        pb::FrameResult copy = r->result();
+        copy.set_skipped_for_subscriber(skipped);
+        own = std::make_shared<const std::string>(ToJson(copy));
+        msg = own.get();
+      }
       writing_ = true;
-      ws_.async_write(net::buffer(*msg), [self = this->shared_from_this(), msg](beast::error_code ec, size_t) {
+      // `r` (or `own`) keeps the bytes alive until the write is done.
+      ws_.async_write(net::buffer(*msg), [self = this->shared_from_this(), r, own](beast::error_code ec, size_t) {
         self->writing_ = false;
         if (ec) return self->Finish();
         self->Pump();

@@ -47,7 +47,7 @@ int64_t ResultQueue::owed() const {
   return owed_;
 }
 
-void Subscription::Push(const ResultPtr& r) {
+void Subscription::Push(const PublishedPtr& r) {
   std::function<void()> notify;
   {
     std::lock_guard<std::mutex> l(mu_);
@@ -68,7 +68,7 @@ void Subscription::SetNotify(std::function<void()> notify) {
   notify_ = std::move(notify);
 }
 
-bool Subscription::Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout) {
+bool Subscription::Pop(PublishedPtr* r, int64_t* skipped, std::chrono::milliseconds timeout) {
   std::unique_lock<std::mutex> l(mu_);
   if (timeout.count() > 0 && !cv_.wait_for(l, timeout, [&] { return closed_ || !buf_.empty(); })) {
     return false;

@@ -11,6 +11,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <string>
 
 #include "proto/voxcap.pb.h"
 
@@ -18,6 +19,27 @@ namespace voxcap {
 
 namespace pb = ::voxcap::v1;
 using ResultPtr = std::shared_ptr<const pb::FrameResult>;
+
+// One result as every live subscriber of a session gets it: the message,
+// and its encodings made once, by the first subscriber that needs one, and
+// shared by the rest (200 WebSocket viewers cost one JSON encoding a frame,
+// not 200; Beast chat-multi's shared message).
+class Published {
+ public:
+  explicit Published(ResultPtr r) : result_(std::move(r)) {}
+  const pb::FrameResult& result() const { return *result_; }
+  // `encode(result())`, computed on the first call; thread-safe.
+  const std::string& Json(const std::function<std::string(const pb::FrameResult&)>& encode) const {
+    std::call_once(json_once_, [&] { json_ = encode(*result_); });
+    return json_;
+  }
+
+ private:
+  ResultPtr result_;
+  mutable std::once_flag json_once_;
+  mutable std::string json_;
+};
+using PublishedPtr = std::shared_ptr<const Published>;
 
 // The results one uploading stream is owed, in order. The session pushes;
 // the stream's writer pops. Never blocks the session: the number owed is
@@ -46,10 +68,11 @@ class ResultQueue {
 class Subscription {
  public:
   explicit Subscription(int capacity) : capacity_(capacity) {}
-  void Push(const ResultPtr& r);
+  void Push(const PublishedPtr& r);
   // Waits up to `timeout` for a result; false on timeout or when closed and
-  // empty (check closed()). `skipped` gets the results lost before this one.
-  bool Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout);
+  // empty (check closed()). `skipped` gets how many results this
+  // subscriber has lost so far (the oldest go when the buffer is full).
+  bool Pop(PublishedPtr* r, int64_t* skipped, std::chrono::milliseconds timeout);
   void Close();
   bool closed() const;
   // Called (outside the lock, on the pushing thread) after each Push and on
@@ -61,7 +84,7 @@ class Subscription {
   std::function<void()> notify_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
-  std::deque<ResultPtr> buf_;
+  std::deque<PublishedPtr> buf_;
   int64_t skipped_ = 0;
   bool closed_ = false;
 };

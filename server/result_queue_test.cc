@@ -60,15 +60,15 @@ TEST(Subscription, KeepsTheNewestAndCountsWhatItSkipped) {
   Subscription s(3);
   std::atomic<int> notified{0};
   s.SetNotify([&] { notified.fetch_add(1); });
-  for (int f = 0; f < 5; ++f) s.Push(Result(f));
+  for (int f = 0; f < 5; ++f) s.Push(std::make_shared<const Published>(Result(f)));
   EXPECT_EQ(notified.load(), 5);
-  ResultPtr r;
+  PublishedPtr r;
   int64_t skipped = -1;
   ASSERT_TRUE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));
-  EXPECT_EQ(r->frame(), 2);  // 0 and 1 went when the buffer was full
+  EXPECT_EQ(r->result().frame(), 2);  // 0 and 1 went when the buffer was full
   EXPECT_EQ(skipped, 2);
   ASSERT_TRUE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));
-  EXPECT_EQ(r->frame(), 3);
+  EXPECT_EQ(r->result().frame(), 3);
   EXPECT_EQ(skipped, 2);  // the running total
   ASSERT_TRUE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));
   EXPECT_FALSE(s.Pop(&r, &skipped, std::chrono::milliseconds(0)));  // empty: a timeout
@@ -77,6 +77,22 @@ TEST(Subscription, KeepsTheNewestAndCountsWhatItSkipped) {
   EXPECT_TRUE(s.closed());
   EXPECT_EQ(notified.load(), 6);
   EXPECT_FALSE(s.Pop(&r, &skipped, std::chrono::milliseconds(1000)));  // closed: at once
+}
+
+TEST(Published, EncodesOnceForEverySubscriber) {
+  auto p = std::make_shared<const Published>(Result(7));
+  std::atomic<int> encodes{0};
+  auto encode = [&](const pb::FrameResult& m) {
+    encodes.fetch_add(1);
+    return "frame " + std::to_string(m.frame());
+  };
+  std::vector<std::thread> viewers;
+  std::vector<const std::string*> seen(8);
+  for (int v = 0; v < 8; ++v) viewers.emplace_back([&, v] { seen[v] = &p->Json(encode); });
+  for (std::thread& t : viewers) t.join();
+  EXPECT_EQ(encodes.load(), 1);
+  for (const std::string* s : seen) EXPECT_EQ(s, seen[0]);  // the same bytes, shared
+  EXPECT_EQ(*seen[0], "frame 7");
 }
 
 }  // namespace

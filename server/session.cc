@@ -385,7 +385,11 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
     m.total.Observe(t->total_ms());
   }
   ResultPtr result = r;
-  for (const auto& s : subs) s->Push(result);  // live: before the commit
+  if (!subs.empty()) {
+    // Live: before the commit; one shared copy (and one JSON) for every viewer.
+    auto published = std::make_shared<const Published>(result);
+    for (const auto& s : subs) s->Push(published);
+  }
 
   const bool checkpoint = j.checkpoint && j.status.ok();
   if (checkpoint) record.checkpoint = EncodeCheckpoint(j.label_state, j.pose_state);
