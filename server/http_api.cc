@@ -2,6 +2,7 @@
 
 #include "storage/export.h"
 
+#include <atomic>
 #include <memory>
 
 #include "core/text.h"
@@ -49,8 +50,8 @@ HttpResponse Reply(const StatusOr<T>& x, const HttpRequest& req) {
 
 }  // namespace
 
-HttpApi::HttpApi(SessionManager* sessions, size_t max_body_bytes)
-    : sessions_(sessions), max_body_bytes_(max_body_bytes) {
+HttpApi::HttpApi(SessionManager* sessions, size_t max_body_bytes, Post post)
+    : sessions_(sessions), max_body_bytes_(max_body_bytes), post_(std::move(post)) {
   const std::string s = "v1/sessions/{session}";
   routes_ = {
       {kGet, Pattern("v1/sessions"), &HttpApi::ListSessions},
@@ -59,7 +60,7 @@ HttpApi::HttpApi(SessionManager* sessions, size_t max_body_bytes)
       {kPost, Pattern(s + "/close"), &HttpApi::CloseSession},
       {kPost, Pattern(s + "/resume"), &HttpApi::ResumeSession},
       {kPost, Pattern(s + "/background"), &HttpApi::UploadBackground},
-      {kPost, Pattern(s + "/frames"), &HttpApi::SubmitFrames},
+      {kPost, Pattern(s + "/frames"), nullptr, &HttpApi::SubmitFrames},
       {kGet, Pattern(s + "/tracks"), &HttpApi::ListTracks},
       {kGet, Pattern(s + "/tracks/{track}/poses"), &HttpApi::GetPoses},
       {kGet, Pattern(s + "/presence"), &HttpApi::GetPresence},
@@ -68,7 +69,7 @@ HttpApi::HttpApi(SessionManager* sessions, size_t max_body_bytes)
   };
 }
 
-HttpResponse HttpApi::Handle(const HttpRequest& req, const Target& t) const {
+void HttpApi::Handle(const HttpRequest& req, const Target& t, Done done) const {
   std::string allow;  // methods of the routes whose path matches
   for (const Route& r : routes_) {
     if (!PathMatches(r.pattern, t.segments)) continue;
@@ -82,16 +83,17 @@ HttpResponse HttpApi::Handle(const HttpRequest& req, const Target& t) const {
     for (size_t k = 0; k < r.pattern.size(); ++k) {
       if (r.pattern[k] == "{session}") {
         StatusOr<int64_t> id = ParseInt("session id", t.segments[k]);
-        if (!id.ok()) return ErrorResponse(id.status(), req);
+        if (!id.ok()) return done(ErrorResponse(id.status(), req));
         c.session = *id;
       } else if (IsParam(r.pattern[k])) {
         c.params.push_back(&t.segments[k]);
       }
     }
-    return (this->*r.handler)(c);
+    if (r.async) return (this->*r.async)(c, std::move(done));
+    return done((this->*r.handler)(c));
   }
-  if (!allow.empty()) return MethodNotAllowed(req, t, allow);
-  return ErrorResponse(NotFoundError("no API at " + Printable(t.path)), req);
+  if (!allow.empty()) return done(MethodNotAllowed(req, t, allow));
+  done(ErrorResponse(NotFoundError("no API at " + Printable(t.path)), req));
 }
 
 HttpResponse HttpApi::ListSessions(const Call& c) const {
@@ -134,29 +136,69 @@ HttpResponse HttpApi::UploadBackground(const Call& c) const {
   return JsonResponse(out, c.req);
 }
 
-HttpResponse HttpApi::SubmitFrames(const Call& c) const {
-  pb::FrameSet fs;
-  Status st = FromJson(c.req.body(), &fs);
-  if (!st.ok()) return ErrorResponse(st, c.req);
+namespace {
+
+// One POST /frames in flight: offered to the session (again when a full
+// queue has room), answered when its result is stored. No thread waits for
+// it: the session calls back.
+struct FrameUpload : std::enable_shared_from_this<FrameUpload> {
+  HttpRequest head;  // the request's version, keep-alive and method, for the answer
+  HttpApi::Done done;
+  HttpApi::Post post;
+  std::shared_ptr<LiveSession> live;
+  std::shared_ptr<ResultQueue> sink = std::make_shared<ResultQueue>();
+  pb::FrameSet frames;
+  std::atomic<bool> answered{false};
+
+  void Start() {
+    // The notify keeps the upload alive until it is answered (Answer clears it).
+    sink->SetNotify([self = shared_from_this()] { self->OnResult(); });
+    sink->Finish();  // one frame set: nothing more is expected after it
+    Offer();
+  }
+  void Offer() {
+    auto self = shared_from_this();
+    // Called under the session's lock when room frees: only posts.
+    StatusOr<bool> accepted = live->Offer(frames, sink, [self] { self->post([self] { self->Offer(); }); });
+    if (!accepted.ok()) Answer(ErrorResponse(accepted.status(), head));
+    // accepted: OnResult answers; not yet: Offer runs again when there is room.
+  }
+  void OnResult() {
+    ResultPtr r;
+    if (!sink->Pop(&r)) {  // never waits here: a result was pushed, or the frame set was dropped
+      return Answer(ErrorResponse(Status(StatusCode::kAborted, "the frame set was dropped (drop-oldest session)"), head));
+    }
+    if (r->has_error() && r->error().code() != 0) {
+      return Answer(ErrorResponse(Status(static_cast<StatusCode>(r->error().code()),
+                                         "frame " + std::to_string(r->frame()) + ": " + r->error().message()),
+                                  head));
+    }
+    Answer(JsonResponse(*r, head));
+  }
+  void Answer(HttpResponse res) {
+    if (answered.exchange(true)) return;
+    HttpApi::Done d = std::move(done);
+    sink->SetNotify(nullptr);  // breaks the cycle through the notify
+    d(std::move(res));
+  }
+};
+
+}  // namespace
+
+void HttpApi::SubmitFrames(const Call& c, Done done) const {
+  auto up = std::make_shared<FrameUpload>();
+  up->head.version(c.req.version());
+  up->head.keep_alive(c.req.keep_alive());
+  up->head.method(c.req.method());
+  Status st = FromJson(c.req.body(), &up->frames);
+  if (!st.ok()) return done(ErrorResponse(st, c.req));
   StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(c.session);
-  if (!live.ok()) return ErrorResponse(live.status(), c.req);
-  fs.set_session_id(c.session);
-  auto sink = std::make_shared<ResultQueue>();
-  st = (*live)->Submit(std::move(fs), sink);
-  if (!st.ok()) return ErrorResponse(st, c.req);
-  sink->Finish();
-  ResultPtr r;
-  if (!sink->Pop(&r)) {
-    return ErrorResponse(
-        Status(StatusCode::kAborted, "the frame set was dropped (drop-oldest session)"), c.req);
-  }
-  if (r->has_error() && r->error().code() != 0) {
-    return ErrorResponse(
-        Status(static_cast<StatusCode>(r->error().code()),
-               "frame " + std::to_string(r->frame()) + ": " + r->error().message()),
-        c.req);
-  }
-  return JsonResponse(*r, c.req);
+  if (!live.ok()) return done(ErrorResponse(live.status(), c.req));
+  up->frames.set_session_id(c.session);
+  up->live = std::move(*live);
+  up->done = std::move(done);
+  up->post = post_;
+  up->Start();
 }
 
 HttpResponse HttpApi::ListTracks(const Call& c) const {

@@ -15,6 +15,7 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <map>
 #include <sstream>
 #include <thread>
@@ -71,7 +72,10 @@ struct HttpServer::Impl : std::enable_shared_from_this<HttpServer::Impl> {
   std::unique_ptr<net::ssl::context> tls;  // set: every connection is TLS
   void Accept();
   bool Authorized(const HttpRequest& req, const Target& t) const;
-  HttpResponse Handle(const HttpRequest& req);
+  // The answer to `req`, given to `done` (at once, or later for a frame upload).
+  void Handle(const HttpRequest& req, HttpApi::Done done);
+  // Everything but the authorized /v1 API: health, metrics, OpenAPI, static files, 401s.
+  HttpResponse Local(const HttpRequest& req, const Target& t);
   HttpResponse Static(const HttpRequest& req, const Target& t);
   std::unique_ptr<HttpApi> api;  // the REST routes under /v1/
 };
@@ -354,8 +358,10 @@ void Connection<Stream>::OnRead(beast::error_code ec) {
   // Handlers may wait (a frame's result, a close), so they run on a worker.
   auto shared_req = std::make_shared<HttpRequest>(std::move(req));
   net::post(*server_->workers, [self = this->shared_from_this(), shared_req] {
-    auto res = std::make_shared<HttpResponse>(self->server_->Handle(*shared_req));
-    net::post(self->executor_, [self, res] { self->Write(res); });
+    self->server_->Handle(*shared_req, [self, shared_req](HttpResponse res) {
+      auto r = std::make_shared<HttpResponse>(std::move(res));
+      net::post(self->executor_, [self, r] { self->Write(r); });
+    });
   });
 }
 
@@ -417,8 +423,14 @@ bool HttpServer::Impl::Authorized(const HttpRequest& req, const Target& t) const
   return false;
 }
 
-HttpResponse HttpServer::Impl::Handle(const HttpRequest& req) {
+void HttpServer::Impl::Handle(const HttpRequest& req, HttpApi::Done done) {
   const Target t = ParseTarget(std::string_view(req.target().data(), req.target().size()));
+  const bool api_path = !t.segments.empty() && t.segments[0] == "v1" && t.path != "/healthz";
+  if (api_path && Authorized(req, t)) return api->Handle(req, t, std::move(done));
+  done(Local(req, t));
+}
+
+HttpResponse HttpServer::Impl::Local(const HttpRequest& req, const Target& t) {
   const bool read_only = req.method() == http::verb::get || req.method() == http::verb::head;
 
   if (t.path == "/healthz") {
@@ -453,7 +465,6 @@ HttpResponse HttpServer::Impl::Handle(const HttpRequest& req) {
     if (!read_only) return MethodNotAllowed(req, t, "GET, HEAD");
     return MakeResponse(200, kOpenApiJson, "application/json", req);
   }
-  if (!t.segments.empty() && t.segments[0] == "v1") return api->Handle(req, t);
   HttpResponse res = Static(req, t);
   // A page opened with ?token= keeps it in a cookie, so the page's own
   // requests (scripts, the WebSocket) carry it too. Only the server's own
@@ -526,7 +537,10 @@ std::string HttpServer::Respond(std::string_view request) {
   if (!ec && !parser.is_done()) parser.put_eof(ec);
   if (ec || !parser.is_done()) return "";
   const HttpRequest req = parser.release();
-  HttpResponse res = impl_->Handle(req);
+  std::promise<HttpResponse> answer;
+  std::future<HttpResponse> got = answer.get_future();
+  impl_->Handle(req, [&answer](HttpResponse r) { answer.set_value(std::move(r)); });
+  HttpResponse res = got.get();
   std::ostringstream out;
   out << res;
   return out.str();
@@ -560,8 +574,10 @@ StatusOr<std::unique_ptr<HttpServer>> HttpServer::Start(const HttpOptions& o, Se
   auto impl = std::make_shared<Impl>();
   impl->options = o;
   impl->sessions = sessions;
-  impl->api = std::make_unique<HttpApi>(sessions, o.max_body_bytes);
   impl->workers = std::make_unique<net::thread_pool>(std::max(1, o.workers));
+  net::thread_pool* pool = impl->workers.get();
+  impl->api = std::make_unique<HttpApi>(sessions, o.max_body_bytes,
+                                        [pool](std::function<void()> f) { net::post(*pool, std::move(f)); });
   if (!o.web_root.empty()) {
     std::error_code ec;
     impl->web_root = std::filesystem::canonical(o.web_root, ec);

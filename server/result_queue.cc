@@ -8,16 +8,31 @@ void ResultQueue::Expect() {
 }
 
 void ResultQueue::Forget() {
-  std::lock_guard<std::mutex> l(mu_);
-  --owed_;
-  cv_.notify_all();
+  std::function<void()> notify;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    --owed_;
+    cv_.notify_all();
+    notify = notify_;
+  }
+  if (notify) notify();
 }
 
 void ResultQueue::Push(ResultPtr r) {
+  std::function<void()> notify;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    --owed_;
+    if (!cancelled_) ready_.push_back(std::move(r));
+    cv_.notify_all();
+    notify = notify_;
+  }
+  if (notify) notify();
+}
+
+void ResultQueue::SetNotify(std::function<void()> notify) {
   std::lock_guard<std::mutex> l(mu_);
-  --owed_;
-  if (!cancelled_) ready_.push_back(std::move(r));
-  cv_.notify_all();
+  notify_ = std::move(notify);
 }
 
 bool ResultQueue::Pop(ResultPtr* r) {

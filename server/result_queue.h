@@ -55,8 +55,13 @@ class ResultQueue {
   void Finish();  // no more Expect() calls
   void Cancel();  // the stream is gone: drop what comes
   int64_t owed() const;
+  // Called (outside the lock, on the pushing thread) after each Push and
+  // Forget: lets an event-driven reader (an HTTP upload) answer without a
+  // thread waiting in Pop. It must not block.
+  void SetNotify(std::function<void()> notify);
 
  private:
+  std::function<void()> notify_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::deque<ResultPtr> ready_;

@@ -174,6 +174,25 @@ LiveSession::~LiveSession() {
 }
 
 Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink) {
+  return Enqueue(frames, sink, nullptr).status();
+}
+
+StatusOr<bool> LiveSession::Offer(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                                  std::function<void()> when_room) {
+  return Enqueue(frames, sink, &when_room);
+}
+
+// Submit (`when_room` null: waits while the queue is full) and Offer.
+StatusOr<bool> LiveSession::Enqueue(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                                    std::function<void()>* when_room) {
+  if (when_room) {
+    // An Offer that would wait leaves the frame set with its caller.
+    std::lock_guard<std::mutex> l(mu_);
+    if (!closing_ && options_.overflow() != pb::OVERFLOW_DROP_OLDEST && static_cast<int>(pending_.size()) >= depth_) {
+      room_waiters_.push_back(std::move(*when_room));
+      return false;
+    }
+  }
   // Charged to the budget until stage 1 is done with it: the encoded frame
   // set and its decoded images. Refused, it gets an error result and the
   // stream goes on.
@@ -193,7 +212,7 @@ Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueu
       metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
       sink->Expect();
       sink->Push(std::move(r));
-      return OkStatus();
+      return true;
     }
     lease = std::move(*l);
   }
@@ -217,6 +236,8 @@ Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueu
       ++dropped_;
       metrics_->frames_dropped.fetch_add(1, std::memory_order_relaxed);
     } else {
+      // (An Offer gets here only when the queue filled since it looked: it
+      // waits that little instead.)
       cv_.wait(l, [&] { return static_cast<int>(pending_.size()) < depth_ || closing_; });
       if (closing_) {
         sink->Forget();
@@ -226,7 +247,7 @@ Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueu
   }
   pending_.push_back(std::move(job));
   FeedLocked();
-  return OkStatus();
+  return true;
 }
 
 void LiveSession::FeedLocked() {
@@ -238,6 +259,11 @@ void LiveSession::FeedLocked() {
     graph_->s1.try_put(std::move(j));
   }
   cv_.notify_all();
+  if (!room_waiters_.empty() && (static_cast<int>(pending_.size()) < depth_ || closing_)) {
+    std::vector<std::function<void()>> waiters;
+    waiters.swap(room_waiters_);
+    for (auto& w : waiters) w();
+  }
 }
 
 void LiveSession::Stage1(Job& j) {
@@ -546,6 +572,12 @@ Status LiveSession::Close(bool mark_closed) {
   if (closed_) return OkStatus();
   closing_ = true;
   cv_.notify_all();
+  {
+    // Offers waiting for room try again and hear that the session closed.
+    std::vector<std::function<void()>> waiters;
+    waiters.swap(room_waiters_);
+    for (auto& w : waiters) w();
+  }
   cv_.wait(l, [&] { return pending_.empty() && in_graph_ == 0 && unstored_ == 0; });
   l.unlock();
   graph_->g.wait_for_all();

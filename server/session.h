@@ -87,6 +87,13 @@ class LiveSession {
   // waits while the queue is full; with drop-oldest it drops instead.
   // Errors: FAILED_PRECONDITION once the session is closing.
   Status Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink);
+  // The same without waiting: false when a backpressure session's queue is
+  // full, `frames` left as it is and `when_room` kept, to be called once
+  // there is room (or the session closes) so the caller offers again. It is
+  // called with the session's lock held: it must only hand work on (post
+  // it), never call the session.
+  StatusOr<bool> Offer(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                       std::function<void()> when_room);
   // A background upload in progress: each frame set is checked and decoded
   // as it arrives (so its encoded bytes can go at once) and its decoded
   // images are charged to the memory budget until the model is built.
@@ -155,6 +162,8 @@ class LiveSession {
   Status SetBackground(BackgroundUpload upload, bool persist);
   // Moves queued jobs into the graph while fewer than kInFlight are in it.
   void FeedLocked();
+  StatusOr<bool> Enqueue(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                         std::function<void()>* when_room);
 
   int64_t id_ = 0;
   pb::SessionOptions options_;
@@ -186,6 +195,7 @@ class LiveSession {
   int64_t last_good_frame_ = -1, last_good_us_ = 0;
   bool checkpointed_ = true;
   std::vector<std::shared_ptr<Subscription>> subscribers_;
+  std::vector<std::function<void()>> room_waiters_;  // Offer() callers waiting for room
   std::deque<Clock::time_point> finished_at_;  // the last results' times
 };
 

@@ -7,6 +7,7 @@
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <boost/beast/websocket.hpp>
+#include <atomic>
 #include <filesystem>
 #include <thread>
 
@@ -199,6 +200,72 @@ TEST_F(HttpTest, ARestSessionWithTheLiveWebSocket) {
   ASSERT_EQ(live.size(), 41u) << "40 results and the refused frame set, live";
   for (int f = 0; f < 40; ++f) EXPECT_EQ(live[f]["frame"], std::to_string(f));
   EXPECT_TRUE(live[40].contains("error"));
+}
+
+// Frame uploads waiting for their results (and for room in a full queue)
+// hold no HTTP worker: with 40 uploads in flight on a session whose queue
+// takes 2, a read of the session is still answered before most of them. (A
+// blocking handler held all 4 workers until its result was stored, and the
+// read queued behind every upload.)
+TEST_F(HttpTest, UploadsWaitingForResultsHoldNoWorker) {
+  const StudioRecording& rec = Recording();
+  pb::CreateSessionRequest create = rec.SessionRequest("many uploads");
+  create.mutable_options()->set_queue_depth(2);
+  Reply created = Call(port_, http::verb::post, "/v1/sessions", ToJson(create));
+  ASSERT_EQ(created.status, 200) << created.body;
+  const std::string id = created.Json()["id"];
+  pb::BackgroundUpload up;
+  for (const pb::FrameSet& fs : rec.Background()) *up.add_frame_sets() = fs;
+  ASSERT_EQ(Call(port_, http::verb::post, "/v1/sessions/" + id + "/background", ToJson(up)).status, 200);
+
+  constexpr int kUploads = 40;
+  // Written one after another (so they arrive, and are accepted, in frame
+  // order, each a real frame to process), each on its own connection; the
+  // answers are read on a thread each.
+  net::io_context ioc;
+  std::vector<std::unique_ptr<beast::tcp_stream>> streams;
+  for (int f = 0; f < kUploads; ++f) {
+    auto st = std::make_unique<beast::tcp_stream>(ioc);
+    st->connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<uint16_t>(port_)));
+    http::request<http::string_body> req{http::verb::post, "/v1/sessions/" + id + "/frames", 11};
+    req.set(http::field::host, "127.0.0.1");
+    req.set(http::field::authorization, std::string("Bearer ") + kToken);
+    req.set(http::field::content_type, "application/json");
+    req.body() = ToJson(rec.FrameSet(f));
+    req.prepare_payload();
+    http::write(*st, req);
+    streams.push_back(std::move(st));
+  }
+  std::atomic<int> answered{0};
+  std::vector<int> status(kUploads, 0);
+  std::vector<std::thread> uploads;
+  for (int f = 0; f < kUploads; ++f) {
+    uploads.emplace_back([&, f] {
+      beast::flat_buffer buf;
+      http::response<http::string_body> res;
+      beast::error_code ec;
+      http::read(*streams[f], buf, res, ec);
+      if (!ec) status[f] = static_cast<int>(res.result_int());
+      answered.fetch_add(1);
+    });
+  }
+  Reply read = Call(port_, http::verb::get, "/v1/sessions/" + id);
+  const int before = answered.load();
+  for (std::thread& t : uploads) t.join();
+  EXPECT_EQ(read.status, 200) << read.body;
+  EXPECT_LT(before, kUploads * 3 / 4) << "the read waited behind the uploads";
+  // Every upload got its own answer: a result (200), or 400 for a frame
+  // index that reached the queue after a higher one (the bodies are parsed
+  // on the 4 workers in parallel, so the order of the queue is not the
+  // order of the writes).
+  int results = 0;
+  for (int f = 0; f < kUploads; ++f) {
+    EXPECT_TRUE(status[f] == 200 || status[f] == 400) << "upload " << f << ": " << status[f];
+    results += status[f] == 200;
+  }
+  EXPECT_GT(results, 0);
+  Reply s = Call(port_, http::verb::get, "/v1/sessions/" + id);
+  EXPECT_EQ(s.Json()["frames_processed"].get<std::string>(), std::to_string(kUploads));
 }
 
 TEST_F(HttpTest, BadRequestsGetTheRightStatus) {
