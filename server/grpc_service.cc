@@ -6,6 +6,7 @@
 #include <optional>
 #include <thread>
 
+#include <boost/asio/post.hpp>
 #include <grpcpp/support/method_handler.h>
 
 #include "storage/export.h"
@@ -29,24 +30,6 @@ bool TokenMatches(const std::string& presented, const std::string& expected) {
   return diff == 0;
 }
 
-namespace {
-int64_t NowNs() { return std::chrono::steady_clock::now().time_since_epoch().count(); }
-}  // namespace
-
-class CaptureService::StreamSlot {
- public:
-  StreamSlot(CaptureService* owner, std::list<Open>::iterator it) : owner_(owner), it_(it) {}
-  ~StreamSlot() {
-    std::lock_guard<std::mutex> l(owner_->streams_mu_);
-    owner_->streams_.erase(it_);
-  }
-  void Touch() { it_->last_active_ns->store(NowNs(), std::memory_order_relaxed); }
-
- private:
-  CaptureService* owner_;
-  std::list<Open>::iterator it_;
-};
-
 Status StreamLimits::Check() const {
   if (max_streams < 1) return InvalidArgumentError("--max-streams is " + std::to_string(max_streams) + " (at least 1)");
   if (idle_timeout_ms < 1) {
@@ -67,10 +50,11 @@ CaptureService::CaptureService(SessionManager* sessions, std::string token, Stre
   MarkMethodStreamed(index("UploadBackground"),
                      new BidiStreamingHandler<CaptureService, ByteBuffer, pb::BackgroundSummary>(
                          &CaptureService::UploadBackgroundBytes, this));
-  MarkMethodStreamed(index("StreamFrames"), new BidiStreamingHandler<CaptureService, ByteBuffer, pb::FrameResult>(
-                                                &CaptureService::StreamFramesBytes, this));
+  pool_ = std::make_unique<boost::asio::thread_pool>(2);
   reaper_ = std::thread([this] { ReapIdle(); });
 }
+
+void CaptureService::Post(std::function<void()> f) { boost::asio::post(*pool_, std::move(f)); }
 
 namespace {
 
@@ -111,9 +95,10 @@ CaptureService::~CaptureService() {
   }
   streams_cv_.notify_all();
   reaper_.join();
+  pool_->join();
 }
 
-StatusOr<std::unique_ptr<CaptureService::StreamSlot>> CaptureService::OpenStream(grpc::ServerContext* c,
+StatusOr<std::unique_ptr<CaptureService::StreamSlot>> CaptureService::OpenStream(grpc::ServerContextBase* c,
                                                                                  bool idle_reaped) {
   std::lock_guard<std::mutex> l(streams_mu_);
   if (static_cast<int>(streams_.size()) >= limits_.max_streams) {
@@ -121,7 +106,7 @@ StatusOr<std::unique_ptr<CaptureService::StreamSlot>> CaptureService::OpenStream
     return ResourceExhaustedError(std::to_string(streams_.size()) +
                                   " streams are open (the server's limit); try again later");
   }
-  streams_.push_front({c, idle_reaped, std::make_shared<std::atomic<int64_t>>(NowNs())});
+  streams_.push_front({c, idle_reaped, std::make_shared<std::atomic<int64_t>>(SteadyNowNs())});
   return std::make_unique<StreamSlot>(this, streams_.begin());
 }
 
@@ -129,7 +114,7 @@ void CaptureService::ReapIdle() {
   std::unique_lock<std::mutex> l(streams_mu_);
   while (!stopping_) {
     streams_cv_.wait_for(l, std::chrono::milliseconds(std::clamp(limits_.idle_timeout_ms / 4, 10, 1000)));
-    const int64_t now = NowNs();
+    const int64_t now = SteadyNowNs();
     for (Open& o : streams_) {
       const int64_t idle_ms = (now - o.last_active_ns->load(std::memory_order_relaxed)) / 1000000;
       if (o.idle_reaped && idle_ms > limits_.idle_timeout_ms) {
@@ -140,7 +125,7 @@ void CaptureService::ReapIdle() {
   }
 }
 
-grpc::Status CaptureService::Authorize(grpc::ServerContext* c) const {
+grpc::Status CaptureService::Authorize(grpc::ServerContextBase* c) const {
   if (token_.empty()) return grpc::Status::OK;
   const auto& md = c->client_metadata();
   auto it = md.find("authorization");
@@ -250,92 +235,6 @@ grpc::Status CaptureService::UploadBackgroundBytes(
   out.set_session_id(session);
   out.set_frames(frames);
   if (!stream->Write(out)) return grpc::Status(grpc::StatusCode::CANCELLED, "background: the client went away");
-  return grpc::Status::OK;
-}
-
-grpc::Status CaptureService::StreamFramesBytes(
-    grpc::ServerContext* c, grpc::ServerReaderWriter<pb::FrameResult, grpc::ByteBuffer>* stream) {
-  VOXCAP_AUTHORIZE(c);
-  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
-  if (!slot.ok()) return ToGrpc(slot.status());
-  pb::FrameSet fs;
-  FrameSetReader reader(stream);
-  if (!reader.Next(&fs)) {
-    if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled (idle or gone)");
-    return reader.error();  // OK: an empty stream
-  }
-  (*slot)->Touch();
-  const int64_t session = fs.session_id();
-  if (session == 0) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "the first frame set of a stream must carry session_id");
-  }
-  StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(session);
-  if (!live.ok()) return ToGrpc(live.status());
-  auto sink = std::make_shared<ResultQueue>();
-  // Results are written by their own thread: the session pushes them as they
-  // are stored, while this thread keeps reading (gRPC allows one reader and
-  // one writer at a time on a stream).
-  std::thread writer([&] {
-    ResultPtr r;
-    while (sink->Pop(&r)) {
-      if (!stream->Write(*r)) {
-        sink->Cancel();  // the client is gone; the session goes on
-        return;
-      }
-    }
-  });
-  Status final_status;
-  do {
-    if (fs.session_id() != 0 && fs.session_id() != session) {
-      final_status = InvalidArgumentError("frame sets of one stream must belong to one session (" +
-                                          std::to_string(session) + ", then " +
-                                          std::to_string(fs.session_id()) + ")");
-      break;
-    }
-    Status s = (*live)->Submit(std::move(fs), sink);
-    if (!s.ok()) {
-      final_status = s;
-      break;
-    }
-    if (c->IsCancelled() || !reader.Next(&fs)) break;
-    (*slot)->Touch();
-  } while (true);
-  // The results of what was accepted are still sent, then the status.
-  sink->Finish();
-  writer.join();
-  if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "the client went away");
-  if (final_status.ok() && !reader.error().ok()) return reader.error();
-  return ToGrpc(final_status);
-}
-
-grpc::Status CaptureService::Subscribe(grpc::ServerContext* c, const pb::SubscribeRequest* r,
-                                       grpc::ServerWriter<pb::FrameResult>* writer) {
-  VOXCAP_AUTHORIZE(c);
-  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, false);
-  if (!slot.ok()) return ToGrpc(slot.status());
-  StatusOr<std::shared_ptr<LiveSession>> live = sessions_->Live(r->session_id());
-  if (!live.ok()) return ToGrpc(live.status());
-  StatusOr<std::shared_ptr<Subscription>> sub = (*live)->Subscribe();
-  if (!sub.ok()) return ToGrpc(sub.status());
-  PublishedPtr res;
-  int64_t skipped = 0;
-  while (!c->IsCancelled()) {
-    if ((*sub)->Pop(&res, &skipped, std::chrono::milliseconds(200))) {
-      bool ok;
-      if (skipped > 0) {
-        pb::FrameResult copy = res->result();
-        copy.set_skipped_for_subscriber(skipped);
-        ok = writer->Write(copy);
-      } else {
-        ok = writer->Write(res->result());
-      }
-      if (!ok) break;
-    } else if ((*sub)->closed()) {
-      break;
-    }
-  }
-  (*live)->Unsubscribe(*sub);
   return grpc::Status::OK;
 }
 

@@ -44,6 +44,19 @@ bool ResultQueue::Pop(ResultPtr* r) {
   return true;
 }
 
+bool ResultQueue::TryPop(ResultPtr* r) {
+  std::lock_guard<std::mutex> l(mu_);
+  if (cancelled_ || ready_.empty()) return false;
+  *r = std::move(ready_.front());
+  ready_.pop_front();
+  return true;
+}
+
+bool ResultQueue::Drained() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return cancelled_ || (finished_ && owed_ == 0 && ready_.empty());
+}
+
 void ResultQueue::Finish() {
   std::lock_guard<std::mutex> l(mu_);
   finished_ = true;

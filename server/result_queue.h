@@ -52,6 +52,11 @@ class ResultQueue {
   // Waits for the next result; false when nothing is owed any more and
   // `finished` was called, or on Cancel().
   bool Pop(ResultPtr* r);
+  // Without waiting: the next result when one is ready.
+  bool TryPop(ResultPtr* r);
+  // Finish() was called and nothing more will come (every owed result was
+  // taken, or the queue was cancelled).
+  bool Drained() const;
   void Finish();  // no more Expect() calls
   void Cancel();  // the stream is gone: drop what comes
   int64_t owed() const;

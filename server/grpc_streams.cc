@@ -1,0 +1,298 @@
+// The two long-lived calls on gRPC's callback API: StreamFrames (frame sets
+// in, results out) and Subscribe (a session's results to a viewer). No
+// thread is held by either: gRPC calls the reactor when a read or write is
+// done, the session calls it when a result is stored or its queue has room.
+//
+// Lifetime: gRPC deletes a reactor after OnDone; the session's callbacks may
+// come later, so they hold a shared `Link` and find the reactor through it
+// (null once it is done), under the link's lock.
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+
+#include "server/grpc_service.h"
+#include "server/log.h"
+
+namespace voxcap {
+
+namespace {
+
+template <typename Reactor>
+struct Link {
+  std::recursive_mutex mu;  // recursive: a gRPC Start* may run a reaction inline
+  Reactor* reactor = nullptr;
+};
+
+grpc::Status Invalid(const std::string& m) { return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, m); }
+
+}  // namespace
+
+class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+ public:
+  FrameStream(CaptureService* service, grpc::CallbackServerContext* context)
+      : service_(service), context_(context), link_(std::make_shared<Link<FrameStream>>()) {
+    link_->reactor = this;
+    if (grpc::Status auth = service_->Authorize(context_); !auth.ok()) {
+      finished_ = true;
+      Finish(auth);
+      return;
+    }
+    StatusOr<std::unique_ptr<StreamSlot>> slot = service_->OpenStream(context_, true);
+    if (!slot.ok()) {
+      finished_ = true;
+      Finish(ToGrpc(slot.status()));
+      return;
+    }
+    slot_ = std::move(*slot);
+    std::weak_ptr<Link<FrameStream>> weak = link_;
+    sink_->SetNotify([weak] {
+      if (auto link = weak.lock()) {
+        std::lock_guard<std::recursive_mutex> l(link->mu);
+        if (link->reactor) link->reactor->PumpLocked();
+      }
+    });
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    reading_ = true;
+    StartRead(&in_);
+  }
+
+  void OnReadDone(bool ok) override {
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    reading_ = false;
+    if (!ok) return EndReads(grpc::Status::OK);  // the client is done sending (or gone)
+    slot_->Touch();
+    ++count_;
+    frames_.Clear();
+    if (!grpc::SerializationTraits<pb::FrameSet>::Deserialize(&in_, &frames_).ok()) {
+      return EndReads(Invalid("message " + std::to_string(count_) +
+                              " of the stream is not a FrameSet (it cannot be parsed); the stream ends there"));
+    }
+    if (!live_) {
+      session_ = frames_.session_id();
+      if (session_ == 0) return EndReads(Invalid("the first frame set of a stream must carry session_id"));
+      StatusOr<std::shared_ptr<LiveSession>> live = service_->sessions_->Live(session_);
+      if (!live.ok()) return EndReads(ToGrpc(live.status()));
+      live_ = std::move(*live);
+    } else if (frames_.session_id() != 0 && frames_.session_id() != session_) {
+      return EndReads(Invalid("frame sets of one stream must belong to one session (" + std::to_string(session_) +
+                              ", then " + std::to_string(frames_.session_id()) + ")"));
+    }
+    OfferLocked();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    writing_ = false;
+    out_.Clear();
+    if (!ok) {
+      sink_->Cancel();  // the client is gone; the session goes on
+      write_failed_ = true;
+    }
+    PumpLocked();
+  }
+
+  void OnCancel() override {
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    cancelled_ = true;
+    sink_->Cancel();
+    PumpLocked();
+  }
+
+  void OnDone() override {
+    {
+      std::lock_guard<std::recursive_mutex> l(link_->mu);
+      link_->reactor = nullptr;
+    }
+    sink_->SetNotify(nullptr);
+    delete this;
+  }
+
+ private:
+  // Hands the frame set to the session; when its queue is full, waits
+  // (without a thread) to be told there is room, then offers again.
+  void OfferLocked() {
+    std::weak_ptr<Link<FrameStream>> weak = link_;
+    CaptureService* service = service_;
+    StatusOr<bool> accepted = live_->Offer(frames_, sink_, [weak, service] {
+      // Under the session's lock: only hand the retry on.
+      service->Post([weak] {
+        if (auto link = weak.lock()) {
+          std::lock_guard<std::recursive_mutex> l(link->mu);
+          if (link->reactor) link->reactor->RetryLocked();
+        }
+      });
+    });
+    if (!accepted.ok()) return EndReads(ToGrpc(accepted.status()));
+    if (*accepted) ReadNextLocked();
+    // else: RetryLocked runs when there is room
+  }
+
+  void RetryLocked() {
+    if (cancelled_ || reads_done_) return;
+    OfferLocked();
+  }
+
+  void ReadNextLocked() {
+    if (cancelled_) return EndReads(grpc::Status::OK);
+    reading_ = true;
+    StartRead(&in_);
+  }
+
+  // No more frame sets: the results of what was accepted are still sent,
+  // then `status`.
+  void EndReads(grpc::Status status) {
+    if (!reads_done_) {
+      reads_done_ = true;
+      if (status_.ok()) status_ = std::move(status);
+      sink_->Finish();
+    }
+    PumpLocked();
+  }
+
+  // Writes the next stored result, or finishes once nothing more is owed.
+  void PumpLocked() {
+    if (finished_ || writing_) return;
+    if (!cancelled_ && !write_failed_) {
+      ResultPtr r;
+      if (sink_->TryPop(&r)) {
+        bool own = false;
+        if (!grpc::SerializationTraits<pb::FrameResult>::Serialize(*r, &out_, &own).ok()) {
+          LogError("grpc_serialize", {{"what", "FrameResult"}});
+        }
+        writing_ = true;
+        StartWrite(&out_);
+        return;
+      }
+    }
+    // Cancelled or broken: finish as soon as no read or write is out.
+    const bool gone = cancelled_ || write_failed_;
+    if ((gone && !reading_) || (reads_done_ && sink_->Drained())) {
+      finished_ = true;
+      if (gone) {
+        Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+      } else {
+        Finish(status_);
+      }
+    }
+  }
+
+  CaptureService* service_;
+  grpc::CallbackServerContext* context_;
+  std::shared_ptr<Link<FrameStream>> link_;
+  std::unique_ptr<StreamSlot> slot_;
+  std::shared_ptr<ResultQueue> sink_ = std::make_shared<ResultQueue>();
+  std::shared_ptr<LiveSession> live_;
+  int64_t session_ = 0, count_ = 0;
+  grpc::ByteBuffer in_, out_;
+  pb::FrameSet frames_;
+  grpc::Status status_;
+  bool reading_ = false, writing_ = false, reads_done_ = false, cancelled_ = false, write_failed_ = false,
+       finished_ = false;
+};
+
+class CaptureService::LiveWriter : public grpc::ServerWriteReactor<pb::FrameResult> {
+ public:
+  LiveWriter(CaptureService* service, grpc::CallbackServerContext* context, const pb::SubscribeRequest& request)
+      : service_(service), link_(std::make_shared<Link<LiveWriter>>()) {
+    link_->reactor = this;
+    if (grpc::Status st = Open(context, request); !st.ok()) {
+      finished_ = true;
+      Finish(st);
+      return;
+    }
+    std::weak_ptr<Link<LiveWriter>> weak = link_;
+    sub_->SetNotify([weak] {
+      if (auto link = weak.lock()) {
+        std::lock_guard<std::recursive_mutex> l(link->mu);
+        if (link->reactor) link->reactor->PumpLocked();
+      }
+    });
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    PumpLocked();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    writing_ = false;
+    current_.reset();
+    copy_.reset();
+    if (!ok) broken_ = true;
+    PumpLocked();
+  }
+
+  void OnCancel() override {
+    std::lock_guard<std::recursive_mutex> l(link_->mu);
+    broken_ = true;
+    PumpLocked();
+  }
+
+  void OnDone() override {
+    {
+      std::lock_guard<std::recursive_mutex> l(link_->mu);
+      link_->reactor = nullptr;
+    }
+    if (sub_) {
+      sub_->SetNotify(nullptr);
+      live_->Unsubscribe(sub_);
+    }
+    delete this;
+  }
+
+ private:
+  grpc::Status Open(grpc::CallbackServerContext* context, const pb::SubscribeRequest& request) {
+    if (grpc::Status auth = service_->Authorize(context); !auth.ok()) return auth;
+    StatusOr<std::unique_ptr<StreamSlot>> slot = service_->OpenStream(context, false);
+    if (!slot.ok()) return ToGrpc(slot.status());
+    slot_ = std::move(*slot);
+    StatusOr<std::shared_ptr<LiveSession>> live = service_->sessions_->Live(request.session_id());
+    if (!live.ok()) return ToGrpc(live.status());
+    live_ = std::move(*live);
+    StatusOr<std::shared_ptr<Subscription>> sub = live_->Subscribe();
+    if (!sub.ok()) return ToGrpc(sub.status());
+    sub_ = std::move(*sub);
+    return grpc::Status::OK;
+  }
+
+  void PumpLocked() {
+    if (finished_ || writing_) return;
+    if (!broken_) {
+      int64_t skipped = 0;
+      if (sub_->Pop(&current_, &skipped, std::chrono::milliseconds(0))) {
+        writing_ = true;
+        if (skipped > 0) {
+          copy_.emplace(current_->result());
+          copy_->set_skipped_for_subscriber(skipped);
+          StartWrite(&*copy_);
+        } else {
+          StartWrite(&current_->result());
+        }
+        return;
+      }
+      if (!sub_->closed()) return;  // woken again by the next result
+    }
+    finished_ = true;
+    Finish(broken_ ? grpc::Status(grpc::StatusCode::CANCELLED, "the subscriber went away") : grpc::Status::OK);
+  }
+
+  CaptureService* service_;
+  std::shared_ptr<Link<LiveWriter>> link_;
+  std::unique_ptr<StreamSlot> slot_;
+  std::shared_ptr<LiveSession> live_;
+  std::shared_ptr<Subscription> sub_;
+  PublishedPtr current_;                 // the result being written
+  std::optional<pb::FrameResult> copy_;  // it with this subscriber's skip count
+  bool writing_ = false, broken_ = false, finished_ = false;
+};
+
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* CaptureService::StreamFrames(
+    grpc::CallbackServerContext* c) {
+  return new FrameStream(this, c);
+}
+
+grpc::ServerWriteReactor<pb::FrameResult>* CaptureService::Subscribe(grpc::CallbackServerContext* c,
+                                                                     const pb::SubscribeRequest* r) {
+  return new LiveWriter(this, c, *r);
+}
+
+}  // namespace voxcap
