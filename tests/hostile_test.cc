@@ -337,9 +337,20 @@ TEST_F(Hostile, IdleConnectionsNeverLockOutHealthChecks) {
   EXPECT_GT(closed_after, 1.0);
 }
 
+// Threads of a process now (/proc/<pid>/status).
+int ThreadCount(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("Threads:", 0) == 0) return std::stoi(line.substr(8));
+  }
+  return -1;
+}
+
 TEST_F(Hostile, IdleGrpcStreamsAreCappedAndReaped) {
   pb::Session s;
   ASSERT_TRUE(CreateWithRig(SmallRigYaml(), &s).ok());
+  const int threads_before = ThreadCount(server_->pid());
   // 40 streams that never send: at most 12 are taken (this suite's cap), the
   // rest are refused, and unary calls and health checks still answer.
   struct Open {
@@ -355,6 +366,12 @@ TEST_F(Hostile, IdleGrpcStreamsAreCappedAndReaped) {
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ExpectAlive();
+  // The 12 open streams hold no thread each (gRPC's callback API: a stream
+  // is a reactor, not a blocked thread); a few more for gRPC's own pools.
+  const int threads_open = ThreadCount(server_->pid());
+  std::printf("server threads: %d before, %d with 12 open streams\n", threads_before, threads_open);
+  EXPECT_GT(threads_before, 0);
+  EXPECT_LT(threads_open - threads_before, 8) << threads_before << " threads before, " << threads_open << " with the streams";
   // Every idle stream ends without the client doing anything: refused at
   // once, or cancelled by the server once idle for 1.5 s.
   int exhausted = 0, cancelled = 0;
