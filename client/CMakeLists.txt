@@ -5,3 +5,4 @@ voxcap_add_library(NAME voxcap_client
   SRCS client.cc dataset_source.cc
   DEPS voxcap_proto voxcap_io voxcap_geometry voxcap_codec voxcap_core gRPC::grpc++)
 voxcap_add_executable(NAME voxcap SRCS main.cc DEPS voxcap_client CLI11::CLI11)
+voxcap_add_test(NAME client_test SRCS client_test.cc DEPS voxcap_client)
