@@ -35,104 +35,53 @@ double MsSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-}  // namespace
+struct Counts {
+  int64_t tp = 0, fp = 0, fn = 0, shadow = 0, shadow_bg = 0;
+  double F1() const { return 2.0 * tp / std::max<int64_t>(1, 2 * tp + fp + fn); }
+};
 
-int main(int argc, char** argv) {
-  CLI::App app{"voxcap-eval: accuracy and timing of every pipeline stage on a studio scene"};
-  std::string scene_path, report_path;
-  int frames = -1;
-  bool print_json = false;
-  app.add_flag("--json", print_json, "also print the report on stdout");
-  app.add_option("--scene", scene_path, "scene file (YAML)")->required();
-  app.add_option("--report", report_path, "JSON report to write")->required();
-  app.add_option("--frames", frames, "evaluate only the first N frames");
-  // The default codebook sits next to the build's bench/ folder.
-  std::string codebook_path =
-      (std::filesystem::path(argv[0]).parent_path() / ".." / "codebook" / "default.vxcb").string();
-  app.add_option("--codebook", codebook_path, "pose codebook (default: the build's default codebook)");
-  CLI11_PARSE(app, argc, argv);
-  // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
-  cv::setNumThreads(1);
-  tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
-
-  StatusOr<SceneSpec> scene = LoadScene(scene_path);
-  if (!scene.ok()) {
-    std::fprintf(stderr, "voxcap-eval: %s\n", scene.status().ToString().c_str());
-    return 2;
-  }
-  const auto setup0 = Clock::now();
-  StatusOr<std::unique_ptr<Studio>> studio_or = Studio::Create(*scene);
-  const double setup_ms = MsSince(setup0);
-  if (!studio_or.ok()) {
-    std::fprintf(stderr, "voxcap-eval: %s\n", studio_or.status().ToString().c_str());
-    return 2;
-  }
-  const Studio& studio = **studio_or;
-  const int n = frames >= 0 ? std::min(frames, studio.num_frames()) : studio.num_frames();
-  const int views = studio.num_views();
+// One evaluation of a scene: the stages as functions over the state they
+// share (the studio, the models, the per-stage samples). Everything runs on
+// one thread, so the timings are per-core figures.
+class Evaluation {
+ public:
+  Evaluation(const SceneSpec& scene, const Studio& studio, int frames, ProjectionTable table)
+      : scene(scene), studio(studio), n(frames), views(studio.num_views()), table(std::move(table)),
+        carver(&this->table, {}), labeler(studio.volume(), label_options),
+        label_scorer(studio.volume(), static_cast<int>(scene.people.size()), labeler.min_person_voxels(),
+                     label_options.birth_frames),
+        seg_ours(views), seg_mog(views) {}
 
   // Background models per view from the empty-room frames, through JPEG like
-  // everything a client sends.
-  // `sparse`: a second set of our models for the pipeline's path
-  // (SegmentViewsSparse, then Carver::Carve), so each set sees every frame once.
-  std::vector<std::unique_ptr<Segmenter>> ours, mog2;
-  std::vector<std::unique_ptr<ColourDistortionSegmenter>> sparse;
-  {
+  // everything a client sends. `sparse`: a second set of our models for the
+  // pipeline's path (SegmentViewsSparse, then Carver::Carve), so each set
+  // sees every frame once.
+  Status BuildModels() {
     std::vector<uint8_t> buf;
     for (int v = 0; v < views; ++v) {
       std::vector<cv::Mat> bgs;
-      for (int k = 0; k < scene->num_background_frames; ++k) {
+      for (int k = 0; k < scene.num_background_frames; ++k) {
         cv::Mat img;
         studio.RenderBackground(k, v, &img);
-        if (!EncodeJpeg(img, scene->jpeg_quality, &buf).ok()) return 1;
+        VOXCAP_RETURN_IF_ERROR(EncodeJpeg(img, scene.jpeg_quality, &buf));
         bgs.push_back(*DecodeJpeg(buf.data(), buf.size()));
       }
-      if (bgs.empty()) {
-        std::fprintf(stderr, "voxcap-eval: the scene has no background frames\n");
-        return 2;
-      }
+      if (bgs.empty()) return InvalidArgumentError("the scene has no background frames");
       auto a = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
       auto b = Mog2Segmenter::Create(bgs, {});
       auto c = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
-      if (!a.ok() || !b.ok() || !c.ok()) return 1;
+      if (!a.ok() || !b.ok() || !c.ok()) return InternalError("background models");
       sparse.push_back(std::move(*c));
       ours.push_back(std::move(*a));
       mog2.push_back(std::move(*b));
     }
+    for (auto& p : sparse) sparse_segs.push_back(p.get());
+    return OkStatus();
   }
-  struct Counts {
-    int64_t tp = 0, fp = 0, fn = 0, shadow = 0, shadow_bg = 0;
-    double F1() const { return 2.0 * tp / std::max<int64_t>(1, 2 * tp + fp + fn); }
-  };
-  std::vector<Counts> seg_ours(views), seg_mog(views);
-  Samples seg_ms, mog_ms;
-  std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
-  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio.rig(), studio.volume());
-  if (!table.ok()) {
-    std::fprintf(stderr, "voxcap-eval: %s\n", table.status().ToString().c_str());
-    return 2;
-  }
-  const Carver carver(&*table, {});
-  Samples carve_ms, hull_voxels;
-  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0;
-  Samples sparse_ms;
-  int64_t sparse_kept = 0, sparse_total = 0;
-  // Labeling runs on the pipeline path's hull, scored against the truth voxels.
-  const LabelOptions label_options;
-  VolumeLabeler labeler(studio.volume(), label_options);
-  LabelScorer label_scorer(studio.volume(), static_cast<int>(scene->people.size()),
-                           labeler.min_person_voxels(), label_options.birth_frames);
-  Samples label_ms, cc_ms, label_voxels;
-  int label_events[4] = {0, 0, 0, 0};
-  std::vector<ColourDistortionSegmenter*> sparse_segs;
-  for (auto& p : sparse) sparse_segs.push_back(p.get());
 
-  // Everything runs on this one thread, so the timings are per-core figures.
-  Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
-  int64_t visible_joints = 0, projected_joints = 0;
-  ProgressBar bar("evaluating", n);
-  std::vector<uint8_t> jpg;
-  for (int f = 0; f < n; ++f) {
+  // One frame: every view rendered, encoded, decoded and segmented (ours and
+  // MOG2 against the truth masks), then carved and labeled.
+  Status Frame(int f) {
     auto t0 = Clock::now();
     const FrameTruth truth = studio.Truth(f);
     truth_ms.Add(MsSince(t0));
@@ -142,150 +91,44 @@ int main(int argc, char** argv) {
     for (const auto& list : vox.per_person) voxels_per_person.Add(static_cast<double>(list.size()));
     std::vector<BitMask> frame_masks(views);
     std::vector<cv::Mat> decoded(views);
-    for (int v = 0; v < views; ++v) {
-      cv::Mat bgr, ids;
-      t0 = Clock::now();
-      studio.RenderView(truth, v, &bgr, &ids);
-      render_ms.Add(MsSince(t0));
-      fg_fraction.Add(static_cast<double>(cv::countNonZero(ids)) / ids.total());
-      t0 = Clock::now();
-      Status s = EncodeJpeg(bgr, scene->jpeg_quality, &jpg);
-      encode_ms.Add(MsSince(t0));
-      if (!s.ok()) {
-        std::fprintf(stderr, "voxcap-eval: %s\n", s.ToString().c_str());
-        return 1;
-      }
-      StatusOr<cv::Mat> dec = DecodeJpeg(jpg.data(), jpg.size());
-      if (!dec.ok()) return 1;
-      if (f < 10) kept_jpegs.push_back(jpg);
-      decoded[v] = *dec;
-      // Segmentation against the truth mask; shadow pixels are those the
-      // people darken by > 10 % outside every mask (rendered without them).
-      FrameTruth empty = truth;
-      empty.people.clear();
-      empty.shadow.reset();
-      cv::Mat empty_img;
-      studio.RenderView(empty, v, &empty_img, nullptr);
-      BitMask m_ours, m_mog;
-      t0 = Clock::now();
-      if (!ours[v]->Segment(*dec, &m_ours, nullptr).ok()) return 1;
-      seg_ms.Add(MsSince(t0));
-      frame_masks[v] = m_ours;
-      t0 = Clock::now();
-      if (!mog2[v]->Segment(*dec, &m_mog, nullptr).ok()) return 1;
-      mog_ms.Add(MsSince(t0));
-      for (int y = 0; y < ids.rows; ++y) {
-        const uint8_t* idr = ids.ptr<uint8_t>(y);
-        const uint8_t* a = bgr.ptr<uint8_t>(y);
-        const uint8_t* b = empty_img.ptr<uint8_t>(y);
-        for (int x = 0; x < ids.cols; ++x) {
-          const bool tr = idr[x] != 0;
-          const bool is_shadow = !tr && (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]) > 60 &&
-                                 (a[3 * x] + a[3 * x + 1] + a[3 * x + 2]) <
-                                     0.9 * (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]);
-          for (int which = 0; which < 2; ++which) {
-            Counts& c = which ? seg_mog[v] : seg_ours[v];
-            const bool got = which ? m_mog.Get(x, y) : m_ours.Get(x, y);
-            c.tp += tr && got;
-            c.fp += !tr && got;
-            c.fn += tr && !got;
-            c.shadow += is_shadow;
-            c.shadow_bg += is_shadow && !got;
-          }
-        }
-      }
-      // Joints that land in the image and on their own person's silhouette.
-      const Camera& cam = studio.rig().cameras[v];
-      for (const PersonTruth& p : truth.people) {
-        for (int j = 0; j < kNumJoints; ++j) {
-          Eigen::Vector2d px;
-          if (!cam.Project(p.points[j], &px) || !cam.InImage(px)) continue;
-          ++projected_joints;
-          visible_joints += ids.at<uint8_t>(static_cast<int>(std::lround(px.y())),
-                                            static_cast<int>(std::lround(px.x()))) == p.id;
-        }
-      }
-    }
-    // The hull from our own masks against the truth voxels.
-    Hull hull;
-    t0 = Clock::now();
-    if (!carver.Carve(frame_masks, &hull).ok()) return 1;
-    carve_ms.Add(MsSince(t0));
-    hull_voxels.Add(static_cast<double>(hull.voxels.size()));
-    hull_total += static_cast<int64_t>(hull.voxels.size());
-    // The pipeline's path: sparse segmentation, then carving.
-    Hull sparse_hull;
-    std::vector<BitMask> sparse_masks;
-    t0 = Clock::now();
-    if (!SegmentViewsSparse(sparse_segs, decoded, &sparse_masks).ok()) return 1;
-    if (!carver.Carve(sparse_masks, &sparse_hull).ok()) return 1;
-    sparse_ms.Add(MsSince(t0));
-    sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
-    {
-      LabeledFrame labeled;
-      t0 = Clock::now();
-      if (!labeler.Label(sparse_hull, f, static_cast<int64_t>(f * 1e6 / scene->fps), &labeled).ok()) {
-        return 1;
-      }
-      label_ms.Add(MsSince(t0));
-      Components cc;
-      t0 = Clock::now();
-      ConnectedComponents6(studio.volume(), sparse_hull.voxels, nullptr, &cc);
-      cc_ms.Add(MsSince(t0));
-      label_voxels.Add(static_cast<double>(sparse_hull.voxels.size()));
-      label_scorer.AddFrame(sparse_hull, vox, labeled.voxel_track);
-      for (const LabelEvent& e : labeled.events) ++label_events[e.kind];
-    }
-    for (const auto& list : vox.per_person) {
-      for (uint32_t idx : list) sparse_kept += sparse_hull.Get(idx);
-    }
-    for (const auto& list : vox.per_person) {
-      for (uint32_t idx : list) hull_kept += hull.Get(idx);
-      hull_truth += static_cast<int64_t>(list.size());
-    }
-    bar.Update(f + 1);
+    for (int v = 0; v < views; ++v) VOXCAP_RETURN_IF_ERROR(View(f, v, truth, &frame_masks[v], &decoded[v]));
+    return CarveAndLabel(f, vox, frame_masks, decoded);
   }
+
   // The decode floor, timed in a loop of its own: interleaved with the
   // segmenters' models (tens of MB per view) it would run on cold caches.
+  Status DecodeFloor() {
   for (int rep = 0; rep < 3; ++rep) {
     for (const auto& j : kept_jpegs) {
       const auto t0 = Clock::now();
       StatusOr<cv::Mat> dec = DecodeJpeg(j.data(), j.size());
       decode_ms.Add(MsSince(t0));
-      if (!dec.ok()) return 1;
+      if (!dec.ok()) return dec.status();
     }
   }
+    return OkStatus();
+  }
 
-  const Camera& cam0 = studio.rig().cameras[0];
-  nlohmann::json report;
-  report["voxcap_eval_version"] = 1;
-  report["scene"] = {{"name", scene->name},
-                     {"file", scene_path},
-                     {"views", views},
-                     {"frames", n},
-                     {"people", scene->people.size()},
-                     {"image_width_px", cam0.width},
-                     {"image_height_px", cam0.height},
-                     {"voxel_size_m", studio.volume().voxel_size},
-                     {"volume_voxels", studio.volume().NumVoxels()}};
-  nlohmann::json st;
-  st["render_views_per_s_per_core"] = render_ms.size() / (render_ms.Sum() / 1e3);
-  // One-time: clips, per-pixel rays and the static room per camera (all cores).
-  st["setup_ms"] = setup_ms;
-  // Same-run ratio: rendering a view against decoding its JPEG.
-  st["render_to_jpeg_decode_ratio"] = render_ms.Median() / decode_ms.Median();
-  render_ms.WriteMs(st, "render_view");
-  truth_ms.WriteMs(st, "truth_pose");
-  voxel_ms.WriteMs(st, "truth_voxels");
-  encode_ms.WriteMs(st, "jpeg_encode_view");
-  decode_ms.WriteMs(st, "jpeg_decode_view");
-  st["foreground_fraction_median"] = fg_fraction.Median();
-  st["truth_voxels_per_person_median"] = voxels_per_person.Median();
-  st["joints_on_own_silhouette_fraction"] =
-      projected_joints ? static_cast<double>(visible_joints) / projected_joints : 0.0;
-  report["studio"] = st;
-  // Stages land with their issues; until then they are reported as not measured.
-  {
+  nlohmann::json StudioReport(double setup_ms) const {
+    nlohmann::json st;
+    st["render_views_per_s_per_core"] = render_ms.size() / (render_ms.Sum() / 1e3);
+    // One-time: clips, per-pixel rays and the static room per camera (all cores).
+    st["setup_ms"] = setup_ms;
+    // Same-run ratio: rendering a view against decoding its JPEG.
+    st["render_to_jpeg_decode_ratio"] = render_ms.Median() / decode_ms.Median();
+    render_ms.WriteMs(st, "render_view");
+    truth_ms.WriteMs(st, "truth_pose");
+    voxel_ms.WriteMs(st, "truth_voxels");
+    encode_ms.WriteMs(st, "jpeg_encode_view");
+    decode_ms.WriteMs(st, "jpeg_decode_view");
+    st["foreground_fraction_median"] = fg_fraction.Median();
+    st["truth_voxels_per_person_median"] = voxels_per_person.Median();
+    st["joints_on_own_silhouette_fraction"] =
+        projected_joints ? static_cast<double>(visible_joints) / projected_joints : 0.0;
+    return st;
+  }
+
+  nlohmann::json SegmentationReport() const {
     nlohmann::json seg;
     Samples f1, f1_mog, sh, sh_mog;
     nlohmann::json per_view = nlohmann::json::array();
@@ -313,15 +156,16 @@ int main(int argc, char** argv) {
     seg["speedup_vs_mog2"] = mog_ms.Median() / seg_ms.Median();
     seg["segment_to_jpeg_decode_ratio"] = seg_ms.Median() / decode_ms.Median();
     seg["per_view"] = per_view;
-    report["segmentation"] = seg;
+    return seg;
   }
-  {
+
+  nlohmann::json HullReport() const {
     nlohmann::json hull;
     hull["recall_fraction"] = static_cast<double>(hull_kept) / std::max<int64_t>(1, hull_truth);
     hull["precision_fraction"] = static_cast<double>(hull_kept) / std::max<int64_t>(1, hull_total);
     hull["voxels_median"] = hull_voxels.Median();
-    hull["table_build_ms"] = table->build_ms();
-    hull["table_memory_mb"] = table->MemoryBytes() / 1e6;
+    hull["table_build_ms"] = table.build_ms();
+    hull["table_memory_mb"] = table.MemoryBytes() / 1e6;
     carve_ms.WriteMs(hull, "carve_frame");
     // The same from the pipeline's path (SegmentSparse + carve, all views).
     hull["sparse_recall_fraction"] =
@@ -329,9 +173,10 @@ int main(int argc, char** argv) {
     hull["sparse_precision_fraction"] =
         static_cast<double>(sparse_kept) / std::max<int64_t>(1, sparse_total);
     sparse_ms.WriteMs(hull, "sparse_segment_and_carve_frame");
-    report["hull"] = hull;
+    return hull;
   }
-  {
+
+  nlohmann::json LabelingReport() {
     nlohmann::json lj = label_scorer.Finish().ToJson();
     lj["method"] = "search_type_volume_labeling";
     lj["search_distance_voxels"] = labeler.search_distance_voxels();
@@ -344,23 +189,22 @@ int main(int argc, char** argv) {
     label_ms.WriteMs(lj, "label_frame");
     cc_ms.WriteMs(lj, "plain_components_frame");
     lj["label_to_plain_components_ratio"] = label_ms.Median() / std::max(1e-9, cc_ms.Median());
-    report["labeling"] = lj;
+    return lj;
   }
-  {
-    // Skeletons: the whole pipeline again (its own segmenters and tracks),
-    // scored against the true joints at 30 mm voxels as the scene gives.
+
+  // Skeletons: the whole pipeline again (its own segmenters and tracks),
+  // scored against the true joints at 30 mm voxels as the scene gives.
+  StatusOr<nlohmann::json> PoseReport(const std::string& scene_path, const std::string& codebook_path,
+                                      int frames) const {
     StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(codebook_path);
-    if (!cb.ok()) {
-      std::fprintf(stderr, "voxcap-eval: %s\n", cb.status().ToString().c_str());
-      return 1;
-    }
+    if (!cb.ok()) return cb.status();
     nlohmann::json pj;
     pj["codebook"] = {{"path", codebook_path}, {"entries", (*cb)->size()},
                       {"memory_mb", (*cb)->MemoryBytes() / 1e6}};
     // Whether the scene's motions are in the codebook (then this is not a
     // held-out figure; docs/pose.md has the held-out ones).
     nlohmann::json inside = nlohmann::json::array();
-    for (const PersonSpec& p : scene->people) {
+    for (const PersonSpec& p : scene.people) {
       const std::string clip = std::filesystem::path(p.bvh).filename().string();
       for (const std::string& c : (*cb)->info().clips)
         if (c == clip) inside.push_back(clip);
@@ -372,20 +216,270 @@ int main(int argc, char** argv) {
     tbb::global_control all_threads(tbb::global_control::max_allowed_parallelism,
                                     tbb::this_task_arena::max_concurrency());
     StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
-    if (!run.ok()) {
-      std::fprintf(stderr, "voxcap-eval: pose: %s\n", run.status().ToString().c_str());
-      return 1;
-    }
+    if (!run.ok()) return run.status().WithPrefix("pose");
     pj["score"] = run->score.ToJson();
-    report["pose"] = pj;
+    return pj;
   }
-  nlohmann::json timings;
-  render_ms.WriteMs(timings, "studio_render_view");
-  decode_ms.WriteMs(timings, "jpeg_decode_view");
-  timings["jpeg_decode_frame_set_median_ms"] = decode_ms.Median() * views;
-  seg_ms.WriteMs(timings, "segment_view");
-  carve_ms.WriteMs(timings, "carve_frame");
-  report["timings"] = timings;
+
+  nlohmann::json Timings() const {
+    nlohmann::json timings;
+    render_ms.WriteMs(timings, "studio_render_view");
+    decode_ms.WriteMs(timings, "jpeg_decode_view");
+    timings["jpeg_decode_frame_set_median_ms"] = decode_ms.Median() * views;
+    seg_ms.WriteMs(timings, "segment_view");
+    carve_ms.WriteMs(timings, "carve_frame");
+    return timings;
+  }
+
+  void PrintSummary(const nlohmann::json& report, const std::string& report_path) const {
+    const Camera& cam0 = studio.rig().cameras[0];
+    const nlohmann::json& st = report["studio"];
+    std::printf("scene %s: %zu people, %d views %dx%d, %d frames\n", scene.name.c_str(),
+                scene.people.size(), views, cam0.width, cam0.height, n);
+    std::printf("studio: %.0f views/s per core (median %.2f ms per view), %.0f voxels per person "
+                "at %.0f mm\n",
+                st["render_views_per_s_per_core"].get<double>(), render_ms.Median(),
+                voxels_per_person.Median(), studio.volume().voxel_size * 1e3);
+    std::printf("JPEG decode of one %d-view frame set: %.2f ms (the floor every frame pays)\n",
+                views, decode_ms.Median() * views);
+    const nlohmann::json& sj = report["segmentation"];
+    std::printf("segmentation (%s): F1 min %.4f median %.4f, shadow pixels as background min %.4f; "
+                "MOG2 F1 median %.4f; %.2f ms per view, %.1fx faster than MOG2\n",
+                sj["method"].get<std::string>().c_str(), sj["f1_min"].get<double>(),
+                sj["f1_median"].get<double>(), sj["shadow_as_background_fraction_min"].get<double>(),
+                sj["mog2_f1_median"].get<double>(), sj["segment_view_median_ms"].get<double>(),
+                sj["speedup_vs_mog2"].get<double>());
+    const nlohmann::json& hj = report["hull"];
+    std::printf("hull (from our masks, %d views): recall %.4f precision %.4f, %.0f voxels, carve %.2f "
+                "ms per frame (table %.0f MB, built in %.0f ms)\n", views,
+                hj["recall_fraction"].get<double>(), hj["precision_fraction"].get<double>(),
+                hj["voxels_median"].get<double>(), hj["carve_frame_median_ms"].get<double>(),
+                hj["table_memory_mb"].get<double>(), hj["table_build_ms"].get<double>());
+    std::printf("hull (pipeline path, sparse segmentation): recall %.4f precision %.4f, segment + "
+                "carve %.2f ms per frame set = %.2fx its JPEG decode\n",
+                hj["sparse_recall_fraction"].get<double>(), hj["sparse_precision_fraction"].get<double>(),
+                hj["sparse_segment_and_carve_frame_median_ms"].get<double>(),
+                hj["sparse_segment_and_carve_frame_median_ms"].get<double>() /
+                    (decode_ms.Median() * views));
+    const nlohmann::json& lj = report["labeling"];
+    std::printf("labeling: voxel accuracy %.4f (plain components %.4f), %lld contact frames: %s "
+                "(plain %s), %d id switches, %d tracks, %d phantom; %.2f ms per frame = %.2fx plain "
+                "components\n",
+                lj["voxel_accuracy"].get<double>(), lj["plain_components_voxel_accuracy"].get<double>(),
+                static_cast<long long>(lj["contact_frames"].get<int64_t>()),
+                lj["contact_voxel_accuracy"].dump().c_str(),
+                lj["plain_components_contact_voxel_accuracy"].dump().c_str(),
+                lj["id_switches"].get<int>(), lj["tracks"].get<int>(), lj["phantom_tracks"].get<int>(),
+                lj["label_frame_median_ms"].get<double>(), lj["label_to_plain_components_ratio"].get<double>());
+    for (const char* stage : {"pose"}) {
+      const nlohmann::json& pj = report[stage];
+      if (pj.is_null()) {
+        std::printf("%s: not built yet\n", stage);
+        continue;
+      }
+      const nlohmann::json& sc = pj["score"];
+      std::printf("pose: MPJPE %.1f mm (codebook only %.1f), wrists %.1f mm, PCK@100 %.3f, "
+                  "largest joint jump %.3f m; per person median ms: feature %.2f, retrieval %.2f, "
+                  "decoding %.2f, refinement %.2f\n",
+                  sc["refined"]["mpjpe_mm"].get<double>(), sc["codebook_only"]["mpjpe_mm"].get<double>(),
+                  sc["refined"]["wrist_mm"].get<double>(), sc["refined"]["pck100"].get<double>(),
+                  sc["max_joint_jump_m"].get<double>(), sc["median_ms"]["feature"].get<double>(),
+                  sc["median_ms"]["retrieval"].get<double>(), sc["median_ms"]["decoding"].get<double>(),
+                  sc["median_ms"]["refinement"].get<double>());
+    }
+    std::printf("report: %s\n", report_path.c_str());
+  }
+
+ private:
+  Status View(int f, int v, const FrameTruth& truth, BitMask* mask, cv::Mat* decoded) {
+    auto t0 = Clock::now();
+    cv::Mat bgr, ids;
+    t0 = Clock::now();
+    studio.RenderView(truth, v, &bgr, &ids);
+    render_ms.Add(MsSince(t0));
+    fg_fraction.Add(static_cast<double>(cv::countNonZero(ids)) / ids.total());
+    t0 = Clock::now();
+    Status s = EncodeJpeg(bgr, scene.jpeg_quality, &jpg);
+    encode_ms.Add(MsSince(t0));
+    VOXCAP_RETURN_IF_ERROR(s);
+    VOXCAP_ASSIGN_OR_RETURN(cv::Mat dec, DecodeJpeg(jpg.data(), jpg.size()));
+    if (f < 10) kept_jpegs.push_back(jpg);
+    *decoded = dec;
+    // Segmentation against the truth mask; shadow pixels are those the
+    // people darken by > 10 % outside every mask (rendered without them).
+    FrameTruth empty = truth;
+    empty.people.clear();
+    empty.shadow.reset();
+    cv::Mat empty_img;
+    studio.RenderView(empty, v, &empty_img, nullptr);
+    BitMask m_ours, m_mog;
+    t0 = Clock::now();
+    if (!ours[v]->Segment(dec, &m_ours, nullptr).ok()) return InternalError("segment");
+    seg_ms.Add(MsSince(t0));
+    *mask = m_ours;
+    t0 = Clock::now();
+    if (!mog2[v]->Segment(dec, &m_mog, nullptr).ok()) return InternalError("segment");
+    mog_ms.Add(MsSince(t0));
+    for (int y = 0; y < ids.rows; ++y) {
+      const uint8_t* idr = ids.ptr<uint8_t>(y);
+      const uint8_t* a = bgr.ptr<uint8_t>(y);
+      const uint8_t* b = empty_img.ptr<uint8_t>(y);
+      for (int x = 0; x < ids.cols; ++x) {
+        const bool tr = idr[x] != 0;
+        const bool is_shadow = !tr && (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]) > 60 &&
+                               (a[3 * x] + a[3 * x + 1] + a[3 * x + 2]) <
+                                   0.9 * (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]);
+        for (int which = 0; which < 2; ++which) {
+          Counts& c = which ? seg_mog[v] : seg_ours[v];
+          const bool got = which ? m_mog.Get(x, y) : m_ours.Get(x, y);
+          c.tp += tr && got;
+          c.fp += !tr && got;
+          c.fn += tr && !got;
+          c.shadow += is_shadow;
+          c.shadow_bg += is_shadow && !got;
+        }
+      }
+    }
+    // Joints that land in the image and on their own person's silhouette.
+    const Camera& cam = studio.rig().cameras[v];
+    for (const PersonTruth& p : truth.people) {
+      for (int j = 0; j < kNumJoints; ++j) {
+        Eigen::Vector2d px;
+        if (!cam.Project(p.points[j], &px) || !cam.InImage(px)) continue;
+        ++projected_joints;
+        visible_joints += ids.at<uint8_t>(static_cast<int>(std::lround(px.y())),
+                                          static_cast<int>(std::lround(px.x()))) == p.id;
+      }
+    }
+    return OkStatus();
+  }
+
+  Status CarveAndLabel(int f, const VoxelTruth& vox, const std::vector<BitMask>& frame_masks,
+                       const std::vector<cv::Mat>& decoded) {
+    auto t0 = Clock::now();
+    // The hull from our own masks against the truth voxels.
+    Hull hull;
+    t0 = Clock::now();
+    if (!carver.Carve(frame_masks, &hull).ok()) return InternalError("carve/label");
+    carve_ms.Add(MsSince(t0));
+    hull_voxels.Add(static_cast<double>(hull.voxels.size()));
+    hull_total += static_cast<int64_t>(hull.voxels.size());
+    // The pipeline's path: sparse segmentation, then carving.
+    Hull sparse_hull;
+    std::vector<BitMask> sparse_masks;
+    t0 = Clock::now();
+    if (!SegmentViewsSparse(sparse_segs, decoded, &sparse_masks).ok()) return InternalError("carve/label");
+    if (!carver.Carve(sparse_masks, &sparse_hull).ok()) return InternalError("carve/label");
+    sparse_ms.Add(MsSince(t0));
+    sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
+    {
+      LabeledFrame labeled;
+      t0 = Clock::now();
+      VOXCAP_RETURN_IF_ERROR(labeler.Label(sparse_hull, f, static_cast<int64_t>(f * 1e6 / scene.fps), &labeled));
+      label_ms.Add(MsSince(t0));
+      Components cc;
+      t0 = Clock::now();
+      ConnectedComponents6(studio.volume(), sparse_hull.voxels, nullptr, &cc);
+      cc_ms.Add(MsSince(t0));
+      label_voxels.Add(static_cast<double>(sparse_hull.voxels.size()));
+      label_scorer.AddFrame(sparse_hull, vox, labeled.voxel_track);
+      for (const LabelEvent& e : labeled.events) ++label_events[e.kind];
+    }
+    for (const auto& list : vox.per_person) {
+      for (uint32_t idx : list) sparse_kept += sparse_hull.Get(idx);
+    }
+    for (const auto& list : vox.per_person) {
+      for (uint32_t idx : list) hull_kept += hull.Get(idx);
+      hull_truth += static_cast<int64_t>(list.size());
+    }
+    return OkStatus();
+  }
+
+ public:
+  const SceneSpec& scene;
+  const Studio& studio;
+  const int n, views;
+  ProjectionTable table;
+  const Carver carver;
+  const LabelOptions label_options;
+  VolumeLabeler labeler;
+  LabelScorer label_scorer;
+  std::vector<std::unique_ptr<Segmenter>> ours, mog2;
+  std::vector<std::unique_ptr<ColourDistortionSegmenter>> sparse;
+  std::vector<ColourDistortionSegmenter*> sparse_segs;
+  std::vector<Counts> seg_ours, seg_mog;
+  Samples seg_ms, mog_ms, carve_ms, hull_voxels, sparse_ms, label_ms, cc_ms, label_voxels;
+  Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
+  std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
+  std::vector<uint8_t> jpg;
+  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0, sparse_kept = 0, sparse_total = 0;
+  int64_t visible_joints = 0, projected_joints = 0;
+  int label_events[4] = {0, 0, 0, 0};
+};
+
+int Fail(const Status& s) {
+  std::fprintf(stderr, "voxcap-eval: %s\n", s.ToString().c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"voxcap-eval: accuracy and timing of every pipeline stage on a studio scene"};
+  std::string scene_path, report_path;
+  int frames = -1;
+  bool print_json = false;
+  app.add_flag("--json", print_json, "also print the report on stdout");
+  app.add_option("--scene", scene_path, "scene file (YAML)")->required();
+  app.add_option("--report", report_path, "JSON report to write")->required();
+  app.add_option("--frames", frames, "evaluate only the first N frames");
+  // The default codebook sits next to the build's bench/ folder.
+  std::string codebook_path =
+      (std::filesystem::path(argv[0]).parent_path() / ".." / "codebook" / "default.vxcb").string();
+  app.add_option("--codebook", codebook_path, "pose codebook (default: the build's default codebook)");
+  CLI11_PARSE(app, argc, argv);
+  // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
+  cv::setNumThreads(1);
+  tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
+
+  StatusOr<SceneSpec> scene = LoadScene(scene_path);
+  if (!scene.ok()) return Fail(scene.status());
+  const auto setup0 = Clock::now();
+  StatusOr<std::unique_ptr<Studio>> studio = Studio::Create(*scene);
+  const double setup_ms = MsSince(setup0);
+  if (!studio.ok()) return Fail(studio.status());
+  const int n = frames >= 0 ? std::min(frames, (*studio)->num_frames()) : (*studio)->num_frames();
+  StatusOr<ProjectionTable> table = ProjectionTable::Build((*studio)->rig(), (*studio)->volume());
+  if (!table.ok()) return Fail(table.status());
+  Evaluation e(*scene, **studio, n, std::move(*table));
+  if (Status s = e.BuildModels(); !s.ok()) return Fail(s);
+  ProgressBar bar("evaluating", n);
+  for (int f = 0; f < n; ++f) {
+    if (Status s = e.Frame(f); !s.ok()) return Fail(s.WithPrefix("frame " + std::to_string(f)));
+    bar.Update(f + 1);
+  }
+  if (Status s = e.DecodeFloor(); !s.ok()) return Fail(s);
+
+  const Camera& cam0 = e.studio.rig().cameras[0];
+  nlohmann::json report;
+  report["voxcap_eval_version"] = 1;
+  report["scene"] = {{"name", scene->name},
+                     {"file", scene_path},
+                     {"views", e.views},
+                     {"frames", n},
+                     {"people", scene->people.size()},
+                     {"image_width_px", cam0.width},
+                     {"image_height_px", cam0.height},
+                     {"voxel_size_m", e.studio.volume().voxel_size},
+                     {"volume_voxels", e.studio.volume().NumVoxels()}};
+  report["studio"] = e.StudioReport(setup_ms);
+  report["segmentation"] = e.SegmentationReport();
+  report["hull"] = e.HullReport();
+  report["labeling"] = e.LabelingReport();
+  StatusOr<nlohmann::json> pose = e.PoseReport(scene_path, codebook_path, frames);
+  if (!pose.ok()) return Fail(pose.status());
+  report["pose"] = *pose;
+  report["timings"] = e.Timings();
 
   std::ofstream out(report_path);
   if (!out) {
@@ -397,59 +491,6 @@ int main(int argc, char** argv) {
     std::printf("%s\n", report.dump(2).c_str());
     return 0;
   }
-  std::printf("scene %s: %zu people, %d views %dx%d, %d frames\n", scene->name.c_str(),
-              scene->people.size(), views, cam0.width, cam0.height, n);
-  std::printf("studio: %.0f views/s per core (median %.2f ms per view), %.0f voxels per person "
-              "at %.0f mm\n",
-              st["render_views_per_s_per_core"].get<double>(), render_ms.Median(),
-              voxels_per_person.Median(), studio.volume().voxel_size * 1e3);
-  std::printf("JPEG decode of one %d-view frame set: %.2f ms (the floor every frame pays)\n",
-              views, decode_ms.Median() * views);
-  const nlohmann::json& sj = report["segmentation"];
-  std::printf("segmentation (%s): F1 min %.4f median %.4f, shadow pixels as background min %.4f; "
-              "MOG2 F1 median %.4f; %.2f ms per view, %.1fx faster than MOG2\n",
-              sj["method"].get<std::string>().c_str(), sj["f1_min"].get<double>(),
-              sj["f1_median"].get<double>(), sj["shadow_as_background_fraction_min"].get<double>(),
-              sj["mog2_f1_median"].get<double>(), sj["segment_view_median_ms"].get<double>(),
-              sj["speedup_vs_mog2"].get<double>());
-  const nlohmann::json& hj = report["hull"];
-  std::printf("hull (from our masks, %d views): recall %.4f precision %.4f, %.0f voxels, carve %.2f "
-              "ms per frame (table %.0f MB, built in %.0f ms)\n", views,
-              hj["recall_fraction"].get<double>(), hj["precision_fraction"].get<double>(),
-              hj["voxels_median"].get<double>(), hj["carve_frame_median_ms"].get<double>(),
-              hj["table_memory_mb"].get<double>(), hj["table_build_ms"].get<double>());
-  std::printf("hull (pipeline path, sparse segmentation): recall %.4f precision %.4f, segment + "
-              "carve %.2f ms per frame set = %.2fx its JPEG decode\n",
-              hj["sparse_recall_fraction"].get<double>(), hj["sparse_precision_fraction"].get<double>(),
-              hj["sparse_segment_and_carve_frame_median_ms"].get<double>(),
-              hj["sparse_segment_and_carve_frame_median_ms"].get<double>() /
-                  (decode_ms.Median() * views));
-  const nlohmann::json& lj = report["labeling"];
-  std::printf("labeling: voxel accuracy %.4f (plain components %.4f), %lld contact frames: %s "
-              "(plain %s), %d id switches, %d tracks, %d phantom; %.2f ms per frame = %.2fx plain "
-              "components\n",
-              lj["voxel_accuracy"].get<double>(), lj["plain_components_voxel_accuracy"].get<double>(),
-              static_cast<long long>(lj["contact_frames"].get<int64_t>()),
-              lj["contact_voxel_accuracy"].dump().c_str(),
-              lj["plain_components_contact_voxel_accuracy"].dump().c_str(),
-              lj["id_switches"].get<int>(), lj["tracks"].get<int>(), lj["phantom_tracks"].get<int>(),
-              lj["label_frame_median_ms"].get<double>(), lj["label_to_plain_components_ratio"].get<double>());
-  for (const char* stage : {"pose"}) {
-    const nlohmann::json& pj = report[stage];
-    if (pj.is_null()) {
-      std::printf("%s: not built yet\n", stage);
-      continue;
-    }
-    const nlohmann::json& sc = pj["score"];
-    std::printf("pose: MPJPE %.1f mm (codebook only %.1f), wrists %.1f mm, PCK@100 %.3f, "
-                "largest joint jump %.3f m; per person median ms: feature %.2f, retrieval %.2f, "
-                "decoding %.2f, refinement %.2f\n",
-                sc["refined"]["mpjpe_mm"].get<double>(), sc["codebook_only"]["mpjpe_mm"].get<double>(),
-                sc["refined"]["wrist_mm"].get<double>(), sc["refined"]["pck100"].get<double>(),
-                sc["max_joint_jump_m"].get<double>(), sc["median_ms"]["feature"].get<double>(),
-                sc["median_ms"]["retrieval"].get<double>(), sc["median_ms"]["decoding"].get<double>(),
-                sc["median_ms"]["refinement"].get<double>());
-  }
-  std::printf("report: %s\n", report_path.c_str());
+  e.PrintSummary(report, report_path);
   return 0;
 }

@@ -20,4 +20,13 @@ double Percentile(std::vector<double> v, double q) {
   return lo + (pos - static_cast<double>(i)) * (hi - lo);
 }
 
+double NearestRank(std::vector<double> v, double q) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  if (!(q >= 0)) q = 0;
+  q = std::min(q, 1.0);
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
 }  // namespace voxcap

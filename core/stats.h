@@ -12,5 +12,9 @@ namespace voxcap {
 // q in [0, 1] (clamped). NaN for no samples: nothing measured is not 0.
 double Percentile(std::vector<double> v, double q);
 inline double Median(std::vector<double> v) { return Percentile(std::move(v), 0.5); }
+// The sample at the rank nearest to q (n - 1), not interpolated: always a
+// value that was measured (the mocap mapping reads body heights and the
+// floor this way). NaN for no samples.
+double NearestRank(std::vector<double> v, double q);
 
 }  // namespace voxcap

@@ -18,6 +18,14 @@ TEST(Percentile, InterpolatesBetweenRanks) {
   EXPECT_DOUBLE_EQ(Percentile({7}, 0.99), 7);
 }
 
+TEST(NearestRank, AMeasuredValue) {
+  const std::vector<double> v = {4, 1, 3, 2};
+  EXPECT_DOUBLE_EQ(NearestRank(v, 0.5), 3);   // rank 1.5 rounds to 2
+  EXPECT_DOUBLE_EQ(NearestRank(v, 0.25), 2);  // rank 0.75 rounds to 1
+  EXPECT_DOUBLE_EQ(NearestRank(v, 1), 4);
+  EXPECT_TRUE(std::isnan(NearestRank({}, 0.5)));
+}
+
 TEST(Percentile, NothingMeasuredIsNaN) {
   EXPECT_TRUE(std::isnan(Percentile({}, 0.5)));
   EXPECT_DOUBLE_EQ(Percentile({1, 2}, -3), 1);  // q clamped

@@ -148,7 +148,7 @@ StatusOr<MocapClip> ClipFromBvh(const BvhMotion& bvh, const std::string& name,
                                    e_up.dot(p[clip.source_joint[kRAnkle]]));
     heights.push_back(top - bottom);
   }
-  const double file_height = Percentile(heights, 0.95);
+  const double file_height = NearestRank(heights, 0.95);
   if (!(file_height > 0)) return InvalidArgumentError(name + ": degenerate skeleton (zero height)");
   if (options.unit_m > 0) {
     clip.unit_m = options.unit_m;
@@ -211,7 +211,7 @@ StatusOr<MocapClip> ClipFromBvh(const BvhMotion& bvh, const std::string& name,
   for (const BodyPoints& b : clip.frames) {
     lows.push_back(std::min({b[kLAnkle].z(), b[kRAnkle].z(), b[kLToe].z(), b[kRToe].z()}));
   }
-  const double floor_z = Percentile(lows, 0.05) - 0.02;  // toe/ankle joints sit ~2 cm above sole
+  const double floor_z = NearestRank(lows, 0.05) - 0.02;  // toe/ankle joints sit ~2 cm above sole
   for (BodyPoints& b : clip.frames) {
     for (Eigen::Vector3d& p : b) p.z() -= floor_z;
     // Standing height from segment lengths, so posture (a stoop, a crouch, a
@@ -222,7 +222,7 @@ StatusOr<MocapClip> ClipFromBvh(const BvhMotion& bvh, const std::string& name,
     tops.push_back(legs + len(kPelvis, kChest) + len(kChest, kNeck) + len(kNeck, kHead) +
                    len(kHead, kHeadTop) + 0.06);
   }
-  clip.height_m = Percentile(tops, 0.5);
+  clip.height_m = NearestRank(tops, 0.5);
   return clip;
 }
 
