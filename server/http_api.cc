@@ -3,6 +3,7 @@
 #include "storage/export.h"
 
 #include <atomic>
+#include <climits>
 #include <memory>
 
 #include "core/text.h"
@@ -207,43 +208,35 @@ HttpResponse HttpApi::ListTracks(const Call& c) const {
   return Reply(sessions_->Tracks(r), c.req);
 }
 
-HttpResponse HttpApi::GetPoses(const Call& c) const {
-  pb::GetPosesRequest r;
+
+// The GETs below mirror their gRPC requests: the query's keys are the
+// request's fields (QueryToMessage).
+template <typename Request>
+StatusOr<Request> FromQuery(const HttpApi::Call& c) {
+  Request r;
+  VOXCAP_RETURN_IF_ERROR(QueryToMessage(c.t, &r));
   r.set_session_id(c.session);
+  return r;
+}
+
+HttpResponse HttpApi::GetPoses(const Call& c) const {
+  StatusOr<pb::GetPosesRequest> r = FromQuery<pb::GetPosesRequest>(c);
+  if (!r.ok()) return ErrorResponse(r.status(), c.req);
   StatusOr<int64_t> track = ParseInt("track", *c.params[0]);
-  StatusOr<int64_t> from = QueryInt(c.t, "from_us", 0), to = QueryInt(c.t, "to_us", 0),
-                    size = QueryInt(c.t, "page_size", 0);
-  for (const Status& e : {track.status(), from.status(), to.status(), size.status()}) {
-    if (!e.ok()) return ErrorResponse(e, c.req);
-  }
-  r.set_track(static_cast<int32_t>(*track));
-  r.set_from_us(*from);
-  r.set_to_us(*to);
-  r.set_page_size(static_cast<int32_t>(*size));
-  if (auto p = c.t.query.find("page_token"); p != c.t.query.end()) r.set_page_token(p->second);
-  return Reply(sessions_->Poses(r), c.req);
+  if (!track.ok()) return ErrorResponse(track.status(), c.req);
+  if (*track < INT32_MIN || *track > INT32_MAX) return ErrorResponse(InvalidArgumentError("track: out of range"), c.req);
+  r->set_track(static_cast<int32_t>(*track));
+  return Reply(sessions_->Poses(*r), c.req);
 }
 
 HttpResponse HttpApi::GetPresence(const Call& c) const {
-  pb::GetPresenceRequest r;
-  r.set_session_id(c.session);
-  StatusOr<int64_t> track = QueryInt(c.t, "track", 0), gap = QueryInt(c.t, "max_gap_frames", 0);
-  if (!track.ok()) return ErrorResponse(track.status(), c.req);
-  if (!gap.ok()) return ErrorResponse(gap.status(), c.req);
-  r.set_track(static_cast<int32_t>(*track));
-  r.set_max_gap_frames(static_cast<int32_t>(*gap));
-  return Reply(sessions_->Presence(r), c.req);
+  StatusOr<pb::GetPresenceRequest> r = FromQuery<pb::GetPresenceRequest>(c);
+  return r.ok() ? Reply(sessions_->Presence(*r), c.req) : ErrorResponse(r.status(), c.req);
 }
 
 HttpResponse HttpApi::ListEvents(const Call& c) const {
-  pb::ListEventsRequest r;
-  r.set_session_id(c.session);
-  StatusOr<int64_t> from = QueryInt(c.t, "from_us", 0), to = QueryInt(c.t, "to_us", 0);
-  if (!from.ok()) return ErrorResponse(from.status(), c.req);
-  if (!to.ok()) return ErrorResponse(to.status(), c.req);
-  r.set_from_us(*from);
-  r.set_to_us(*to);
-  return Reply(sessions_->Events(r), c.req);
+  StatusOr<pb::ListEventsRequest> r = FromQuery<pb::ListEventsRequest>(c);
+  return r.ok() ? Reply(sessions_->Events(*r), c.req) : ErrorResponse(r.status(), c.req);
 }
 
 HttpResponse HttpApi::Export(const Call& c) const {

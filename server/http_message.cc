@@ -3,8 +3,10 @@
 #include "server/log.h"
 
 #include <charconv>
+#include <climits>
 #include <nlohmann/json.hpp>
 
+#include <google/protobuf/descriptor.h>
 #include <google/protobuf/util/json_util.h>
 
 #include "core/text.h"
@@ -120,6 +122,31 @@ HttpResponse ErrorResponse(const Status& s, const HttpRequest& req) {
       nlohmann::json(s.message()).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
       "}}";
   return MakeResponse(HttpStatusFor(s.code()), body, "application/json", req);
+}
+
+Status QueryToMessage(const Target& t, google::protobuf::Message* m) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Descriptor* d = m->GetDescriptor();
+  const google::protobuf::Reflection* r = m->GetReflection();
+  for (const auto& [key, value] : t.query) {
+    const FieldDescriptor* f = d->FindFieldByName(key);
+    if (!f || f->is_repeated() || key == "session_id") continue;
+    if (f->cpp_type() == FieldDescriptor::CPPTYPE_STRING) {
+      r->SetString(m, f, value);
+      continue;
+    }
+    if (f->cpp_type() != FieldDescriptor::CPPTYPE_INT64 && f->cpp_type() != FieldDescriptor::CPPTYPE_INT32) continue;
+    if (value.empty()) continue;  // as if not given
+    VOXCAP_ASSIGN_OR_RETURN(int64_t v, ParseInt(key, value));
+    if (f->cpp_type() == FieldDescriptor::CPPTYPE_INT64) {
+      r->SetInt64(m, f, v);
+    } else if (v < INT32_MIN || v > INT32_MAX) {
+      return InvalidArgumentError(key + ": " + Printable(value) + " is out of range");
+    } else {
+      r->SetInt32(m, f, static_cast<int32_t>(v));
+    }
+  }
+  return OkStatus();
 }
 
 HttpResponse MethodNotAllowed(const HttpRequest& req, const Target& t, const std::string& allow) {

@@ -43,6 +43,12 @@ StatusOr<int64_t> ParseInt(const std::string& name, const std::string& v);
 // The query parameter `name` as an integer; `fallback` when absent or empty.
 StatusOr<int64_t> QueryInt(const Target& t, const std::string& name, int64_t fallback);
 
+// Sets the fields of `m` named by the query's keys (integers and strings;
+// "session_id" and keys that name no field are left alone), so a GET's
+// query maps onto the gRPC request it mirrors. INVALID_ARGUMENT naming the
+// key for a value that is not an integer, or out of its field's range.
+Status QueryToMessage(const Target& t, google::protobuf::Message* m);
+
 // HTTP status for a status code (INVALID_ARGUMENT -> 400, NOT_FOUND -> 404, ...).
 int HttpStatusFor(StatusCode code);
 

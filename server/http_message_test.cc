@@ -66,6 +66,27 @@ TEST(MethodNotAllowed, NamesTheMethodsAndPrintsNoRawBytes) {
   EXPECT_NO_THROW(static_cast<void>(nlohmann::json::parse(res.body())));
 }
 
+TEST(QueryToMessage, QueryKeysAreTheRequestsFields) {
+  pb::GetPosesRequest r;
+  ASSERT_TRUE(QueryToMessage(ParseTarget("/x?from_us=5&to_us=9000000000&page_size=20&page_token=a%2Bb"
+                                         "&session_id=77&cache_buster=1&token=secret"),
+                             &r)
+                  .ok());
+  EXPECT_EQ(r.from_us(), 5);
+  EXPECT_EQ(r.to_us(), 9000000000);
+  EXPECT_EQ(r.page_size(), 20);
+  EXPECT_EQ(r.page_token(), "a+b");
+  EXPECT_EQ(r.session_id(), 0);  // the path's, never the query's
+  Status bad = QueryToMessage(ParseTarget("/x?page_size=9999999999"), &r);
+  EXPECT_EQ(bad.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("page_size"), std::string::npos);
+  EXPECT_EQ(QueryToMessage(ParseTarget("/x?from_us=1e3"), &r).code(), StatusCode::kInvalidArgument);
+  pb::GetPresenceRequest p;
+  ASSERT_TRUE(QueryToMessage(ParseTarget("/x?track=&max_gap_frames=3"), &p).ok());
+  EXPECT_EQ(p.track(), 0);
+  EXPECT_EQ(p.max_gap_frames(), 3);
+}
+
 TEST(Json, RoundTripAndStrictParsing) {
   pb::GetPosesRequest r;
   r.set_session_id(3);

@@ -143,64 +143,27 @@ struct SqliteStore::Impl {
 
   // With write_mu held (inside Transaction).
   Status WriteCheckpoint(int64_t session, int64_t frame, int64_t timestamp_us, const std::string& state) {
-    sqlite3_stmt* s = upsert_checkpoint.get();
-    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, session));
-    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 2, frame));
-    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, timestamp_us));
-    VOXCAP_RETURN_IF_ERROR(BindBlob(s, 4, state.data(), state.size()));
-    const int rc = sqlite3_step(s);
-    upsert_checkpoint.Reset();
-    if (rc != SQLITE_DONE) return SqlError(writer, "write checkpoint");
-    return OkStatus();
+    return upsert_checkpoint.Run(writer, "write checkpoint", session, frame, timestamp_us,
+                                 Blob{state.data(), state.size()});
   }
 
   Status WriteOne(const FrameRecord& f) {
-    sqlite3_stmt* s = ins_frame.get();
-    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
-    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 2, f.frame));
-    VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, f.timestamp_us));
-    VOXCAP_RETURN_IF_ERROR(BindInt(s, 4, static_cast<int>(f.poses.size())));
-    VOXCAP_RETURN_IF_ERROR(BindText(s, 5, f.timings_json.empty() ? std::string("{}") : f.timings_json));
-    const int rc = sqlite3_step(s);
-    ins_frame.Reset();
-    if (rc != SQLITE_DONE) return SqlError(writer, "insert frame");
+    VOXCAP_RETURN_IF_ERROR(ins_frame.Run(writer, "insert frame", f.session, f.frame, f.timestamp_us,
+                                         static_cast<int>(f.poses.size()),
+                                         f.timings_json.empty() ? std::string("{}") : f.timings_json));
     for (const PoseRecord& p : f.poses) {
-      s = ins_pose.get();
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
-      VOXCAP_RETURN_IF_ERROR(BindInt(s, 2, p.track));
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, f.frame));
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 4, f.timestamp_us));
-      VOXCAP_RETURN_IF_ERROR(BindBlob(s, 5, p.joints.data(), p.joints.size() * sizeof(float)));
-      VOXCAP_RETURN_IF_ERROR(BindBlob(s, 6, p.confidence.data(), p.confidence.size() * sizeof(float)));
-      for (int k = 0; k < 3; ++k) VOXCAP_RETURN_IF_ERROR(BindDouble(s, 7 + k, p.centroid[k]));
-      VOXCAP_RETURN_IF_ERROR(BindInt(s, 10, p.voxels));
-      const int prc = sqlite3_step(s);
-      ins_pose.Reset();
-      if (prc != SQLITE_DONE) return SqlError(writer, "insert pose");
-      s = upsert_track.get();
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
-      VOXCAP_RETURN_IF_ERROR(BindInt(s, 2, p.track));
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, f.frame));
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 4, f.timestamp_us));
+      VOXCAP_RETURN_IF_ERROR(ins_pose.Run(writer, "insert pose", f.session, p.track, f.frame, f.timestamp_us,
+                                          Blob{p.joints.data(), p.joints.size() * sizeof(float)},
+                                          Blob{p.confidence.data(), p.confidence.size() * sizeof(float)},
+                                          p.centroid[0], p.centroid[1], p.centroid[2], p.voxels));
       // Height: the highest joint (head top) above the floor.
       float top = 0;
       for (size_t j = 2; j < p.joints.size(); j += 3) top = std::max(top, p.joints[j]);
-      VOXCAP_RETURN_IF_ERROR(BindDouble(s, 5, top));
-      const int trc = sqlite3_step(s);
-      upsert_track.Reset();
-      if (trc != SQLITE_DONE) return SqlError(writer, "update track");
+      VOXCAP_RETURN_IF_ERROR(upsert_track.Run(writer, "update track", f.session, p.track, f.frame, f.timestamp_us, top));
     }
     for (const EventRecord& e : f.events) {
-      s = ins_event.get();
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 1, f.session));
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 2, e.frame));
-      VOXCAP_RETURN_IF_ERROR(BindInt64(s, 3, e.timestamp_us));
-      VOXCAP_RETURN_IF_ERROR(BindText(s, 4, e.kind));
-      VOXCAP_RETURN_IF_ERROR(BindInt(s, 5, e.track));
-      VOXCAP_RETURN_IF_ERROR(BindInt(s, 6, e.other));
-      const int erc = sqlite3_step(s);
-      ins_event.Reset();
-      if (erc != SQLITE_DONE) return SqlError(writer, "insert event");
+      VOXCAP_RETURN_IF_ERROR(
+          ins_event.Run(writer, "insert event", f.session, e.frame, e.timestamp_us, e.kind, e.track, e.other));
     }
     return OkStatus();
   }

@@ -20,6 +20,28 @@ Status FromSqlite(int rc, const std::string& message);
 // The connection's last error, prefixed `what`.
 Status SqlError(sqlite3* db, const std::string& what);
 
+
+// Checked binds: every result is looked at (SQLITE_RANGE from a wrong index,
+// SQLITE_TOOBIG past the limit). Text and blobs carry their length, so a NUL
+// inside a string is stored, not cut. Blobs are bound SQLITE_STATIC: the
+// caller keeps them alive until the statement is stepped.
+Status BindInt(sqlite3_stmt* s, int i, int v);
+Status BindInt64(sqlite3_stmt* s, int i, int64_t v);
+Status BindDouble(sqlite3_stmt* s, int i, double v);
+Status BindText(sqlite3_stmt* s, int i, const std::string& v);
+Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size);
+// The same by type, for Stmt::Run.
+struct Blob {
+  const void* data;
+  size_t size;
+};
+inline Status Bind(sqlite3_stmt* s, int i, int v) { return BindInt(s, i, v); }
+inline Status Bind(sqlite3_stmt* s, int i, int64_t v) { return BindInt64(s, i, v); }
+inline Status Bind(sqlite3_stmt* s, int i, double v) { return BindDouble(s, i, v); }
+inline Status Bind(sqlite3_stmt* s, int i, float v) { return BindDouble(s, i, v); }
+inline Status Bind(sqlite3_stmt* s, int i, const std::string& v) { return BindText(s, i, v); }
+inline Status Bind(sqlite3_stmt* s, int i, const Blob& v) { return BindBlob(s, i, v.data, v.size); }
+
 // A prepared statement, finalized on destruction.
 class Stmt {
  public:
@@ -38,20 +60,22 @@ class Stmt {
     sqlite3_reset(s_);
     sqlite3_clear_bindings(s_);
   }
+  // Binds `args` to parameters 1..N, steps once (a write: SQLITE_DONE
+  // expected) and resets; the connection's error prefixed `what` otherwise.
+  template <typename... Args>
+  Status Run(sqlite3* db, const char* what, const Args&... args) {
+    Status bound = OkStatus();
+    int i = 0;
+    ((bound = bound.ok() ? Bind(s_, ++i, args) : bound), ...);
+    const int rc = bound.ok() ? sqlite3_step(s_) : SQLITE_DONE;
+    const Status stepped = rc == SQLITE_DONE ? OkStatus() : SqlError(db, what);
+    Reset();
+    return bound.ok() ? stepped : bound;
+  }
 
  private:
   sqlite3_stmt* s_ = nullptr;
 };
-
-// Checked binds: every result is looked at (SQLITE_RANGE from a wrong index,
-// SQLITE_TOOBIG past the limit). Text and blobs carry their length, so a NUL
-// inside a string is stored, not cut. Blobs are bound SQLITE_STATIC: the
-// caller keeps them alive until the statement is stepped.
-Status BindInt(sqlite3_stmt* s, int i, int v);
-Status BindInt64(sqlite3_stmt* s, int i, int64_t v);
-Status BindDouble(sqlite3_stmt* s, int i, double v);
-Status BindText(sqlite3_stmt* s, int i, const std::string& v);
-Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size);
 
 // Steps `s` to the end, calling `row` on each row; the connection's error
 // (prefixed `what`) when a step fails.
