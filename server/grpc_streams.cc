@@ -6,6 +6,7 @@
 // Lifetime: gRPC deletes a reactor after OnDone; the session's callbacks may
 // come later, so they hold a shared `Link` and find the reactor through it
 // (null once it is done), under the link's lock.
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -22,6 +23,18 @@ template <typename Reactor>
 struct Link {
   std::recursive_mutex mu;  // recursive: a gRPC Start* may run a reaction inline
   Reactor* reactor = nullptr;
+
+  // A callback that runs `f(reactor)` under the lock while the reactor lives
+  // (and does nothing after).
+  template <typename F>
+  static std::function<void()> Bind(const std::shared_ptr<Link>& link, F f) {
+    return [weak = std::weak_ptr<Link>(link), f] {
+      if (auto l = weak.lock()) {
+        std::lock_guard<std::recursive_mutex> g(l->mu);
+        if (l->reactor) f(l->reactor);
+      }
+    };
+  }
 };
 
 grpc::Status Invalid(const std::string& m) { return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, m); }
@@ -45,13 +58,7 @@ class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuf
       return;
     }
     slot_ = std::move(*slot);
-    std::weak_ptr<Link<FrameStream>> weak = link_;
-    sink_->SetNotify([weak] {
-      if (auto link = weak.lock()) {
-        std::lock_guard<std::recursive_mutex> l(link->mu);
-        if (link->reactor) link->reactor->PumpLocked();
-      }
-    });
+    sink_->SetNotify(Link<FrameStream>::Bind(link_, [](FrameStream* s) { s->PumpLocked(); }));
     std::lock_guard<std::recursive_mutex> l(link_->mu);
     reading_ = true;
     StartRead(&in_);
@@ -112,17 +119,10 @@ class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuf
   // Hands the frame set to the session; when its queue is full, waits
   // (without a thread) to be told there is room, then offers again.
   void OfferLocked() {
-    std::weak_ptr<Link<FrameStream>> weak = link_;
+    std::function<void()> retry = Link<FrameStream>::Bind(link_, [](FrameStream* s) { s->RetryLocked(); });
     CaptureService* service = service_;
-    StatusOr<bool> accepted = live_->Offer(frames_, sink_, [weak, service] {
-      // Under the session's lock: only hand the retry on.
-      service->Post([weak] {
-        if (auto link = weak.lock()) {
-          std::lock_guard<std::recursive_mutex> l(link->mu);
-          if (link->reactor) link->reactor->RetryLocked();
-        }
-      });
-    });
+    // Called under the session's lock: it only hands the retry on.
+    StatusOr<bool> accepted = live_->Offer(frames_, sink_, [service, retry] { service->Post(retry); });
     if (!accepted.ok()) return EndReads(ToGrpc(accepted.status()));
     if (*accepted) ReadNextLocked();
     // else: RetryLocked runs when there is room
@@ -201,13 +201,7 @@ class CaptureService::LiveWriter : public grpc::ServerWriteReactor<pb::FrameResu
       Finish(st);
       return;
     }
-    std::weak_ptr<Link<LiveWriter>> weak = link_;
-    sub_->SetNotify([weak] {
-      if (auto link = weak.lock()) {
-        std::lock_guard<std::recursive_mutex> l(link->mu);
-        if (link->reactor) link->reactor->PumpLocked();
-      }
-    });
+    sub_->SetNotify(Link<LiveWriter>::Bind(link_, [](LiveWriter* w) { w->PumpLocked(); }));
     std::lock_guard<std::recursive_mutex> l(link_->mu);
     PumpLocked();
   }

@@ -7,28 +7,22 @@ void ResultQueue::Expect() {
   ++owed_;
 }
 
-void ResultQueue::Forget() {
+// One owed result fewer (and `r` ready, when there is one); the waiting
+// reader and the notify hear of it, the notify outside the lock.
+void ResultQueue::Settle(ResultPtr r) {
   std::function<void()> notify;
   {
     std::lock_guard<std::mutex> l(mu_);
     --owed_;
+    if (r && !cancelled_) ready_.push_back(std::move(r));
     cv_.notify_all();
     notify = notify_;
   }
   if (notify) notify();
 }
 
-void ResultQueue::Push(ResultPtr r) {
-  std::function<void()> notify;
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    --owed_;
-    if (!cancelled_) ready_.push_back(std::move(r));
-    cv_.notify_all();
-    notify = notify_;
-  }
-  if (notify) notify();
-}
+void ResultQueue::Forget() { Settle(nullptr); }
+void ResultQueue::Push(ResultPtr r) { Settle(std::move(r)); }
 
 void ResultQueue::SetNotify(std::function<void()> notify) {
   std::lock_guard<std::mutex> l(mu_);

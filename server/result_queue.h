@@ -66,6 +66,7 @@ class ResultQueue {
   void SetNotify(std::function<void()> notify);
 
  private:
+  void Settle(ResultPtr r);
   std::function<void()> notify_;
   mutable std::mutex mu_;
   std::condition_variable cv_;
