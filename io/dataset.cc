@@ -279,37 +279,31 @@ Status Dataset::ReadBackground(int index, std::vector<cv::Mat>* views) {
   return OkStatus();
 }
 
-Status Dataset::ReadFrameJpeg(int frame, std::vector<std::vector<uint8_t>>* views,
-                              int64_t* timestamp_us, int quality) {
-  VOXCAP_RETURN_IF_ERROR(CheckIndex("frame", frame, num_frames_));
+Status Dataset::ReadJpegs(const std::vector<std::unique_ptr<Video>>& videos, const char* sub, int index,
+                          std::vector<std::vector<uint8_t>>* views, int quality) {
   views->resize(num_views());
-  if (timestamp_us) *timestamp_us = timestamps_[frame];
   for (int v = 0; v < num_views(); ++v) {
     if (is_video()) {
       cv::Mat img;
-      VOXCAP_RETURN_IF_ERROR(videos_[v]->Read(frame, &img));
+      VOXCAP_RETURN_IF_ERROR(videos[v]->Read(index, &img));
       VOXCAP_RETURN_IF_ERROR(EncodeJpeg(img, quality, &(*views)[v]));
       continue;
     }
-    VOXCAP_ASSIGN_OR_RETURN((*views)[v], ReadFileBytes(DatasetImagePath(dir_, "frames", view_names_[v], frame, ".jpg")));
+    VOXCAP_ASSIGN_OR_RETURN((*views)[v], ReadFileBytes(DatasetImagePath(dir_, sub, view_names_[v], index, ".jpg")));
   }
   return OkStatus();
 }
 
+Status Dataset::ReadFrameJpeg(int frame, std::vector<std::vector<uint8_t>>* views, int64_t* timestamp_us,
+                              int quality) {
+  VOXCAP_RETURN_IF_ERROR(CheckIndex("frame", frame, num_frames_));
+  if (timestamp_us) *timestamp_us = timestamps_[frame];
+  return ReadJpegs(videos_, "frames", frame, views, quality);
+}
+
 Status Dataset::ReadBackgroundJpeg(int index, std::vector<std::vector<uint8_t>>* views, int quality) {
   VOXCAP_RETURN_IF_ERROR(CheckIndex("background frame", index, num_background_));
-  views->resize(num_views());
-  for (int v = 0; v < num_views(); ++v) {
-    if (is_video()) {
-      cv::Mat img;
-      VOXCAP_RETURN_IF_ERROR(background_videos_[v]->Read(index, &img));
-      VOXCAP_RETURN_IF_ERROR(EncodeJpeg(img, quality, &(*views)[v]));
-      continue;
-    }
-    VOXCAP_ASSIGN_OR_RETURN((*views)[v],
-                            ReadFileBytes(DatasetImagePath(dir_, "background", view_names_[v], index, ".jpg")));
-  }
-  return OkStatus();
+  return ReadJpegs(background_videos_, "background", index, views, quality);
 }
 
 Status Dataset::ReadTruthMasks(int frame, std::vector<cv::Mat>* masks) const {

@@ -66,6 +66,10 @@ class Dataset {
 
  private:
   struct Video;
+  // The views' JPEG bytes of frame `index` of `sub` (frames, background),
+  // from the files or encoded from `videos`.
+  Status ReadJpegs(const std::vector<std::unique_ptr<Video>>& videos, const char* sub, int index,
+                   std::vector<std::vector<uint8_t>>* views, int quality);
   Dataset() = default;
   std::string name_, dir_;
   Rig rig_;

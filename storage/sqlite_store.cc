@@ -1,22 +1,22 @@
 #include "storage/sqlite_store.h"
 
-#include <fcntl.h>
-#include <sqlite3.h>
-#include <sys/file.h>
-#include <sys/stat.h>
-#include <unistd.h>
+#include "storage/sqlite_schema.h"
+#include "storage/sqlite_util.h"
 
+#include <cerrno>
 #include <chrono>
 #include <condition_variable>
-#include <cerrno>
 #include <cstring>
 #include <deque>
 #include <map>
 #include <mutex>
 #include <thread>
 
-#include "storage/sqlite_schema.h"
-#include "storage/sqlite_util.h"
+#include <fcntl.h>
+#include <sqlite3.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace voxcap {
 
@@ -47,9 +47,9 @@ struct SqliteStore::Impl {
   int64_t appended = 0, committed = 0, batches = 0;
   bool stop = false;
   bool flush_requested = false;  // commit without waiting for a full batch
-  Status error;       // a permanent fault: every later write returns it
-  Status last_batch;  // the newest batch's outcome (Flush reports it)
-  std::string health;  // empty = writable; else the fault (see Health())
+  Status error;                  // a permanent fault: every later write returns it
+  Status last_batch;             // the newest batch's outcome (Flush reports it)
+  std::string health;            // empty = writable; else the fault (see Health())
   std::thread thread;
   // The file as opened, to notice it deleted or replaced; the lock file.
   dev_t dev = 0;
@@ -72,11 +72,13 @@ struct SqliteStore::Impl {
   Status CheckFile() const {
     struct stat st {};
     if (stat(path.c_str(), &st) != 0) {
-      return FailedPreconditionError("sqlite: " + path + " was deleted while the server ran; "
+      return FailedPreconditionError("sqlite: " + path +
+                                     " was deleted while the server ran; "
                                      "nothing more can be stored (restart the server)");
     }
     if (st.st_dev != dev || st.st_ino != ino) {
-      return FailedPreconditionError("sqlite: " + path + " was replaced while the server ran; "
+      return FailedPreconditionError("sqlite: " + path +
+                                     " was replaced while the server ran; "
                                      "nothing more can be stored (restart the server)");
     }
     return OkStatus();
@@ -100,7 +102,8 @@ struct SqliteStore::Impl {
       const int64_t now = std::chrono::duration_cast<std::chrono::microseconds>(
                               std::chrono::system_clock::now().time_since_epoch())
                               .count();
-      const std::string sql = "INSERT OR REPLACE INTO heartbeat VALUES (1, " + std::to_string(now) + ")";
+      const std::string sql =
+          "INSERT OR REPLACE INTO heartbeat VALUES (1, " + std::to_string(now) + ")";
       return Exec(writer, sql.c_str());
     });
   }
@@ -121,8 +124,8 @@ struct SqliteStore::Impl {
   }
 
   Status PrepareWriter() {
-    VOXCAP_RETURN_IF_ERROR(ins_frame.Prepare(
-        writer, "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5)"));
+    VOXCAP_RETURN_IF_ERROR(
+        ins_frame.Prepare(writer, "INSERT OR REPLACE INTO frames VALUES (?1, ?2, ?3, ?4, ?5)"));
     VOXCAP_RETURN_IF_ERROR(ins_pose.Prepare(
         writer, "INSERT OR REPLACE INTO poses VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"));
     VOXCAP_RETURN_IF_ERROR(upsert_track.Prepare(
@@ -133,37 +136,42 @@ struct SqliteStore::Impl {
         "last_frame = max(last_frame, excluded.last_frame), "
         "first_us = min(first_us, excluded.first_us), last_us = max(last_us, excluded.last_us), "
         "frames = frames + 1, height_m = max(height_m, excluded.height_m)"));
-    VOXCAP_RETURN_IF_ERROR(ins_event.Prepare(
-        writer, "INSERT INTO events (session, frame, timestamp_us, kind, track, other) "
-                "VALUES (?1, ?2, ?3, ?4, ?5, ?6)"));
+    VOXCAP_RETURN_IF_ERROR(
+        ins_event.Prepare(writer,
+                          "INSERT INTO events (session, frame, timestamp_us, kind, track, other) "
+                          "VALUES (?1, ?2, ?3, ?4, ?5, ?6)"));
     VOXCAP_RETURN_IF_ERROR(upsert_checkpoint.Prepare(
         writer, "INSERT OR REPLACE INTO checkpoints VALUES (?1, ?2, ?3, ?4)"));
     return OkStatus();
   }
 
   // With write_mu held (inside Transaction).
-  Status WriteCheckpoint(int64_t session, int64_t frame, int64_t timestamp_us, const std::string& state) {
+  Status WriteCheckpoint(int64_t session, int64_t frame, int64_t timestamp_us,
+                         const std::string& state) {
     return upsert_checkpoint.Run(writer, "write checkpoint", session, frame, timestamp_us,
                                  Blob{state.data(), state.size()});
   }
 
   Status WriteOne(const FrameRecord& f) {
-    VOXCAP_RETURN_IF_ERROR(ins_frame.Run(writer, "insert frame", f.session, f.frame, f.timestamp_us,
-                                         static_cast<int>(f.poses.size()),
-                                         f.timings_json.empty() ? std::string("{}") : f.timings_json));
+    VOXCAP_RETURN_IF_ERROR(
+        ins_frame.Run(writer, "insert frame", f.session, f.frame, f.timestamp_us,
+                      static_cast<int>(f.poses.size()),
+                      f.timings_json.empty() ? std::string("{}") : f.timings_json));
     for (const PoseRecord& p : f.poses) {
-      VOXCAP_RETURN_IF_ERROR(ins_pose.Run(writer, "insert pose", f.session, p.track, f.frame, f.timestamp_us,
-                                          Blob{p.joints.data(), p.joints.size() * sizeof(float)},
-                                          Blob{p.confidence.data(), p.confidence.size() * sizeof(float)},
-                                          p.centroid[0], p.centroid[1], p.centroid[2], p.voxels));
+      VOXCAP_RETURN_IF_ERROR(
+          ins_pose.Run(writer, "insert pose", f.session, p.track, f.frame, f.timestamp_us,
+                       Blob{p.joints.data(), p.joints.size() * sizeof(float)},
+                       Blob{p.confidence.data(), p.confidence.size() * sizeof(float)},
+                       p.centroid[0], p.centroid[1], p.centroid[2], p.voxels));
       // Height: the highest joint (head top) above the floor.
       float top = 0;
       for (size_t j = 2; j < p.joints.size(); j += 3) top = std::max(top, p.joints[j]);
-      VOXCAP_RETURN_IF_ERROR(upsert_track.Run(writer, "update track", f.session, p.track, f.frame, f.timestamp_us, top));
+      VOXCAP_RETURN_IF_ERROR(upsert_track.Run(writer, "update track", f.session, p.track, f.frame,
+                                              f.timestamp_us, top));
     }
     for (const EventRecord& e : f.events) {
-      VOXCAP_RETURN_IF_ERROR(
-          ins_event.Run(writer, "insert event", f.session, e.frame, e.timestamp_us, e.kind, e.track, e.other));
+      VOXCAP_RETURN_IF_ERROR(ins_event.Run(writer, "insert event", f.session, e.frame,
+                                           e.timestamp_us, e.kind, e.track, e.other));
     }
     return OkStatus();
   }
@@ -241,18 +249,20 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   const std::string lock_path = path + ".lock";
   impl->lock_fd = open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (impl->lock_fd < 0) {
-    return FailedPreconditionError("sqlite: cannot create " + lock_path + ": " + std::strerror(errno) +
-                                   " (is the folder read-only?)");
+    return FailedPreconditionError("sqlite: cannot create " + lock_path + ": " +
+                                   std::strerror(errno) + " (is the folder read-only?)");
   }
   if (flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
     char holder[32] = {};
     static_cast<void>(pread(impl->lock_fd, holder, sizeof holder - 1, 0));
     return FailedPreconditionError("sqlite: " + path + " is in use by another voxcap server (pid " +
-                                   std::string(holder, strcspn(holder, "\n")) + "); one server per database");
+                                   std::string(holder, strcspn(holder, "\n")) +
+                                   "); one server per database");
   }
   const std::string pid = std::to_string(getpid()) + "\n";
   if (ftruncate(impl->lock_fd, 0) != 0 || pwrite(impl->lock_fd, pid.data(), pid.size(), 0) < 0) {
-    return FailedPreconditionError("sqlite: cannot write " + lock_path + ": " + std::strerror(errno));
+    return FailedPreconditionError("sqlite: cannot write " + lock_path + ": " +
+                                   std::strerror(errno));
   }
   // A -shm file SQLite cannot write would be mapped read-only, and the first
   // write to it kills the process (SIGBUS): refuse it here instead.
@@ -260,7 +270,8 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   if (access(shm.c_str(), F_OK) == 0) {
     const int fd = open(shm.c_str(), O_RDWR | O_CLOEXEC);
     if (fd < 0) {
-      return FailedPreconditionError("sqlite: " + shm + " cannot be written (" + std::strerror(errno) +
+      return FailedPreconditionError("sqlite: " + shm + " cannot be written (" +
+                                     std::strerror(errno) +
                                      "); fix its permissions or remove it while no server runs");
     }
     close(fd);
@@ -270,7 +281,8 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
     return UnavailableError("sqlite: cannot open " + path + ": " + sqlite3_errmsg(impl->writer));
   }
   if (sqlite3_db_readonly(impl->writer, "main") == 1) {
-    return FailedPreconditionError("sqlite: " + path + " is read-only; the server needs to write it");
+    return FailedPreconditionError("sqlite: " + path +
+                                   " is read-only; the server needs to write it");
   }
   sqlite3_busy_timeout(impl->writer, 5000);
   // A file that is not a database fails on its first read.
@@ -278,7 +290,8 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   if (!version.ok()) {
     return DataLossError(path + " is not a voxcap database (" + version.status().message() + ")");
   }
-  StatusOr<int64_t> ok_check = QueryInt(impl->writer, "SELECT quick_check = 'ok' FROM pragma_quick_check");
+  StatusOr<int64_t> ok_check =
+      QueryInt(impl->writer, "SELECT quick_check = 'ok' FROM pragma_quick_check");
   if (!ok_check.ok() || *ok_check != 1) {
     return DataLossError(path + ": PRAGMA quick_check failed; the file is damaged");
   }
@@ -303,7 +316,8 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
     VOXCAP_RETURN_IF_ERROR(Exec(impl->writer, "COMMIT"));
   }
   struct stat st {};
-  if (stat(path.c_str(), &st) != 0) return UnavailableError("sqlite: " + path + ": " + std::strerror(errno));
+  if (stat(path.c_str(), &st) != 0)
+    return UnavailableError("sqlite: " + path + ": " + std::strerror(errno));
   impl->dev = st.st_dev;
   impl->ino = st.st_ino;
   // Writable now? (A read-only file or folder, or a full disk, is refused
@@ -314,7 +328,8 @@ StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(const std::string& path
   }
   VOXCAP_RETURN_IF_ERROR(impl->PrepareWriter());
   if (sqlite3_open_v2(path.c_str(), &impl->reader, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-    return UnavailableError("sqlite: cannot open " + path + " for reading: " + sqlite3_errmsg(impl->reader));
+    return UnavailableError("sqlite: cannot open " + path +
+                            " for reading: " + sqlite3_errmsg(impl->reader));
   }
   sqlite3_busy_timeout(impl->reader, 5000);
   Impl* raw = impl.get();
@@ -335,7 +350,8 @@ StatusOr<int64_t> SqliteStore::CreateSession(const SessionRecord& r) {
                                          .count();
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 2, now));
   VOXCAP_RETURN_IF_ERROR(BindText(st.get(), 3, r.rig));
-  VOXCAP_RETURN_IF_ERROR(BindText(st.get(), 4, r.options_json.empty() ? std::string("{}") : r.options_json));
+  VOXCAP_RETURN_IF_ERROR(
+      BindText(st.get(), 4, r.options_json.empty() ? std::string("{}") : r.options_json));
   if (sqlite3_step(st.get()) != SQLITE_DONE) return SqlError(impl_->writer, "create session");
   return sqlite3_last_insert_rowid(impl_->writer);
 }
@@ -369,8 +385,8 @@ StatusOr<std::vector<SessionRecord>> SqliteStore::ListSessions() {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions ORDER BY id"));
   std::vector<SessionRecord> out;
-  VOXCAP_RETURN_IF_ERROR(
-      ForEachRow(impl_->reader, st.get(), "list sessions", [&](sqlite3_stmt* r) { out.push_back(ReadSession(r)); }));
+  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "list sessions",
+                                    [&](sqlite3_stmt* r) { out.push_back(ReadSession(r)); }));
   return out;
 }
 
@@ -390,9 +406,8 @@ Status SqliteStore::CloseSession(int64_t id) {
 Status SqliteStore::Append(FrameRecord frame, CommitCallback on_commit) {
   std::unique_lock<std::mutex> l(impl_->mu);
   if (!impl_->error.ok()) return impl_->error;
-  impl_->space.wait(l, [&] {
-    return static_cast<int>(impl_->queue.size()) < impl_->options.queue_limit;
-  });
+  impl_->space.wait(
+      l, [&] { return static_cast<int>(impl_->queue.size()) < impl_->options.queue_limit; });
   impl_->queue.push_back({std::move(frame), std::move(on_commit)});
   ++impl_->appended;
   impl_->cv.notify_all();
@@ -422,26 +437,30 @@ int64_t SqliteStore::batches_committed() const {
 StatusOr<std::vector<TrackRecord>> SqliteStore::Tracks(int64_t session) {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
-  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM tracks WHERE session = ?1 ORDER BY track"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
+  VOXCAP_RETURN_IF_ERROR(
+      st.Prepare(impl_->reader, "SELECT * FROM tracks WHERE session = ?1 ORDER BY track"));
   std::vector<TrackRecord> out;
-  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "tracks", [&](sqlite3_stmt* r) {
-    TrackRecord t;
-    t.session = sqlite3_column_int64(r, 0);
-    t.track = sqlite3_column_int(r, 1);
-    t.first_frame = sqlite3_column_int64(r, 2);
-    t.last_frame = sqlite3_column_int64(r, 3);
-    t.first_us = sqlite3_column_int64(r, 4);
-    t.last_us = sqlite3_column_int64(r, 5);
-    t.frames = sqlite3_column_int64(r, 6);
-    t.height_m = static_cast<float>(sqlite3_column_double(r, 7));
-    out.push_back(t);
-  }));
+  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+      impl_->reader, "tracks",
+      [&](sqlite3_stmt* r) {
+        TrackRecord t;
+        t.session = sqlite3_column_int64(r, 0);
+        t.track = sqlite3_column_int(r, 1);
+        t.first_frame = sqlite3_column_int64(r, 2);
+        t.last_frame = sqlite3_column_int64(r, 3);
+        t.first_us = sqlite3_column_int64(r, 4);
+        t.last_us = sqlite3_column_int64(r, 5);
+        t.frames = sqlite3_column_int64(r, 6);
+        t.height_m = static_cast<float>(sqlite3_column_double(r, 7));
+        out.push_back(t);
+      },
+      session));
   return out;
 }
 
 StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track, int64_t from_us,
-                                                     int64_t to_us, int64_t after_frame, int limit) {
+                                                     int64_t to_us, int64_t after_frame,
+                                                     int limit) {
   if (limit <= 0) return InvalidArgumentError("poses: limit must be > 0");
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
@@ -450,24 +469,22 @@ StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track,
       "SELECT frame, timestamp_us, joints, confidence, cx, cy, cz, voxels FROM poses "
       "WHERE session = ?1 AND track = ?2 AND timestamp_us BETWEEN ?3 AND ?4 AND frame > ?5 "
       "ORDER BY frame LIMIT ?6"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
-  VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 2, track));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 3, from_us));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 4, to_us));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 5, after_frame));
-  VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 6, limit));
   std::vector<StoredPose> out;
-  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "poses", [&](sqlite3_stmt* r) {
-    StoredPose p;
-    p.frame = sqlite3_column_int64(r, 0);
-    p.timestamp_us = sqlite3_column_int64(r, 1);
-    p.pose.track = track;
-    p.pose.joints = ColumnFloats(r, 2);
-    p.pose.confidence = ColumnFloats(r, 3);
-    for (int k = 0; k < 3; ++k) p.pose.centroid[k] = static_cast<float>(sqlite3_column_double(r, 4 + k));
-    p.pose.voxels = sqlite3_column_int(r, 7);
-    out.push_back(std::move(p));
-  }));
+  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+      impl_->reader, "poses",
+      [&](sqlite3_stmt* r) {
+        StoredPose p;
+        p.frame = sqlite3_column_int64(r, 0);
+        p.timestamp_us = sqlite3_column_int64(r, 1);
+        p.pose.track = track;
+        p.pose.joints = ColumnFloats(r, 2);
+        p.pose.confidence = ColumnFloats(r, 3);
+        for (int k = 0; k < 3; ++k)
+          p.pose.centroid[k] = static_cast<float>(sqlite3_column_double(r, 4 + k));
+        p.pose.voxels = sqlite3_column_int(r, 7);
+        out.push_back(std::move(p));
+      },
+      session, track, from_us, to_us, after_frame, limit));
   return out;
 }
 
@@ -479,26 +496,27 @@ StatusOr<std::vector<EventRecord>> SqliteStore::Events(int64_t session, int64_t 
       impl_->reader,
       "SELECT frame, timestamp_us, kind, track, other FROM events "
       "WHERE session = ?1 AND timestamp_us BETWEEN ?2 AND ?3 ORDER BY timestamp_us, id"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 2, from_us));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 3, to_us));
   std::vector<EventRecord> out;
-  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "events", [&](sqlite3_stmt* r) {
-    EventRecord e;
-    e.frame = sqlite3_column_int64(r, 0);
-    e.timestamp_us = sqlite3_column_int64(r, 1);
-    e.kind = ColumnText(r, 2);
-    e.track = sqlite3_column_int(r, 3);
-    e.other = sqlite3_column_int(r, 4);
-    out.push_back(std::move(e));
-  }));
+  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+      impl_->reader, "events",
+      [&](sqlite3_stmt* r) {
+        EventRecord e;
+        e.frame = sqlite3_column_int64(r, 0);
+        e.timestamp_us = sqlite3_column_int64(r, 1);
+        e.kind = ColumnText(r, 2);
+        e.track = sqlite3_column_int(r, 3);
+        e.other = sqlite3_column_int(r, 4);
+        out.push_back(std::move(e));
+      },
+      session, from_us, to_us));
   return out;
 }
 
 StatusOr<int64_t> SqliteStore::FrameCount(int64_t session) {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
-  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT count(*) FROM frames WHERE session = ?1"));
+  VOXCAP_RETURN_IF_ERROR(
+      st.Prepare(impl_->reader, "SELECT count(*) FROM frames WHERE session = ?1"));
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "frame count");
   return sqlite3_column_int64(st.get(), 0);
@@ -530,13 +548,15 @@ StatusOr<CheckpointRecord> SqliteStore::Checkpoint(int64_t session) {
       impl_->reader, "SELECT frame, timestamp_us, state FROM checkpoints WHERE session = ?1"));
   VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   const int rc = sqlite3_step(st.get());
-  if (rc == SQLITE_DONE) return NotFoundError("session " + std::to_string(session) + " has no checkpoint");
+  if (rc == SQLITE_DONE)
+    return NotFoundError("session " + std::to_string(session) + " has no checkpoint");
   if (rc != SQLITE_ROW) return SqlError(impl_->reader, "read checkpoint");
   CheckpointRecord c;
   c.frame = sqlite3_column_int64(st.get(), 0);
   c.timestamp_us = sqlite3_column_int64(st.get(), 1);
   const void* b = sqlite3_column_blob(st.get(), 2);
-  c.state.assign(static_cast<const char*>(b), b ? static_cast<size_t>(sqlite3_column_bytes(st.get(), 2)) : 0);
+  c.state.assign(static_cast<const char*>(b),
+                 b ? static_cast<size_t>(sqlite3_column_bytes(st.get(), 2)) : 0);
   return c;
 }
 
@@ -547,11 +567,13 @@ Status SqliteStore::SaveBackground(int64_t session, const std::vector<std::strin
   }
   return impl_->Transaction([&] {
     Stmt del, ins;
-    VOXCAP_RETURN_IF_ERROR(del.Prepare(impl_->writer, "DELETE FROM background_frames WHERE session = ?1"));
-    VOXCAP_RETURN_IF_ERROR(BindInt64(del.get(), 1, session));
-    if (sqlite3_step(del.get()) != SQLITE_DONE) return SqlError(impl_->writer, "replace background");
     VOXCAP_RETURN_IF_ERROR(
-        ins.Prepare(impl_->writer, "INSERT INTO background_frames (session, data) VALUES (?1, ?2)"));
+        del.Prepare(impl_->writer, "DELETE FROM background_frames WHERE session = ?1"));
+    VOXCAP_RETURN_IF_ERROR(BindInt64(del.get(), 1, session));
+    if (sqlite3_step(del.get()) != SQLITE_DONE)
+      return SqlError(impl_->writer, "replace background");
+    VOXCAP_RETURN_IF_ERROR(ins.Prepare(
+        impl_->writer, "INSERT INTO background_frames (session, data) VALUES (?1, ?2)"));
     for (const std::string& f : frame_sets) {
       VOXCAP_RETURN_IF_ERROR(BindInt64(ins.get(), 1, session));
       VOXCAP_RETURN_IF_ERROR(BindBlob(ins.get(), 2, f.data(), f.size()));
@@ -568,37 +590,43 @@ StatusOr<std::vector<std::string>> SqliteStore::Background(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(
       impl_->reader, "SELECT data FROM background_frames WHERE session = ?1 ORDER BY id"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
   std::vector<std::string> out;
-  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "read background", [&](sqlite3_stmt* r) {
-    const void* b = sqlite3_column_blob(r, 0);
-    out.emplace_back(static_cast<const char*>(b), b ? static_cast<size_t>(sqlite3_column_bytes(r, 0)) : 0);
-  }));
+  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+      impl_->reader, "read background",
+      [&](sqlite3_stmt* r) {
+        const void* b = sqlite3_column_blob(r, 0);
+        out.emplace_back(static_cast<const char*>(b),
+                         b ? static_cast<size_t>(sqlite3_column_bytes(r, 0)) : 0);
+      },
+      session));
   return out;
 }
 
 StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, int track,
-                                                             int max_gap_frames) {
+                                                              int max_gap_frames) {
   if (max_gap_frames < 0) return InvalidArgumentError("presence: max_gap_frames must be >= 0");
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
-  VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader,
-                                    "SELECT track, frame, timestamp_us FROM poses "
-                                    "WHERE session = ?1 AND (?2 = 0 OR track = ?2) ORDER BY track, frame"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
-  VOXCAP_RETURN_IF_ERROR(BindInt(st.get(), 2, track));
+  VOXCAP_RETURN_IF_ERROR(
+      st.Prepare(impl_->reader,
+                 "SELECT track, frame, timestamp_us FROM poses "
+                 "WHERE session = ?1 AND (?2 = 0 OR track = ?2) ORDER BY track, frame"));
   std::vector<PresenceInterval> out;
-  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "presence", [&](sqlite3_stmt* r) {
-    const int t = sqlite3_column_int(r, 0);
-    const int64_t f = sqlite3_column_int64(r, 1), us = sqlite3_column_int64(r, 2);
-    if (out.empty() || out.back().track != t || f - out.back().last_frame > max_gap_frames + 1) {
-      out.push_back({t, f, f, us, us, 0});
-    }
-    PresenceInterval& p = out.back();
-    p.last_frame = f;
-    p.last_us = us;
-    ++p.frames;
-  }));
+  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+      impl_->reader, "presence",
+      [&](sqlite3_stmt* r) {
+        const int t = sqlite3_column_int(r, 0);
+        const int64_t f = sqlite3_column_int64(r, 1), us = sqlite3_column_int64(r, 2);
+        if (out.empty() || out.back().track != t ||
+            f - out.back().last_frame > max_gap_frames + 1) {
+          out.push_back({t, f, f, us, us, 0});
+        }
+        PresenceInterval& p = out.back();
+        p.last_frame = f;
+        p.last_us = us;
+        ++p.frames;
+      },
+      session, track));
   return out;
 }
 

@@ -20,7 +20,6 @@ Status FromSqlite(int rc, const std::string& message);
 // The connection's last error, prefixed `what`.
 Status SqlError(sqlite3* db, const std::string& what);
 
-
 // Checked binds: every result is looked at (SQLITE_RANGE from a wrong index,
 // SQLITE_TOOBIG past the limit). Text and blobs carry their length, so a NUL
 // inside a string is stored, not cut. Blobs are bound SQLITE_STATIC: the
@@ -41,6 +40,11 @@ inline Status Bind(sqlite3_stmt* s, int i, double v) { return BindDouble(s, i, v
 inline Status Bind(sqlite3_stmt* s, int i, float v) { return BindDouble(s, i, v); }
 inline Status Bind(sqlite3_stmt* s, int i, const std::string& v) { return BindText(s, i, v); }
 inline Status Bind(sqlite3_stmt* s, int i, const Blob& v) { return BindBlob(s, i, v.data, v.size); }
+
+// Steps `s` to the end, calling `row` on each row; the connection's error
+// (prefixed `what`) when a step fails.
+Status ForEachRow(sqlite3* db, sqlite3_stmt* s, const char* what,
+                  const std::function<void(sqlite3_stmt*)>& row);
 
 // A prepared statement, finalized on destruction.
 class Stmt {
@@ -72,15 +76,21 @@ class Stmt {
     Reset();
     return bound.ok() ? stepped : bound;
   }
+  // Binds `args` to parameters 1..N and calls `row` on every row of the result.
+  template <typename... Args>
+  Status ForEach(sqlite3* db, const char* what, const std::function<void(sqlite3_stmt*)>& row,
+                 const Args&... args) {
+    Status bound = OkStatus();
+    int i = 0;
+    ((bound = bound.ok() ? Bind(s_, ++i, args) : bound), ...);
+    Status read = bound.ok() ? ForEachRow(db, s_, what, row) : bound;
+    Reset();
+    return read;
+  }
 
  private:
   sqlite3_stmt* s_ = nullptr;
 };
-
-// Steps `s` to the end, calling `row` on each row; the connection's error
-// (prefixed `what`) when a step fails.
-Status ForEachRow(sqlite3* db, sqlite3_stmt* s, const char* what,
-                  const std::function<void(sqlite3_stmt*)>& row);
 
 Status Exec(sqlite3* db, const char* sql);
 // The first column of the first row of `sql`.

@@ -1,8 +1,7 @@
 #include "pipeline/segment/morphology.h"
 
-#include <vector>
-
 #include <opencv2/imgproc.hpp>
+#include <vector>
 
 namespace voxcap {
 
@@ -18,7 +17,6 @@ inline void AddBit(uint64_t b, uint64_t& c0, uint64_t& c1, uint64_t& c2, uint64_
   c2 ^= k1;
   c3 |= k2;
 }
-
 
 // Counts, for 64 pixels at a time, how many of the 3x3 neighbourhood (centre
 // included or not) are set, as a 4-bit bit-sliced counter, and lets `rule`
@@ -37,7 +35,8 @@ void Neighbourhood3x3(const BitMask& in, bool count_centre, Rule rule, BitMask* 
       uint64_t any = 0;
       for (int r = 0; r < 3; ++r) {
         if (!rows[r]) continue;
-        any |= rows[r][k] | (k > 0 ? rows[r][k - 1] >> 63 : 0) | (k + 1 < nw ? rows[r][k + 1] << 63 : 0);
+        any |= rows[r][k] | (k > 0 ? rows[r][k - 1] >> 63 : 0) |
+               (k + 1 < nw ? rows[r][k + 1] << 63 : 0);
       }
       if (!any && empty_is_empty) {  // masks are mostly empty: skip the counting
         dst[k] = 0;
@@ -64,19 +63,24 @@ void Neighbourhood3x3(const BitMask& in, bool count_centre, Rule rule, BitMask* 
 
 void MajorityFilter3x3(const BitMask& in, BitMask* out) {
   // count >= 5 of 9  <=>  c3 | (c2 & (c1 | c0))
-  Neighbourhood3x3(in, true, [](uint64_t, uint64_t c0, uint64_t c1, uint64_t c2,
-                                uint64_t c3) { return c3 | (c2 & (c1 | c0)); }, out);
+  Neighbourhood3x3(
+      in, true,
+      [](uint64_t, uint64_t c0, uint64_t c1, uint64_t c2, uint64_t c3) {
+        return c3 | (c2 & (c1 | c0));
+      },
+      out);
 }
 
 void SpeckleFilter3x3(const BitMask& in, BitMask* out) {
   // Keep set pixels with >= 2 of 8 neighbours set, set clear ones with >= 6.
-  Neighbourhood3x3(in, false, [](uint64_t centre, uint64_t, uint64_t c1, uint64_t c2,
-                                 uint64_t c3) {
-    const uint64_t ge2 = c1 | c2 | c3, ge6 = c3 | (c2 & c1);
-    return (centre & ge2) | (~centre & ge6);
-  }, out);
+  Neighbourhood3x3(
+      in, false,
+      [](uint64_t centre, uint64_t, uint64_t c1, uint64_t c2, uint64_t c3) {
+        const uint64_t ge2 = c1 | c2 | c3, ge6 = c3 | (c2 & c1);
+        return (centre & ge2) | (~centre & ge6);
+      },
+      out);
 }
-
 
 void Dilate3x3(const BitMask& in, BitMask* out) {
   const int w = in.width(), h = in.height(), nw = in.words_per_row();
@@ -103,29 +107,32 @@ void Dilate3x3(const BitMask& in, BitMask* out) {
   }
 }
 
-void CleanBlobs(BitMask* mask, int min_blob, int max_hole) {
-  cv::Mat m = mask->ToMat();
+namespace {
+
+// Sets to `value` the pixels of `m` in components of `parts` (nonzero
+// pixels, `connectivity` 4 or 8) smaller than `min_area` pixels.
+void FillSmallComponents(const cv::Mat& parts, int connectivity, int min_area, uint8_t value,
+                         cv::Mat* m) {
   cv::Mat labels, stats, centroids;
-  if (min_blob > 0) {
-    const int n = cv::connectedComponentsWithStats(m, labels, stats, centroids, 8, CV_32S);
-    for (int y = 0; y < m.rows; ++y) {
-      const int* l = labels.ptr<int>(y);
-      uint8_t* r = m.ptr<uint8_t>(y);
-      for (int x = 0; x < m.cols; ++x) {
-        if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < min_blob) r[x] = 0;
-      }
+  const int n =
+      cv::connectedComponentsWithStats(parts, labels, stats, centroids, connectivity, CV_32S);
+  for (int y = 0; y < m->rows; ++y) {
+    const int* l = labels.ptr<int>(y);
+    uint8_t* r = m->ptr<uint8_t>(y);
+    for (int x = 0; x < m->cols; ++x) {
+      if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < min_area) r[x] = value;
     }
   }
+}
+
+}  // namespace
+
+void CleanBlobs(BitMask* mask, int min_blob, int max_hole) {
+  cv::Mat m = mask->ToMat();
+  if (min_blob > 0) FillSmallComponents(m.clone(), 8, min_blob, 0, &m);
   if (max_hole > 0) {
-    cv::Mat inv = m == 0;
-    const int n = cv::connectedComponentsWithStats(inv, labels, stats, centroids, 4, CV_32S);
-    for (int y = 0; y < m.rows; ++y) {
-      const int* l = labels.ptr<int>(y);
-      uint8_t* r = m.ptr<uint8_t>(y);
-      for (int x = 0; x < m.cols; ++x) {
-        if (l[x] > 0 && l[x] < n && stats.at<int>(l[x], cv::CC_STAT_AREA) < max_hole) r[x] = 255;
-      }
-    }
+    const cv::Mat holes = m == 0;
+    FillSmallComponents(holes, 4, max_hole, 255, &m);
   }
   *mask = BitMask::FromMat(m);
 }
