@@ -6,7 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include "pipeline/codec/codec.h"
-#include "pipeline/util/bytes.h"
+#include "core/bytes.h"
 #include "server/convert.h"
 
 namespace voxcap {
@@ -44,6 +44,23 @@ Status DecodeCheckpoint(const std::string& bytes, std::string* label, std::strin
 
 }  // namespace
 
+Status SessionLimits::Check() const {
+  auto at_least = [](const char* name, int64_t v, int64_t lo) {
+    return v >= lo ? OkStatus()
+                   : InvalidArgumentError(std::string("session limits: ") + name + " is " + std::to_string(v) +
+                                          " (at least " + std::to_string(lo) + ")");
+  };
+  VOXCAP_RETURN_IF_ERROR(at_least("max_views", max_views, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("default_queue_depth", default_queue_depth, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_queue_depth", max_queue_depth, default_queue_depth));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_subscribers", max_subscribers, 0));
+  VOXCAP_RETURN_IF_ERROR(at_least("subscriber_buffer", subscriber_buffer, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_background_frames", max_background_frames, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("max_volume_voxels", max_volume_voxels, 1));
+  VOXCAP_RETURN_IF_ERROR(at_least("checkpoint_frames", checkpoint_frames, 1));
+  return at_least("max_stored_background_bytes", max_stored_background_bytes, 0);
+}
+
 std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t cap) {
   int64_t total = 0;
   for (const std::string& f : all) total += static_cast<int64_t>(f.size());
@@ -58,103 +75,6 @@ std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t
     out.push_back(f);
   }
   return out;
-}
-
-// ---------------------------------------------------------------- queues
-
-void ResultQueue::Expect() {
-  std::lock_guard<std::mutex> l(mu_);
-  ++owed_;
-}
-
-void ResultQueue::Forget() {
-  std::lock_guard<std::mutex> l(mu_);
-  --owed_;
-  cv_.notify_all();
-}
-
-void ResultQueue::Push(ResultPtr r) {
-  std::lock_guard<std::mutex> l(mu_);
-  --owed_;
-  if (!cancelled_) ready_.push_back(std::move(r));
-  cv_.notify_all();
-}
-
-bool ResultQueue::Pop(ResultPtr* r) {
-  std::unique_lock<std::mutex> l(mu_);
-  cv_.wait(l, [&] { return cancelled_ || !ready_.empty() || (finished_ && owed_ == 0); });
-  if (cancelled_ || ready_.empty()) return false;
-  *r = std::move(ready_.front());
-  ready_.pop_front();
-  return true;
-}
-
-void ResultQueue::Finish() {
-  std::lock_guard<std::mutex> l(mu_);
-  finished_ = true;
-  cv_.notify_all();
-}
-
-void ResultQueue::Cancel() {
-  std::lock_guard<std::mutex> l(mu_);
-  cancelled_ = true;
-  ready_.clear();
-  cv_.notify_all();
-}
-
-int64_t ResultQueue::owed() const {
-  std::lock_guard<std::mutex> l(mu_);
-  return owed_;
-}
-
-void Subscription::Push(const ResultPtr& r) {
-  std::function<void()> notify;
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    if (closed_) return;
-    if (static_cast<int>(buf_.size()) >= capacity_) {
-      buf_.pop_front();
-      ++skipped_;
-    }
-    buf_.push_back(r);
-    cv_.notify_all();
-    notify = notify_;
-  }
-  if (notify) notify();
-}
-
-void Subscription::SetNotify(std::function<void()> notify) {
-  std::lock_guard<std::mutex> l(mu_);
-  notify_ = std::move(notify);
-}
-
-bool Subscription::Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout) {
-  std::unique_lock<std::mutex> l(mu_);
-  if (timeout.count() > 0 && !cv_.wait_for(l, timeout, [&] { return closed_ || !buf_.empty(); })) {
-    return false;
-  }
-  if (buf_.empty()) return false;
-  *r = std::move(buf_.front());
-  buf_.pop_front();
-  *skipped = skipped_;
-  return true;
-}
-
-void Subscription::Close() {
-  std::function<void()> notify;
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    closed_ = true;
-    cv_.notify_all();
-    notify = std::move(notify_);
-    notify_ = nullptr;
-  }
-  if (notify) notify();
-}
-
-bool Subscription::closed() const {
-  std::lock_guard<std::mutex> l(mu_);
-  return closed_ && buf_.empty();
 }
 
 // ---------------------------------------------------------------- session
@@ -254,6 +174,25 @@ LiveSession::~LiveSession() {
 }
 
 Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink) {
+  return Enqueue(frames, sink, nullptr).status();
+}
+
+StatusOr<bool> LiveSession::Offer(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                                  std::function<void()> when_room) {
+  return Enqueue(frames, sink, &when_room);
+}
+
+// Submit (`when_room` null: waits while the queue is full) and Offer.
+StatusOr<bool> LiveSession::Enqueue(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                                    std::function<void()>* when_room) {
+  if (when_room) {
+    // An Offer that would wait leaves the frame set with its caller.
+    std::lock_guard<std::mutex> l(mu_);
+    if (!closing_ && options_.overflow() != pb::OVERFLOW_DROP_OLDEST && static_cast<int>(pending_.size()) >= depth_) {
+      room_waiters_.push_back(std::move(*when_room));
+      return false;
+    }
+  }
   // Charged to the budget until stage 1 is done with it: the encoded frame
   // set and its decoded images. Refused, it gets an error result and the
   // stream goes on.
@@ -273,7 +212,7 @@ Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueu
       metrics_->requests_refused.fetch_add(1, std::memory_order_relaxed);
       sink->Expect();
       sink->Push(std::move(r));
-      return OkStatus();
+      return true;
     }
     lease = std::move(*l);
   }
@@ -297,6 +236,8 @@ Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueu
       ++dropped_;
       metrics_->frames_dropped.fetch_add(1, std::memory_order_relaxed);
     } else {
+      // (An Offer gets here only when the queue filled since it looked: it
+      // waits that little instead.)
       cv_.wait(l, [&] { return static_cast<int>(pending_.size()) < depth_ || closing_; });
       if (closing_) {
         sink->Forget();
@@ -306,7 +247,7 @@ Status LiveSession::Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueu
   }
   pending_.push_back(std::move(job));
   FeedLocked();
-  return OkStatus();
+  return true;
 }
 
 void LiveSession::FeedLocked() {
@@ -318,6 +259,11 @@ void LiveSession::FeedLocked() {
     graph_->s1.try_put(std::move(j));
   }
   cv_.notify_all();
+  if (!room_waiters_.empty() && (static_cast<int>(pending_.size()) < depth_ || closing_)) {
+    std::vector<std::function<void()>> waiters;
+    waiters.swap(room_waiters_);
+    for (auto& w : waiters) w();
+  }
 }
 
 void LiveSession::Stage1(Job& j) {
@@ -361,27 +307,10 @@ void LiveSession::Stage1(Job& j) {
     return;
   }
   // Headers first: a wrong size is refused before anything is decoded.
-  std::vector<ViewPayload> payloads(nc);
-  for (int c = 0; c < nc; ++c) {
-    const std::string where = "view " + std::to_string(c) + " (" + cams[c].name + ")";
-    StatusOr<ViewPayload> p = ImagePayload(fs.views(c));
-    if (!p.ok()) {
-      j.status = p.status().WithPrefix(where);
-      return;
-    }
-    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
-    if (!info.ok()) {
-      j.status = info.status().WithPrefix(where);
-      return;
-    }
-    if (info->width != cams[c].width || info->height != cams[c].height) {
-      j.status = InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
-                                      std::to_string(info->height) + ", the camera is " +
-                                      std::to_string(cams[c].width) + "x" +
-                                      std::to_string(cams[c].height));
-      return;
-    }
-    payloads[c] = *p;
+  StatusOr<std::vector<ViewPayload>> payloads = ProbeViews(fs, cams, "");
+  if (!payloads.ok()) {
+    j.status = payloads.status();
+    return;
   }
   if (!pipeline_->has_background()) {
     j.status = FailedPreconditionError(
@@ -389,21 +318,13 @@ void LiveSession::Stage1(Job& j) {
         "(UploadBackground), or send masks");
     return;
   }
-  std::vector<cv::Mat> images(nc);
-  std::vector<Status> st(nc);
+  std::vector<cv::Mat> images;
   const auto t0 = Clock::now();
-  tbb::parallel_for(0, nc, [&](int c) {
-    StatusOr<cv::Mat> m = DecodeImage(payloads[c].encoding, payloads[c].data, payloads[c].size,
-                                      payloads[c].raw_width, payloads[c].raw_height);
-    if (m.ok()) images[c] = std::move(*m);
-    else st[c] = m.status().WithPrefix("view " + std::to_string(c) + " (" + cams[c].name + ")");
-  });
+  Status decoded = DecodeViews(*payloads, cams, "", &images);
   j.decode_ms = Ms(t0, Clock::now());
-  for (const Status& s : st) {
-    if (!s.ok()) {
-      j.status = s;
-      return;
-    }
+  if (!decoded.ok()) {
+    j.status = decoded;
+    return;
   }
   j.input.clear_views();
   last_frame_ = fs.frame();
@@ -453,6 +374,16 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
   t->set_decode_ms(j.decode_ms);
   t->set_segment_ms(j.segment_ms);
   t->set_total_ms(Ms(j.received, now));
+  // The store keeps the pipeline's output (a failed frame: its timings and error).
+  FrameRecord record;
+  if (j.status.ok()) {
+    record = ToRecord(id_, j.out);
+  } else {
+    record.session = id_;
+    record.frame = r->frame();
+    record.timestamp_us = r->timestamp_us();
+  }
+  record.timings_json = TimingsJson(*t, r->has_error() ? &r->error() : nullptr);
   j.out = FrameOutput();  // the hull and labels are not needed any more
 
   std::vector<std::shared_ptr<Subscription>> subs;
@@ -480,9 +411,12 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
     m.total.Observe(t->total_ms());
   }
   ResultPtr result = r;
-  for (const auto& s : subs) s->Push(result);  // live: before the commit
+  if (!subs.empty()) {
+    // Live: before the commit; one shared copy (and one JSON) for every viewer.
+    auto published = std::make_shared<const Published>(result);
+    for (const auto& s : subs) s->Push(published);
+  }
 
-  FrameRecord record = ToRecord(id_, *r);
   const bool checkpoint = j.checkpoint && j.status.ok();
   if (checkpoint) record.checkpoint = EncodeCheckpoint(j.label_state, j.pose_state);
   if (j.status.ok()) {
@@ -542,20 +476,7 @@ Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
                                 std::to_string(nc) + " cameras");
   }
   // Headers first, so a wrong size is refused before anything is decoded or charged.
-  std::vector<ViewPayload> payloads(nc);
-  for (int c = 0; c < nc; ++c) {
-    const std::string where = set + ", view " + std::to_string(c) + " (" + cams[c].name + ")";
-    StatusOr<ViewPayload> p = ImagePayload(fs.views(c));
-    if (!p.ok()) return p.status().WithPrefix(where);
-    StatusOr<ImageInfo> info = ProbeImage(p->encoding, p->data, p->size, p->raw_width, p->raw_height);
-    if (!info.ok()) return info.status().WithPrefix(where);
-    if (info->width != cams[c].width || info->height != cams[c].height) {
-      return InvalidArgumentError(where + ": image is " + std::to_string(info->width) + "x" +
-                                  std::to_string(info->height) + ", the camera is " +
-                                  std::to_string(cams[c].width) + "x" + std::to_string(cams[c].height));
-    }
-    payloads[c] = *p;
-  }
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<ViewPayload> payloads, ProbeViews(fs, cams, set + ", "));
   // Kept as sent (without the session id) to be stored with the model.
   pb::FrameSet kept = fs;
   kept.clear_session_id();
@@ -567,19 +488,11 @@ Status LiveSession::BackgroundUpload::Add(const pb::FrameSet& fs) {
                            set + " of session " + std::to_string(s.id_)));
     leases_.push_back(std::move(l));
   }
-  std::vector<cv::Mat> images(nc);
-  std::vector<Status> st(nc);
-  tbb::parallel_for(0, nc, [&](int c) {
-    StatusOr<cv::Mat> m = DecodeImage(payloads[c].encoding, payloads[c].data, payloads[c].size,
-                                      payloads[c].raw_width, payloads[c].raw_height);
-    if (m.ok()) images[c] = std::move(*m);
-    else st[c] = m.status().WithPrefix(set + ", view " + std::to_string(c) + " (" + cams[c].name + ")");
-  });
-  for (const Status& e : st) {
-    if (!e.ok()) {
-      if (!leases_.empty()) leases_.pop_back();
-      return e;
-    }
+  std::vector<cv::Mat> images;
+  Status decoded = DecodeViews(payloads, cams, set + ", ", &images);
+  if (!decoded.ok()) {
+    if (!leases_.empty()) leases_.pop_back();
+    return decoded;
   }
   for (int c = 0; c < nc; ++c) per_view_[c].push_back(std::move(images[c]));
   encoded_.push_back(std::move(encoded));
@@ -659,6 +572,12 @@ Status LiveSession::Close(bool mark_closed) {
   if (closed_) return OkStatus();
   closing_ = true;
   cv_.notify_all();
+  {
+    // Offers waiting for room try again and hear that the session closed.
+    std::vector<std::function<void()>> waiters;
+    waiters.swap(room_waiters_);
+    for (auto& w : waiters) w();
+  }
   cv_.wait(l, [&] { return pending_.empty() && in_graph_ == 0 && unstored_ == 0; });
   l.unlock();
   graph_->g.wait_for_all();

@@ -1,4 +1,4 @@
-// One live capture session: its pipeline run as DESIGN.md's three
+// One live capture session: its pipeline run as docs/architecture.md's three
 // overlapping stages, its bounded input queue, and the fan-out of every
 // result to the stream that sent the frame set (once the result is stored),
 // to live subscribers and to the store.
@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "pipeline/pipeline.h"
+#include "server/result_queue.h"
 #include "proto/voxcap.pb.h"
 #include "server/memory_budget.h"
 #include "server/metrics.h"
@@ -35,7 +36,6 @@
 namespace voxcap {
 
 namespace pb = ::voxcap::v1;
-using ResultPtr = std::shared_ptr<const pb::FrameResult>;
 
 struct SessionLimits {
   int max_views = 64;               // views per frame set (and cameras per rig)
@@ -53,59 +53,14 @@ struct SessionLimits {
   // The empty-room frame sets stored for a resume take at most this much of
   // the database per session; a larger upload keeps evenly spaced ones.
   int64_t max_stored_background_bytes = int64_t{256} << 20;
+  // INVALID_ARGUMENT naming the first field out of range.
+  Status Check() const;
 };
 
 // Evenly spaced items of `all` whose sizes add up to at most `cap` (the
 // first one at least, whatever its size), in order: the background frame
 // sets a session keeps for a resume.
 std::vector<std::string> KeepWithin(const std::vector<std::string>& all, int64_t cap);
-
-// The results one uploading stream is owed, in order. The session pushes;
-// the stream's writer pops. Never blocks the session: the number owed is
-// bounded by the session's queue depth plus the frames in flight.
-class ResultQueue {
- public:
-  void Expect();                  // one more frame set submitted
-  void Forget();                  // a submitted frame set was dropped (no result)
-  void Push(ResultPtr r);         // its result
-  // Waits for the next result; false when nothing is owed any more and
-  // `finished` was called, or on Cancel().
-  bool Pop(ResultPtr* r);
-  void Finish();                  // no more Expect() calls
-  void Cancel();                  // the stream is gone: drop what comes
-  int64_t owed() const;
-
- private:
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<ResultPtr> ready_;
-  int64_t owed_ = 0;
-  bool finished_ = false, cancelled_ = false;
-};
-
-// A live subscriber's bounded buffer: the oldest results go when it is full.
-class Subscription {
- public:
-  explicit Subscription(int capacity) : capacity_(capacity) {}
-  void Push(const ResultPtr& r);
-  // Waits up to `timeout` for a result; false on timeout or when closed and
-  // empty (check closed()). `skipped` gets the results lost before this one.
-  bool Pop(ResultPtr* r, int64_t* skipped, std::chrono::milliseconds timeout);
-  void Close();
-  bool closed() const;
-  // Called (outside the lock, on the pushing thread) after each Push and on
-  // Close: lets an event-driven writer (the WebSocket) wake up.
-  void SetNotify(std::function<void()> notify);
-
- private:
-  const int capacity_;
-  std::function<void()> notify_;
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<ResultPtr> buf_;
-  int64_t skipped_ = 0;
-  bool closed_ = false;
-};
 
 class LiveSession {
  public:
@@ -132,6 +87,13 @@ class LiveSession {
   // waits while the queue is full; with drop-oldest it drops instead.
   // Errors: FAILED_PRECONDITION once the session is closing.
   Status Submit(pb::FrameSet frames, const std::shared_ptr<ResultQueue>& sink);
+  // The same without waiting: false when a backpressure session's queue is
+  // full, `frames` left as it is and `when_room` kept, to be called once
+  // there is room (or the session closes) so the caller offers again. It is
+  // called with the session's lock held: it must only hand work on (post
+  // it), never call the session.
+  StatusOr<bool> Offer(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                       std::function<void()> when_room);
   // A background upload in progress: each frame set is checked and decoded
   // as it arrives (so its encoded bytes can go at once) and its decoded
   // images are charged to the memory budget until the model is built.
@@ -200,6 +162,8 @@ class LiveSession {
   Status SetBackground(BackgroundUpload upload, bool persist);
   // Moves queued jobs into the graph while fewer than kInFlight are in it.
   void FeedLocked();
+  StatusOr<bool> Enqueue(pb::FrameSet& frames, const std::shared_ptr<ResultQueue>& sink,
+                         std::function<void()>* when_room);
 
   int64_t id_ = 0;
   pb::SessionOptions options_;
@@ -231,6 +195,7 @@ class LiveSession {
   int64_t last_good_frame_ = -1, last_good_us_ = 0;
   bool checkpointed_ = true;
   std::vector<std::shared_ptr<Subscription>> subscribers_;
+  std::vector<std::function<void()>> room_waiters_;  // Offer() callers waiting for room
   std::deque<Clock::time_point> finished_at_;  // the last results' times
 };
 
