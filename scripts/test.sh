@@ -8,13 +8,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/web-setup.sh
+# The codebook is data (it does not depend on instrumentation): sanitizer
+# builds copy a plain build's when there is one instead of building it slowly.
+prebuilt=()
+if [ -f build/codebook/default.vxcb ]; then prebuilt=(-DVOXCAP_PREBUILT_CODEBOOK="$PWD/build/codebook/default.vxcb"); fi
 if [ "${VOXCAP_TSAN:-0}" = 1 ]; then
   # ThreadSanitizer: the server tests only (the rest is single-session code).
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-tsan}
   export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp}
-  # The codebook is data: a plain build's is copied when there is one.
-  prebuilt=()
-  if [ -f build/codebook/default.vxcb ]; then prebuilt=(-DVOXCAP_PREBUILT_CODEBOOK="$PWD/build/codebook/default.vxcb"); fi
   # oneTBB rebuilt with TSan (scripts/tsan-deps.sh), found first and loaded
   # in place of Debian's libtbb.so.12 (OpenCV's too: one soname, one copy).
   deps=$(scripts/tsan-deps.sh)
@@ -25,7 +26,7 @@ elif [ "${VOXCAP_SANITIZE:-0}" = 1 ]; then
   export VOXCAP_BUILD_DIR=${VOXCAP_BUILD_DIR:-build-asan}
   export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
   export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
-  scripts/build.sh -DVOXCAP_SANITIZE=ON
+  scripts/build.sh -DVOXCAP_SANITIZE=ON "${prebuilt[@]}"
 else
   scripts/build.sh
 fi
