@@ -767,7 +767,9 @@ TEST(Server, AClientKilledMidStreamLeavesTheSessionConsistent) {
 TEST(Server, TheClientUploadsARealVideoRecording) {
   TempDir dir;
   ServerProcess server;
-  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  // A long idle limit: under ThreadSanitizer the client decodes the video
+  // slowly enough that a stream can sit silent past the default 60 s.
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath(), "--stream-idle-ms", "600000"}).ok());
   const std::string cmd = std::string(VOXCAP_CLIENT_BINARY) + " --server " + server.address() +
                           " upload " + VOXCAP_SOURCE_DIR + "/tests/data/uu-infomcv-4cam-1person" +
                           " --volume auto --frames 60 --pace max --close --quiet 2>&1";
