@@ -20,6 +20,7 @@
 #include "tests/raw_http.h"
 #include "tests/server_process.h"
 #include "tests/small_rig.h"
+#include "tests/sanitizers.h"
 
 namespace voxcap {
 namespace {
@@ -28,21 +29,6 @@ namespace pb = ::voxcap::v1;
 namespace fs = std::filesystem;
 
 constexpr int64_t kBudget = int64_t{1} << 30;
-
-// Under ThreadSanitizer the server's resident set includes TSan's shadow
-// memory (several times the application's), so the peak says nothing about
-// what the budget holds; the refusals are still checked.
-#if defined(__SANITIZE_THREAD__)
-constexpr bool kThreadSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-constexpr bool kThreadSanitized = true;
-#else
-constexpr bool kThreadSanitized = false;
-#endif
-#else
-constexpr bool kThreadSanitized = false;
-#endif
 
 // VmHWM of a process (peak resident set), bytes.
 int64_t PeakResident(pid_t pid) {
@@ -99,6 +85,8 @@ class Budget : public ::testing::Test {
     const int64_t peak = PeakResident(server_.pid());
     std::printf("peak resident set %.1f MiB of a %.0f MiB budget\n", peak / 1048576.0, kBudget / 1048576.0);
     EXPECT_GT(peak, 0);
+    // Under TSan the resident set includes its shadow memory (several times
+    // the application's): the refusals are still checked, the peak is not.
     if (!kThreadSanitized) EXPECT_LE(peak, kBudget);
   }
 

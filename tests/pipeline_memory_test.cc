@@ -14,23 +14,10 @@
 
 #include "pipeline/pipeline.h"
 #include "sim/scene.h"
+#include "tests/sanitizers.h"
 
 namespace voxcap {
 namespace {
-
-// Under ASan or TSan every allocation carries redzones and shadow memory, so
-// resident growth says nothing about what the pipeline itself holds.
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-constexpr bool kSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
-#endif
-#else
-constexpr bool kSanitized = false;
-#endif
 
 int64_t Resident() {
   std::ifstream statm("/proc/self/statm");
