@@ -112,8 +112,10 @@ HttpResponse JsonResponse(const google::protobuf::Message& m, const HttpRequest&
 }
 
 HttpResponse ErrorResponse(const Status& s, const HttpRequest& req) {
-  LogFailure("http_error", s,
-             {{"method", std::string(req.method_string())}, {"target", std::string(req.target())}});
+  if (FailureLogged(s)) {  // the fields are built only when the line is written
+    LogFailure("http_error", s,
+               {{"method", std::string(req.method_string())}, {"target", std::string(req.target())}});
+  }
   const std::string body =
       std::string("{\"error\":{\"code\":") + std::to_string(static_cast<int>(s.code())) +
       ",\"status\":\"" + StatusCodeName(s.code()) + "\",\"message\":" +

@@ -65,13 +65,7 @@ std::string LogLine(std::string_view event, const LogFields& fields) {
     if (PlainToken(value)) {
       line += value;
     } else {
-      // Printable escapes control bytes and invalid UTF-8; quotes are escaped here.
-      line += '"';
-      for (char c : Printable(value, 300)) {
-        if (c == '"' || c == '\\') line += '\\';
-        line += c;
-      }
-      line += '"';
+      line += Printable(value, 300);  // quoted, control bytes and invalid UTF-8 escaped
     }
   }
   return line;
@@ -90,13 +84,22 @@ void LogError(std::string_view event, const LogFields& fields) {
   Log(spdlog::level::err, event, fields);
 }
 
-void LogFailure(std::string_view event, const Status& s, LogFields fields) {
-  fields.emplace_back("code", StatusCodeName(s.code()));
-  fields.emplace_back("message", s.message());
+namespace {
+spdlog::level::level_enum FailureLevel(const Status& s) {
   const StatusCode c = s.code();
   const bool ours = c == StatusCode::kInternal || c == StatusCode::kUnavailable ||
                     c == StatusCode::kDataLoss || c == StatusCode::kUnknown;
-  Log(ours ? spdlog::level::warn : spdlog::level::debug, event, fields);
+  return ours ? spdlog::level::warn : spdlog::level::debug;
+}
+}  // namespace
+
+bool FailureLogged(const Status& s) { return Logger().should_log(FailureLevel(s)); }
+
+void LogFailure(std::string_view event, const Status& s, LogFields fields) {
+  if (!FailureLogged(s)) return;
+  fields.emplace_back("code", StatusCodeName(s.code()));
+  fields.emplace_back("message", s.message());
+  Log(FailureLevel(s), event, fields);
 }
 
 }  // namespace voxcap

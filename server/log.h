@@ -29,5 +29,8 @@ void LogError(std::string_view event, const LogFields& fields = {});
 // A failed call: WARN for the server's own faults (INTERNAL, UNAVAILABLE,
 // DATA_LOSS, UNKNOWN), DEBUG for a client's mistake (the client was told).
 void LogFailure(std::string_view event, const Status& s, LogFields fields = {});
+// Whether LogFailure(s) would write a line at the current level: callers on a
+// path a client can flood check it before building the fields.
+bool FailureLogged(const Status& s);
 
 }  // namespace voxcap
