@@ -96,6 +96,15 @@ struct SqliteStore::Impl {
     return s;
   }
 
+  // The one integer `sql` (an aggregate over `session`) reads.
+  StatusOr<int64_t> ReadInt(const char* sql, int64_t session) {
+    std::lock_guard<std::mutex> l(read_mu);
+    Stmt st;
+    VOXCAP_RETURN_IF_ERROR(st.Prepare(reader, sql));
+    return st.One<int64_t>(reader, sql, std::string(sql) + ": no row",
+                           [](Row& r) { return r.Int64(); }, session);
+  }
+
   // A one-row write: can the file be written now?
   Status Probe() {
     return Transaction([&] {
@@ -357,15 +366,9 @@ StatusOr<int64_t> SqliteStore::CreateSession(const SessionRecord& r) {
 }
 
 namespace {
-SessionRecord ReadSession(sqlite3_stmt* s) {
-  SessionRecord r;
-  r.id = sqlite3_column_int64(s, 0);
-  r.name = ColumnText(s, 1);
-  r.created_us = sqlite3_column_int64(s, 2);
-  r.rig = ColumnText(s, 3);
-  r.options_json = ColumnText(s, 4);
-  r.closed = sqlite3_column_int(s, 5) != 0;
-  return r;
+SessionRecord ReadSession(Row& r) {
+  return SessionRecord{.id = r.Int64(), .name = r.Text(), .created_us = r.Int64(),
+                       .rig = r.Text(), .options_json = r.Text(), .closed = r.Bool()};
 }
 }  // namespace
 
@@ -373,21 +376,16 @@ StatusOr<SessionRecord> SqliteStore::GetSession(int64_t id) {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions WHERE id = ?1"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, id));
-  const int rc = sqlite3_step(st.get());
-  if (rc == SQLITE_DONE) return NotFoundError("session " + std::to_string(id) + " does not exist");
-  if (rc != SQLITE_ROW) return SqlError(impl_->reader, "get session");
-  return ReadSession(st.get());
+  return st.One<SessionRecord>(impl_->reader, "get session",
+                               "session " + std::to_string(id) + " does not exist", ReadSession,
+                               id);
 }
 
 StatusOr<std::vector<SessionRecord>> SqliteStore::ListSessions() {
   std::lock_guard<std::mutex> l(impl_->read_mu);
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(impl_->reader, "SELECT * FROM sessions ORDER BY id"));
-  std::vector<SessionRecord> out;
-  VOXCAP_RETURN_IF_ERROR(ForEachRow(impl_->reader, st.get(), "list sessions",
-                                    [&](sqlite3_stmt* r) { out.push_back(ReadSession(r)); }));
-  return out;
+  return st.Collect<SessionRecord>(impl_->reader, "list sessions", ReadSession);
 }
 
 Status SqliteStore::CloseSession(int64_t id) {
@@ -439,23 +437,14 @@ StatusOr<std::vector<TrackRecord>> SqliteStore::Tracks(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(
       st.Prepare(impl_->reader, "SELECT * FROM tracks WHERE session = ?1 ORDER BY track"));
-  std::vector<TrackRecord> out;
-  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+  return st.Collect<TrackRecord>(
       impl_->reader, "tracks",
-      [&](sqlite3_stmt* r) {
-        TrackRecord t;
-        t.session = sqlite3_column_int64(r, 0);
-        t.track = sqlite3_column_int(r, 1);
-        t.first_frame = sqlite3_column_int64(r, 2);
-        t.last_frame = sqlite3_column_int64(r, 3);
-        t.first_us = sqlite3_column_int64(r, 4);
-        t.last_us = sqlite3_column_int64(r, 5);
-        t.frames = sqlite3_column_int64(r, 6);
-        t.height_m = static_cast<float>(sqlite3_column_double(r, 7));
-        out.push_back(t);
+      [](Row& r) {
+        return TrackRecord{.session = r.Int64(), .track = r.Int(), .first_frame = r.Int64(),
+                           .last_frame = r.Int64(), .first_us = r.Int64(), .last_us = r.Int64(),
+                           .frames = r.Int64(), .height_m = r.Float()};
       },
-      session));
-  return out;
+      session);
 }
 
 StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track, int64_t from_us,
@@ -466,26 +455,18 @@ StatusOr<std::vector<StoredPose>> SqliteStore::Poses(int64_t session, int track,
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(
       impl_->reader,
-      "SELECT frame, timestamp_us, joints, confidence, cx, cy, cz, voxels FROM poses "
+      "SELECT frame, timestamp_us, track, joints, confidence, cx, cy, cz, voxels FROM poses "
       "WHERE session = ?1 AND track = ?2 AND timestamp_us BETWEEN ?3 AND ?4 AND frame > ?5 "
       "ORDER BY frame LIMIT ?6"));
-  std::vector<StoredPose> out;
-  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+  return st.Collect<StoredPose>(
       impl_->reader, "poses",
-      [&](sqlite3_stmt* r) {
-        StoredPose p;
-        p.frame = sqlite3_column_int64(r, 0);
-        p.timestamp_us = sqlite3_column_int64(r, 1);
-        p.pose.track = track;
-        p.pose.joints = ColumnFloats(r, 2);
-        p.pose.confidence = ColumnFloats(r, 3);
-        for (int k = 0; k < 3; ++k)
-          p.pose.centroid[k] = static_cast<float>(sqlite3_column_double(r, 4 + k));
-        p.pose.voxels = sqlite3_column_int(r, 7);
-        out.push_back(std::move(p));
+      [](Row& r) {
+        return StoredPose{.frame = r.Int64(), .timestamp_us = r.Int64(),
+                          .pose = {.track = r.Int(), .joints = r.Floats(), .confidence = r.Floats(),
+                                   .centroid = {r.Float(), r.Float(), r.Float()},
+                                   .voxels = r.Int()}};
       },
-      session, track, from_us, to_us, after_frame, limit));
-  return out;
+      session, track, from_us, to_us, after_frame, limit);
 }
 
 StatusOr<std::vector<EventRecord>> SqliteStore::Events(int64_t session, int64_t from_us,
@@ -496,40 +477,22 @@ StatusOr<std::vector<EventRecord>> SqliteStore::Events(int64_t session, int64_t 
       impl_->reader,
       "SELECT frame, timestamp_us, kind, track, other FROM events "
       "WHERE session = ?1 AND timestamp_us BETWEEN ?2 AND ?3 ORDER BY timestamp_us, id"));
-  std::vector<EventRecord> out;
-  VOXCAP_RETURN_IF_ERROR(st.ForEach(
+  return st.Collect<EventRecord>(
       impl_->reader, "events",
-      [&](sqlite3_stmt* r) {
-        EventRecord e;
-        e.frame = sqlite3_column_int64(r, 0);
-        e.timestamp_us = sqlite3_column_int64(r, 1);
-        e.kind = ColumnText(r, 2);
-        e.track = sqlite3_column_int(r, 3);
-        e.other = sqlite3_column_int(r, 4);
-        out.push_back(std::move(e));
+      [](Row& r) {
+        return EventRecord{.frame = r.Int64(), .timestamp_us = r.Int64(), .kind = r.Text(),
+                           .track = r.Int(), .other = r.Int()};
       },
-      session, from_us, to_us));
-  return out;
+      session, from_us, to_us);
 }
 
 StatusOr<int64_t> SqliteStore::FrameCount(int64_t session) {
-  std::lock_guard<std::mutex> l(impl_->read_mu);
-  Stmt st;
-  VOXCAP_RETURN_IF_ERROR(
-      st.Prepare(impl_->reader, "SELECT count(*) FROM frames WHERE session = ?1"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
-  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "frame count");
-  return sqlite3_column_int64(st.get(), 0);
+  return impl_->ReadInt("SELECT count(*) FROM frames WHERE session = ?1", session);
 }
 
 StatusOr<int64_t> SqliteStore::LastFrame(int64_t session) {
-  std::lock_guard<std::mutex> l(impl_->read_mu);
-  Stmt st;
-  VOXCAP_RETURN_IF_ERROR(
-      st.Prepare(impl_->reader, "SELECT coalesce(max(frame), -1) FROM frames WHERE session = ?1"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
-  if (sqlite3_step(st.get()) != SQLITE_ROW) return SqlError(impl_->reader, "last frame");
-  return sqlite3_column_int64(st.get(), 0);
+  return impl_->ReadInt("SELECT coalesce(max(frame), -1) FROM frames WHERE session = ?1",
+                        session);
 }
 
 Status SqliteStore::SaveCheckpoint(int64_t session, const CheckpointRecord& c) {
@@ -546,18 +509,12 @@ StatusOr<CheckpointRecord> SqliteStore::Checkpoint(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(
       impl_->reader, "SELECT frame, timestamp_us, state FROM checkpoints WHERE session = ?1"));
-  VOXCAP_RETURN_IF_ERROR(BindInt64(st.get(), 1, session));
-  const int rc = sqlite3_step(st.get());
-  if (rc == SQLITE_DONE)
-    return NotFoundError("session " + std::to_string(session) + " has no checkpoint");
-  if (rc != SQLITE_ROW) return SqlError(impl_->reader, "read checkpoint");
-  CheckpointRecord c;
-  c.frame = sqlite3_column_int64(st.get(), 0);
-  c.timestamp_us = sqlite3_column_int64(st.get(), 1);
-  const void* b = sqlite3_column_blob(st.get(), 2);
-  c.state.assign(static_cast<const char*>(b),
-                 b ? static_cast<size_t>(sqlite3_column_bytes(st.get(), 2)) : 0);
-  return c;
+  return st.One<CheckpointRecord>(
+      impl_->reader, "read checkpoint", "session " + std::to_string(session) + " has no checkpoint",
+      [](Row& r) {
+        return CheckpointRecord{.frame = r.Int64(), .timestamp_us = r.Int64(), .state = r.Bytes()};
+      },
+      session);
 }
 
 Status SqliteStore::SaveBackground(int64_t session, const std::vector<std::string>& frame_sets) {
@@ -590,16 +547,8 @@ StatusOr<std::vector<std::string>> SqliteStore::Background(int64_t session) {
   Stmt st;
   VOXCAP_RETURN_IF_ERROR(st.Prepare(
       impl_->reader, "SELECT data FROM background_frames WHERE session = ?1 ORDER BY id"));
-  std::vector<std::string> out;
-  VOXCAP_RETURN_IF_ERROR(st.ForEach(
-      impl_->reader, "read background",
-      [&](sqlite3_stmt* r) {
-        const void* b = sqlite3_column_blob(r, 0);
-        out.emplace_back(static_cast<const char*>(b),
-                         b ? static_cast<size_t>(sqlite3_column_bytes(r, 0)) : 0);
-      },
-      session));
-  return out;
+  return st.Collect<std::string>(impl_->reader, "read background",
+                                 [](Row& r) { return r.Bytes(); }, session);
 }
 
 StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, int track,
@@ -614,9 +563,9 @@ StatusOr<std::vector<PresenceInterval>> SqliteStore::Presence(int64_t session, i
   std::vector<PresenceInterval> out;
   VOXCAP_RETURN_IF_ERROR(st.ForEach(
       impl_->reader, "presence",
-      [&](sqlite3_stmt* r) {
-        const int t = sqlite3_column_int(r, 0);
-        const int64_t f = sqlite3_column_int64(r, 1), us = sqlite3_column_int64(r, 2);
+      [&](Row& r) {
+        const int t = r.Int();
+        const int64_t f = r.Int64(), us = r.Int64();
         if (out.empty() || out.back().track != t ||
             f - out.back().last_frame > max_gap_frames + 1) {
           out.push_back({t, f, f, us, us, 0});

@@ -4,25 +4,30 @@
 
 namespace voxcap {
 
+namespace {
+// What each primary result code means to a caller (see sqlite_util.h).
+struct CodeMeaning {
+  int rc;
+  StatusCode code;
+  const char* label;
+};
+constexpr CodeMeaning kMeanings[] = {
+    {SQLITE_FULL, StatusCode::kUnavailable, "disk full: "},
+    {SQLITE_IOERR, StatusCode::kUnavailable, "I/O error: "},
+    {SQLITE_BUSY, StatusCode::kUnavailable, "busy: "},
+    {SQLITE_LOCKED, StatusCode::kUnavailable, "busy: "},
+    {SQLITE_CANTOPEN, StatusCode::kUnavailable, "cannot open: "},
+    {SQLITE_READONLY, StatusCode::kFailedPrecondition, "read-only: "},
+    {SQLITE_CORRUPT, StatusCode::kDataLoss, "damaged: "},
+    {SQLITE_NOTADB, StatusCode::kDataLoss, "damaged: "},
+};
+}  // namespace
+
 Status FromSqlite(int rc, const std::string& message) {
-  switch (rc & 0xff) {
-    case SQLITE_FULL:
-      return UnavailableError("sqlite: disk full: " + message);
-    case SQLITE_IOERR:
-      return UnavailableError("sqlite: I/O error: " + message);
-    case SQLITE_BUSY:
-    case SQLITE_LOCKED:
-      return UnavailableError("sqlite: busy: " + message);
-    case SQLITE_CANTOPEN:
-      return UnavailableError("sqlite: cannot open: " + message);
-    case SQLITE_READONLY:
-      return FailedPreconditionError("sqlite: read-only: " + message);
-    case SQLITE_CORRUPT:
-    case SQLITE_NOTADB:
-      return DataLossError("sqlite: damaged: " + message);
-    default:
-      return InternalError("sqlite: " + message);
+  for (const CodeMeaning& m : kMeanings) {
+    if ((rc & 0xff) == m.rc) return Status(m.code, std::string("sqlite: ") + m.label + message);
   }
+  return InternalError("sqlite: " + message);
 }
 
 Status SqlError(sqlite3* db, const std::string& what) {
@@ -57,9 +62,12 @@ Status BindBlob(sqlite3_stmt* s, int i, const void* data, size_t size) {
 }
 
 Status ForEachRow(sqlite3* db, sqlite3_stmt* s, const char* what,
-                  const std::function<void(sqlite3_stmt*)>& row) {
+                  const std::function<void(Row&)>& row) {
   int rc;
-  while ((rc = sqlite3_step(s)) == SQLITE_ROW) row(s);
+  while ((rc = sqlite3_step(s)) == SQLITE_ROW) {
+    Row r(s);
+    row(r);
+  }
   if (rc != SQLITE_DONE) return SqlError(db, what);
   return OkStatus();
 }
@@ -81,17 +89,27 @@ StatusOr<int64_t> QueryInt(sqlite3* db, const char* sql) {
   return sqlite3_column_int64(st.get(), 0);
 }
 
-std::string ColumnText(sqlite3_stmt* s, int i) {
-  const unsigned char* t = sqlite3_column_text(s, i);
+std::string Row::Text() {
+  const int i = i_++;
+  const unsigned char* t = sqlite3_column_text(s_, i);
   return t ? std::string(reinterpret_cast<const char*>(t),
-                         static_cast<size_t>(sqlite3_column_bytes(s, i)))
+                         static_cast<size_t>(sqlite3_column_bytes(s_, i)))
            : "";
 }
 
-std::vector<float> ColumnFloats(sqlite3_stmt* s, int i) {
-  const int bytes = sqlite3_column_bytes(s, i);
+std::string Row::Bytes() {
+  const int i = i_++;
+  const void* b = sqlite3_column_blob(s_, i);
+  return b ? std::string(static_cast<const char*>(b),
+                         static_cast<size_t>(sqlite3_column_bytes(s_, i)))
+           : "";
+}
+
+std::vector<float> Row::Floats() {
+  const int i = i_++;
+  const int bytes = sqlite3_column_bytes(s_, i);
   std::vector<float> out(static_cast<size_t>(bytes) / sizeof(float));
-  if (!out.empty()) std::memcpy(out.data(), sqlite3_column_blob(s, i), out.size() * sizeof(float));
+  if (!out.empty()) std::memcpy(out.data(), sqlite3_column_blob(s_, i), out.size() * sizeof(float));
   return out;
 }
 
