@@ -6,17 +6,20 @@
 # TSan cannot see, for example, oneTBB passing a task from the thread that
 # split a range to the thread that runs it, and reports the task's own
 # fields as a race; nor Abseil's own locks inside gRPC (its deadlock
-# detector's graph shows up as a race). Built: oneTBB and Abseil, each with
-# the soname of Debian's, so that the loader takes them in place of
-# Debian's (LD_LIBRARY_PATH) for gRPC and OpenCV too. Idempotent: a
-# finished build is kept.
+# detector's graph shows up as a race); nor gRPC's own hand-offs between its
+# threads (reference counts, closures run on its executor). Built: oneTBB,
+# Abseil and gRPC's C++ libraries (grpc, grpc++, gpr, upb, address_sorting),
+# each with the soname of Debian's, so that the loader takes them in place
+# of Debian's (LD_LIBRARY_PATH) for OpenCV and each other too. Idempotent: a
+# finished build is kept. gRPC takes the longest (about 40 minutes on 2
+# cores).
 #
 #   scripts/tsan-deps.sh          # prints the prefix
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD/build-tsan-deps
 prefix=$root/prefix
-if [ -f "$prefix/.done-onetbb" ] && [ -f "$prefix/.done-abseil" ]; then
+if [ -f "$prefix/.done-onetbb" ] && [ -f "$prefix/.done-abseil" ] && [ -f "$prefix/.done-grpc" ]; then
   echo "$prefix"
   exit 0
 fi
@@ -31,10 +34,17 @@ fi
 dpkg-query -W -f='${Status}' dpkg-dev 2>/dev/null | grep -q "install ok installed" ||
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends dpkg-dev >&2
 mkdir -p "$root/src"
-# fetch PACKAGE VERSION: Debian's source of that version, its patches applied.
+# fetch PACKAGE VERSION: Debian's source of that version, its patches
+# applied (kept once fetched, so an interrupted build goes on where it was).
 fetch() {
-  (cd "$root/src" && rm -rf "$1"-* && apt-get source -qq "$1=$2" >&2)
-  ls -d "$root"/src/"$1"-*/ | head -1
+  local dir
+  dir=$(ls -d "$root"/src/"$1"-*/ 2>/dev/null | head -1)
+  if [ -z "$dir" ] || [ ! -f "$dir/.voxcap-fetched-$2" ]; then
+    (cd "$root/src" && rm -rf "$1"-* && apt-get source -qq "$1=$2" >&2)
+    dir=$(ls -d "$root"/src/"$1"-*/ | head -1)
+    touch "$dir/.voxcap-fetched-$2"
+  fi
+  echo "$dir"
 }
 if [ ! -f "$prefix/.done-onetbb" ]; then
   src=$(fetch onetbb "$(dpkg-query -W -f='${Version}' libtbb-dev)")
@@ -57,5 +67,26 @@ if [ ! -f "$prefix/.done-abseil" ]; then
   cmake --build "$root/abseil" --parallel "$(nproc)" >&2
   cmake --install "$root/abseil" >&2
   touch "$prefix/.done-abseil"
+fi
+if [ ! -f "$prefix/.done-grpc" ]; then
+  # Debian's configuration of its shared build, with the libraries only (no
+  # code generators, no tests) and the instrumented Abseil above.
+  src=$(fetch grpc "$(dpkg-query -W -f='${source:Version}' libgrpc++-dev)")
+  cmake -S "$src" -B "$root/grpc" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_INSTALL_PREFIX="$prefix" -DBUILD_SHARED_LIBS=ON -DCMAKE_CXX_STANDARD=17 -DCMAKE_PREFIX_PATH="$prefix" \
+    -DgRPC_ABSL_PROVIDER=package -DgRPC_CARES_PROVIDER=package -DgRPC_PROTOBUF_PROVIDER=package \
+    -DgRPC_RE2_PROVIDER=package -DgRPC_SSL_PROVIDER=package -DgRPC_ZLIB_PROVIDER=package \
+    -DgRPC_BACKWARDS_COMPATIBILITY_MODE=OFF -DgRPC_BUILD_TESTS=OFF -DgRPC_BUILD_CODEGEN=OFF \
+    -DgRPC_BUILD_GRPC_CPP_PLUGIN=OFF -DgRPC_BUILD_GRPC_CSHARP_PLUGIN=OFF -DgRPC_BUILD_GRPC_NODE_PLUGIN=OFF \
+    -DgRPC_BUILD_GRPC_OBJECTIVE_C_PLUGIN=OFF -DgRPC_BUILD_GRPC_PHP_PLUGIN=OFF \
+    -DgRPC_BUILD_GRPC_PYTHON_PLUGIN=OFF -DgRPC_BUILD_GRPC_RUBY_PLUGIN=OFF -DgRPC_INSTALL=OFF \
+    -DProtobuf_PROTOC_LIBRARY="$(ls /usr/lib/*/libprotoc.so.* | head -1)" \
+    -DCMAKE_C_FLAGS=-fsanitize=thread -DCMAKE_CXX_FLAGS=-fsanitize=thread \
+    -DCMAKE_SHARED_LINKER_FLAGS=-fsanitize=thread >&2
+  cmake --build "$root/grpc" --parallel "$(nproc)" --target grpc grpc++ gpr >&2
+  # Only the shared objects: voxcap still compiles against Debian's headers
+  # (the same version) and links Debian's; the loader takes these.
+  cp -a "$root"/grpc/lib{grpc,grpc++,gpr,upb,address_sorting}.so.* "$prefix/lib/"
+  touch "$prefix/.done-grpc"
 fi
 echo "$prefix"
