@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
@@ -24,45 +25,8 @@ StatusOr<ExportFormat> ParseExportFormat(std::string_view name) {
 
 namespace {
 
-constexpr int kPage = 2000;        // poses read from the store at a time
+constexpr int kPage = 2000;  // poses read from the store (or rows written) per step
 constexpr size_t kChunk = 64 << 10;
-
-// Buffers output and hands it to the sink in chunks.
-class Chunker {
- public:
-  explicit Chunker(const std::function<bool(const std::string&)>& sink) : sink_(sink) {}
-  bool Add(const std::string& s) {
-    buf_ += s;
-    return buf_.size() < kChunk || Emit();
-  }
-  bool Emit() {
-    if (buf_.empty()) return true;
-    const bool ok = sink_(buf_);
-    buf_.clear();
-    return ok;
-  }
-
- private:
-  const std::function<bool(const std::string&)>& sink_;
-  std::string buf_;
-};
-
-Status Cancelled() { return Status(StatusCode::kCancelled, "export: the receiver stopped"); }
-
-// Every pose of one track, page by page.
-template <typename F>
-Status ForEachPose(Store& store, int64_t session, int track, F f) {
-  int64_t after = -1;
-  while (true) {
-    VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> page,
-                            store.Poses(session, track, INT64_MIN, INT64_MAX, after, kPage));
-    for (const StoredPose& p : page) {
-      if (!f(p)) return Cancelled();
-    }
-    if (static_cast<int>(page.size()) < kPage) return OkStatus();
-    after = page.back().frame;
-  }
-}
 
 std::string Fmt(const char* format, double v) {
   char b[48];
@@ -70,53 +34,117 @@ std::string Fmt(const char* format, double v) {
   return b;
 }
 
-Status WriteCsv(Store& store, int64_t session, const std::vector<int>& tracks, Chunker& out) {
+std::string CsvHeader() {
   std::string header = "frame,timestamp_us,track";
   for (int j = 0; j < kNumJoints; ++j) {
     for (const char* axis : {"x", "y", "z"}) header += "," + std::string(JointName(j)) + "_" + axis;
   }
   for (int j = 0; j < kNumJoints; ++j) header += "," + std::string(JointName(j)) + "_confidence";
-  if (!out.Add(header + "\n")) return Cancelled();
-  for (int t : tracks) {
-    VOXCAP_RETURN_IF_ERROR(ForEachPose(store, session, t, [&](const StoredPose& p) {
-      std::string row = std::to_string(p.frame) + "," + std::to_string(p.timestamp_us) + "," +
-                        std::to_string(t);
-      for (float v : p.pose.joints) row += "," + Fmt("%.4f", v);
-      for (float v : p.pose.confidence) row += "," + Fmt("%.3f", v);
-      return out.Add(row + "\n");
-    }));
-  }
-  return OkStatus();
+  return header + "\n";
 }
 
-Status WriteJsonLines(Store& store, int64_t session, const std::vector<int>& tracks, Chunker& out) {
-  for (int t : tracks) {
-    VOXCAP_RETURN_IF_ERROR(ForEachPose(store, session, t, [&](const StoredPose& p) {
-      nlohmann::json joints = nlohmann::json::array();
-      for (size_t j = 0; j + 2 < p.pose.joints.size(); j += 3) {
-        joints.push_back({p.pose.joints[j], p.pose.joints[j + 1], p.pose.joints[j + 2]});
-      }
-      nlohmann::json line = {{"frame", p.frame},
-                             {"timestamp_us", p.timestamp_us},
-                             {"track", t},
-                             {"joints", joints},
-                             {"confidence", p.pose.confidence},
-                             {"centroid", p.pose.centroid},
-                             {"voxels", p.pose.voxels}};
-      return out.Add(line.dump() + "\n");
-    }));
-  }
-  return OkStatus();
+std::string CsvRow(const StoredPose& p) {
+  std::string row = std::to_string(p.frame) + "," + std::to_string(p.timestamp_us) + "," +
+                    std::to_string(p.pose.track);
+  for (float v : p.pose.joints) row += "," + Fmt("%.4f", v);
+  for (float v : p.pose.confidence) row += "," + Fmt("%.3f", v);
+  return row + "\n";
 }
+
+std::string JsonLine(const StoredPose& p) {
+  nlohmann::json joints = nlohmann::json::array();
+  for (size_t j = 0; j + 2 < p.pose.joints.size(); j += 3) {
+    joints.push_back({p.pose.joints[j], p.pose.joints[j + 1], p.pose.joints[j + 2]});
+  }
+  const nlohmann::json line = {{"frame", p.frame},
+                               {"timestamp_us", p.timestamp_us},
+                               {"track", p.pose.track},
+                               {"joints", joints},
+                               {"confidence", p.pose.confidence},
+                               {"centroid", p.pose.centroid},
+                               {"voxels", p.pose.voxels}};
+  return line.dump() + "\n";
+}
+
+}  // namespace
+
+// A file produced a piece at a time (see Exporter::Next).
+class Exporter::Source {
+ public:
+  virtual ~Source() = default;
+  // Appends the next piece of the file to `out`; false once it is complete.
+  virtual StatusOr<bool> Step(std::string& out) = 0;
+};
+
+namespace {
+
+// CSV and JSON lines: the header, then every listed track, a page of poses
+// read from the store per step.
+class PagedFile final : public Exporter::Source {
+ public:
+  PagedFile(Store& store, int64_t session, std::vector<int> tracks, std::string header,
+            std::string (*row)(const StoredPose&))
+      : store_(store), session_(session), tracks_(std::move(tracks)), header_(std::move(header)),
+        row_(row) {}
+  StatusOr<bool> Step(std::string& out) override {
+    out += header_;
+    header_.clear();
+    if (next_ >= tracks_.size()) return false;
+    VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> page,
+                            store_.Poses(session_, tracks_[next_], INT64_MIN, INT64_MAX, after_, kPage));
+    for (const StoredPose& p : page) out += row_(p);
+    after_ = page.empty() ? -1 : page.back().frame;
+    if (static_cast<int>(page.size()) < kPage) {
+      ++next_;
+      after_ = -1;
+    }
+    return true;
+  }
+
+ private:
+  Store& store_;
+  int64_t session_;
+  std::vector<int> tracks_;
+  std::string header_;
+  std::string (*row_)(const StoredPose&);
+  size_t next_ = 0;     // the track being read
+  int64_t after_ = -1;  // its last frame read
+};
+
+// TRC and BVH: one track in memory (their headers hold the frame count and
+// rate), the header, then kPage rows per step.
+class TrackFile final : public Exporter::Source {
+ public:
+  TrackFile(std::string header, size_t rows, std::function<std::string(size_t)> row)
+      : header_(std::move(header)), rows_(rows), row_(std::move(row)) {}
+  StatusOr<bool> Step(std::string& out) override {
+    out += header_;
+    header_.clear();
+    if (next_ >= rows_) return false;
+    for (const size_t end = std::min(rows_, next_ + kPage); next_ < end; ++next_) out += row_(next_);
+    return true;
+  }
+
+ private:
+  std::string header_;
+  size_t rows_;
+  std::function<std::string(size_t)> row_;
+  size_t next_ = 0;
+};
 
 // Poses of one track in memory (TRC and BVH need the frame count and rate
 // in their headers before the first frame).
 StatusOr<std::vector<StoredPose>> AllPoses(Store& store, int64_t session, int track) {
   std::vector<StoredPose> all;
-  VOXCAP_RETURN_IF_ERROR(ForEachPose(store, session, track, [&](const StoredPose& p) {
-    if (static_cast<int>(p.pose.joints.size()) == 3 * kNumJoints) all.push_back(p);
-    return true;
-  }));
+  for (int64_t after = -1;;) {
+    VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> page,
+                            store.Poses(session, track, INT64_MIN, INT64_MAX, after, kPage));
+    for (StoredPose& p : page) {
+      if (static_cast<int>(p.pose.joints.size()) == 3 * kNumJoints) all.push_back(std::move(p));
+    }
+    if (static_cast<int>(page.size()) < kPage) break;
+    after = page.back().frame;
+  }
   if (all.empty()) {
     return NotFoundError("session " + std::to_string(session) + " has no poses of track " +
                          std::to_string(track));
@@ -137,10 +165,8 @@ double FrameRate(const std::vector<StoredPose>& poses) {
   return us > 0 ? 1e6 / us : 30;
 }
 
-Status WriteTrc(Store& store, int64_t session, int track, Chunker& out) {
-  VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> poses, AllPoses(store, session, track));
-  const double rate = FrameRate(poses);
-  const std::string n = std::to_string(poses.size());
+std::string TrcHeader(int64_t session, int track, size_t frames, double rate) {
+  const std::string n = std::to_string(frames);
   std::string h = "PathFileType\t4\t(X/Y/Z)\tsession-" + std::to_string(session) + "-track-" +
                   std::to_string(track) + ".trc\n";
   h += "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n";
@@ -153,15 +179,18 @@ Status WriteTrc(Store& store, int64_t session, int track, Chunker& out) {
     const std::string k = std::to_string(j);
     h += "\tX" + k + "\tY" + k + "\tZ" + k;
   }
-  h += "\n\n";
-  if (!out.Add(h)) return Cancelled();
-  const int64_t t0 = poses.front().timestamp_us;
-  for (size_t i = 0; i < poses.size(); ++i) {
-    std::string row = std::to_string(i + 1) + "\t" + Fmt("%.5f", (poses[i].timestamp_us - t0) / 1e6);
-    for (float v : poses[i].pose.joints) row += "\t" + Fmt("%.2f", v * 1000.0);
-    if (!out.Add(row + "\n")) return Cancelled();
-  }
-  return OkStatus();
+  return h + "\n\n";
+}
+
+TrackFile Trc(std::vector<StoredPose> poses, int64_t session, int track) {
+  auto all = std::make_shared<const std::vector<StoredPose>>(std::move(poses));
+  const int64_t t0 = all->front().timestamp_us;
+  return {TrcHeader(session, track, all->size(), FrameRate(*all)), all->size(), [all, t0](size_t i) {
+            const StoredPose& p = (*all)[i];
+            std::string row = std::to_string(i + 1) + "\t" + Fmt("%.5f", (p.timestamp_us - t0) / 1e6);
+            for (float v : p.pose.joints) row += "\t" + Fmt("%.2f", v * 1000.0);
+            return row + "\n";
+          }};
 }
 
 // ---------------------------------------------------------------- BVH
@@ -235,8 +264,7 @@ std::string Vec(const Eigen::Vector3d& v) {
   return Fmt("%.4f", v.x()) + " " + Fmt("%.4f", v.y()) + " " + Fmt("%.4f", v.z());
 }
 
-Status WriteBvh(Store& store, int64_t session, int track, Chunker& out) {
-  VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> poses, AllPoses(store, session, track));
+TrackFile Bvh(std::vector<StoredPose> poses) {
   // Bone lengths: the median over the track.
   std::array<double, kNumJoints> bone_cm{};
   for (int j = 1; j < kNumJoints; ++j) {
@@ -272,11 +300,10 @@ Status WriteBvh(Store& store, int64_t session, int track, Chunker& out) {
   write(0, 0);
   h += "MOTION\nFrames: " + std::to_string(poses.size()) + "\nFrame Time: " +
        Fmt("%.6f", 1.0 / FrameRate(poses)) + "\n";
-  if (!out.Add(h)) return Cancelled();
-
-  std::vector<Eigen::Matrix3d> global(nodes.size());
-  for (const StoredPose& p : poses) {
-    const float* J = p.pose.joints.data();
+  auto all = std::make_shared<const std::vector<StoredPose>>(std::move(poses));
+  return {std::move(h), all->size(), [all, nodes](size_t f) {
+    std::vector<Eigen::Matrix3d> global(nodes.size());
+    const float* J = (*all)[f].pose.joints.data();
     std::string row = Vec(ToBvh(J + 3 * kPelvis));
     for (size_t i = 0; i < nodes.size(); ++i) {
       const BvhNode& n = nodes[i];
@@ -303,9 +330,8 @@ Status WriteBvh(Store& store, int64_t session, int track, Chunker& out) {
       const Eigen::Vector3d zxy = local.eulerAngles(2, 0, 1) * (180.0 / M_PI);
       row += " " + Vec(zxy);
     }
-    if (!out.Add(row + "\n")) return Cancelled();
-  }
-  return OkStatus();
+    return row + "\n";
+  }};
 }
 
 }  // namespace
@@ -330,27 +356,57 @@ StatusOr<ExportInfo> DescribeExport(int64_t session, int track, ExportFormat for
   return InvalidArgumentError("export: unknown format");
 }
 
+StatusOr<std::unique_ptr<Exporter>> Exporter::Open(Store& store, int64_t session, int track,
+                                                   ExportFormat format) {
+  VOXCAP_ASSIGN_OR_RETURN(ExportInfo info, DescribeExport(session, track, format));
+  VOXCAP_RETURN_IF_ERROR(store.GetSession(session).status());
+  std::unique_ptr<Source> source;
+  if (format == ExportFormat::kCsv || format == ExportFormat::kJsonLines) {
+    std::vector<int> tracks;
+    if (track > 0) {
+      tracks.push_back(track);
+    } else {
+      VOXCAP_ASSIGN_OR_RETURN(std::vector<TrackRecord> all, store.Tracks(session));
+      for (const TrackRecord& t : all) tracks.push_back(t.track);
+    }
+    const bool csv = format == ExportFormat::kCsv;
+    source = std::make_unique<PagedFile>(store, session, std::move(tracks), csv ? CsvHeader() : "",
+                                         csv ? CsvRow : JsonLine);
+  } else {
+    VOXCAP_ASSIGN_OR_RETURN(std::vector<StoredPose> poses, AllPoses(store, session, track));
+    source = std::make_unique<TrackFile>(format == ExportFormat::kTrc
+                                             ? Trc(std::move(poses), session, track)
+                                             : Bvh(std::move(poses)));
+  }
+  return std::unique_ptr<Exporter>(new Exporter(std::move(info), std::move(source)));
+}
+
+Exporter::Exporter(ExportInfo info, std::unique_ptr<Source> source)
+    : info_(std::move(info)), source_(std::move(source)) {}
+
+Exporter::~Exporter() = default;
+
+StatusOr<std::string> Exporter::Next() {
+  while (!done_ && pending_.size() - pos_ < kChunk) {
+    pending_.erase(0, pos_);
+    pos_ = 0;
+    VOXCAP_ASSIGN_OR_RETURN(const bool more, source_->Step(pending_));
+    done_ = !more;
+  }
+  const size_t n = std::min(kChunk, pending_.size() - pos_);
+  std::string out = pending_.substr(pos_, n);
+  pos_ += n;
+  return out;
+}
+
 Status WriteExport(Store& store, int64_t session, int track, ExportFormat format,
                    const std::function<bool(const std::string&)>& sink) {
-  VOXCAP_RETURN_IF_ERROR(DescribeExport(session, track, format).status());
-  VOXCAP_RETURN_IF_ERROR(store.GetSession(session).status());
-  Chunker out(sink);
-  std::vector<int> tracks;
-  if (track > 0) {
-    tracks.push_back(track);
-  } else {
-    VOXCAP_ASSIGN_OR_RETURN(std::vector<TrackRecord> all, store.Tracks(session));
-    for (const TrackRecord& t : all) tracks.push_back(t.track);
+  VOXCAP_ASSIGN_OR_RETURN(std::unique_ptr<Exporter> e, Exporter::Open(store, session, track, format));
+  while (true) {
+    VOXCAP_ASSIGN_OR_RETURN(std::string chunk, e->Next());
+    if (chunk.empty()) return OkStatus();
+    if (!sink(chunk)) return Status(StatusCode::kCancelled, "export: the receiver stopped");
   }
-  Status s;
-  switch (format) {
-    case ExportFormat::kCsv: s = WriteCsv(store, session, tracks, out); break;
-    case ExportFormat::kJsonLines: s = WriteJsonLines(store, session, tracks, out); break;
-    case ExportFormat::kTrc: s = WriteTrc(store, session, track, out); break;
-    case ExportFormat::kBvh: s = WriteBvh(store, session, track, out); break;
-  }
-  VOXCAP_RETURN_IF_ERROR(s);
-  return out.Emit() ? OkStatus() : Cancelled();
 }
 
 }  // namespace voxcap

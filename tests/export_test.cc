@@ -148,5 +148,61 @@ TEST_F(ExportTest, TrcCsvAndJsonLinesHoldEveryPose) {
   EXPECT_EQ(stopped.code(), StatusCode::kCancelled);
 }
 
+// A session longer than a page: every chunk is at most 64 KiB, the header
+// comes once, every frame once and in order; poses stored after the export
+// started (an open session) are in it too.
+TEST_F(ExportTest, ExporterPagesALongSessionInBoundedChunks) {
+  SessionRecord rec;
+  rec.name = "long";
+  const int64_t session = *store_->CreateSession(rec);
+  const auto append = [&](int from, int to) {
+    for (int f = from; f < to; ++f) {
+      FrameRecord r;
+      r.session = session;
+      r.frame = f;
+      r.timestamp_us = f * 33333;
+      PoseRecord pose;
+      pose.track = 1;
+      for (int j = 0; j < kNumJoints; ++j) {
+        for (int k = 0; k < 3; ++k) pose.joints.push_back(static_cast<float>(f + 0.001 * j));
+        pose.confidence.push_back(1);
+      }
+      r.poses.push_back(pose);
+      ASSERT_TRUE(store_->Append(r).ok());
+    }
+    ASSERT_TRUE(store_->Flush().ok());
+  };
+  append(0, 4500);
+  auto e = Exporter::Open(*store_, session, 1, ExportFormat::kCsv);
+  ASSERT_TRUE(e.ok()) << e.status().ToString();
+  EXPECT_EQ((*e)->info().filename, "session-" + std::to_string(session) + "-track-1.csv");
+  std::string all;
+  int chunks = 0;
+  while (true) {
+    StatusOr<std::string> c = (*e)->Next();
+    ASSERT_TRUE(c.ok()) << c.status().ToString();
+    if (c->empty()) break;
+    EXPECT_LE(c->size(), size_t{64} << 10);
+    if (++chunks == 1) append(4500, 5000);  // the session goes on while it is read
+    all += *c;
+  }
+  EXPECT_GT(chunks, 10);
+  std::istringstream lines(all);
+  std::string line;
+  std::getline(lines, line);
+  EXPECT_EQ(line.rfind("frame,timestamp_us,track,", 0), 0u);
+  int expected = 0;
+  while (std::getline(lines, line)) {
+    EXPECT_EQ(std::stoi(line.substr(0, line.find(','))), expected) << line.substr(0, 40);
+    ++expected;
+  }
+  EXPECT_EQ(expected, 5000);
+  // Past the end it stays at the end.
+  EXPECT_TRUE((*e)->Next().ok() && (*e)->Next()->empty());
+  // A session that does not exist, before anything is produced.
+  EXPECT_EQ(Exporter::Open(*store_, session + 100, 0, ExportFormat::kCsv).status().code(),
+            StatusCode::kNotFound);
+}
+
 }  // namespace
 }  // namespace voxcap
