@@ -5,7 +5,7 @@ configure_file(openapi.cc.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${VOXCAP_OPENAPI_FILE})
 
 voxcap_add_library(NAME voxcap_server
-  SRCS convert.cc memory_budget.cc metrics.cc result_queue.cc session.cc session_manager.cc grpc_service.cc grpc_streams.cc http_message.cc http_api.cc log.cc http_server.cc server.cc
+  SRCS convert.cc memory_budget.cc metrics.cc result_queue.cc session.cc session_manager.cc grpc_service.cc grpc_streams.cc grpc_calls.cc http_message.cc http_api.cc log.cc http_server.cc server.cc
        ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc
   DEPS voxcap_pipeline voxcap_codec voxcap_storage voxcap_proto TBB::tbb gRPC::grpc++
   PRIVATE_DEPS gRPC::grpc++_reflection nlohmann_json::nlohmann_json Boost::headers spdlog::spdlog OpenSSL::SSL

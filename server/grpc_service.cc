@@ -7,9 +7,7 @@
 #include <thread>
 
 #include <boost/asio/post.hpp>
-#include <grpcpp/support/method_handler.h>
 
-#include "storage/export.h"
 #include "server/log.h"
 
 namespace voxcap {
@@ -35,58 +33,80 @@ Status StreamLimits::Check() const {
   if (idle_timeout_ms < 1) {
     return InvalidArgumentError("--stream-idle-ms is " + std::to_string(idle_timeout_ms) + " (at least 1)");
   }
+  if (workers < 1 || workers > 1024) {
+    return InvalidArgumentError("--grpc-threads is " + std::to_string(workers) + " (1 to 1024)");
+  }
   return OkStatus();
+}
+
+int CaptureService::MethodIndex(const char* name) const {
+  // The generated service adds its methods in the proto's order, so a
+  // method's index is its index in the service descriptor.
+  static const google::protobuf::ServiceDescriptor* service =
+      pb::FrameSet::descriptor()->file()->FindServiceByName("Capture");
+  return service->FindMethodByName(name)->index();
+}
+
+template <typename Request, typename Response, typename F>
+void CaptureService::Unary(const char* name, F f) {
+  MarkMethodCallback(
+      MethodIndex(name),
+      new grpc::internal::CallbackUnaryHandler<Request, Response>(
+          [this, f](grpc::CallbackServerContext* c, const Request* request, Response* response) {
+            grpc::ServerUnaryReactor* reactor = c->DefaultReactor();
+            if (grpc::Status auth = Authorize(c); !auth.ok()) {
+              reactor->Finish(auth);
+              return reactor;
+            }
+            // The request and response live until Finish.
+            Work([f, reactor, request, response] {
+              StatusOr<Response> r = f(*request);
+              if (r.ok()) *response = std::move(*r);
+              reactor->Finish(r.ok() ? grpc::Status::OK : ToGrpc(r.status()));
+            });
+            return reactor;
+          }));
 }
 
 CaptureService::CaptureService(SessionManager* sessions, std::string token, StreamLimits limits)
     : sessions_(sessions), token_(std::move(token)), limits_(limits) {
-  // The generated service adds its methods in the proto's order, so a
-  // method's index is its index in the service descriptor.
-  const google::protobuf::ServiceDescriptor* service =
-      pb::FrameSet::descriptor()->file()->FindServiceByName("Capture");
-  auto index = [&](const char* name) { return service->FindMethodByName(name)->index(); };
-  using grpc::ByteBuffer;
-  using grpc::internal::BidiStreamingHandler;
-  MarkMethodStreamed(index("UploadBackground"),
-                     new BidiStreamingHandler<CaptureService, ByteBuffer, pb::BackgroundSummary>(
-                         &CaptureService::UploadBackgroundBytes, this));
   pool_ = std::make_unique<boost::asio::thread_pool>(2);
+  workers_ = std::make_unique<boost::asio::thread_pool>(static_cast<size_t>(std::max(1, limits_.workers)));
+  SessionManager* m = sessions_;
+  using namespace pb;  // NOLINT(google-build-using-namespace): the method table reads better
+  Unary<CreateSessionRequest, Session>("CreateSession", [m](const auto& r) { return m->Create(r); });
+  Unary<GetSessionRequest, Session>("GetSession", [m](const auto& r) { return m->Get(r.session_id()); });
+  Unary<ListSessionsRequest, ListSessionsResponse>("ListSessions", [m](const auto&) { return m->List(); });
+  Unary<CloseSessionRequest, Session>("CloseSession", [m](const auto& r) { return m->Close(r.session_id()); });
+  Unary<ResumeSessionRequest, Session>("ResumeSession", [m](const auto& r) { return m->Resume(r.session_id()); });
+  Unary<ListTracksRequest, ListTracksResponse>("ListTracks", [m](const auto& r) { return m->Tracks(r); });
+  Unary<GetPosesRequest, GetPosesResponse>("GetPoses", [m](const auto& r) { return m->Poses(r); });
+  Unary<GetPresenceRequest, GetPresenceResponse>("GetPresence", [m](const auto& r) { return m->Presence(r); });
+  Unary<ListEventsRequest, ListEventsResponse>("ListEvents", [m](const auto& r) { return m->Events(r); });
+  using grpc::ByteBuffer;
+  MarkMethodRawCallback(MethodIndex("UploadBackground"),
+                        new grpc::internal::CallbackClientStreamingHandler<ByteBuffer, ByteBuffer>(
+                            [this](grpc::CallbackServerContext* c, ByteBuffer* reply) {
+                              return NewBackgroundReader(c, reply);
+                            }));
+  MarkMethodRawCallback(MethodIndex("StreamFrames"),
+                        new grpc::internal::CallbackBidiHandler<ByteBuffer, ByteBuffer>(
+                            [this](grpc::CallbackServerContext* c) { return NewFrameStream(c); }));
+  MarkMethodCallback(MethodIndex("Subscribe"),
+                     new grpc::internal::CallbackServerStreamingHandler<SubscribeRequest, FrameResult>(
+                         [this](grpc::CallbackServerContext* c, const SubscribeRequest* r) {
+                           return NewLiveWriter(c, r);
+                         }));
+  MarkMethodCallback(MethodIndex("Export"),
+                     new grpc::internal::CallbackServerStreamingHandler<ExportRequest, ExportChunk>(
+                         [this](grpc::CallbackServerContext* c, const ExportRequest* r) {
+                           return NewExportWriter(c, r);
+                         }));
   reaper_ = std::thread([this] { ReapIdle(); });
 }
 
 void CaptureService::Post(std::function<void()> f) { boost::asio::post(*pool_, std::move(f)); }
-
-namespace {
-
-// Reads a stream's messages as FrameSets: false at the end of the stream,
-// or with `error` set when a message cannot be parsed.
-template <typename Stream>
-class FrameSetReader {
- public:
-  explicit FrameSetReader(Stream* s) : stream_(s) {}
-  bool Next(pb::FrameSet* fs) {
-    grpc::ByteBuffer bytes;
-    if (!stream_->Read(&bytes)) return false;
-    ++count_;
-    fs->Clear();
-    const grpc::Status parsed = grpc::SerializationTraits<pb::FrameSet>::Deserialize(&bytes, fs);
-    if (!parsed.ok()) {
-      error_ = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                            "message " + std::to_string(count_) +
-                                " of the stream is not a FrameSet (it cannot be parsed); the stream ends there");
-      return false;
-    }
-    return true;
-  }
-  const grpc::Status& error() const { return error_; }
-
- private:
-  Stream* stream_;
-  int64_t count_ = 0;
-  grpc::Status error_;
-};
-
-}  // namespace
+void CaptureService::Work(std::function<void()> f) { boost::asio::post(*workers_, std::move(f)); }
 
 CaptureService::~CaptureService() {
   {
@@ -95,6 +115,7 @@ CaptureService::~CaptureService() {
   }
   streams_cv_.notify_all();
   reaper_.join();
+  workers_->join();
   pool_->join();
 }
 
@@ -141,161 +162,6 @@ grpc::Status CaptureService::Authorize(grpc::ServerContextBase* c) const {
   sessions_->metrics()->requests_refused.fetch_add(1, std::memory_order_relaxed);
   return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
                       "this server needs an API token: send the metadata \"authorization: Bearer <token>\"");
-}
-
-#define VOXCAP_AUTHORIZE(ctx)                        \
-  do {                                               \
-    grpc::Status auth_status_ = Authorize(ctx);      \
-    if (!auth_status_.ok()) return auth_status_;     \
-  } while (0)
-
-// Runs `f` returning StatusOr<T> and moves its value into *out.
-template <typename T, typename F>
-grpc::Status Reply(T* out, F f) {
-  StatusOr<T> r = f();
-  if (!r.ok()) return ToGrpc(r.status());
-  *out = std::move(*r);
-  return grpc::Status::OK;
-}
-
-grpc::Status CaptureService::CreateSession(grpc::ServerContext* c, const pb::CreateSessionRequest* r,
-                                           pb::Session* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Create(*r); });
-}
-
-grpc::Status CaptureService::GetSession(grpc::ServerContext* c, const pb::GetSessionRequest* r,
-                                        pb::Session* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Get(r->session_id()); });
-}
-
-grpc::Status CaptureService::ListSessions(grpc::ServerContext* c, const pb::ListSessionsRequest*,
-                                          pb::ListSessionsResponse* out) {
-  VOXCAP_AUTHORIZE(c);
-  StatusOr<std::vector<pb::Session>> all = sessions_->List();
-  if (!all.ok()) return ToGrpc(all.status());
-  for (pb::Session& s : *all) *out->add_sessions() = std::move(s);
-  return grpc::Status::OK;
-}
-
-grpc::Status CaptureService::CloseSession(grpc::ServerContext* c, const pb::CloseSessionRequest* r,
-                                          pb::Session* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Close(r->session_id()); });
-}
-
-grpc::Status CaptureService::ResumeSession(grpc::ServerContext* c, const pb::ResumeSessionRequest* r,
-                                           pb::Session* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Resume(r->session_id()); });
-}
-
-grpc::Status CaptureService::UploadBackgroundBytes(
-    grpc::ServerContext* c, grpc::ServerReaderWriter<pb::BackgroundSummary, grpc::ByteBuffer>* stream) {
-  VOXCAP_AUTHORIZE(c);
-  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, true);
-  if (!slot.ok()) return ToGrpc(slot.status());
-  // Each frame set is checked and decoded as it arrives (a bad one ends the
-  // upload at once, its bytes are never held with the others); only the
-  // decoded images stay, charged to the memory budget.
-  pb::FrameSet fs;
-  int64_t session = 0;
-  std::shared_ptr<LiveSession> live;
-  std::optional<LiveSession::BackgroundUpload> upload;
-  FrameSetReader reader(stream);
-  while (reader.Next(&fs)) {
-    (*slot)->Touch();
-    if (session == 0) {
-      session = fs.session_id();
-      if (session == 0) {
-        return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                            "background: the first frame set must carry session_id");
-      }
-      StatusOr<std::shared_ptr<LiveSession>> l = sessions_->Live(session);
-      if (!l.ok()) return ToGrpc(l.status());
-      live = std::move(*l);
-      upload.emplace(live->StartBackground());
-    }
-    if (fs.session_id() != 0 && fs.session_id() != session) {
-      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                          "background: frame sets of one upload must belong to one session");
-    }
-    if (Status s = upload->Add(fs); !s.ok()) return ToGrpc(s);
-    fs.Clear();
-  }
-  if (c->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "background: upload cancelled");
-  if (!reader.error().ok()) return reader.error();
-  if (!upload || upload->frames() == 0) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "background: no frame sets");
-  }
-  const int frames = upload->frames();
-  if (Status s = live->SetBackground(std::move(*upload)); !s.ok()) return ToGrpc(s);
-  pb::BackgroundSummary out;
-  out.set_session_id(session);
-  out.set_frames(frames);
-  if (!stream->Write(out)) return grpc::Status(grpc::StatusCode::CANCELLED, "background: the client went away");
-  return grpc::Status::OK;
-}
-
-grpc::Status CaptureService::ListTracks(grpc::ServerContext* c, const pb::ListTracksRequest* r,
-                                        pb::ListTracksResponse* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Tracks(*r); });
-}
-
-grpc::Status CaptureService::GetPoses(grpc::ServerContext* c, const pb::GetPosesRequest* r,
-                                      pb::GetPosesResponse* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Poses(*r); });
-}
-
-grpc::Status CaptureService::GetPresence(grpc::ServerContext* c, const pb::GetPresenceRequest* r,
-                                         pb::GetPresenceResponse* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Presence(*r); });
-}
-
-grpc::Status CaptureService::ListEvents(grpc::ServerContext* c, const pb::ListEventsRequest* r,
-                                        pb::ListEventsResponse* out) {
-  VOXCAP_AUTHORIZE(c);
-  return Reply(out, [&] { return sessions_->Events(*r); });
-}
-
-// The API's enum by its name (EXPORT_CSV -> "csv"): one list of formats, the storage's.
-StatusOr<ExportFormat> ToExportFormat(pb::ExportFormat f) {
-  const std::string& name = pb::ExportFormat_Name(f);
-  std::string lower;
-  if (f != pb::EXPORT_FORMAT_UNSPECIFIED && name.rfind("EXPORT_", 0) == 0) {
-    for (char ch : name.substr(7)) lower += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  }
-  StatusOr<ExportFormat> format = ParseExportFormat(lower);
-  if (!format.ok()) return format.status().WithPrefix("export");
-  return format;
-}
-
-grpc::Status CaptureService::Export(grpc::ServerContext* c, const pb::ExportRequest* r,
-                                    grpc::ServerWriter<pb::ExportChunk>* writer) {
-  VOXCAP_AUTHORIZE(c);
-  StatusOr<std::unique_ptr<StreamSlot>> slot = OpenStream(c, false);
-  if (!slot.ok()) return ToGrpc(slot.status());
-  StatusOr<ExportFormat> format = ToExportFormat(r->format());
-  if (!format.ok()) return ToGrpc(format.status());
-  StatusOr<ExportInfo> info = DescribeExport(r->session_id(), r->track(), *format);
-  if (!info.ok()) return ToGrpc(info.status());
-  bool first = true;
-  Status s = WriteExport(*sessions_->store(), r->session_id(), r->track(), *format,
-                         [&](const std::string& chunk) {
-                           pb::ExportChunk ch;
-                           ch.set_data(chunk);
-                           if (first) {
-                             ch.set_content_type(info->content_type);
-                             ch.set_filename(info->filename);
-                             first = false;
-                           }
-                           return !c->IsCancelled() && writer->Write(ch);
-                         });
-  return ToGrpc(s);
 }
 
 }  // namespace voxcap

@@ -25,61 +25,29 @@ bool TokenMatches(const std::string& presented, const std::string& expected);
 
 struct StreamLimits {
   // Long-lived calls (StreamFrames, UploadBackground, Subscribe, Export) at
-  // once, over all clients. Each holds a thread of the sync server, so this
-  // stays below the server's thread cap: unary calls and health checks
-  // always find a thread.
+  // once, over all clients. None holds a thread; each holds its buffers.
   int max_streams = 128;
   // A StreamFrames or UploadBackground that receives nothing for this long
   // is cancelled (a client at capture pace sends every 33 ms).
   int idle_timeout_ms = 60000;
+  // Threads that run the calls' blocking work: storage reads and writes, a
+  // session's creation, close and resume, decoding a background frame set,
+  // producing an export chunk. Calls beyond wait their turn in a queue.
+  int workers = 16;
   Status Check() const;
 };
 
-// StreamFrames and Subscribe are on gRPC's callback API (no thread per
-// stream: a frame stream reads its next frame set only when the session's
-// queue has room, and writes results as the session stores them; a live
-// subscription is woken by the session). The other methods are synchronous
-// (short calls; UploadBackground and Export end on their own).
-using CaptureServiceBase =
-    pb::Capture::WithCallbackMethod_Subscribe<pb::Capture::WithRawCallbackMethod_StreamFrames<pb::Capture::Service>>;
-
-class CaptureService final : public CaptureServiceBase {
+// Every method is on gRPC's callback API: no call holds a thread while it
+// waits. A frame stream reads its next frame set only when the session's
+// queue has room and writes results as the session stores them; a live
+// subscription is woken by the session; unary calls, uploads and exports
+// hand their blocking work to the service's worker pool, so gRPC's own
+// threads never wait on SQLite or a session.
+class CaptureService final : public pb::Capture::Service {
  public:
   // `token` empty = no token required.
   CaptureService(SessionManager* sessions, std::string token, StreamLimits limits = {});
   ~CaptureService() override;
-
-  grpc::Status CreateSession(grpc::ServerContext* c, const pb::CreateSessionRequest* r,
-                             pb::Session* out) override;
-  grpc::Status GetSession(grpc::ServerContext* c, const pb::GetSessionRequest* r,
-                          pb::Session* out) override;
-  grpc::Status ListSessions(grpc::ServerContext* c, const pb::ListSessionsRequest* r,
-                            pb::ListSessionsResponse* out) override;
-  grpc::Status CloseSession(grpc::ServerContext* c, const pb::CloseSessionRequest* r,
-                            pb::Session* out) override;
-  grpc::Status ResumeSession(grpc::ServerContext* c, const pb::ResumeSessionRequest* r,
-                             pb::Session* out) override;
-  // UploadBackground and StreamFrames read each message as bytes and parse
-  // it here (the constructor installs UploadBackground's in place of the
-  // generated handler; StreamFrames is a raw callback method): a reader
-  // reports a message that cannot be parsed exactly as it reports the end of
-  // the stream, so a broken message would end an upload or a stream with OK.
-  // Here it is INVALID_ARGUMENT.
-  grpc::Status UploadBackgroundBytes(grpc::ServerContext* c,
-                                     grpc::ServerReaderWriter<pb::BackgroundSummary, grpc::ByteBuffer>* stream);
-  grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* StreamFrames(grpc::CallbackServerContext* c) override;
-  grpc::ServerWriteReactor<pb::FrameResult>* Subscribe(grpc::CallbackServerContext* c,
-                                                        const pb::SubscribeRequest* r) override;
-  grpc::Status ListTracks(grpc::ServerContext* c, const pb::ListTracksRequest* r,
-                          pb::ListTracksResponse* out) override;
-  grpc::Status GetPoses(grpc::ServerContext* c, const pb::GetPosesRequest* r,
-                        pb::GetPosesResponse* out) override;
-  grpc::Status GetPresence(grpc::ServerContext* c, const pb::GetPresenceRequest* r,
-                           pb::GetPresenceResponse* out) override;
-  grpc::Status ListEvents(grpc::ServerContext* c, const pb::ListEventsRequest* r,
-                          pb::ListEventsResponse* out) override;
-  grpc::Status Export(grpc::ServerContext* c, const pb::ExportRequest* r,
-                      grpc::ServerWriter<pb::ExportChunk>* writer) override;
 
  private:
   // UNAUTHENTICATED unless the call carries "authorization: Bearer <token>".
@@ -91,11 +59,34 @@ class CaptureService final : public CaptureServiceBase {
   class StreamSlot;
   StatusOr<std::unique_ptr<StreamSlot>> OpenStream(grpc::ServerContextBase* c, bool idle_reaped);
   void ReapIdle();
-  // Runs `f` on the service's own small pool (never on a session's thread).
+  // Runs `f` on the worker pool (blocking work; never on gRPC's threads).
+  void Work(std::function<void()> f);
+  // Runs `f` on a 2-thread pool of quick hand-offs (a frame stream's retry
+  // once its session has room), which blocking work never delays.
   void Post(std::function<void()> f);
+  // Installs `f(request)` -> StatusOr<Response> as the unary method `name`,
+  // run on the worker pool once the call is authorized.
+  template <typename Request, typename Response, typename F>
+  void Unary(const char* name, F f);
+  int MethodIndex(const char* name) const;
 
-  class FrameStream;   // the StreamFrames reactor (grpc_streams.cc)
-  class LiveWriter;    // the Subscribe reactor (grpc_streams.cc)
+  // The reactors (grpc_streams.cc, grpc_calls.cc). StreamFrames and
+  // UploadBackground read each message as bytes and parse it themselves: a
+  // reader reports a message that cannot be parsed exactly as it reports
+  // the end of the stream, so a broken message would end an upload or a
+  // stream with OK. Here it is INVALID_ARGUMENT.
+  class FrameStream;       // StreamFrames
+  class LiveWriter;        // Subscribe
+  class BackgroundReader;  // UploadBackground
+  class ExportWriter;      // Export
+  using BytesBidi = grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>;
+  BytesBidi* NewFrameStream(grpc::CallbackServerContext* c);
+  grpc::ServerWriteReactor<pb::FrameResult>* NewLiveWriter(grpc::CallbackServerContext* c,
+                                                           const pb::SubscribeRequest* r);
+  grpc::ServerReadReactor<grpc::ByteBuffer>* NewBackgroundReader(grpc::CallbackServerContext* c,
+                                                                 grpc::ByteBuffer* reply);
+  grpc::ServerWriteReactor<pb::ExportChunk>* NewExportWriter(grpc::CallbackServerContext* c,
+                                                             const pb::ExportRequest* r);
 
   SessionManager* sessions_;
   std::string token_;
@@ -110,7 +101,7 @@ class CaptureService final : public CaptureServiceBase {
   std::list<Open> streams_;
   bool stopping_ = false;
   std::thread reaper_;
-  std::unique_ptr<boost::asio::thread_pool> pool_;
+  std::unique_ptr<boost::asio::thread_pool> pool_, workers_;
 };
 
 inline int64_t SteadyNowNs() { return std::chrono::steady_clock::now().time_since_epoch().count(); }

@@ -279,13 +279,12 @@ class CaptureService::LiveWriter : public grpc::ServerWriteReactor<pb::FrameResu
   bool writing_ = false, broken_ = false, finished_ = false;
 };
 
-grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* CaptureService::StreamFrames(
-    grpc::CallbackServerContext* c) {
+CaptureService::BytesBidi* CaptureService::NewFrameStream(grpc::CallbackServerContext* c) {
   return new FrameStream(this, c);
 }
 
-grpc::ServerWriteReactor<pb::FrameResult>* CaptureService::Subscribe(grpc::CallbackServerContext* c,
-                                                                     const pb::SubscribeRequest* r) {
+grpc::ServerWriteReactor<pb::FrameResult>* CaptureService::NewLiveWriter(grpc::CallbackServerContext* c,
+                                                                         const pb::SubscribeRequest* r) {
   return new LiveWriter(this, c, *r);
 }
 

@@ -98,11 +98,7 @@ void HttpApi::Handle(const HttpRequest& req, const Target& t, Done done) const {
 }
 
 HttpResponse HttpApi::ListSessions(const Call& c) const {
-  StatusOr<std::vector<pb::Session>> all = sessions_->List();
-  if (!all.ok()) return ErrorResponse(all.status(), c.req);
-  pb::ListSessionsResponse out;
-  for (pb::Session& x : *all) *out.add_sessions() = std::move(x);
-  return JsonResponse(out, c.req);
+  return Reply(sessions_->List(), c.req);
 }
 
 HttpResponse HttpApi::CreateSession(const Call& c) const {

@@ -40,7 +40,9 @@ int main(int argc, char** argv) {
   app.add_option("--stream-idle-ms", o.streams.idle_timeout_ms,
                  "cancel a frame or background stream that sends nothing for this long")
       ->capture_default_str();
-  app.add_option("--grpc-threads", o.grpc_max_threads, "gRPC server threads at most")->capture_default_str();
+  app.add_option("--grpc-threads", o.streams.workers,
+                 "threads for the blocking work of gRPC calls (storage, sessions, decoding); calls beyond wait")
+      ->capture_default_str();
   app.add_option("--http-connections", o.http_max_connections,
                  "HTTP connections at once (the idlest is closed to admit a new one)")
       ->capture_default_str();

@@ -110,7 +110,6 @@ Status ServerOptions::Check() const {
   VOXCAP_RETURN_IF_ERROR(at_least("--max-message-bytes", max_message_bytes, 1024));
   VOXCAP_RETURN_IF_ERROR(at_least("grpc_shutdown_grace_ms", grpc_shutdown_grace_ms, 0));
   VOXCAP_RETURN_IF_ERROR(at_least("--grpc-window-bytes", grpc_stream_window_bytes, 0));
-  VOXCAP_RETURN_IF_ERROR(at_least("--grpc-threads", grpc_max_threads, 2));
   VOXCAP_RETURN_IF_ERROR(at_least("grpc_max_streams_per_connection", grpc_max_streams_per_connection, 1));
   VOXCAP_RETURN_IF_ERROR(at_least("--http-connections", http_max_connections, 1));
   VOXCAP_RETURN_IF_ERROR(at_least("--http-header-timeout-ms", http_header_timeout_ms, 1));
@@ -118,11 +117,6 @@ Status ServerOptions::Check() const {
   VOXCAP_RETURN_IF_ERROR(limits.Check());
   VOXCAP_RETURN_IF_ERROR(streams.Check());
   VOXCAP_RETURN_IF_ERROR(storage.Check());
-  if (streams.max_streams >= grpc_max_threads) {
-    return InvalidArgumentError("--max-streams (" + std::to_string(streams.max_streams) +
-                                ") must be below --grpc-threads (" + std::to_string(grpc_max_threads) +
-                                "): unary calls and health checks need threads too");
-  }
   if (!token.empty()) {
     // The token travels in a header, a URL and a cookie: only characters
     // that are safe in all three (the cookie is then never built from
@@ -204,11 +198,10 @@ StatusOr<std::unique_ptr<VoxcapServer>> VoxcapServer::Start(const ServerOptions&
   b.RegisterService(impl->service.get());
   b.SetMaxReceiveMessageSize(o.max_message_bytes);
   b.SetMaxSendMessageSize(o.max_message_bytes);
-  // Threads are capped (a call beyond the cap is refused with
-  // RESOURCE_EXHAUSTED instead of a thread per idle stream), streams per
-  // connection too, and dead peers are found by keepalive pings.
+  // Transport memory is capped, streams per connection too, and dead peers
+  // are found by keepalive pings. (No call holds a thread: see
+  // grpc_service.h.)
   grpc::ResourceQuota quota("voxcap");
-  quota.SetMaxThreads(o.grpc_max_threads);
   quota.Resize(static_cast<size_t>(grpc_bytes));
   b.SetResourceQuota(quota);
   b.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, o.grpc_max_streams_per_connection);

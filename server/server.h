@@ -35,7 +35,6 @@ struct ServerOptions {
   int grpc_stream_window_bytes = 1 << 20;  // HTTP/2 receive window per stream (0 = gRPC's adaptive)
   ServerLimits limits;
   StreamLimits streams;       // long-lived gRPC calls: cap and idle timeout
-  int grpc_max_threads = 256;  // the sync server's threads (streams.max_streams + room for unary calls)
   int grpc_max_streams_per_connection = 100;
   int http_max_connections = 256;
   int http_header_timeout_ms = 10000;

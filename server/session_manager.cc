@@ -203,12 +203,11 @@ StatusOr<pb::Session> SessionManager::Get(int64_t id) {
   return Describe(rec);
 }
 
-StatusOr<std::vector<pb::Session>> SessionManager::List() {
+StatusOr<pb::ListSessionsResponse> SessionManager::List() {
   VOXCAP_ASSIGN_OR_RETURN(std::vector<SessionRecord> recs, store_->ListSessions());
-  std::vector<pb::Session> out;
+  pb::ListSessionsResponse out;
   for (const SessionRecord& r : recs) {
-    VOXCAP_ASSIGN_OR_RETURN(pb::Session s, Describe(r));
-    out.push_back(std::move(s));
+    VOXCAP_ASSIGN_OR_RETURN(*out.add_sessions(), Describe(r));
   }
   return out;
 }

@@ -34,7 +34,7 @@ class SessionManager {
 
   StatusOr<pb::Session> Create(const pb::CreateSessionRequest& request);
   StatusOr<pb::Session> Get(int64_t id);
-  StatusOr<std::vector<pb::Session>> List();
+  StatusOr<pb::ListSessionsResponse> List();
   StatusOr<pb::Session> Close(int64_t id);
   // An interrupted session (open when the server stopped) made live again
   // from what its store holds: background, checkpoint, ids. The session as

@@ -58,10 +58,10 @@ TEST(OptionChecks, DefaultsPassAndEachBadFieldIsNamed) {
     EXPECT_NE(s.message().find(names), std::string::npos) << s.message();
   };
   ServerOptions o;
-  o.grpc_max_threads = 0;
+  o.streams.workers = 0;
   fails(o.Check(), "--grpc-threads");
   o = {};
-  o.streams.max_streams = o.grpc_max_threads;
+  o.streams.max_streams = 0;
   fails(o.Check(), "--max-streams");
   o = {};
   o.limits.session.checkpoint_frames = 0;

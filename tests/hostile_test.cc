@@ -8,6 +8,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -79,7 +80,7 @@ class Hostile : public ::testing::Test {
     const Status s = server_->Start({"--db", (*dir_ / "hostile.db").string(), "--codebook", "",
                                      "--web-root", (*dir_ / "web").string(), "--token", kToken,
                                      "--http-connections", "64", "--http-header-timeout-ms", "1500",
-                                     "--max-streams", "12", "--grpc-threads", "40",
+                                     "--max-streams", "12", "--grpc-threads", "3",
                                      "--stream-idle-ms", "1500"});
     ASSERT_TRUE(s.ok()) << s.ToString();
     auto ch = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
@@ -351,33 +352,57 @@ TEST_F(Hostile, IdleGrpcStreamsAreCappedAndReaped) {
   pb::Session s;
   ASSERT_TRUE(CreateWithRig(SmallRigYaml(), &s).ok());
   const int threads_before = ThreadCount(server_->pid());
-  // 40 streams that never send: at most 12 are taken (this suite's cap), the
-  // rest are refused, and unary calls and health checks still answer.
+  // 40 frame streams and background uploads that never send: at most 12
+  // are taken (this suite's cap), the rest are refused, and unary calls and
+  // health checks still answer.
   struct Open {
     grpc::ClientContext c;
     std::unique_ptr<grpc::ClientReaderWriter<pb::FrameSet, pb::FrameResult>> rw;
+    pb::BackgroundSummary summary;
+    std::unique_ptr<grpc::ClientWriter<pb::FrameSet>> upload;
+    grpc::Status Finish() { return rw ? rw->Finish() : upload->Finish(); }
   };
   std::vector<std::unique_ptr<Open>> open;
   for (int i = 0; i < 40; ++i) {
     auto o = std::make_unique<Open>();
     Authorize(&o->c);
-    o->rw = stub_->StreamFrames(&o->c);
+    if (i % 2 == 0) {
+      o->rw = stub_->StreamFrames(&o->c);
+    } else {
+      o->upload = stub_->UploadBackground(&o->c, &o->summary);
+    }
     open.push_back(std::move(o));
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ExpectAlive();
-  // The 12 open streams hold no thread each (gRPC's callback API: a stream
-  // is a reactor, not a blocked thread); a few more for gRPC's own pools.
+  // 60 unary calls at once on 3 workers (this suite's --grpc-threads): they
+  // wait their turn, none is refused.
+  std::atomic<int> answered{0};
+  std::vector<std::thread> burst;
+  for (int t = 0; t < 6; ++t) {
+    burst.emplace_back([&] {
+      for (int i = 0; i < 10; ++i) {
+        grpc::ClientContext c;
+        Authorize(&c);
+        pb::ListSessionsResponse all;
+        answered += stub_->ListSessions(&c, pb::ListSessionsRequest(), &all).ok();
+      }
+    });
+  }
+  for (std::thread& t : burst) t.join();
+  EXPECT_EQ(answered.load(), 60);
+  // The 12 open calls hold no thread each (gRPC's callback API: a call is a
+  // reactor, not a blocked thread); a few more for gRPC's own pools.
   const int threads_open = ThreadCount(server_->pid());
-  std::printf("server threads: %d before, %d with 12 open streams\n", threads_before, threads_open);
+  std::printf("server threads: %d before, %d with 12 open calls\n", threads_before, threads_open);
   EXPECT_GT(threads_before, 0);
-  EXPECT_LT(threads_open - threads_before, 8) << threads_before << " threads before, " << threads_open << " with the streams";
-  // Every idle stream ends without the client doing anything: refused at
+  EXPECT_LT(threads_open - threads_before, 8) << threads_before << " threads before, " << threads_open << " with the calls";
+  // Every idle call ends without the client doing anything: refused at
   // once, or cancelled by the server once idle for 1.5 s.
   int exhausted = 0, cancelled = 0;
   const auto t0 = Clock::now();
   for (auto& o : open) {
-    const grpc::Status st = o->rw->Finish();
+    const grpc::Status st = o->Finish();
     exhausted += st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
     cancelled += st.error_code() == grpc::StatusCode::CANCELLED;
   }

@@ -87,7 +87,9 @@ class Budget : public ::testing::Test {
     EXPECT_GT(peak, 0);
     // Under TSan the resident set includes its shadow memory (several times
     // the application's): the refusals are still checked, the peak is not.
-    if (!kThreadSanitized) EXPECT_LE(peak, kBudget);
+    if (!kThreadSanitized) {
+      EXPECT_LE(peak, kBudget);
+    }
   }
 
   fs::path dir_;
