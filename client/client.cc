@@ -72,51 +72,53 @@ std::unique_ptr<grpc::ClientContext> VoxcapClient::Context() const {
   return ctx;
 }
 
-template <typename Req, typename Resp, typename Call>
-StatusOr<Resp> Unary(const VoxcapClient& c, const Req& req, Call call) {
+// One unary call of the stub, with the token; the server's status as ours.
+template <typename Req, typename Resp>
+StatusOr<Resp> Call(const VoxcapClient& c, pb::Capture::Stub* stub,
+                    grpc::Status (pb::Capture::Stub::*method)(grpc::ClientContext*, const Req&, Resp*),
+                    const Req& req) {
   auto ctx = c.Context();
   Resp resp;
-  grpc::Status s = call(ctx.get(), req, &resp);
-  if (!s.ok()) return FromGrpc(s);
+  if (grpc::Status s = (stub->*method)(ctx.get(), req, &resp); !s.ok()) return FromGrpc(s);
   return resp;
 }
 
+// A request that names only its session.
+template <typename Req>
+Req ForSession(int64_t id) {
+  Req r;
+  r.set_session_id(id);
+  return r;
+}
+
+// The elements of a repeated field.
+template <typename T>
+std::vector<T> Elements(const google::protobuf::RepeatedPtrField<T>& field) {
+  return std::vector<T>(field.begin(), field.end());
+}
+
+using Stub = pb::Capture::Stub;
+
 StatusOr<pb::Session> VoxcapClient::CreateSession(const pb::CreateSessionRequest& r) {
-  return Unary<pb::CreateSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
-    return stub_->CreateSession(ctx, q, a);
-  });
+  return Call(*this, stub_.get(), &Stub::CreateSession, r);
 }
 
 StatusOr<pb::Session> VoxcapClient::GetSession(int64_t id) {
-  pb::GetSessionRequest r;
-  r.set_session_id(id);
-  return Unary<pb::GetSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
-    return stub_->GetSession(ctx, q, a);
-  });
+  return Call(*this, stub_.get(), &Stub::GetSession, ForSession<pb::GetSessionRequest>(id));
 }
 
 StatusOr<std::vector<pb::Session>> VoxcapClient::ListSessions() {
   VOXCAP_ASSIGN_OR_RETURN(pb::ListSessionsResponse resp,
-                          (Unary<pb::ListSessionsRequest, pb::ListSessionsResponse>(
-                              *this, pb::ListSessionsRequest(),
-                              [&](auto* ctx, auto& q, auto* a) { return stub_->ListSessions(ctx, q, a); })));
-  return std::vector<pb::Session>(resp.sessions().begin(), resp.sessions().end());
+                          Call(*this, stub_.get(), &Stub::ListSessions, pb::ListSessionsRequest()));
+  return Elements(resp.sessions());
 }
 
 StatusOr<pb::Session> VoxcapClient::CloseSession(int64_t id) {
-  pb::CloseSessionRequest r;
-  r.set_session_id(id);
-  return Unary<pb::CloseSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
-    return stub_->CloseSession(ctx, q, a);
-  });
+  return Call(*this, stub_.get(), &Stub::CloseSession, ForSession<pb::CloseSessionRequest>(id));
 }
 
 StatusOr<pb::Session> VoxcapClient::ResumeSession(int64_t id) {
-  pb::ResumeSessionRequest r;
-  r.set_session_id(id);
-  return Unary<pb::ResumeSessionRequest, pb::Session>(*this, r, [&](auto* ctx, auto& q, auto* a) {
-    return stub_->ResumeSession(ctx, q, a);
-  });
+  return Call(*this, stub_.get(), &Stub::ResumeSession, ForSession<pb::ResumeSessionRequest>(id));
 }
 
 StatusOr<pb::BackgroundSummary> VoxcapClient::UploadBackground(int64_t session,
@@ -195,27 +197,21 @@ StatusOr<StreamStats> VoxcapClient::Stream(int64_t session, const NextFrame& nex
 }
 
 StatusOr<std::vector<pb::Track>> VoxcapClient::Tracks(int64_t session) {
-  pb::ListTracksRequest r;
-  r.set_session_id(session);
   VOXCAP_ASSIGN_OR_RETURN(pb::ListTracksResponse resp,
-                          (Unary<pb::ListTracksRequest, pb::ListTracksResponse>(
-                              *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->ListTracks(ctx, q, a); })));
-  return std::vector<pb::Track>(resp.tracks().begin(), resp.tracks().end());
+                          Call(*this, stub_.get(), &Stub::ListTracks, ForSession<pb::ListTracksRequest>(session)));
+  return Elements(resp.tracks());
 }
 
 StatusOr<std::vector<pb::StoredPose>> VoxcapClient::Poses(int64_t session, int track, int64_t from_us,
                                                           int64_t to_us, int page_size) {
   std::vector<pb::StoredPose> all;
-  pb::GetPosesRequest r;
-  r.set_session_id(session);
+  pb::GetPosesRequest r = ForSession<pb::GetPosesRequest>(session);
   r.set_track(track);
   r.set_from_us(from_us);
   r.set_to_us(to_us);
   r.set_page_size(page_size);
   while (true) {
-    VOXCAP_ASSIGN_OR_RETURN(pb::GetPosesResponse resp,
-                            (Unary<pb::GetPosesRequest, pb::GetPosesResponse>(
-                                *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->GetPoses(ctx, q, a); })));
+    VOXCAP_ASSIGN_OR_RETURN(pb::GetPosesResponse resp, Call(*this, stub_.get(), &Stub::GetPoses, r));
     for (pb::StoredPose& p : *resp.mutable_poses()) all.push_back(std::move(p));
     if (resp.next_page_token().empty()) return all;
     r.set_page_token(resp.next_page_token());
@@ -223,25 +219,19 @@ StatusOr<std::vector<pb::StoredPose>> VoxcapClient::Poses(int64_t session, int t
 }
 
 StatusOr<std::vector<pb::Presence>> VoxcapClient::Presence(int64_t session, int track, int max_gap_frames) {
-  pb::GetPresenceRequest r;
-  r.set_session_id(session);
+  pb::GetPresenceRequest r = ForSession<pb::GetPresenceRequest>(session);
   r.set_track(track);
   r.set_max_gap_frames(max_gap_frames);
-  VOXCAP_ASSIGN_OR_RETURN(pb::GetPresenceResponse resp,
-                          (Unary<pb::GetPresenceRequest, pb::GetPresenceResponse>(
-                              *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->GetPresence(ctx, q, a); })));
-  return std::vector<pb::Presence>(resp.intervals().begin(), resp.intervals().end());
+  VOXCAP_ASSIGN_OR_RETURN(pb::GetPresenceResponse resp, Call(*this, stub_.get(), &Stub::GetPresence, r));
+  return Elements(resp.intervals());
 }
 
 StatusOr<std::vector<pb::Event>> VoxcapClient::Events(int64_t session, int64_t from_us, int64_t to_us) {
-  pb::ListEventsRequest r;
-  r.set_session_id(session);
+  pb::ListEventsRequest r = ForSession<pb::ListEventsRequest>(session);
   r.set_from_us(from_us);
   r.set_to_us(to_us);
-  VOXCAP_ASSIGN_OR_RETURN(pb::ListEventsResponse resp,
-                          (Unary<pb::ListEventsRequest, pb::ListEventsResponse>(
-                              *this, r, [&](auto* ctx, auto& q, auto* a) { return stub_->ListEvents(ctx, q, a); })));
-  return std::vector<pb::Event>(resp.events().begin(), resp.events().end());
+  VOXCAP_ASSIGN_OR_RETURN(pb::ListEventsResponse resp, Call(*this, stub_.get(), &Stub::ListEvents, r));
+  return Elements(resp.events());
 }
 
 StatusOr<std::string> VoxcapClient::Export(int64_t session, int track, pb::ExportFormat format,

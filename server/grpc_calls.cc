@@ -20,8 +20,6 @@ namespace voxcap {
 
 namespace {
 
-grpc::Status Invalid(const std::string& m) { return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, m); }
-
 // The API's enum by its name (EXPORT_CSV -> "csv"): one list of formats, the storage's.
 StatusOr<ExportFormat> ToExportFormat(pb::ExportFormat f) {
   const std::string& name = pb::ExportFormat_Name(f);
@@ -40,17 +38,11 @@ class CaptureService::BackgroundReader : public grpc::ServerReadReactor<grpc::By
  public:
   BackgroundReader(CaptureService* service, grpc::CallbackServerContext* context, grpc::ByteBuffer* reply)
       : service_(service), reply_(reply) {
-    if (grpc::Status auth = service_->Authorize(context); !auth.ok()) {
-      Finish(auth);
-      return;
+    if (grpc::Status open = service_->OpenCall(context, true, &slot_); !open.ok()) {
+      Finish(open);
+    } else {
+      StartRead(&in_);
     }
-    StatusOr<std::unique_ptr<StreamSlot>> slot = service_->OpenStream(context, true);
-    if (!slot.ok()) {
-      Finish(ToGrpc(slot.status()));
-      return;
-    }
-    slot_ = std::move(*slot);
-    StartRead(&in_);
   }
 
   void OnReadDone(bool ok) override {
@@ -65,23 +57,9 @@ class CaptureService::BackgroundReader : public grpc::ServerReadReactor<grpc::By
   // upload at once; its bytes are never held with the others; only the
   // decoded images stay, charged to the memory budget).
   void Add() {
-    ++count_;
-    frames_.Clear();
-    if (!grpc::SerializationTraits<pb::FrameSet>::Deserialize(&in_, &frames_).ok()) {
-      return Finish(Invalid("message " + std::to_string(count_) +
-                            " of the stream is not a FrameSet (it cannot be parsed); the stream ends there"));
-    }
-    if (!live_) {
-      session_ = frames_.session_id();
-      if (session_ == 0) return Finish(Invalid("background: the first frame set must carry session_id"));
-      StatusOr<std::shared_ptr<LiveSession>> live = service_->sessions_->Live(session_);
-      if (!live.ok()) return Finish(ToGrpc(live.status()));
-      live_ = std::move(*live);
-      upload_.emplace(live_->StartBackground());
-    } else if (frames_.session_id() != 0 && frames_.session_id() != session_) {
-      return Finish(Invalid("background: frame sets of one upload must belong to one session"));
-    }
-    if (Status s = upload_->Add(frames_); !s.ok()) return Finish(ToGrpc(s));
+    if (grpc::Status next = input_.Next(&in_, service_->sessions_); !next.ok()) return Finish(next);
+    if (!upload_) upload_.emplace(input_.live()->StartBackground());
+    if (Status s = upload_->Add(input_.frames()); !s.ok()) return Finish(ToGrpc(s));
     in_.Clear();
     StartRead(&in_);
   }
@@ -92,11 +70,13 @@ class CaptureService::BackgroundReader : public grpc::ServerReadReactor<grpc::By
     if (cancelled_.load()) {
       return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "background: upload cancelled"));
     }
-    if (!upload_ || upload_->frames() == 0) return Finish(Invalid("background: no frame sets"));
+    if (!upload_ || upload_->frames() == 0) {
+      return Finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "background: no frame sets"));
+    }
     const int frames = upload_->frames();
-    if (Status s = live_->SetBackground(std::move(*upload_)); !s.ok()) return Finish(ToGrpc(s));
+    if (Status s = input_.live()->SetBackground(std::move(*upload_)); !s.ok()) return Finish(ToGrpc(s));
     pb::BackgroundSummary out;
-    out.set_session_id(session_);
+    out.set_session_id(input_.session());
     out.set_frames(frames);
     bool own = false;
     Finish(grpc::SerializationTraits<pb::BackgroundSummary>::Serialize(out, reply_, &own));
@@ -106,9 +86,7 @@ class CaptureService::BackgroundReader : public grpc::ServerReadReactor<grpc::By
   grpc::ByteBuffer* reply_;
   std::unique_ptr<StreamSlot> slot_;
   grpc::ByteBuffer in_;
-  pb::FrameSet frames_;
-  int64_t session_ = 0, count_ = 0;
-  std::shared_ptr<LiveSession> live_;
+  StreamInput input_{"upload"};
   std::optional<LiveSession::BackgroundUpload> upload_;
   std::atomic<bool> cancelled_{false};
 };
@@ -117,17 +95,11 @@ class CaptureService::ExportWriter : public grpc::ServerWriteReactor<pb::ExportC
  public:
   ExportWriter(CaptureService* service, grpc::CallbackServerContext* context, const pb::ExportRequest& request)
       : service_(service), request_(request) {
-    if (grpc::Status auth = service_->Authorize(context); !auth.ok()) {
-      Finish(auth);
-      return;
+    if (grpc::Status open = service_->OpenCall(context, false, &slot_); !open.ok()) {
+      Finish(open);
+    } else {
+      service_->Work([this] { Next(); });
     }
-    StatusOr<std::unique_ptr<StreamSlot>> slot = service_->OpenStream(context, false);
-    if (!slot.ok()) {
-      Finish(ToGrpc(slot.status()));
-      return;
-    }
-    slot_ = std::move(*slot);
-    service_->Work([this] { Next(); });
   }
 
   void OnWriteDone(bool ok) override {

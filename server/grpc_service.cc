@@ -131,6 +131,36 @@ StatusOr<std::unique_ptr<CaptureService::StreamSlot>> CaptureService::OpenStream
   return std::make_unique<StreamSlot>(this, streams_.begin());
 }
 
+grpc::Status CaptureService::OpenCall(grpc::ServerContextBase* c, bool idle_reaped,
+                                      std::unique_ptr<StreamSlot>* slot) {
+  if (grpc::Status auth = Authorize(c); !auth.ok()) return auth;
+  StatusOr<std::unique_ptr<StreamSlot>> s = OpenStream(c, idle_reaped);
+  if (!s.ok()) return ToGrpc(s.status());
+  *slot = std::move(*s);
+  return grpc::Status::OK;
+}
+
+grpc::Status CaptureService::StreamInput::Next(grpc::ByteBuffer* bytes, SessionManager* sessions) {
+  const auto invalid = [](const std::string& m) { return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, m); };
+  ++count_;
+  frames_.Clear();
+  if (!grpc::SerializationTraits<pb::FrameSet>::Deserialize(bytes, &frames_).ok()) {
+    return invalid("message " + std::to_string(count_) + " of the " + what_ +
+                   " is not a FrameSet (it cannot be parsed); the " + what_ + " ends there");
+  }
+  if (!live_) {
+    session_ = frames_.session_id();
+    if (session_ == 0) return invalid("the first frame set of a " + what_ + " must carry session_id");
+    StatusOr<std::shared_ptr<LiveSession>> live = sessions->Live(session_);
+    if (!live.ok()) return ToGrpc(live.status());
+    live_ = std::move(*live);
+  } else if (frames_.session_id() != 0 && frames_.session_id() != session_) {
+    return invalid("frame sets of one " + what_ + " must belong to one session (" + std::to_string(session_) +
+                   ", then " + std::to_string(frames_.session_id()) + ")");
+  }
+  return grpc::Status::OK;
+}
+
 void CaptureService::ReapIdle() {
   std::unique_lock<std::mutex> l(streams_mu_);
   while (!stopping_) {

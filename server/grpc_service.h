@@ -58,6 +58,11 @@ class CaptureService final : public pb::Capture::Service {
   // idle_timeout_ms.
   class StreamSlot;
   StatusOr<std::unique_ptr<StreamSlot>> OpenStream(grpc::ServerContextBase* c, bool idle_reaped);
+  // Authorize, then OpenStream: what every long call does first.
+  grpc::Status OpenCall(grpc::ServerContextBase* c, bool idle_reaped, std::unique_ptr<StreamSlot>* slot);
+  // The frame sets a StreamFrames or UploadBackground call reads: each
+  // parsed from its bytes, all of the session the first one names.
+  class StreamInput;
   void ReapIdle();
   // Runs `f` on the worker pool (blocking work; never on gRPC's threads).
   void Work(std::function<void()> f);
@@ -118,6 +123,27 @@ class CaptureService::StreamSlot {
  private:
   CaptureService* owner_;
   std::list<Open>::iterator it_;
+};
+
+// (see CaptureService::StreamInput)
+class CaptureService::StreamInput {
+ public:
+  explicit StreamInput(std::string what) : what_(std::move(what)) {}
+  // Parses the next message into frames(); on the first, finds its session.
+  // INVALID_ARGUMENT for a message that is not a FrameSet (naming its
+  // position), a first one with no session or a later one of another
+  // session; the session lookup's error otherwise.
+  grpc::Status Next(grpc::ByteBuffer* bytes, SessionManager* sessions);
+  pb::FrameSet& frames() { return frames_; }
+  const std::shared_ptr<LiveSession>& live() const { return live_; }
+  int64_t session() const { return session_; }
+  int64_t count() const { return count_; }
+
+ private:
+  std::string what_;  // "stream" or "upload", in messages
+  pb::FrameSet frames_;
+  std::shared_ptr<LiveSession> live_;
+  int64_t session_ = 0, count_ = 0;
 };
 
 }  // namespace voxcap

@@ -37,8 +37,6 @@ struct Link {
   }
 };
 
-grpc::Status Invalid(const std::string& m) { return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, m); }
-
 }  // namespace
 
 class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
@@ -46,18 +44,11 @@ class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuf
   FrameStream(CaptureService* service, grpc::CallbackServerContext* context)
       : service_(service), context_(context), link_(std::make_shared<Link<FrameStream>>()) {
     link_->reactor = this;
-    if (grpc::Status auth = service_->Authorize(context_); !auth.ok()) {
+    if (grpc::Status open = service_->OpenCall(context_, true, &slot_); !open.ok()) {
       finished_ = true;
-      Finish(auth);
+      Finish(open);
       return;
     }
-    StatusOr<std::unique_ptr<StreamSlot>> slot = service_->OpenStream(context_, true);
-    if (!slot.ok()) {
-      finished_ = true;
-      Finish(ToGrpc(slot.status()));
-      return;
-    }
-    slot_ = std::move(*slot);
     sink_->SetNotify(Link<FrameStream>::Bind(link_, [](FrameStream* s) { s->PumpLocked(); }));
     std::lock_guard<std::recursive_mutex> l(link_->mu);
     reading_ = true;
@@ -69,22 +60,7 @@ class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuf
     reading_ = false;
     if (!ok) return EndReads(grpc::Status::OK);  // the client is done sending (or gone)
     slot_->Touch();
-    ++count_;
-    frames_.Clear();
-    if (!grpc::SerializationTraits<pb::FrameSet>::Deserialize(&in_, &frames_).ok()) {
-      return EndReads(Invalid("message " + std::to_string(count_) +
-                              " of the stream is not a FrameSet (it cannot be parsed); the stream ends there"));
-    }
-    if (!live_) {
-      session_ = frames_.session_id();
-      if (session_ == 0) return EndReads(Invalid("the first frame set of a stream must carry session_id"));
-      StatusOr<std::shared_ptr<LiveSession>> live = service_->sessions_->Live(session_);
-      if (!live.ok()) return EndReads(ToGrpc(live.status()));
-      live_ = std::move(*live);
-    } else if (frames_.session_id() != 0 && frames_.session_id() != session_) {
-      return EndReads(Invalid("frame sets of one stream must belong to one session (" + std::to_string(session_) +
-                              ", then " + std::to_string(frames_.session_id()) + ")"));
-    }
+    if (grpc::Status next = input_.Next(&in_, service_->sessions_); !next.ok()) return EndReads(next);
     OfferLocked();
   }
 
@@ -122,7 +98,7 @@ class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuf
     std::function<void()> retry = Link<FrameStream>::Bind(link_, [](FrameStream* s) { s->RetryLocked(); });
     CaptureService* service = service_;
     // Called under the session's lock: it only hands the retry on.
-    StatusOr<bool> accepted = live_->Offer(frames_, sink_, [service, retry] { service->Post(retry); });
+    StatusOr<bool> accepted = input_.live()->Offer(input_.frames(), sink_, [service, retry] { service->Post(retry); });
     if (!accepted.ok()) return EndReads(ToGrpc(accepted.status()));
     if (*accepted) ReadNextLocked();
     // else: RetryLocked runs when there is room
@@ -182,10 +158,8 @@ class CaptureService::FrameStream : public grpc::ServerBidiReactor<grpc::ByteBuf
   std::shared_ptr<Link<FrameStream>> link_;
   std::unique_ptr<StreamSlot> slot_;
   std::shared_ptr<ResultQueue> sink_ = std::make_shared<ResultQueue>();
-  std::shared_ptr<LiveSession> live_;
-  int64_t session_ = 0, count_ = 0;
+  StreamInput input_{"stream"};
   grpc::ByteBuffer in_, out_;
-  pb::FrameSet frames_;
   grpc::Status status_;
   bool reading_ = false, writing_ = false, reads_done_ = false, cancelled_ = false, write_failed_ = false,
        finished_ = false;
@@ -235,10 +209,7 @@ class CaptureService::LiveWriter : public grpc::ServerWriteReactor<pb::FrameResu
 
  private:
   grpc::Status Open(grpc::CallbackServerContext* context, const pb::SubscribeRequest& request) {
-    if (grpc::Status auth = service_->Authorize(context); !auth.ok()) return auth;
-    StatusOr<std::unique_ptr<StreamSlot>> slot = service_->OpenStream(context, false);
-    if (!slot.ok()) return ToGrpc(slot.status());
-    slot_ = std::move(*slot);
+    if (grpc::Status open = service_->OpenCall(context, false, &slot_); !open.ok()) return open;
     StatusOr<std::shared_ptr<LiveSession>> live = service_->sessions_->Live(request.session_id());
     if (!live.ok()) return ToGrpc(live.status());
     live_ = std::move(*live);
