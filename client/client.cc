@@ -91,10 +91,13 @@ Req ForSession(int64_t id) {
   return r;
 }
 
-// The elements of a repeated field.
-template <typename T>
-std::vector<T> Elements(const google::protobuf::RepeatedPtrField<T>& field) {
-  return std::vector<T>(field.begin(), field.end());
+// The elements of a response's repeated field (`field` is its accessor).
+template <typename Resp, typename T>
+StatusOr<std::vector<T>> Elements(StatusOr<Resp> resp,
+                                  const google::protobuf::RepeatedPtrField<T>& (Resp::*field)() const) {
+  if (!resp.ok()) return resp.status();
+  const google::protobuf::RepeatedPtrField<T>& all = ((*resp).*field)();
+  return std::vector<T>(all.begin(), all.end());
 }
 
 using Stub = pb::Capture::Stub;
@@ -108,9 +111,8 @@ StatusOr<pb::Session> VoxcapClient::GetSession(int64_t id) {
 }
 
 StatusOr<std::vector<pb::Session>> VoxcapClient::ListSessions() {
-  VOXCAP_ASSIGN_OR_RETURN(pb::ListSessionsResponse resp,
-                          Call(*this, stub_.get(), &Stub::ListSessions, pb::ListSessionsRequest()));
-  return Elements(resp.sessions());
+  return Elements(Call(*this, stub_.get(), &Stub::ListSessions, pb::ListSessionsRequest()),
+                  &pb::ListSessionsResponse::sessions);
 }
 
 StatusOr<pb::Session> VoxcapClient::CloseSession(int64_t id) {
@@ -197,9 +199,8 @@ StatusOr<StreamStats> VoxcapClient::Stream(int64_t session, const NextFrame& nex
 }
 
 StatusOr<std::vector<pb::Track>> VoxcapClient::Tracks(int64_t session) {
-  VOXCAP_ASSIGN_OR_RETURN(pb::ListTracksResponse resp,
-                          Call(*this, stub_.get(), &Stub::ListTracks, ForSession<pb::ListTracksRequest>(session)));
-  return Elements(resp.tracks());
+  return Elements(Call(*this, stub_.get(), &Stub::ListTracks, ForSession<pb::ListTracksRequest>(session)),
+                  &pb::ListTracksResponse::tracks);
 }
 
 StatusOr<std::vector<pb::StoredPose>> VoxcapClient::Poses(int64_t session, int track, int64_t from_us,
@@ -222,16 +223,14 @@ StatusOr<std::vector<pb::Presence>> VoxcapClient::Presence(int64_t session, int 
   pb::GetPresenceRequest r = ForSession<pb::GetPresenceRequest>(session);
   r.set_track(track);
   r.set_max_gap_frames(max_gap_frames);
-  VOXCAP_ASSIGN_OR_RETURN(pb::GetPresenceResponse resp, Call(*this, stub_.get(), &Stub::GetPresence, r));
-  return Elements(resp.intervals());
+  return Elements(Call(*this, stub_.get(), &Stub::GetPresence, r), &pb::GetPresenceResponse::intervals);
 }
 
 StatusOr<std::vector<pb::Event>> VoxcapClient::Events(int64_t session, int64_t from_us, int64_t to_us) {
   pb::ListEventsRequest r = ForSession<pb::ListEventsRequest>(session);
   r.set_from_us(from_us);
   r.set_to_us(to_us);
-  VOXCAP_ASSIGN_OR_RETURN(pb::ListEventsResponse resp, Call(*this, stub_.get(), &Stub::ListEvents, r));
-  return Elements(resp.events());
+  return Elements(Call(*this, stub_.get(), &Stub::ListEvents, r), &pb::ListEventsResponse::events);
 }
 
 StatusOr<std::string> VoxcapClient::Export(int64_t session, int track, pb::ExportFormat format,

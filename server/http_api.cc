@@ -241,6 +241,7 @@ HttpResponse HttpApi::Export(const Call& c) const {
   if (!format.ok()) return ErrorResponse(format.status(), c.req);
   StatusOr<int64_t> track = QueryInt(c.t, "track", 0);
   if (!track.ok()) return ErrorResponse(track.status(), c.req);
+  if (*track < 0 || *track > INT32_MAX) return ErrorResponse(InvalidArgumentError("track: out of range"), c.req);
   StatusOr<ExportInfo> info = DescribeExport(c.session, static_cast<int>(*track), *format);
   if (!info.ok()) return ErrorResponse(info.status(), c.req);
   std::string body;

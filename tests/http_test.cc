@@ -286,6 +286,9 @@ TEST_F(HttpTest, BadRequestsGetTheRightStatus) {
   EXPECT_EQ(status(http::verb::get, "/v1/nothing"), 404);
   EXPECT_EQ(status(http::verb::delete_, "/v1/sessions"), 405);
   EXPECT_EQ(status(http::verb::get, "/v1/sessions/77/export?format=pdf"), 400);
+  // A track that does not fit 32 bits is refused, not wrapped to track 1.
+  EXPECT_EQ(status(http::verb::get, "/v1/sessions/77/export?format=trc&track=4294967297"), 400);
+  EXPECT_EQ(status(http::verb::get, "/v1/sessions/77/export?format=csv&track=-1"), 400);
   // Static files: served from web/, nothing outside it.
   Reply page = Call(port_, http::verb::get, "/live.html");
   EXPECT_EQ(page.status, 200);
