@@ -98,11 +98,7 @@ void HttpApi::Handle(const HttpRequest& req, const Target& t, Done done) const {
 }
 
 HttpResponse HttpApi::ListSessions(const Call& c) const {
-  StatusOr<std::vector<pb::Session>> all = sessions_->List();
-  if (!all.ok()) return ErrorResponse(all.status(), c.req);
-  pb::ListSessionsResponse out;
-  for (pb::Session& x : *all) *out.add_sessions() = std::move(x);
-  return JsonResponse(out, c.req);
+  return Reply(sessions_->List(), c.req);
 }
 
 HttpResponse HttpApi::CreateSession(const Call& c) const {
@@ -245,6 +241,7 @@ HttpResponse HttpApi::Export(const Call& c) const {
   if (!format.ok()) return ErrorResponse(format.status(), c.req);
   StatusOr<int64_t> track = QueryInt(c.t, "track", 0);
   if (!track.ok()) return ErrorResponse(track.status(), c.req);
+  if (*track < 0 || *track > INT32_MAX) return ErrorResponse(InvalidArgumentError("track: out of range"), c.req);
   StatusOr<ExportInfo> info = DescribeExport(c.session, static_cast<int>(*track), *format);
   if (!info.ok()) return ErrorResponse(info.status(), c.req);
   std::string body;
