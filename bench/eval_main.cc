@@ -278,11 +278,22 @@ class Evaluation {
         continue;
       }
       const nlohmann::json& sc = pj["score"];
-      std::printf("pose: MPJPE %.1f mm (codebook only %.1f), wrists %.1f mm, PCK@100 %.3f, "
+      // A figure that is null (nothing scored) reads "none", never 0.
+      const auto fig = [](const nlohmann::json& v, const char* format) {
+        if (!v.is_number()) return std::string("none");
+        char b[32];
+        std::snprintf(b, sizeof b, format, v.get<double>());
+        return std::string(b);
+      };
+      std::printf("pose: %lld of %lld person-frames found (%lld missing), MPJPE %s mm (codebook only %s), "
+                  "wrists %s mm, PCK@100 %s, "
                   "largest joint jump %.3f m; per person median ms: feature %.2f, retrieval %.2f, "
                   "decoding %.2f, refinement %.2f\n",
-                  sc["refined"]["mpjpe_mm"].get<double>(), sc["codebook_only"]["mpjpe_mm"].get<double>(),
-                  sc["refined"]["wrist_mm"].get<double>(), sc["refined"]["pck100"].get<double>(),
+                  static_cast<long long>(sc["truth_poses"].get<int64_t>() - sc["missing_poses"].get<int64_t>()),
+                  static_cast<long long>(sc["truth_poses"].get<int64_t>()),
+                  static_cast<long long>(sc["missing_poses"].get<int64_t>()),
+                  fig(sc["refined"]["mpjpe_mm"], "%.1f").c_str(), fig(sc["codebook_only"]["mpjpe_mm"], "%.1f").c_str(),
+                  fig(sc["refined"]["wrist_mm"], "%.1f").c_str(), fig(sc["refined"]["pck100"], "%.3f").c_str(),
                   sc["max_joint_jump_m"].get<double>(), sc["median_ms"]["feature"].get<double>(),
                   sc["median_ms"]["retrieval"].get<double>(), sc["median_ms"]["decoding"].get<double>(),
                   sc["median_ms"]["refinement"].get<double>());

@@ -19,7 +19,10 @@ namespace {
 
 PoseErrors Summarise(const std::vector<std::array<float, kNumJoints>>& errs) {
   PoseErrors e;
-  if (errs.empty()) return e;
+  if (errs.empty()) {
+    e.joint_mm.fill(NAN);
+    return e;
+  }
   Samples all;
   int64_t within = 0;
   for (const auto& s : errs)
@@ -43,15 +46,20 @@ PoseErrors Summarise(const std::vector<std::array<float, kNumJoints>>& errs) {
 
 }  // namespace
 
+namespace {
+// A figure, or null when there is none (NaN: nothing was scored).
+nlohmann::json Figure(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+}  // namespace
+
 nlohmann::json PoseErrors::ToJson() const {
   nlohmann::json j;
-  j["mpjpe_mm"] = mpjpe_mm;
-  j["wrist_mm"] = wrist_mm;
-  j["pck100"] = pck100;
-  j["median_mm"] = median_mm;
-  j["p95_mm"] = p95_mm;
+  j["mpjpe_mm"] = Figure(mpjpe_mm);
+  j["wrist_mm"] = Figure(wrist_mm);
+  j["pck100"] = Figure(pck100);
+  j["median_mm"] = Figure(median_mm);
+  j["p95_mm"] = Figure(p95_mm);
   nlohmann::json per;
-  for (int k = 0; k < kNumJoints; ++k) per[std::string(JointName(k))] = joint_mm[k];
+  for (int k = 0; k < kNumJoints; ++k) per[std::string(JointName(k))] = Figure(joint_mm[k]);
   j["per_joint_mm"] = per;
   return j;
 }
@@ -60,6 +68,8 @@ nlohmann::json PoseScore::ToJson() const {
   nlohmann::json j;
   j["poses"] = poses;
   j["truth_poses"] = truth_poses;
+  j["missing_poses"] = missing_poses;
+  j["poses_fraction"] = Figure(poses_fraction);
   j["refined"] = refined.ToJson();
   j["codebook_only"] = decoded.ToJson();
   j["max_joint_jump_m"] = max_jump_m;
@@ -88,6 +98,7 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
       const double d = (t.points[kPelvis].head<2>() - p.joints[kPelvis].head<2>().cast<double>()).norm();
       if (d < bd) bd = d, best = &t;
     }
+    if (bd <= 0.5) found_.insert({p.frame, best->id});
     Sample s;
     for (int j = 0; j < kNumJoints; ++j) {
       const Eigen::Vector3f t = best->points[j].cast<float>();
@@ -153,6 +164,8 @@ PoseScore PoseScorer::Finish() const {
   PoseScore s;
   s.poses = static_cast<int64_t>(samples_.size());
   s.truth_poses = truth_poses_;
+  s.missing_poses = truth_poses_ - static_cast<int64_t>(found_.size());
+  s.poses_fraction = truth_poses_ ? static_cast<double>(found_.size()) / static_cast<double>(truth_poses_) : NAN;
   std::vector<std::array<float, kNumJoints>> r, d;
   for (const Sample& x : samples_) {
     r.push_back(x.refined_err);

@@ -13,6 +13,7 @@
 
 #include <array>
 #include <map>
+#include <set>
 #include <memory>
 #include <string>
 #include <vector>
@@ -26,18 +27,25 @@
 
 namespace voxcap {
 
+// With no pose scored every figure is NaN (null in JSON): a person never
+// found has no error, it is a miss (PoseScore::missing_poses), never 0 mm.
 struct PoseErrors {
   std::array<double, kNumJoints> joint_mm{};  // mean error per joint
-  double mpjpe_mm = 0;                        // mean over joints and poses
-  double wrist_mm = 0;                        // mean over both wrists
-  double pck100 = 0;                          // share of joints within 100 mm
-  double median_mm = 0, p95_mm = 0;
+  double mpjpe_mm = NAN;                      // mean over joints and poses
+  double wrist_mm = NAN;                      // mean over both wrists
+  double pck100 = NAN;                        // share of joints within 100 mm
+  double median_mm = NAN, p95_mm = NAN;
   nlohmann::json ToJson() const;
 };
 
 struct PoseScore {
   int64_t poses = 0;           // person-frames scored
   int64_t truth_poses = 0;     // person-frames with the person in the volume
+  // Truth person-frames with no pose within 0.5 m (floor distance of the
+  // pelvis): people not found, or found late. `poses_fraction` is the share
+  // of truth person-frames that had one (NaN with no truth).
+  int64_t missing_poses = 0;
+  double poses_fraction = NAN;
   PoseErrors refined, decoded; // after refinement / codebook only
   double max_jump_m = 0;       // largest joint move between consecutive frames of a track
   int max_jump_joint = 0;
@@ -74,6 +82,7 @@ class PoseScorer {
   int64_t arm_swaps_ = 0, leg_swaps_ = 0;
   std::array<Eigen::Vector3d, kNumJoints> bias_{};
   int64_t truth_poses_ = 0;
+  std::set<std::pair<int64_t, int>> found_;  // (frame, truth id) with a pose near it
   std::array<Samples, 4> ms_;  // feature, retrieval, decoding, refinement
 };
 

@@ -7,6 +7,7 @@
 // 01_08 (sitting) and the three Perfume dancers. Every scene's motion is one
 // of those, so no scene's clip is in the codebook. docs/pose.md has the
 // figures with the development-set codebook (../shared/data/mocap).
+#include <cmath>
 #include <cstdio>
 
 #include <gtest/gtest.h>
@@ -48,14 +49,60 @@ PoseScore RunScene(const std::string& scene, int cameras = 0) {
   if (!run.ok()) return {};
   const PoseScore& s = run->score;
   std::printf("%s, %d cameras: MPJPE %.1f mm (codebook only %.1f), wrists %.1f (%.1f), "
-              "PCK@100 %.3f (%.3f), largest jump %.3f m, %lld of %lld person-frames\n",
+              "PCK@100 %.3f (%.3f), largest jump %.3f m, %lld poses for %lld person-frames, %lld missed\n",
               scene.c_str(), cameras ? cameras : 8, s.refined.mpjpe_mm, s.decoded.mpjpe_mm,
               s.refined.wrist_mm, s.decoded.wrist_mm, s.refined.pck100, s.decoded.pck100,
               s.max_jump_m, static_cast<long long>(s.poses),
-              static_cast<long long>(s.truth_poses));
-  // Every person-frame gets a pose once the person is tracked (3 frames of birth).
+              static_cast<long long>(s.truth_poses), static_cast<long long>(s.missing_poses));
+  // Every person-frame gets a pose near the person once tracked (3 frames of birth).
   EXPECT_GE(s.poses, s.truth_poses - 3 * 4) << scene;
+  EXPECT_LE(s.missing_poses, 3 * 4) << scene;
   return s;
+}
+
+// The scorer itself: a person never found is a miss with no error figure
+// (null), never 0 mm; a pose far from everyone finds no one.
+TEST(PoseScorer, APersonNeverFoundIsAMissNotAPerfectScore) {
+  const auto truth = [](int frame, int people) {
+    FrameTruth t;
+    t.frame = frame;
+    for (int i = 0; i < people; ++i) {
+      PersonTruth p;
+      p.id = i + 1;
+      for (int j = 0; j < kNumJoints; ++j) p.points[j] = Eigen::Vector3d(2.0 * i, 0, 0.05 * j);
+      t.people.push_back(p);
+    }
+    return t;
+  };
+  PoseScorer none;
+  for (int f = 0; f < 10; ++f) none.AddFrame(truth(f, 1), {});
+  const PoseScore a = none.Finish();
+  EXPECT_EQ(a.poses, 0);
+  EXPECT_EQ(a.missing_poses, 10);
+  EXPECT_EQ(a.poses_fraction, 0.0);
+  EXPECT_TRUE(std::isnan(a.refined.mpjpe_mm));
+  const nlohmann::json j = a.ToJson();
+  EXPECT_TRUE(j["refined"]["mpjpe_mm"].is_null()) << j["refined"].dump();
+  EXPECT_TRUE(j["refined"]["pck100"].is_null());
+  EXPECT_EQ(j["missing_poses"], 10);
+
+  // Two people, one found exactly every frame, the other never; and a
+  // phantom 5 m from both, which finds no one.
+  PoseScorer half;
+  for (int f = 0; f < 10; ++f) {
+    const FrameTruth t = truth(f, 2);
+    PersonPose found, phantom;
+    found.frame = phantom.frame = f;
+    for (int j = 0; j < kNumJoints; ++j) {
+      found.joints[j] = found.decoded[j] = t.people[0].points[j].cast<float>();
+      phantom.joints[j] = phantom.decoded[j] = Eigen::Vector3f(1, 5, 0.05f * j);
+    }
+    phantom.track = 2;
+    half.AddFrame(t, {found, phantom});
+  }
+  const PoseScore b = half.Finish();
+  EXPECT_EQ(b.missing_poses, 10);
+  EXPECT_DOUBLE_EQ(b.poses_fraction, 0.5);
 }
 
 TEST(PoseAccuracy, WalkEightCameras) {
