@@ -46,11 +46,20 @@ fetch() {
   fi
   echo "$dir"
 }
+# configure NAME SRC [cmake options]: into build-tsan-deps/NAME, installing to
+# the prefix; the sanitizer flags where the project has no option of its own.
+configure() {
+  local name=$1 src=$2
+  shift 2
+  cmake -S "$src" -B "$root/$name" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_INSTALL_PREFIX="$prefix" "$@" >&2
+}
+tsan_flags=(-DCMAKE_C_FLAGS=-fsanitize=thread -DCMAKE_CXX_FLAGS=-fsanitize=thread
+  -DCMAKE_SHARED_LINKER_FLAGS=-fsanitize=thread)
 if [ ! -f "$prefix/.done-onetbb" ]; then
-  src=$(fetch onetbb "$(dpkg-query -W -f='${Version}' libtbb-dev)")
-  cmake -S "$src" -B "$root/onetbb" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_INSTALL_PREFIX="$prefix" -DTBB_SANITIZE=thread -DTBB_TEST=OFF -DTBB_EXAMPLES=OFF \
-    -DTBB_STRICT=OFF -DTBBMALLOC_BUILD=OFF -DTBB_ENABLE_IPO=OFF >&2
+  configure onetbb "$(fetch onetbb "$(dpkg-query -W -f='${Version}' libtbb-dev)")" \
+    -DTBB_SANITIZE=thread -DTBB_TEST=OFF -DTBB_EXAMPLES=OFF -DTBB_STRICT=OFF -DTBBMALLOC_BUILD=OFF \
+    -DTBB_ENABLE_IPO=OFF
   cmake --build "$root/onetbb" --parallel "$(nproc)" >&2
   cmake --install "$root/onetbb" >&2
   touch "$prefix/.done-onetbb"
@@ -58,12 +67,9 @@ fi
 if [ ! -f "$prefix/.done-abseil" ]; then
   # Shared, C++17 as Debian builds it (the soname and the inline namespace
   # come from Debian's patches).
-  src=$(fetch abseil "$(dpkg-query -W -f='${Version}' libabsl-dev)")
-  cmake -S "$src" -B "$root/abseil" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_INSTALL_PREFIX="$prefix" -DBUILD_SHARED_LIBS=ON -DCMAKE_CXX_STANDARD=17 \
-    -DABSL_PROPAGATE_CXX_STD=ON -DBUILD_TESTING=OFF \
-    -DCMAKE_C_FLAGS=-fsanitize=thread -DCMAKE_CXX_FLAGS=-fsanitize=thread \
-    -DCMAKE_SHARED_LINKER_FLAGS=-fsanitize=thread >&2
+  configure abseil "$(fetch abseil "$(dpkg-query -W -f='${Version}' libabsl-dev)")" \
+    -DBUILD_SHARED_LIBS=ON -DCMAKE_CXX_STANDARD=17 -DABSL_PROPAGATE_CXX_STD=ON -DBUILD_TESTING=OFF \
+    "${tsan_flags[@]}"
   cmake --build "$root/abseil" --parallel "$(nproc)" >&2
   cmake --install "$root/abseil" >&2
   touch "$prefix/.done-abseil"
@@ -71,18 +77,15 @@ fi
 if [ ! -f "$prefix/.done-grpc" ]; then
   # Debian's configuration of its shared build, with the libraries only (no
   # code generators, no tests) and the instrumented Abseil above.
-  src=$(fetch grpc "$(dpkg-query -W -f='${source:Version}' libgrpc++-dev)")
-  cmake -S "$src" -B "$root/grpc" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_INSTALL_PREFIX="$prefix" -DBUILD_SHARED_LIBS=ON -DCMAKE_CXX_STANDARD=17 -DCMAKE_PREFIX_PATH="$prefix" \
+  configure grpc "$(fetch grpc "$(dpkg-query -W -f='${source:Version}' libgrpc++-dev)")" \
+    -DBUILD_SHARED_LIBS=ON -DCMAKE_CXX_STANDARD=17 -DCMAKE_PREFIX_PATH="$prefix" \
     -DgRPC_ABSL_PROVIDER=package -DgRPC_CARES_PROVIDER=package -DgRPC_PROTOBUF_PROVIDER=package \
     -DgRPC_RE2_PROVIDER=package -DgRPC_SSL_PROVIDER=package -DgRPC_ZLIB_PROVIDER=package \
     -DgRPC_BACKWARDS_COMPATIBILITY_MODE=OFF -DgRPC_BUILD_TESTS=OFF -DgRPC_BUILD_CODEGEN=OFF \
     -DgRPC_BUILD_GRPC_CPP_PLUGIN=OFF -DgRPC_BUILD_GRPC_CSHARP_PLUGIN=OFF -DgRPC_BUILD_GRPC_NODE_PLUGIN=OFF \
     -DgRPC_BUILD_GRPC_OBJECTIVE_C_PLUGIN=OFF -DgRPC_BUILD_GRPC_PHP_PLUGIN=OFF \
     -DgRPC_BUILD_GRPC_PYTHON_PLUGIN=OFF -DgRPC_BUILD_GRPC_RUBY_PLUGIN=OFF -DgRPC_INSTALL=OFF \
-    -DProtobuf_PROTOC_LIBRARY="$(ls /usr/lib/*/libprotoc.so.* | head -1)" \
-    -DCMAKE_C_FLAGS=-fsanitize=thread -DCMAKE_CXX_FLAGS=-fsanitize=thread \
-    -DCMAKE_SHARED_LINKER_FLAGS=-fsanitize=thread >&2
+    -DProtobuf_PROTOC_LIBRARY="$(ls /usr/lib/*/libprotoc.so.* | head -1)" "${tsan_flags[@]}"
   cmake --build "$root/grpc" --parallel "$(nproc)" --target grpc grpc++ gpr >&2
   # Only the shared objects: voxcap still compiles against Debian's headers
   # (the same version) and links Debian's; the loader takes these.
