@@ -6,6 +6,7 @@
 #include <random>
 #include <sstream>
 
+#include <opencv2/imgcodecs.hpp>
 #include <yaml-cpp/yaml.h>
 
 #include "core/text.h"
@@ -86,6 +87,74 @@ std::string Resolve(const std::string& p, const std::string& base_dir) {
   const fs::path b = fs::path(DataDir()) / p;
   if (fs::exists(b)) return b.string();
   return a.string();  // the error will name the scene-relative path
+}
+
+// Every key of `n` is one of `known` (a typo is an error, never a default).
+Status OnlyKeys(const Reader& r, const YAML::Node& n, const std::string& field,
+                std::initializer_list<const char*> known) {
+  if (!n.IsMap()) return r.Error(n, field, "must be a mapping");
+  for (const auto& kv : n) {
+    const std::string key = kv.first.as<std::string>();
+    bool ok = false;
+    for (const char* k : known) ok |= key == k;
+    if (!ok) return r.Error(kv.first, field + "." + key, "unknown field");
+  }
+  return OkStatus();
+}
+
+// The named room looks (docs/scene-format.md).
+StatusOr<RoomLook> RoomPreset(const std::string& name) {
+  RoomLook look;
+  if (name == "studio") return look;
+  if (name == "wood_white") {
+    look.floor = SurfaceLook::Make("planks", Eigen::Vector3f(0.62f, 0.47f, 0.31f), 1.2, 0.15);
+    look.walls = SurfaceLook::Make("plain", Eigen::Vector3f(0.88f, 0.87f, 0.84f), 1.0, 0.04);
+    look.poster_spacing_m = 0;
+    return look;
+  }
+  if (name == "dark_carpet") {
+    look.floor = SurfaceLook::Make("carpet", Eigen::Vector3f(0.11f, 0.10f, 0.10f), 0.5, 0.1);
+    return look;
+  }
+  if (name == "cluttered") {
+    look.poster_spacing_m = 0.8;
+    return look;
+  }
+  return InvalidArgumentError("expected studio, wood_white, dark_carpet or cluttered");
+}
+
+Status ReadSurface(const Reader& r, const YAML::Node& n, const std::string& field,
+                   const std::string& base_dir, SurfaceLook* look) {
+  if (!n.IsDefined()) return OkStatus();
+  VOXCAP_RETURN_IF_ERROR(OnlyKeys(r, n, field, {"pattern", "colour", "scale_m", "variation", "texture"}));
+  VOXCAP_RETURN_IF_ERROR(r.Get(n, "pattern", field + ".pattern", &look->pattern));
+  if (look->pattern != "tiles" && look->pattern != "planks" && look->pattern != "carpet" &&
+      look->pattern != "plain") {
+    return r.Error(n["pattern"], field + ".pattern", "expected tiles, planks, carpet or plain");
+  }
+  if (n["colour"].IsDefined()) {
+    Eigen::Vector3f c = look->colour.value_or(Eigen::Vector3f(0.5f, 0.5f, 0.5f));
+    VOXCAP_RETURN_IF_ERROR(r.GetColour(n, "colour", field + ".colour", &c));
+    look->colour = c;
+  }
+  VOXCAP_RETURN_IF_ERROR(r.Get(n, "scale_m", field + ".scale_m", &look->scale_m));
+  if (!(look->scale_m >= 0.02 && look->scale_m <= 100)) {
+    return r.Error(n["scale_m"], field + ".scale_m", "must be in [0.02, 100] m");
+  }
+  VOXCAP_RETURN_IF_ERROR(r.Get(n, "variation", field + ".variation", &look->variation));
+  if (!(look->variation >= 0 && look->variation <= 0.5)) {
+    return r.Error(n["variation"], field + ".variation", "must be in [0, 0.5]");
+  }
+  VOXCAP_RETURN_IF_ERROR(r.Get(n, "texture", field + ".texture", &look->texture));
+  if (!look->texture.empty()) {
+    const std::string path = Resolve(look->texture, base_dir);
+    look->image = cv::imread(path, cv::IMREAD_COLOR);
+    if (look->image.empty()) return r.Error(n["texture"], field + ".texture", "cannot read image " + path);
+    if (look->image.cols > 8192 || look->image.rows > 8192) {
+      return r.Error(n["texture"], field + ".texture", "at most 8192 x 8192 pixels");
+    }
+  }
+  return OkStatus();
 }
 
 }  // namespace
@@ -248,8 +317,23 @@ StatusOr<SceneSpec> ParseSceneUnguarded(const std::string& text, const std::stri
 
   const YAML::Node room = root["room"];
   if (room.IsDefined()) {
+    VOXCAP_RETURN_IF_ERROR(OnlyKeys(r, room, "room", {"size", "look", "floor", "walls", "posters_m"}));
     VOXCAP_RETURN_IF_ERROR(r.GetVec<3>(room, "size", "room.size", &s.room_size));
-  } else if (s.ring) {
+    std::string look;
+    VOXCAP_RETURN_IF_ERROR(r.Get(room, "look", "room.look", &look));
+    if (!look.empty()) {
+      StatusOr<RoomLook> preset = RoomPreset(look);
+      if (!preset.ok()) return r.Error(room["look"], "room.look", preset.status().message());
+      s.room = std::move(*preset);
+    }
+    VOXCAP_RETURN_IF_ERROR(ReadSurface(r, room["floor"], "room.floor", base_dir, &s.room.floor));
+    VOXCAP_RETURN_IF_ERROR(ReadSurface(r, room["walls"], "room.walls", base_dir, &s.room.walls));
+    VOXCAP_RETURN_IF_ERROR(r.Get(room, "posters_m", "room.posters_m", &s.room.poster_spacing_m));
+    if (!(s.room.poster_spacing_m == 0 || (s.room.poster_spacing_m >= 0.5 && s.room.poster_spacing_m <= 100))) {
+      return r.Error(room["posters_m"], "room.posters_m", "must be 0 (none) or in [0.5, 100] m");
+    }
+  }
+  if (s.ring && !(room.IsDefined() && room["size"].IsDefined())) {
     const double side = 2 * s.ring->radius_m + 2.0;
     s.room_size = {side, side, std::max(3.2, s.ring->height_m + 0.6)};
   }

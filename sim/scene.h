@@ -10,6 +10,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <opencv2/core.hpp>
 
 #include "pipeline/geometry/rig.h"
 #include "core/status.h"
@@ -51,6 +52,35 @@ struct RingSpec {
   double yaw_jitter_deg = 0;
 };
 
+// How one kind of room surface looks (docs/scene-format.md, `room.floor` and
+// `room.walls`): a procedural pattern around a base colour, or an image.
+struct SurfaceLook {
+  // tiles (square, grout lines), planks (long boards with grain), carpet
+  // (fine speckle, no seams) or plain (a mottled paint).
+  std::string pattern = "tiles";
+  std::optional<Eigen::Vector3f> colour;  // mean albedo, RGB in [0, 1]; unset: the studio's own
+  double scale_m = 0.5;    // tile size, plank length, or the image's width on the surface
+  double variation = 0.12; // colour change from tile to tile (plank to plank), a share
+  std::string texture;     // an image tiled every scale_m (replaces pattern and colour)
+  cv::Mat image;           // the texture, loaded (BGR, 8 bits)
+
+  static SurfaceLook Make(std::string pattern, std::optional<Eigen::Vector3f> colour, double scale_m,
+                          double variation) {
+    SurfaceLook s;
+    s.pattern = std::move(pattern);
+    s.colour = colour;
+    s.scale_m = scale_m;
+    s.variation = variation;
+    return s;
+  }
+};
+
+struct RoomLook {
+  SurfaceLook floor;
+  SurfaceLook walls = SurfaceLook::Make("plain", std::nullopt, 1.0, 0.1);
+  double poster_spacing_m = 2.1;  // one framed poster per this much wall (0: bare walls)
+};
+
 struct SceneSpec {
   std::string name = "scene";
   std::string path;  // the file it came from
@@ -61,6 +91,7 @@ struct SceneSpec {
   Rig rig;                  // cameras (+ volume)
   std::optional<RingSpec> ring;  // how the rig was generated, if it was
   Eigen::Vector3d room_size{10, 10, 3.2};  // x, y extent centred on the origin; height
+  RoomLook room;
   std::vector<PersonSpec> people;
   double light_drift = 0.25;     // relative gain amplitude
   double light_period_s = 6.0;

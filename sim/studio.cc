@@ -43,40 +43,92 @@ float Fbm(float x, float y, uint32_t seed) {
   return sum;  // ~[0, 0.94]
 }
 
-Eigen::Vector3f FloorAlbedo(float x, float y) {
-  // 0.5 m tiles with grout lines, a tint per tile and a fine mottle.
-  const float tile = 0.5f;
-  const float tx = x / tile, ty = y / tile;
-  const int ix = static_cast<int>(std::floor(tx)), iy = static_cast<int>(std::floor(ty));
-  const float gx = std::min(tx - ix, ix + 1 - tx) * tile, gy = std::min(ty - iy, iy + 1 - ty) * tile;
-  if (gx < 0.006f || gy < 0.006f) return {0.30f, 0.29f, 0.27f};
-  const float tint = 0.88f + 0.24f * Hash01(ix, iy, 17);
-  const float mottle = 0.85f + 0.3f * Fbm(x * 12, y * 12, 5);
-  // Neutral grey stone: a capture room is chosen to contrast with skin and
-  // clothing (a beige floor made skin and khaki trousers read as shadow).
-  const Eigen::Vector3f base(0.50f, 0.50f, 0.53f);
-  return base * tint * mottle;
+// The texture's colour at surface point (a, b): tiled every scale_m along a
+// (and the image's aspect along b), nearest pixel.
+Eigen::Vector3f TextureAt(const SurfaceLook& look, float a, float b) {
+  const cv::Mat& img = look.image;
+  const float w = static_cast<float>(look.scale_m);
+  const float h = w * static_cast<float>(img.rows) / static_cast<float>(img.cols);
+  const float fu = a / w - std::floor(a / w), fv = b / h - std::floor(b / h);
+  const int x = std::min(img.cols - 1, static_cast<int>(fu * img.cols));
+  const int y = std::min(img.rows - 1, static_cast<int>((1 - fv) * img.rows));
+  const cv::Vec3b p = img.at<cv::Vec3b>(y, x);
+  return Eigen::Vector3f(p[2], p[1], p[0]) / 255.0f;
 }
 
-Eigen::Vector3f WallAlbedo(int wall, float u, float z) {
+// A surface's albedo at (a, b) from its pattern around `base`; `seam` is the
+// colour of grout and board joints, `seed` varies the noise between surfaces.
+Eigen::Vector3f PatternAt(const SurfaceLook& look, const Eigen::Vector3f& base, const Eigen::Vector3f& seam,
+                          float a, float b, uint32_t seed) {
+  if (!look.image.empty()) return TextureAt(look, a, b);
+  const float v = static_cast<float>(look.variation);
+  const float size = static_cast<float>(look.scale_m);
+  if (look.pattern == "tiles") {
+    // Square tiles with grout lines, a tint per tile and a fine mottle.
+    const float tx = a / size, ty = b / size;
+    const int ix = static_cast<int>(std::floor(tx)), iy = static_cast<int>(std::floor(ty));
+    const float gx = std::min(tx - ix, ix + 1 - tx) * size, gy = std::min(ty - iy, iy + 1 - ty) * size;
+    if (gx < 0.006f || gy < 0.006f) return seam;
+    const float tint = (1 - v) + 2 * v * Hash01(ix, iy, 17 + seed);
+    const float mottle = 0.85f + 0.3f * Fbm(a * 12, b * 12, 5 + seed);
+    return base * tint * mottle;
+  }
+  if (look.pattern == "planks") {
+    // Boards a sixth of their length wide, rows staggered, a tint per board
+    // and grain along it.
+    const float width = size / 6;
+    const int row = static_cast<int>(std::floor(b / width));
+    const float shifted = a + size * Hash01(row, 3, seed);
+    const int col = static_cast<int>(std::floor(shifted / size));
+    const float along = std::min(shifted / size - col, col + 1 - shifted / size) * size;
+    const float across = std::min(b / width - row, row + 1 - b / width) * width;
+    if (along < 0.004f || across < 0.003f) return seam;
+    const float tint = (1 - v) + 2 * v * Hash01(col, row, 23 + seed);
+    const float grain = 0.85f + 0.3f * Fbm(a * 2.5f, b * 60, 9 + seed);
+    return base * tint * grain;
+  }
+  if (look.pattern == "carpet") {
+    // Pile speckle at 4 mm with a soft mottle; no seams.
+    const float speckle = (1 - v) + 2 * v * Hash01(static_cast<int>(std::floor(a / 0.004f)),
+                                                   static_cast<int>(std::floor(b / 0.004f)), 31 + seed);
+    return base * speckle * (0.92f + 0.16f * Fbm(a * 3, b * 3, 11 + seed));
+  }
+  // plain: paint with a broad mottle.
+  return base * ((1 - v) + 2 * v * Fbm(a * 6, b * 6, 40 + seed));
+}
+
+Eigen::Vector3f FloorAlbedo(const RoomLook& room, float x, float y) {
+  // The default is neutral grey stone: a capture room is chosen to contrast
+  // with skin and clothing (scenes may make it otherwise: room.look).
+  const Eigen::Vector3f base = room.floor.colour.value_or(Eigen::Vector3f(0.50f, 0.50f, 0.53f));
+  const Eigen::Vector3f seam = room.floor.colour ? Eigen::Vector3f(0.6f * base) : Eigen::Vector3f(0.30f, 0.29f, 0.27f);
+  return PatternAt(room.floor, base, seam, x, y, 0);
+}
+
+Eigen::Vector3f WallAlbedo(const RoomLook& room, int wall, float u, float z) {
   static const Eigen::Vector3f kPaint[4] = {
       {0.62f, 0.68f, 0.66f}, {0.66f, 0.68f, 0.72f}, {0.60f, 0.65f, 0.74f}, {0.70f, 0.71f, 0.72f}};
   if (z < 0.12f) return {0.25f, 0.18f, 0.12f};  // baseboard
   if (std::abs(z - 1.0f) < 0.025f) return {0.45f, 0.36f, 0.28f};  // chair rail
-  // Posters: one every 2.1 m along the wall, each its own colour and pattern.
-  const float period = 2.1f;
-  const int k = static_cast<int>(std::floor(u / period));
-  const float lu = u - k * period;
-  if (lu > 0.5f && lu < 1.25f && z > 1.25f && z < 2.0f) {
-    const uint32_t h = HashU(k, wall, 99);
-    Eigen::Vector3f c(0.2f + 0.6f * ((h & 255) / 255.f), 0.2f + 0.6f * (((h >> 8) & 255) / 255.f),
-                      0.2f + 0.6f * (((h >> 16) & 255) / 255.f));
-    const bool stripe = static_cast<int>(std::floor((z - 1.25f) / 0.09f)) % 2 == 0;
-    if (lu < 0.54f || lu > 1.21f || z < 1.29f || z > 1.96f) return {0.9f, 0.9f, 0.88f};  // frame
-    return stripe ? c : Eigen::Vector3f(0.85f * c.y(), 0.85f * c.z(), 0.85f * c.x());
+  // Posters: one every poster_spacing_m along the wall, each its own colour
+  // and pattern (0.75 m wide at the default 2.1 m spacing, narrower when closer).
+  const float period = static_cast<float>(room.poster_spacing_m);
+  if (period > 0) {
+    const float k = std::min(1.0f, period / 2.1f);
+    const int n = static_cast<int>(std::floor(u / period));
+    const float lu = u - n * period;
+    const float left = 0.5f * k, right = 1.25f * k;
+    if (lu > left && lu < right && z > 1.25f && z < 2.0f) {
+      const uint32_t h = HashU(n, wall, 99);
+      Eigen::Vector3f c(0.2f + 0.6f * ((h & 255) / 255.f), 0.2f + 0.6f * (((h >> 8) & 255) / 255.f),
+                        0.2f + 0.6f * (((h >> 16) & 255) / 255.f));
+      const bool stripe = static_cast<int>(std::floor((z - 1.25f) / 0.09f)) % 2 == 0;
+      if (lu < left + 0.04f || lu > right - 0.04f || z < 1.29f || z > 1.96f) return {0.9f, 0.9f, 0.88f};  // frame
+      return stripe ? c : Eigen::Vector3f(0.85f * c.y(), 0.85f * c.z(), 0.85f * c.x());
+    }
   }
-  const float mottle = 0.9f + 0.2f * Fbm(u * 6, z * 6, 40 + wall);
-  return kPaint[wall & 3] * mottle;
+  const Eigen::Vector3f base = room.walls.colour.value_or(kPaint[wall & 3]);
+  return PatternAt(room.walls, base, 0.6f * base, u, z, static_cast<uint32_t>(wall));
 }
 
 // Standard normal samples; noise indexes this with a fast RNG (a Box-Muller per
@@ -217,7 +269,7 @@ StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
           const Eigen::Vector3f p = o + best * d;
           if (face == 0) {
             vc->floor_xy[i] = p.head<2>();
-            colour = FloorAlbedo(p.x(), p.y()) * (ambient + (1 - ambient) * -light.z());
+            colour = FloorAlbedo(scene.room, p.x(), p.y()) * (ambient + (1 - ambient) * -light.z());
           } else if (face == 1) {
             colour = Eigen::Vector3f(0.80f, 0.80f, 0.78f) * 0.85f;
           } else {
@@ -226,7 +278,7 @@ StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
             Eigen::Vector3f normal = Eigen::Vector3f::Zero();
             normal[axis[face]] = planes[face] > 0 ? -1.0f : 1.0f;  // into the room
             const float diffuse = std::max(0.0f, -normal.dot(light));
-            colour = WallAlbedo(wall, u, p.z()) * (ambient + 0.25f + (1 - ambient) * diffuse);
+            colour = WallAlbedo(scene.room, wall, u, p.z()) * (ambient + 0.25f + (1 - ambient) * diffuse);
           }
         }
         vc->base[i] = colour;

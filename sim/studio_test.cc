@@ -1,6 +1,10 @@
 #include "sim/studio.h"
 
+#include <cstdio>
+
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 namespace voxcap {
 namespace {
@@ -244,6 +248,72 @@ TEST(Scene, BadScenesNameTheField) {
                 .find("volume.voxel_size_m"),
             std::string::npos);
   EXPECT_NE(err("rig: {ring: {}}\nduration_s: 1e300\n").find("duration_s"), std::string::npos);
+  // Room looks: every field checked by name.
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {look: marble}\n").find("room.look"), std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {floor: {pattern: zigzag}}\n").find("room.floor.pattern"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {walls: {colour: [2, 0, 0]}}\n").find("room.walls.colour"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {floor: {scale_m: 0}}\n").find("room.floor.scale_m"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {floor: {texture: no_such.png}}\n").find("room.floor.texture"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {floor: {colr: [0, 0, 0]}}\n").find("room.floor.colr"),
+            std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {posters_m: 0.1}\n").find("room.posters_m"), std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {sise: [5, 5, 3]}\n").find("room.sise"), std::string::npos);
+}
+
+// The mean colour (R, G, B, 0..255) of a 15x15 patch of a background render
+// around where `p` (world) projects in view `v`.
+Eigen::Vector3d PatchRgb(const std::string& room_yaml, const Eigen::Vector3d& p, int v = 0) {
+  const std::string yaml = "rig: {ring: {cameras: 4, width: 320, height: 240}}\nnoise_sigma: 0\n"
+                           "lighting: {drift: 0}\n" + room_yaml;
+  StatusOr<SceneSpec> scene = ParseScene(yaml, "room.yaml", ".");
+  EXPECT_TRUE(scene.ok()) << scene.status().ToString();
+  if (!scene.ok()) return Eigen::Vector3d::Constant(NAN);
+  StatusOr<std::unique_ptr<Studio>> studio = Studio::Create(*scene);
+  EXPECT_TRUE(studio.ok());
+  cv::Mat bgr;
+  (*studio)->RenderBackground(0, v, &bgr);
+  Eigen::Vector2d px;
+  EXPECT_TRUE(scene->rig.cameras[v].Project(p, &px) && scene->rig.cameras[v].InImage(px));
+  const cv::Rect r(static_cast<int>(px.x()) - 7, static_cast<int>(px.y()) - 7, 15, 15);
+  const cv::Scalar m = cv::mean(bgr(r & cv::Rect(0, 0, bgr.cols, bgr.rows)));
+  return {m[2], m[1], m[0]};
+}
+
+TEST(RoomLook, PresetsAndColoursChangeTheRoomItsGeometryStays) {
+  const Eigen::Vector3d floor(0.3, 0.2, 0), wall(-5, 0.3, 2.6);  // camera 0 is at +x
+  const Eigen::Vector3d grey_floor = PatchRgb("", floor), grey_wall = PatchRgb("", wall);
+  // The default studio: neutral grey floor (no channel 10 % off the others).
+  EXPECT_LT(grey_floor.maxCoeff() / grey_floor.minCoeff(), 1.1) << grey_floor.transpose();
+  // A beige wooden floor and white walls.
+  const Eigen::Vector3d wood = PatchRgb("room: {look: wood_white}\n", floor);
+  EXPECT_GT(wood.x(), 1.15 * wood.z()) << wood.transpose();
+  EXPECT_GT(wood.x(), wood.y());
+  const Eigen::Vector3d white = PatchRgb("room: {look: wood_white}\n", wall);
+  EXPECT_GT(white.minCoeff(), 1.15 * grey_wall.maxCoeff()) << white.transpose() << " vs " << grey_wall.transpose();
+  // A dark carpet: well under half the grey floor's brightness.
+  const Eigen::Vector3d carpet = PatchRgb("room: {look: dark_carpet}\n", floor);
+  EXPECT_LT(carpet.sum(), 0.4 * grey_floor.sum()) << carpet.transpose();
+  // A colour of one's own, and a preset with an override on top.
+  const Eigen::Vector3d red = PatchRgb("room: {floor: {pattern: plain, colour: [0.8, 0.1, 0.1]}}\n", floor);
+  EXPECT_GT(red.x(), 3 * red.y()) << red.transpose();
+  const Eigen::Vector3d blue_wood =
+      PatchRgb("room: {look: wood_white, floor: {colour: [0.1, 0.2, 0.7]}}\n", floor);
+  EXPECT_GT(blue_wood.z(), 2 * blue_wood.x()) << blue_wood.transpose();
+}
+
+TEST(RoomLook, ATextureImageCoversTheFloor) {
+  const std::string dir = ::testing::TempDir();
+  cv::Mat green(64, 64, CV_8UC3, cv::Scalar(40, 200, 40));  // BGR
+  ASSERT_TRUE(cv::imwrite(dir + "/voxcap_green.png", green));
+  const Eigen::Vector3d g =
+      PatchRgb("room: {floor: {texture: " + dir + "/voxcap_green.png, scale_m: 0.5}}\n", {0.3, 0.2, 0});
+  EXPECT_GT(g.y(), 2.5 * g.x()) << g.transpose();
+  EXPECT_GT(g.y(), 2.5 * g.z());
+  std::remove((dir + "/voxcap_green.png").c_str());
 }
 
 }  // namespace
