@@ -1,0 +1,146 @@
+#!/usr/bin/python3
+"""The clothing x room benchmark (issue 14): one person walking past the
+8-camera ring in every garment of the list, in every room look, each cell a
+studio scene evaluated by voxcap-eval (segmentation F1 against the true
+masks, shadow pixels kept as background, hull recall and precision against
+the true voxels, and whether the person was found: skeletons against the
+true joints, a miss counted, never scored as 0 mm).
+
+    /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
+        [--json out.json] [--only white_black] [--rooms studio,wood_white]
+
+Prints a Markdown table (the one in docs/segmentation.md) and writes the
+JSON report. Nothing here is fitted: garments and rooms are fixed lists,
+the motion is a shipped CMU clip the segmentation was never tuned on.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+# Shirt and trousers, RGB albedo in [0, 1]. "floor" and "wall" are filled
+# in from the room (garments that match the room are the hard case).
+GARMENTS = {
+    "saturated": ([0.80, 0.15, 0.15], [0.10, 0.20, 0.60]),
+    "skin_khaki": ([0.80, 0.60, 0.48], [0.62, 0.55, 0.38]),
+    "mid_grey": ([0.45, 0.45, 0.45], [0.45, 0.45, 0.45]),
+    "dark_grey": ([0.18, 0.18, 0.19], [0.16, 0.16, 0.17]),
+    "black": ([0.05, 0.05, 0.05], [0.05, 0.05, 0.06]),
+    "white_black": ([0.92, 0.92, 0.90], [0.05, 0.05, 0.06]),
+    "floor_matching": ("floor", "floor"),
+    "wall_matching": ("wall", "wall"),
+}
+# The floor's and walls' mean albedo of each look (sim/scene.cc presets; the
+# studio's walls are four paints, this is their mean).
+ROOMS = {
+    "studio": {"floor": [0.50, 0.50, 0.53], "wall": [0.645, 0.68, 0.71]},
+    "wood_white": {"floor": [0.62, 0.47, 0.31], "wall": [0.88, 0.87, 0.84]},
+    "dark_carpet": {"floor": [0.11, 0.10, 0.10], "wall": [0.645, 0.68, 0.71]},
+    "cluttered": {"floor": [0.50, 0.50, 0.53], "wall": [0.645, 0.68, 0.71]},
+}
+
+SCENE = """name: {name}
+seed: 7
+fps: 30
+frames: {frames}
+background_frames: 10
+rig:
+  ring: {{cameras: 8, radius_m: 4.0, height_m: 2.6, width: 640, height: 480, hfov_deg: 68}}
+volume: {{min_corner: [-2, -2, 0], voxel_size_m: 0.03, dims: [134, 134, 70]}}
+room: {{look: {room}}}
+people:
+  - bvh: mocap/cmu/18_01.bvh
+    position: [-0.5, 0.3]
+    heading_deg: 20
+    time_offset_s: 2.0
+    clothing: {{shirt: {shirt}, pants: {pants}, long_sleeves: true}}
+lighting: {{drift: 0.25, period_s: 4}}
+shadows: {{strength: 0.5}}
+"""
+
+
+def figure(v, fmt):
+    return "null" if v is None else fmt % v
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--build", default="build")
+    ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--json", default="clothing_rooms.json")
+    ap.add_argument("--only", default="", help="comma-separated garments (default: all)")
+    ap.add_argument("--rooms", default="", help="comma-separated room looks (default: all)")
+    args = ap.parse_args()
+    evaluator = os.path.join(args.build, "bench", "voxcap-eval")
+    if not os.access(evaluator, os.X_OK):
+        sys.exit("no %s: build first (scripts/build.sh)" % evaluator)
+    garments = [g for g in args.only.split(",") if g] or list(GARMENTS)
+    rooms = [r for r in args.rooms.split(",") if r] or list(ROOMS)
+    for g in garments:
+        if g not in GARMENTS:
+            sys.exit("unknown garment %s (expected one of %s)" % (g, ", ".join(GARMENTS)))
+    for r in rooms:
+        if r not in ROOMS:
+            sys.exit("unknown room %s (expected one of %s)" % (r, ", ".join(ROOMS)))
+    cells = []
+    with tempfile.TemporaryDirectory(prefix="voxcap_clothing_") as tmp:
+        for room in rooms:
+            for g in garments:
+                shirt, pants = (ROOMS[room][c] if isinstance(c, str) else c for c in GARMENTS[g])
+                name = "%s-%s" % (room, g)
+                scene = os.path.join(tmp, name + ".yaml")
+                with open(scene, "w") as f:
+                    f.write(SCENE.format(name=name, frames=args.frames, room=room, shirt=shirt, pants=pants))
+                report = os.path.join(tmp, name + ".json")
+                print("%-28s ..." % name, end=" ", flush=True, file=sys.stderr)
+                run = subprocess.run([evaluator, "--scene", scene, "--report", report],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                cell = {"room": room, "garment": g, "shirt": shirt, "pants": pants}
+                if run.returncode != 0:
+                    cell["error"] = run.stdout[-2000:]
+                    print("FAILED", file=sys.stderr)
+                    cells.append(cell)
+                    continue
+                with open(report) as f:
+                    rep = json.load(f)
+                seg, hull = rep["segmentation"], rep["hull"]
+                score = (rep.get("pose") or {}).get("score") or {}
+                cell.update({
+                    "f1_min": seg["f1_min"],
+                    "f1_median": seg["f1_median"],
+                    "shadow_as_background_min": seg.get("shadow_as_background_fraction_min"),
+                    "hull_recall": hull["recall_fraction"],
+                    "hull_precision": hull["precision_fraction"],
+                    "ids": rep["labeling"].get("tracks"),
+                    "person_frames": score.get("truth_poses"),
+                    "missing_person_frames": score.get("missing_poses"),
+                    "found_fraction": score.get("poses_fraction"),
+                    "mpjpe_mm": (score.get("refined") or {}).get("mpjpe_mm"),
+                })
+                print("F1 min %.3f, hull recall %.3f, found %s" %
+                      (cell["f1_min"], cell["hull_recall"], figure(cell["found_fraction"], "%.2f")),
+                      file=sys.stderr)
+                cells.append(cell)
+    with open(args.json, "w") as f:
+        json.dump({"frames": args.frames, "cells": cells}, f, indent=1)
+    print("| room | garment | F1 min / median | shadows kept as background | hull recall / precision "
+          "| person-frames found | MPJPE |")
+    print("|---|---|---|---|---|---|---|")
+    for c in cells:
+        if "error" in c:
+            print("| %s | %s | failed: %s | | | | |" % (c["room"], c["garment"], c["error"].splitlines()[-1:]))
+            continue
+        print("| %s | %s | %.3f / %.3f | %s | %.3f / %.3f | %s | %s |" % (
+            c["room"], c["garment"], c["f1_min"], c["f1_median"],
+            figure(c["shadow_as_background_min"], "%.3f"), c["hull_recall"], c["hull_precision"],
+            "null" if c["found_fraction"] is None else "%.2f (%d missing)" % (c["found_fraction"],
+                                                                              c["missing_person_frames"]),
+            figure(c["mpjpe_mm"], "%.1f mm")))
+    print("report: %s" % args.json, file=sys.stderr)
+    return 1 if any("error" in c for c in cells) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
