@@ -9,6 +9,13 @@ voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim ben
 add_test(NAME eval_smoke COMMAND voxcap-eval --scene ${PROJECT_SOURCE_DIR}/scenes/two_people.yaml
          --frames 4 --json --report ${CMAKE_CURRENT_BINARY_DIR}/eval_smoke.json)
 set_tests_properties(eval_smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"joints_on_own_silhouette_fraction\": 0\\.[89]")
+# The clothing x room benchmark's tool on two cells: it runs, and a person
+# the segmentation loses is reported as a miss (null), never as 0 mm.
+add_test(NAME clothing_rooms_smoke
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/clothing_rooms.py --build ${PROJECT_BINARY_DIR}
+          --frames 8 --only saturated,floor_matching --rooms studio --check
+          --json ${CMAKE_CURRENT_BINARY_DIR}/clothing_rooms_smoke.json)
+set_tests_properties(clothing_rooms_smoke PROPERTIES TIMEOUT 300)
 voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc
   DEPS voxcap_segment voxcap_sim benchmark::benchmark)
 voxcap_add_executable(NAME carve_bench SRCS carve_bench.cc

@@ -72,6 +72,9 @@ def main():
     ap.add_argument("--json", default="clothing_rooms.json")
     ap.add_argument("--only", default="", help="comma-separated garments (default: all)")
     ap.add_argument("--rooms", default="", help="comma-separated room looks (default: all)")
+    ap.add_argument("--check", action="store_true",
+                    help="fail unless every cell is reported as it must be: a person never found "
+                         "has no error figure (null, never 0 mm), one found has one")
     args = ap.parse_args()
     evaluator = os.path.join(args.build, "bench", "voxcap-eval")
     if not os.access(evaluator, os.X_OK):
@@ -139,7 +142,17 @@ def main():
                                                                               c["missing_person_frames"]),
             figure(c["mpjpe_mm"], "%.1f mm")))
     print("report: %s" % args.json, file=sys.stderr)
-    return 1 if any("error" in c for c in cells) else 0
+    bad = [c for c in cells if "error" in c]
+    if args.check:
+        for c in cells:
+            if "error" in c:
+                continue
+            found, mpjpe = c["found_fraction"], c["mpjpe_mm"]
+            if found is None or (found == 0) != (mpjpe is None) or mpjpe == 0:
+                print("check: %s-%s reports found %r with MPJPE %r" % (c["room"], c["garment"], found, mpjpe),
+                      file=sys.stderr)
+                bad.append(c)
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
