@@ -98,7 +98,7 @@ def main():
                     f.write(SCENE.format(name=name, frames=args.frames, room=room, shirt=shirt, pants=pants))
                 report = os.path.join(tmp, name + ".json")
                 print("%-28s ..." % name, end=" ", flush=True, file=sys.stderr)
-                run = subprocess.run([evaluator, "--scene", scene, "--report", report],
+                run = subprocess.run([evaluator, "--scene", scene, "--report", report, "--pixel-classes"],
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 cell = {"room": room, "garment": g, "shirt": shirt, "pants": pants}
                 if run.returncode != 0:
@@ -114,6 +114,8 @@ def main():
                     "f1_min": seg["f1_min"],
                     "f1_median": seg["f1_median"],
                     "shadow_as_background_min": seg.get("shadow_as_background_fraction_min"),
+                    # Where the person's true pixels went (before the mask's clean-up).
+                    "person_pixels_as": seg.get("person_pixels_as"),
                     "hull_recall": hull["recall_fraction"],
                     "hull_precision": hull["precision_fraction"],
                     "ids": rep["labeling"].get("tracks"),
@@ -128,15 +130,17 @@ def main():
                 cells.append(cell)
     with open(args.json, "w") as f:
         json.dump({"frames": args.frames, "cells": cells}, f, indent=1)
-    print("| room | garment | F1 min / median | shadows kept as background | hull recall / precision "
-          "| person-frames found | MPJPE |")
-    print("|---|---|---|---|---|---|---|")
+    print("| room | garment | F1 min / median | person pixels read as room / shadow / highlight "
+          "| shadows kept as background | hull recall / precision | person-frames found | MPJPE |")
+    print("|---|---|---|---|---|---|---|---|")
     for c in cells:
         if "error" in c:
-            print("| %s | %s | failed: %s | | | | |" % (c["room"], c["garment"], c["error"].splitlines()[-1:]))
+            print("| %s | %s | failed: %s | | | | | |" % (c["room"], c["garment"], c["error"].splitlines()[-1:]))
             continue
-        print("| %s | %s | %.3f / %.3f | %s | %.3f / %.3f | %s | %s |" % (
-            c["room"], c["garment"], c["f1_min"], c["f1_median"],
+        pa = c["person_pixels_as"] or {}
+        split = " / ".join(figure(pa.get(k), "%.2f") for k in ("background", "shadow", "highlight"))
+        print("| %s | %s | %.3f / %.3f | %s | %s | %.3f / %.3f | %s | %s |" % (
+            c["room"], c["garment"], c["f1_min"], c["f1_median"], split,
             figure(c["shadow_as_background_min"], "%.3f"), c["hull_recall"], c["hull_precision"],
             "null" if c["found_fraction"] is None else "%.2f (%d missing)" % (c["found_fraction"],
                                                                               c["missing_person_frames"]),

@@ -37,6 +37,9 @@ double MsSince(Clock::time_point t0) {
 
 struct Counts {
   int64_t tp = 0, fp = 0, fn = 0, shadow = 0, shadow_bg = 0;
+  // The people's true pixels by the class the model gave them, before the
+  // mask's clean-up (PixelClass; with --pixel-classes only).
+  std::array<int64_t, 4> person_as{};
   double F1() const { return 2.0 * tp / std::max<int64_t>(1, 2 * tp + fp + fn); }
 };
 
@@ -156,6 +159,21 @@ class Evaluation {
     seg["speedup_vs_mog2"] = mog_ms.Median() / seg_ms.Median();
     seg["segment_to_jpeg_decode_ratio"] = seg_ms.Median() / decode_ms.Median();
     seg["per_view"] = per_view;
+    if (pixel_classes) {
+      // Where the people's pixels went: read as the room itself (its colour
+      // and brightness), as a shadow, as a highlight, or as a person.
+      std::array<int64_t, 4> all{};
+      for (const Counts& c : seg_ours)
+        for (int k = 0; k < 4; ++k) all[k] += c.person_as[k];
+      const double total = static_cast<double>(std::max<int64_t>(1, all[0] + all[1] + all[2] + all[3]));
+      seg["person_pixels_as"] = {{"background", all[kClassBackground] / total},
+                                 {"shadow", all[kClassShadow] / total},
+                                 {"highlight", all[kClassHighlight] / total},
+                                 {"foreground", all[kClassForeground] / total}};
+      // The classes come from the scalar path: these timings are not the
+      // segmenter's speed (segment_bench is).
+      seg["timings_with_pixel_classes"] = true;
+    }
     return seg;
   }
 
@@ -325,7 +343,8 @@ class Evaluation {
     studio.RenderView(empty, v, &empty_img, nullptr);
     BitMask m_ours, m_mog;
     t0 = Clock::now();
-    if (!ours[v]->Segment(dec, &m_ours, nullptr).ok()) return InternalError("segment");
+    cv::Mat classes;
+    if (!ours[v]->Segment(dec, &m_ours, pixel_classes ? &classes : nullptr).ok()) return InternalError("segment");
     seg_ms.Add(MsSince(t0));
     *mask = m_ours;
     t0 = Clock::now();
@@ -349,6 +368,7 @@ class Evaluation {
           c.shadow += is_shadow;
           c.shadow_bg += is_shadow && !got;
         }
+        if (tr && !classes.empty()) ++seg_ours[v].person_as[classes.at<uint8_t>(y, x) & 3];
       }
     }
     // Joints that land in the image and on their own person's silhouette.
@@ -419,6 +439,7 @@ class Evaluation {
   std::vector<std::unique_ptr<ColourDistortionSegmenter>> sparse;
   std::vector<ColourDistortionSegmenter*> sparse_segs;
   std::vector<Counts> seg_ours, seg_mog;
+  bool pixel_classes = false;  // --pixel-classes
   Samples seg_ms, mog_ms, carve_ms, hull_voxels, sparse_ms, label_ms, cc_ms, label_voxels;
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
   std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
@@ -448,6 +469,10 @@ int main(int argc, char** argv) {
   std::string codebook_path =
       (std::filesystem::path(argv[0]).parent_path() / ".." / "codebook" / "default.vxcb").string();
   app.add_option("--codebook", codebook_path, "pose codebook (default: the build's default codebook)");
+  bool pixel_classes = false;
+  app.add_flag("--pixel-classes", pixel_classes,
+               "also report the class each true person pixel was given (background, shadow, highlight, "
+               "foreground); the segmentation timings are then not representative");
   CLI11_PARSE(app, argc, argv);
   // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
   cv::setNumThreads(1);
@@ -463,6 +488,7 @@ int main(int argc, char** argv) {
   StatusOr<ProjectionTable> table = ProjectionTable::Build((*studio)->rig(), (*studio)->volume());
   if (!table.ok()) return Fail(table.status());
   Evaluation e(*scene, **studio, n, std::move(*table));
+  e.pixel_classes = pixel_classes;
   if (Status s = e.BuildModels(); !s.ok()) return Fail(s);
   ProgressBar bar("evaluating", n);
   for (int f = 0; f < n; ++f) {
