@@ -4,28 +4,22 @@
 // these to skip the measurement (never the behaviour).
 #pragma once
 
+#if defined(__has_feature)
+#define VOXCAP_HAS_FEATURE(x) __has_feature(x)
+#else
+#define VOXCAP_HAS_FEATURE(x) 0
+#endif
+
 namespace voxcap {
 
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(__SANITIZE_ADDRESS__) || VOXCAP_HAS_FEATURE(address_sanitizer)
 inline constexpr bool kAddressSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-inline constexpr bool kAddressSanitized = true;
-#else
-inline constexpr bool kAddressSanitized = false;
-#endif
 #else
 inline constexpr bool kAddressSanitized = false;
 #endif
 
-#if defined(__SANITIZE_THREAD__)
+#if defined(__SANITIZE_THREAD__) || VOXCAP_HAS_FEATURE(thread_sanitizer)
 inline constexpr bool kThreadSanitized = true;
-#elif defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-inline constexpr bool kThreadSanitized = true;
-#else
-inline constexpr bool kThreadSanitized = false;
-#endif
 #else
 inline constexpr bool kThreadSanitized = false;
 #endif
