@@ -10,6 +10,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include "core/text.h"
+#include "io/dataset.h"
 
 #ifndef VOXCAP_SOURCE_DIR
 #define VOXCAP_SOURCE_DIR "."
@@ -238,10 +239,31 @@ StatusOr<SceneSpec> ParseSceneUnguarded(const std::string& text, const std::stri
     return r.Error(root["background_frames"], "background_frames", "must be 0..10000");
   }
 
-  // Rig: a file, or a generated ring.
+  // A background plate brings its own rig (read here; the footage is read by the studio).
+  const YAML::Node room = root["room"];
+  if (room.IsMap() && room["plate"].IsDefined()) {
+    VOXCAP_RETURN_IF_ERROR(r.Get(room, "plate", "room.plate", &s.room.plate));
+    s.room.plate = Resolve(s.room.plate, base_dir);
+  }
+  std::unique_ptr<Dataset> plate;
+  if (!s.room.plate.empty()) {
+    StatusOr<std::unique_ptr<Dataset>> d = Dataset::Open(s.room.plate);
+    if (!d.ok()) return r.Error(room["plate"], "room.plate", d.status().message());
+    if ((*d)->num_background_frames() < 1) {
+      return r.Error(room["plate"], "room.plate", "the dataset has no background (empty-room) frames");
+    }
+    plate = std::move(*d);
+  }
+
+  // Rig: a file, or a generated ring (or the plate's).
   const YAML::Node rig = root["rig"];
-  if (!rig.IsMap()) return r.Error(rig, "rig", "missing: give rig.file or rig.ring");
-  if (rig["file"].IsDefined()) {
+  if (plate && !rig.IsDefined()) {
+    s.rig = plate->rig();
+  } else if (!rig.IsMap()) {
+    return r.Error(rig, "rig", "missing: give rig.file or rig.ring");
+  } else if (plate) {
+    return r.Error(rig, "rig", "a background plate brings its rig: leave rig out");
+  } else if (rig["file"].IsDefined()) {
     std::string file;
     VOXCAP_RETURN_IF_ERROR(r.Get(rig, "file", "rig.file", &file));
     VOXCAP_ASSIGN_OR_RETURN(s.rig, ReadRig(Resolve(file, base_dir)));
@@ -315,10 +337,17 @@ StatusOr<SceneSpec> ParseSceneUnguarded(const std::string& text, const std::stri
     s.rig.volume = Volume{{-2, -2, 0}, 0.03, {134, 134, 70}};
   }
 
-  const YAML::Node room = root["room"];
   if (room.IsDefined()) {
-    VOXCAP_RETURN_IF_ERROR(OnlyKeys(r, room, "room", {"size", "look", "floor", "walls", "posters_m"}));
+    VOXCAP_RETURN_IF_ERROR(
+        OnlyKeys(r, room, "room", {"size", "look", "floor", "walls", "posters_m", "plate"}));
     VOXCAP_RETURN_IF_ERROR(r.GetVec<3>(room, "size", "room.size", &s.room_size));
+    if (plate) {
+      for (const char* k : {"look", "floor", "walls", "posters_m"}) {
+        if (room[k].IsDefined()) {
+          return r.Error(room[k], std::string("room.") + k, "a background plate is the room: leave it out");
+        }
+      }
+    }
     std::string look;
     VOXCAP_RETURN_IF_ERROR(r.Get(room, "look", "room.look", &look));
     if (!look.empty()) {

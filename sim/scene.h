@@ -79,6 +79,10 @@ struct RoomLook {
   SurfaceLook floor;
   SurfaceLook walls = SurfaceLook::Make("plain", std::nullopt, 1.0, 0.1);
   double poster_spacing_m = 2.1;  // one framed poster per this much wall (0: bare walls)
+  // Background-plate mode: a video dataset (folder or manifest) of a real
+  // rig's empty room. Its background footage replaces the rendered room;
+  // people and their floor shadows are composited over it (resolved path).
+  std::string plate;
 };
 
 struct SceneSpec {

@@ -7,6 +7,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include "io/dataset.h"
+
 namespace voxcap {
 namespace {
 
@@ -166,11 +168,19 @@ float SegmentDistance2D(const Eigen::Vector2f& p, const Eigen::Vector2f& a,
 
 }  // namespace
 
+// Bilinear between the cell centres: a nearest-cell lookup drew the
+// penumbra as a staircase of 2 cm steps, which real shadows do not have.
 float FloorShadow::At(float x, float y) const {
-  const int i = static_cast<int>((x - origin.x()) / cell);
-  const int j = static_cast<int>((y - origin.y()) / cell);
-  if (x < origin.x() || y < origin.y() || i >= nx || j >= ny) return 1.0f;
-  return shade[static_cast<size_t>(j) * nx + i];
+  if (nx <= 0 || ny <= 0) return 1.0f;
+  const float fx = (x - origin.x()) / cell - 0.5f, fy = (y - origin.y()) / cell - 0.5f;
+  if (!(fx > -1.0f && fy > -1.0f && fx < nx && fy < ny)) return 1.0f;
+  const int i0 = static_cast<int>(std::floor(fx)), j0 = static_cast<int>(std::floor(fy));
+  const float u = fx - i0, v = fy - j0;
+  auto at = [&](int i, int j) {
+    return (i < 0 || j < 0 || i >= nx || j >= ny) ? 1.0f : shade[static_cast<size_t>(j) * nx + i];
+  };
+  return (at(i0, j0) * (1 - u) + at(i0 + 1, j0) * u) * (1 - v) +
+         (at(i0, j0 + 1) * (1 - u) + at(i0 + 1, j0 + 1) * u) * v;
 }
 
 // Everything about one camera that does not change between frames.
@@ -223,6 +233,9 @@ StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
     s->scale_.push_back(scale);
   }
 
+  if (!scene.room.plate.empty()) {
+    VOXCAP_RETURN_IF_ERROR(s->LoadPlate().WithPrefix(scene.path + ": room.plate"));
+  }
   // Static room per view: ray per pixel (lens distortion included), first hit
   // with the room box, its texture and its light.
   const Eigen::Vector3f light = scene.light_dir.cast<float>();
@@ -287,6 +300,45 @@ StatusOr<std::unique_ptr<Studio>> Studio::Create(const SceneSpec& scene) {
     s->views_.push_back(std::move(vc));
   }
   return s;
+}
+
+Status Studio::LoadPlate() {
+  VOXCAP_ASSIGN_OR_RETURN(std::unique_ptr<Dataset> d, Dataset::Open(scene_.room.plate));
+  if (d->num_views() != num_views()) {
+    return InvalidArgumentError("the plate has " + std::to_string(d->num_views()) + " views, the rig " +
+                                std::to_string(num_views()));
+  }
+  // Only the footage the scene plays is kept (in memory: a few MB a frame set).
+  const int wanted = scene_.num_background_frames + scene_.num_frames;
+  const int count = std::min(wanted, d->num_background_frames());
+  if (count < 1) return InvalidArgumentError("the plate has no background frames");
+  plate_.resize(static_cast<size_t>(count));
+  for (int k = 0; k < count; ++k) {
+    VOXCAP_RETURN_IF_ERROR(d->ReadBackground(k, &plate_[k]));
+    for (int v = 0; v < num_views(); ++v) {
+      const Camera& cam = scene_.rig.cameras[v];
+      const cv::Mat& m = plate_[k][v];
+      if (m.type() != CV_8UC3 || m.cols != cam.width || m.rows != cam.height) {
+        return InvalidArgumentError("background frame " + std::to_string(k) + " of view " +
+                                    std::to_string(v) + " is " + std::to_string(m.cols) + "x" +
+                                    std::to_string(m.rows) + ", the camera " + std::to_string(cam.width) +
+                                    "x" + std::to_string(cam.height));
+      }
+    }
+  }
+  return OkStatus();
+}
+
+const cv::Mat& Studio::Plate(int i, int view) const {
+  const int n = static_cast<int>(plate_.size());
+  int k = 0;
+  if (n > 1) {
+    const int period = 2 * (n - 1);
+    k = i % period;
+    if (k < 0) k += period;
+    if (k >= n) k = period - k;
+  }
+  return plate_[static_cast<size_t>(k)][static_cast<size_t>(view)];
 }
 
 double Studio::Gain(double t) const {
@@ -375,7 +427,7 @@ FrameTruth Studio::Truth(int frame) const {
 
 void Studio::RenderView(const FrameTruth& truth, int view, cv::Mat* bgr, cv::Mat* ids) const {
   const uint64_t seed = SplitMix(scene_.seed ^ SplitMix(truth.frame * 131 + view + 1));
-  Render(truth, truth.time_s, seed, view, bgr, ids);
+  Render(truth, truth.time_s, seed, view, scene_.num_background_frames + truth.frame, bgr, ids);
 }
 
 void Studio::RenderBackground(int k, int view, cv::Mat* bgr) const {
@@ -383,11 +435,11 @@ void Studio::RenderBackground(int k, int view, cv::Mat* bgr) const {
   empty.frame = -1 - k;
   const double t = -(scene_.num_background_frames - k) / scene_.fps;
   const uint64_t seed = SplitMix(scene_.seed ^ SplitMix(0xb9ull << 40 | (k * 131 + view + 1)));
-  Render(empty, t, seed, view, bgr, nullptr);
+  Render(empty, t, seed, view, k, bgr, nullptr);
 }
 
 void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int view,
-                    cv::Mat* bgr, cv::Mat* ids) const {
+                    int plate_index, cv::Mat* bgr, cv::Mat* ids) const {
   const ViewCache& vc = *views_[view];
   const Camera& cam = scene_.rig.cameras[view];
   const int w = vc.w, h = vc.h;
@@ -466,17 +518,18 @@ void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int 
   const FloorShadow* shadow = truth.shadow.get();
   // Shadow box in floor coordinates; empty when there is no shadow. NaN floor
   // coordinates (walls, ceiling) fail every comparison.
-  float sx0 = 1, sx1 = 0, sy0 = 1, sy1 = 0, inv_cell = 0;
+  float sx0 = 1, sx1 = 0, sy0 = 1, sy1 = 0;
   if (shadow && shadow->nx > 0) {
     sx0 = shadow->origin.x();
     sy0 = shadow->origin.y();
     sx1 = sx0 + shadow->nx * shadow->cell * 0.9999f;
     sy1 = sy0 + shadow->ny * shadow->cell * 0.9999f;
-    inv_cell = 1.0f / shadow->cell;
   }
+  const cv::Mat* plate = plate_.empty() ? nullptr : &Plate(plate_index, view);
   uint64_t rng = noise_seed | 1;
   for (int y = 0; y < h; ++y) {
     uint8_t* out = bgr->ptr<uint8_t>(y);
+    const uint8_t* plate_row = plate ? plate->ptr<uint8_t>(y) : nullptr;
     uint8_t* id_row = ids ? ids->ptr<uint8_t>(y) : nullptr;
     for (int x = 0; x < w; ++x) {
       const size_t i = static_cast<size_t>(y) * w + x;
@@ -495,17 +548,15 @@ void Studio::Render(const FrameTruth& truth, double t, uint64_t noise_seed, int 
             (ambient + (1 - ambient) * diffuse) * tex;
         if (id_row) id_row[x] = static_cast<uint8_t>(person.id);
       } else {
-        c = vc.base[i];
+        // The room: rendered, or the real footage (which has its own noise).
+        c = plate_row ? Eigen::Vector3f(plate_row[3 * x + 2], plate_row[3 * x + 1], plate_row[3 * x]) / 255.0f
+                      : vc.base[i];
         const Eigen::Vector2f& f = vc.floor_xy[i];
         // Floor pixels outside the shadow's box (most of them) skip the lookup.
-        if (f.x() >= sx0 && f.x() < sx1 && f.y() >= sy0 && f.y() < sy1) {
-          const int si = static_cast<int>((f.x() - sx0) * inv_cell);
-          const int sj = static_cast<int>((f.y() - sy0) * inv_cell);
-          c *= shadow->shade[static_cast<size_t>(sj) * shadow->nx + si];
-        }
+        if (f.x() >= sx0 && f.x() < sx1 && f.y() >= sy0 && f.y() < sy1) c *= shadow->At(f.x(), f.y());
       }
       c *= gain * 255.0f;
-      if (sigma > 0) {
+      if (sigma > 0 && (!plate_row || hv >= 0)) {
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;

@@ -78,14 +78,21 @@ class Studio {
  private:
   struct ViewCache;
   Studio() = default;
-  void Render(const FrameTruth& truth, double t, uint64_t noise_seed, int view, cv::Mat* bgr,
-              cv::Mat* ids) const;
+  Status LoadPlate();  // background-plate mode: the footage this scene plays
+  // `plate_index`: the footage index of this render (background k: k; frame
+  // f: background frames + f), used in background-plate mode.
+  void Render(const FrameTruth& truth, double t, uint64_t noise_seed, int view, int plate_index,
+              cv::Mat* bgr, cv::Mat* ids) const;
+  // Background-plate mode: the footage frame for render index i (the loaded
+  // frames played forwards and backwards, so the footage never jumps).
+  const cv::Mat& Plate(int i, int view) const;
 
   SceneSpec scene_;
   std::vector<MocapClip> clips_;
   std::vector<Eigen::Affine3d> placement_;  // world_from_clip per person (with height scale)
   std::vector<double> scale_;                 // height rescale per person
   std::vector<std::unique_ptr<ViewCache>> views_;
+  std::vector<std::vector<cv::Mat>> plate_;  // [footage frame][view], plate mode only
 };
 
 }  // namespace voxcap

@@ -1,5 +1,7 @@
 #include "sim/studio.h"
 
+#include "io/dataset.h"
+
 #include <cstdio>
 
 #include <gtest/gtest.h>
@@ -314,6 +316,73 @@ TEST(RoomLook, ATextureImageCoversTheFloor) {
   EXPECT_GT(g.y(), 2.5 * g.x()) << g.transpose();
   EXPECT_GT(g.y(), 2.5 * g.z());
   std::remove((dir + "/voxcap_green.png").c_str());
+}
+
+// Background-plate mode: a person rendered through the real uu-infomcv
+// calibration over that rig's own empty-room footage.
+std::string PlateScene(const std::string& extra) {
+  return std::string("name: plate\nframes: 3\nbackground_frames: 2\nnoise_sigma: 3\n"
+                     "lighting: {drift: 0}\nshadows: {strength: 0.5}\n"
+                     "room: {plate: ") + VOXCAP_SOURCE_DIR + "/tests/data/uu-infomcv-4cam-1person" +
+         (extra.empty() ? "" : ", " + extra) +
+         "}\nvolume: {min_corner: [-0.5, -0.5, 0], voxel_size_m: 0.03, dims: [100, 100, 67]}\n"
+         "people:\n  - bvh: mocap/cmu/18_01.bvh\n    position: [1.0, 1.0]\n    time_offset_s: 2.0\n";
+}
+
+TEST(BackgroundPlate, PeopleAndShadowsAreCompositedOverTheRealFootage) {
+  StatusOr<SceneSpec> scene = ParseScene(PlateScene(""), "plate.yaml", ".");
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  ASSERT_EQ(scene->rig.cameras.size(), 4u);  // the plate's own rig
+  EXPECT_EQ(scene->rig.cameras[0].width, 644);
+  StatusOr<std::unique_ptr<Studio>> studio = Studio::Create(*scene);
+  ASSERT_TRUE(studio.ok()) << studio.status().ToString();
+  StatusOr<std::unique_ptr<Dataset>> plate = Dataset::Open(scene->room.plate);
+  ASSERT_TRUE(plate.ok());
+  std::vector<cv::Mat> footage0, footage2;
+  ASSERT_TRUE((*plate)->ReadBackground(0, &footage0).ok());
+  ASSERT_TRUE((*plate)->ReadBackground(2, &footage2).ok());  // plays at capture frame 0
+  const FrameTruth truth = (*studio)->Truth(0);
+  for (int v = 0; v < 4; ++v) {
+    // The empty room is the footage itself (no drift here, no added noise).
+    cv::Mat bg;
+    (*studio)->RenderBackground(0, v, &bg);
+    double diff = cv::norm(bg, footage0[v], cv::NORM_INF);
+    EXPECT_LE(diff, 1.0) << "view " << v;
+    // The person is in every view; away from the person and the shadow the
+    // image is the footage; the floor near the feet is darkened.
+    cv::Mat bgr, ids;
+    (*studio)->RenderView(truth, v, &bgr, &ids);
+    const int person = cv::countNonZero(ids);
+    EXPECT_GT(person, 1000) << "view " << v;
+    int same = 0, darker = 0, room = 0;
+    for (int y = 0; y < bgr.rows; ++y) {
+      for (int x = 0; x < bgr.cols; ++x) {
+        if (ids.at<uint8_t>(y, x)) continue;
+        ++room;
+        const cv::Vec3b a = bgr.at<cv::Vec3b>(y, x), b = footage2[v].at<cv::Vec3b>(y, x);
+        const int sa = a[0] + a[1] + a[2], sb = b[0] + b[1] + b[2];
+        if (std::abs(sa - sb) <= 3) ++same;
+        if (sb > 60 && sa < 0.85 * sb) ++darker;
+      }
+    }
+    EXPECT_GT(same, 0.9 * room) << "view " << v;
+    EXPECT_GT(darker, 200) << "view " << v << ": no shadow under the person";
+    // The truth mask is exact: where it says person, the pixel is not the footage.
+    cv::Mat diff_img;
+    cv::absdiff(bgr, footage2[v], diff_img);
+    EXPECT_GT(cv::mean(diff_img, ids)[0] + cv::mean(diff_img, ids)[1] + cv::mean(diff_img, ids)[2], 30)
+        << "view " << v;
+  }
+}
+
+TEST(BackgroundPlate, BadPlatesAreNamed) {
+  auto err = [](const std::string& yaml) {
+    StatusOr<SceneSpec> s = ParseScene(yaml, "bad.yaml", ".");
+    return s.ok() ? std::string("ok") : s.status().ToString();
+  };
+  EXPECT_NE(err("room: {plate: no/such/dataset}\n").find("room.plate"), std::string::npos);
+  EXPECT_NE(err(PlateScene("look: studio")).find("room.look"), std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\n" + PlateScene("")).find("rig"), std::string::npos);
 }
 
 }  // namespace
