@@ -70,9 +70,9 @@ class Evaluation {
         bgs.push_back(*DecodeJpeg(buf.data(), buf.size()));
       }
       if (bgs.empty()) return InvalidArgumentError("the scene has no background frames");
-      auto a = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+      auto a = ColourDistortionSegmenter::FromEmptyFrames(bgs, segment);
       auto b = Mog2Segmenter::Create(bgs, {});
-      auto c = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
+      auto c = ColourDistortionSegmenter::FromEmptyFrames(bgs, segment);
       if (!a.ok() || !b.ok() || !c.ok()) return InternalError("background models");
       sparse.push_back(std::move(*c));
       ours.push_back(std::move(*a));
@@ -231,6 +231,7 @@ class Evaluation {
     std::shared_ptr<const Codebook> shared(std::move(*cb));
     PoseRunOptions po;
     po.max_frames = frames > 0 ? frames : 0;
+    po.pipeline.segment = segment;
     tbb::global_control all_threads(tbb::global_control::max_allowed_parallelism,
                                     tbb::this_task_arena::max_concurrency());
     StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
@@ -440,6 +441,7 @@ class Evaluation {
   std::vector<ColourDistortionSegmenter*> sparse_segs;
   std::vector<Counts> seg_ours, seg_mog;
   bool pixel_classes = false;  // --pixel-classes
+  SegmentOptions segment;      // ours (the pipeline's too); MOG2 keeps the defaults
   Samples seg_ms, mog_ms, carve_ms, hull_voxels, sparse_ms, label_ms, cc_ms, label_voxels;
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
   std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
@@ -473,6 +475,9 @@ int main(int argc, char** argv) {
   app.add_flag("--pixel-classes", pixel_classes,
                "also report the class each true person pixel was given (background, shadow, highlight, "
                "foreground); the segmentation timings are then not representative");
+  bool texture_cue = false;
+  app.add_flag("--texture-cue", texture_cue,
+               "segment with the texture cue on (SegmentOptions::texture_cue, docs/segmentation.md)");
   CLI11_PARSE(app, argc, argv);
   // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
   cv::setNumThreads(1);
@@ -489,6 +494,7 @@ int main(int argc, char** argv) {
   if (!table.ok()) return Fail(table.status());
   Evaluation e(*scene, **studio, n, std::move(*table));
   e.pixel_classes = pixel_classes;
+  e.segment.texture_cue = texture_cue;
   if (Status s = e.BuildModels(); !s.ok()) return Fail(s);
   ProgressBar bar("evaluating", n);
   for (int f = 0; f < n; ++f) {

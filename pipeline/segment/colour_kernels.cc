@@ -19,14 +19,18 @@ namespace {
 // holds pixels 8k..8k+7 (the BitMask row layout, little-endian), a partial
 // last byte has its unused high bits clear.
 void ClassifySpanScalar(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
-                        uint8_t* bits) {
+                        uint8_t* bits, uint8_t* amb) {
   for (int x0 = 0; x0 < n; x0 += 8) {
-    unsigned byte = 0;
+    unsigned byte = 0, amb_byte = 0;
     const int x1 = std::min(n, x0 + 8);
     for (int x = x0; x < x1; ++x) {
-      byte |= static_cast<unsigned>(ClassifyOne(bgr + 3 * x, m, x, p, nullptr)) << (x - x0);
+      float an = 0;
+      const bool fg = ClassifyOne(bgr + 3 * x, m, x, p, &an);
+      byte |= static_cast<unsigned>(fg) << (x - x0);
+      amb_byte |= static_cast<unsigned>(!fg && (an < p.lo || an > p.hi)) << (x - x0);
     }
     bits[x0 / 8] = static_cast<uint8_t>(byte);
+    if (amb) amb[x0 / 8] = static_cast<uint8_t>(amb_byte);
   }
 }
 
@@ -134,11 +138,12 @@ VOXCAP_AVX2 void AlphaSpanAvx2(const uint8_t* bgr, Planes m, int n, float* out) 
 // ~5 ns a pixel. Here 8 pixels go through at once, straight from the
 // interleaved decoder output, and come out as one mask byte.
 VOXCAP_AVX2 void ClassifySpanAvx2(const uint8_t* bgr, Planes m, int n, const ClassifyParams& p,
-                                  uint8_t* bits) {
+                                  uint8_t* bits, uint8_t* amb) {
   const __m256 inv_g = _mm256_set1_ps(p.inv_g);
   const __m256 bleed = _mm256_set1_ps(p.bleed), nbleed = _mm256_set1_ps(-p.bleed);
   const __m256 cd_t2 = _mm256_set1_ps(p.cd_t2), cd_strong2 = _mm256_set1_ps(p.cd_strong2);
   const __m256 smin = _mm256_set1_ps(p.smin), hmax = _mm256_set1_ps(p.hmax);
+  const __m256 lo = _mm256_set1_ps(p.lo), hi = _mm256_set1_ps(p.hi);
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     __m256 t, cd2, ratio, an;
@@ -150,11 +155,15 @@ VOXCAP_AVX2 void ClassifySpanAvx2(const uint8_t* bgr, Planes m, int n, const Cla
                                                 _mm256_cmp_ps(ratio, smin, _CMP_LT_OQ)),
                                    _mm256_cmp_ps(ratio, hmax, _CMP_GT_OQ));
     bits[x / 8] = static_cast<uint8_t>(_mm256_movemask_ps(fg));
+    if (amb) {
+      const __m256 outside = _mm256_or_ps(_mm256_cmp_ps(an, lo, _CMP_LT_OQ), _mm256_cmp_ps(an, hi, _CMP_GT_OQ));
+      amb[x / 8] = static_cast<uint8_t>(_mm256_movemask_ps(_mm256_andnot_ps(fg, outside)));
+    }
   }
   if (x < n) {
     const uint16_t* rest[8];
     for (int c = 0; c < 8; ++c) rest[c] = m[c] + x;
-    ClassifySpanScalar(bgr + 3 * x, rest, n - x, p, bits + x / 8);
+    ClassifySpanScalar(bgr + 3 * x, rest, n - x, p, bits + x / 8, amb ? amb + x / 8 : nullptr);
   }
 }
 

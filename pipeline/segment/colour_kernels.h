@@ -102,7 +102,11 @@ struct UpdateParams {
   float rho, inv_g, lo, hi;
 };
 
-using SpanKernel = void (*)(const uint8_t*, Planes, int, const ClassifyParams&, uint8_t*);
+// Foreground bits, and (when `amb` is not null) the bits of pixels the rule
+// leaves background but calls shadow or highlight: brightness outside
+// [lo, hi] with the background's chroma (the texture cue's candidates).
+using SpanKernel = void (*)(const uint8_t* bgr, Planes, int n, const ClassifyParams&, uint8_t* bits,
+                            uint8_t* amb);
 using AlphaKernel = void (*)(const uint8_t*, Planes, int, float*);
 using UpdateKernel = void (*)(const uint8_t*, const uint8_t*, int, const UpdatePlanes&,
                               const UpdateParams&);

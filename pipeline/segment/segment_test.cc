@@ -298,6 +298,66 @@ TEST(Segment, BadInputIsAnError) {
   EXPECT_FALSE(mask.Get(45, 15));
 }
 
+// The texture cue: over a textured floor a shadow keeps the texture (read as
+// shadow, background in the mask), a plain body of the same darkness replaces
+// it (foreground); on a floor without texture the cue abstains.
+TEST(Segment, TextureCueTellsABodyFromAShadowOnATexturedFloor) {
+  std::mt19937 rng(11);
+  std::normal_distribution<float> noise(0.0f, 2.0f);
+  auto floor_at = [](int x, int y) {  // grey tiles with a mottle, 60..140
+    return 100.0f + 25.0f * std::sin(x * 0.9f) * std::cos(y * 0.7f) + ((x / 16 + y / 16) % 2 ? 15.0f : -15.0f);
+  };
+  auto render = [&](bool textured, cv::Mat* out) {
+    out->create(64, 96, CV_8UC3);
+    for (int y = 0; y < 64; ++y)
+      for (int x = 0; x < 96; ++x) {
+        const float g = textured ? floor_at(x, y) : 100.0f;
+        out->at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(g + noise(rng)),
+                                             cv::saturate_cast<uint8_t>(g + noise(rng)),
+                                             cv::saturate_cast<uint8_t>(g + noise(rng)));
+      }
+  };
+  for (bool textured : {true, false}) {
+    std::vector<cv::Mat> empty(12);
+    for (cv::Mat& f : empty) render(textured, &f);
+    cv::Mat img;
+    render(textured, &img);
+    // A shadow (x 8..39: the floor at 60 %) and a plain grey body (x 56..87).
+    for (int y = 16; y < 48; ++y)
+      for (int x = 8; x < 88; ++x) {
+        if (x >= 40 && x < 56) continue;
+        cv::Vec3b& p = img.at<cv::Vec3b>(y, x);
+        const float g = x < 40 ? 0.6f * (textured ? floor_at(x, y) : 100.0f) : 62.0f;
+        p = cv::Vec3b(cv::saturate_cast<uint8_t>(g + noise(rng)), cv::saturate_cast<uint8_t>(g + noise(rng)),
+                      cv::saturate_cast<uint8_t>(g + noise(rng)));
+      }
+    for (bool cue : {false, true}) {
+      SegmentOptions o;
+      o.texture_cue = cue;
+      o.learning_rate = 0;
+      auto seg = ColourDistortionSegmenter::FromEmptyFrames(empty, o);
+      ASSERT_TRUE(seg.ok());
+      BitMask mask, sparse;
+      ASSERT_TRUE((*seg)->Segment(img, &mask, nullptr).ok());
+      ASSERT_TRUE((*seg)->SegmentSparse(img, &sparse).ok());
+      int shadow_fg = 0, body_fg = 0, sparse_body = 0;
+      for (int y = 20; y < 44; ++y)
+        for (int x = 12; x < 84; ++x) {
+          if (x < 36) shadow_fg += mask.Get(x, y);
+          if (x >= 60) body_fg += mask.Get(x, y), sparse_body += sparse.Get(x, y);
+        }
+      const int area = 24 * 24;
+      SCOPED_TRACE(std::string(textured ? "textured" : "plain") + (cue ? ", cue on" : ", cue off"));
+      EXPECT_LT(shadow_fg, area / 20);  // the shadow stays background
+      if (cue && textured) {
+        EXPECT_GT(body_fg, area * 9 / 10);
+        EXPECT_GT(sparse_body, area * 9 / 10);  // the pipeline's path too
+      } else {
+        EXPECT_LT(body_fg, area / 4);  // colour alone: most of the body reads as shadow
+      }
+    }
+  }
+}
 
 TEST(BitMask, DilationMatchesBruteForce) {
   std::mt19937 rng(5);

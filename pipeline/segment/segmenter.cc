@@ -9,6 +9,7 @@
 #include <mutex>
 
 
+#include <Eigen/Dense>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
 #include <tbb/parallel_for.h>
@@ -34,6 +35,7 @@ Status SegmentOptions::Check() const {
     return InvalidArgumentError("learning_rate must be in [0, 1)");
   }
   if (min_blob_px < 0 || max_hole_px < 0) return InvalidArgumentError("blob sizes must be >= 0");
+  if (!(texture_threshold > 0)) return InvalidArgumentError("texture_threshold must be > 0");
   return OkStatus();
 }
 
@@ -313,11 +315,16 @@ void ColourDistortionSegmenter::SampleTiles(const std::vector<uint8_t>& samples,
   const int tx = (width_ + 7) / 8, ty = (height_ + 7) / 8;
   // The sample planes are contiguous over rows: one kernel call classifies all.
   const size_t ns = static_cast<size_t>(m.sw) * m.sh;
-  thread_local std::vector<uint8_t> bits;
+  thread_local std::vector<uint8_t> bits, amb;
   bits.assign((ns + 7) / 8, 0);
   const uint16_t* planes[8];
   m.SamplePlanes(0, planes);
-  ClassifySpan()(samples.data(), planes, static_cast<int>(ns), prm, bits.data());
+  // With the texture cue, shadow and highlight samples count too: the cue
+  // may turn them into foreground, so their tiles must be classified.
+  amb.assign(options_.texture_cue ? bits.size() : 0, 0);
+  ClassifySpan()(samples.data(), planes, static_cast<int>(ns), prm, bits.data(),
+                 options_.texture_cue ? amb.data() : nullptr);
+  for (size_t k = 0; k < amb.size(); ++k) bits[k] |= amb[k];
   // A foreground sample says "foreground near here": it may reach up to 3
   // pixels towards each neighbouring sample, so every tile holding the sample
   // or one of its 8 neighbours is classified (only the tile edges a person
@@ -379,17 +386,25 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
   if (sparse) SampleTiles(samples, prm, &tiles);
   const int tx = (width_ + 7) / 8;
   BitMask raw(width_, height_);
+  const bool cue = options_.texture_cue;
+  thread_local BitMask amb_mask;
+  if (cue) amb_mask.Reset(width_, height_);
   if (classes) classes->create(height_, width_, CV_8UC1);
   const SpanKernel classify = ClassifySpan();
   for (int y = 0; y < height_; ++y) {
     const uint8_t* px = bgr.ptr<uint8_t>(y);
     uint8_t* bits = reinterpret_cast<uint8_t*>(raw.Row(y));
+    uint8_t* amb = cue ? reinterpret_cast<uint8_t*>(amb_mask.Row(y)) : nullptr;
     const uint16_t* planes[8];
     m.Planes(static_cast<size_t>(y) * width_, planes);
     if (classes) {
-      ClassifyRowClasses(px, planes, width_, prm, bits, classes->ptr<uint8_t>(y));
+      uint8_t* cls = classes->ptr<uint8_t>(y);
+      ClassifyRowClasses(px, planes, width_, prm, bits, cls);
+      for (int x = 0; amb && x < width_; ++x) {
+        if (cls[x] == kClassShadow || cls[x] == kClassHighlight) amb[x >> 3] |= uint8_t(1u << (x & 7));
+      }
     } else if (!sparse || y % kStride == phase) {
-      classify(px, planes, width_, prm, bits);  // rows the update reads are classified whole
+      classify(px, planes, width_, prm, bits, amb);  // rows the update reads are classified whole
     } else {
       const uint8_t* tile_row = &tiles[static_cast<size_t>(y / 8) * tx];
       for (int a = 0; a < tx;) {
@@ -402,11 +417,12 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
         const int x0 = 8 * a, x1 = std::min(width_, 8 * b);
         const uint16_t* span[8];
         for (int c = 0; c < 8; ++c) span[c] = planes[c] + x0;
-        classify(px + 3 * x0, span, x1 - x0, prm, bits + a);
+        classify(px + 3 * x0, span, x1 - x0, prm, bits + a, amb ? amb + a : nullptr);
         a = b;
       }
     }
   }
+  if (cue) ApplyTextureCue(bgr, amb_mask, &raw, classes);
 
   if (adapt) {
     const UpdateParams up{std::min(0.5f, kStride * options_.learning_rate), prm.inv_g, prm.lo,
@@ -430,6 +446,115 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
 
   ApplyCleanUp(options_, &raw, mask);
   return OkStatus();
+}
+
+void ColourDistortionSegmenter::ApplyTextureCue(const cv::Mat& bgr, const BitMask& amb, BitMask* raw,
+                                                cv::Mat* classes) const {
+  // Per 4x4 block holding candidates, over the candidates in the 8x8 window
+  // centred on it (only those: the lit side of a shadow's edge is plain
+  // background and is left out, so the shadow's own step is not seen as
+  // roughness): the ratio r = I / E of grey levels (image over background
+  // mean) is fitted by a plane a + b x + c y (inside a shadow the ratio is
+  // smooth); the residual sum of squares is compared with the sum of the
+  // pixels' noise variances var(r) = var(I) / E^2 (from the learned
+  // per-channel spreads; sensor noise and compression are additive in I, so
+  // this holds in shadow too). Noise alone gives about 1; a body in front of
+  // a textured floor gives r = body / floor texture: rough.
+  // Blocks whose window leaves the image are skipped (2 px border).
+  const Model& m = *model_;
+  constexpr int kB = 4, kHalf = 2, kW = kB + 2 * kHalf;  // block, margin, window
+  constexpr int kMinCandidates = 16;
+  constexpr double kMaxCorrelation = 0.5, kMinTexture = 2.0;
+  const double thr = options_.texture_threshold;
+  const int wpr = amb.words_per_row();
+  thread_local BitMask add;
+  add.Reset(width_, height_);
+  auto candidate = [&](int x, int y) {
+    const uint64_t bit = uint64_t{1} << (x & 63);
+    return (amb.Row(y)[x >> 6] & bit) && !(raw->Row(y)[x >> 6] & bit);
+  };
+  for (int y0 = kHalf; y0 + kB + kHalf <= height_; y0 += kB) {
+    for (int w = 0; w < wpr; ++w) {
+      uint64_t cand = 0;
+      for (int r = 0; r < kB; ++r) cand |= amb.Row(y0 + r)[w] & ~raw->Row(y0 + r)[w];
+      while (cand) {
+        const int nib = std::countr_zero(cand) / kB;
+        const uint64_t nibble = uint64_t{0xf} << (kB * nib);
+        cand &= ~nibble;
+        const int x0 = 64 * w + kB * nib;
+        if (x0 < kHalf || x0 + kB + kHalf > width_) continue;
+        // A body covers area: at least 3/4 of the block must be foreground or
+        // candidate. Thin lines of candidates are the room's own edges seen a
+        // fraction of a pixel off (compression, a camera that moved a little).
+        int covered = 0;
+        for (int r = 0; r < kB; ++r) {
+          covered += std::popcount((amb.Row(y0 + r)[w] | raw->Row(y0 + r)[w]) & nibble);
+        }
+        if (covered < kB * kB * 3 / 4) continue;
+        // Sums over the window's candidates: plane-fit moments of the ratio,
+        // noise, and the image's correlation with the background.
+        // Normal equations of the fit of r on (1, x, y, x^2, xy, y^2).
+        Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
+        Eigen::Matrix<double, 6, 1> atr = Eigen::Matrix<double, 6, 1>::Zero();
+        double srr = 0, svar = 0, snoise = 0, si = 0, sii = 0, se = 0, see = 0, sie = 0;
+        int n = 0;
+        for (int dy = 0; dy < kW; ++dy) {
+          const int y = y0 - kHalf + dy;
+          const uint8_t* px = bgr.ptr<uint8_t>(y);
+          for (int dx = 0; dx < kW; ++dx) {
+            const int x = x0 - kHalf + dx;
+            if (!candidate(x, y)) continue;
+            const size_t i = static_cast<size_t>(y) * width_ + x;
+            const float e = std::max(1.0f, (m.e[0][i] + m.e[1][i] + m.e[2][i]) * (1.0f / 3));
+            const float img = (px[3 * x] + px[3 * x + 1] + px[3 * x + 2]) * (1.0f / 3);
+            const float sp0 = 1 / m.is[0][i], sp1 = 1 / m.is[1][i], sp2 = 1 / m.is[2][i];
+            const float var_grey = (sp0 * sp0 + sp1 * sp1 + sp2 * sp2) * (1.0f / 9);
+            const double rr = img / e;
+            const double qx = (dx - 3.5) / 3.5, qy = (dy - 3.5) / 3.5;
+            Eigen::Matrix<double, 6, 1> q;
+            q << 1, qx, qy, qx * qx, qx * qy, qy * qy;
+            ata.selfadjointView<Eigen::Lower>().rankUpdate(q);
+            atr += rr * q;
+            srr += rr * rr;
+            svar += var_grey / (double{e} * e);
+            snoise += var_grey;
+            si += img;
+            sii += double{img} * img;
+            se += e;
+            see += double{e} * e;
+            sie += double{img} * e;
+            ++n;
+          }
+        }
+        if (n < kMinCandidates) continue;
+        const Eigen::Matrix<double, 6, 6> full = ata.selfadjointView<Eigen::Lower>();
+        const double residual = srr - atr.dot(full.ldlt().solve(atr));
+        if (!(residual > thr * svar)) continue;
+        // ... and the image must not be the background's own pattern: an edge
+        // of the room seen a fraction of a pixel off makes the ratio rough
+        // too, but the image still correlates with the background (a shadow
+        // does as well, where the floor has texture).
+        const double vi = sii - si * si / n, ve = see - se * se / n, cov = sie - si * se / n;
+        if (vi > 0 && ve > 0 && cov > kMaxCorrelation * std::sqrt(vi * ve)) continue;
+        // Where the background has no texture to speak of (its spread over
+        // the candidates under twice the noise) nothing survives or is
+        // replaced: the cue abstains (a contact shadow on a plain carpet is
+        // not smooth either).
+        if (ve < kMinTexture * kMinTexture * snoise) continue;
+        for (int r = 0; r < kB; ++r) add.Row(y0 + r)[w] |= amb.Row(y0 + r)[w] & ~raw->Row(y0 + r)[w] & nibble;
+      }
+    }
+  }
+  for (int y = 0; y < height_; ++y) {
+    uint64_t* row = raw->Row(y);
+    const uint64_t* a = add.Row(y);
+    for (int w = 0; w < wpr; ++w) {
+      row[w] |= a[w];
+      for (uint64_t b = classes ? a[w] : 0; b; b &= b - 1) {
+        classes->at<uint8_t>(y, 64 * w + std::countr_zero(b)) = kClassForeground;
+      }
+    }
+  }
 }
 
 cv::Mat ColourDistortionSegmenter::MeanImage() const {

@@ -45,6 +45,14 @@ struct SegmentOptions {
   float min_sigma = 2.5f;            // grey levels: floor on the learned spread
   float learning_rate = 0.02f;       // background pixels follow slow changes (0 = frozen)
   bool compensate_gain = true;       // estimate and remove a global gain per frame
+  // Texture cue: a pixel the colour rule calls shadow or highlight (the
+  // background's chroma, darker or brighter) is foreground when the ratio of
+  // the image to the background around it (8x8 pixels) is not a smooth
+  // field: a shadow scales the floor's texture, a body in front replaces it.
+  // The test: the ratio's residual variance about a fitted plane, in units of
+  // the variance the pixels' own learned noise explains, above this.
+  bool texture_cue = false;  // off by default: docs/segmentation.md has what it costs
+  float texture_threshold = 3.0f;
   // Speckle clean-up (bit-parallel): a foreground pixel with fewer than 2 of
   // its 8 neighbours foreground is dropped, a background pixel with 6 or more
   // is filled. Unlike a majority vote it keeps 1-pixel-wide limbs, which the
@@ -103,6 +111,9 @@ class ColourDistortionSegmenter : public Segmenter {
   // Which 8x8 tiles to classify: those within one tile of a foreground sample.
   void SampleTiles(const std::vector<uint8_t>& samples, const Thresholds& thresholds,
                    std::vector<uint8_t>* tiles) const;
+  // The texture cue: candidates (`amb`, not yet foreground) in 4x4 blocks
+  // whose ratio to the background is not smooth become foreground.
+  void ApplyTextureCue(const cv::Mat& bgr, const BitMask& amb, BitMask* raw, cv::Mat* classes) const;
 
   SegmentOptions options_;
   int width_ = 0, height_ = 0;
