@@ -39,7 +39,13 @@ ROOMS = {
     "wood_white": {"floor": [0.62, 0.47, 0.31], "wall": [0.88, 0.87, 0.84]},
     "dark_carpet": {"floor": [0.11, 0.10, 0.10], "wall": [0.645, 0.68, 0.71]},
     "cluttered": {"floor": [0.50, 0.50, 0.53], "wall": [0.645, 0.68, 0.71]},
+    # The real uu-infomcv room (background-plate mode, its 4 cameras): the
+    # mean of footage frame 0 over cameras 1, 3 and 4 (floor: the lower
+    # third's centre, a green carpet; walls: a band at 30 % of the height),
+    # divided by the studio's floor lighting factor 0.95.
+    "uu_plate": {"floor": [0.21, 0.63, 0.55], "wall": [0.59, 0.81, 0.81]},
 }
+PLATE = "tests/data/uu-infomcv-4cam-1person"
 
 SCENE = """name: {name}
 seed: 7
@@ -61,6 +67,26 @@ shadows: {{strength: 0.5}}
 """
 
 
+# The plate room: the real rig and its empty-room footage; the volume is the
+# floor region all four cameras see (tests/real_data_test), at 30 mm.
+PLATE_SCENE = """name: {name}
+seed: 7
+fps: 30
+frames: {frames}
+background_frames: 10
+room: {{plate: {plate}}}
+volume: {{min_corner: [-1.75, -2.05, 0], voxel_size_m: 0.03, dims: [109, 112, 67]}}
+people:
+  - bvh: mocap/cmu/18_01.bvh
+    position: [-0.7, -0.6]
+    heading_deg: 20
+    time_offset_s: 2.0
+    clothing: {{shirt: {shirt}, pants: {pants}, long_sleeves: true}}
+lighting: {{drift: 0.25, period_s: 4}}
+shadows: {{strength: 0.5}}
+"""
+
+
 def figure(v, fmt):
     return "null" if v is None else fmt % v
 
@@ -72,6 +98,8 @@ def main():
     ap.add_argument("--json", default="clothing_rooms.json")
     ap.add_argument("--only", default="", help="comma-separated garments (default: all)")
     ap.add_argument("--rooms", default="", help="comma-separated room looks (default: all)")
+    ap.add_argument("--texture-cue", action="store_true",
+                    help="segment with the texture cue on (voxcap-eval --texture-cue)")
     ap.add_argument("--check", action="store_true",
                     help="fail unless every cell is reported as it must be: a person never found "
                          "has no error figure (null, never 0 mm), one found has one")
@@ -95,10 +123,18 @@ def main():
                 name = "%s-%s" % (room, g)
                 scene = os.path.join(tmp, name + ".yaml")
                 with open(scene, "w") as f:
-                    f.write(SCENE.format(name=name, frames=args.frames, room=room, shirt=shirt, pants=pants))
+                    if room == "uu_plate":
+                        plate = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", PLATE)
+                        f.write(PLATE_SCENE.format(name=name, frames=args.frames, plate=plate, shirt=shirt,
+                                                   pants=pants))
+                    else:
+                        f.write(SCENE.format(name=name, frames=args.frames, room=room, shirt=shirt, pants=pants))
                 report = os.path.join(tmp, name + ".json")
                 print("%-28s ..." % name, end=" ", flush=True, file=sys.stderr)
-                run = subprocess.run([evaluator, "--scene", scene, "--report", report, "--pixel-classes"],
+                cmd = [evaluator, "--scene", scene, "--report", report, "--pixel-classes"]
+                if args.texture_cue:
+                    cmd.append("--texture-cue")
+                run = subprocess.run(cmd,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 cell = {"room": room, "garment": g, "shirt": shirt, "pants": pants}
                 if run.returncode != 0:
