@@ -144,16 +144,30 @@ VOXCAP_AVX2 void ClassifySpanAvx2(const uint8_t* bgr, Planes m, int n, const Cla
   const __m256 cd_t2 = _mm256_set1_ps(p.cd_t2), cd_strong2 = _mm256_set1_ps(p.cd_strong2);
   const __m256 smin = _mm256_set1_ps(p.smin), hmax = _mm256_set1_ps(p.hmax);
   const __m256 lo = _mm256_set1_ps(p.lo), hi = _mm256_set1_ps(p.hi);
+  const __m256 level = _mm256_set1_ps(p.clip_level > 0 ? p.clip_level : 1e9f);
+  const __m256 expect = _mm256_set1_ps(p.clip_expect), zero = _mm256_setzero_ps();
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     __m256 t, cd2, ratio, an;
     Distortions8(bgr, m, x, inv_g, &t, &cd2, &ratio, &an);
+    // Clipped channels (as ClassifyOne): image at the clip level where the
+    // background, gain included, is expected near it.
+    __m256 in[3];
+    LoadBgr8(bgr + 3 * x, in);
+    const __m256 kg = _mm256_mul_ps(_mm256_mul_ps(LoadHalves(m[6] + x), expect), inv_g);
+    __m256 clipped = zero;
+    for (int c = 0; c < 3; ++c) {
+      const __m256 near = _mm256_cmp_ps(LoadHalves(m[3 + c] + x), _mm256_mul_ps(kg, LoadHalves(m[c] + x)), _CMP_GE_OQ);
+      clipped = _mm256_or_ps(clipped, _mm256_and_ps(_mm256_cmp_ps(in[c], level, _CMP_GE_OQ), near));
+    }
+    an = _mm256_andnot_ps(clipped, an);  // unknown: neither shadow nor highlight
     const __m256 same = _mm256_and_ps(_mm256_cmp_ps(an, nbleed, _CMP_GT_OQ),
                                       _mm256_cmp_ps(an, bleed, _CMP_LT_OQ));
     const __m256 thr = _mm256_blendv_ps(cd_t2, cd_strong2, same);
-    const __m256 fg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(cd2, thr, _CMP_GT_OQ),
-                                                _mm256_cmp_ps(ratio, smin, _CMP_LT_OQ)),
-                                   _mm256_cmp_ps(ratio, hmax, _CMP_GT_OQ));
+    const __m256 fg = _mm256_andnot_ps(
+        clipped, _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(cd2, thr, _CMP_GT_OQ),
+                                           _mm256_cmp_ps(ratio, smin, _CMP_LT_OQ)),
+                              _mm256_cmp_ps(ratio, hmax, _CMP_GT_OQ)));
     bits[x / 8] = static_cast<uint8_t>(_mm256_movemask_ps(fg));
     if (amb) {
       const __m256 outside = _mm256_or_ps(_mm256_cmp_ps(an, lo, _CMP_LT_OQ), _mm256_cmp_ps(an, hi, _CMP_GT_OQ));

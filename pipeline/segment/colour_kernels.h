@@ -60,6 +60,10 @@ inline uint16_t FloatToHalf(float f) {
 
 struct ClassifyParams {
   float inv_g, cd_t2, cd_strong2, lo, hi, smin, hmax, bleed;
+  // Clipping: a channel at or above `clip_level` where the background is
+  // expected at or above `clip_expect` (gain included) says nothing, the
+  // camera clipped it; such a pixel is background (0 = the rule is off).
+  float clip_level, clip_expect;
 };
 
 using Planes = const uint16_t* const*;  // the 8 packed half planes, see Model
@@ -81,7 +85,14 @@ inline bool ClassifyOne(const uint8_t* px, Planes m, int x, const ClassifyParams
   const bool same = an > -p.bleed && an < p.bleed;
   const float thr = same ? p.cd_strong2 : p.cd_t2;
   if (an_out) *an_out = an;
-  return (cd2 > thr) | (ratio < p.smin) | (ratio > p.hmax);
+  // Expected channel c: g E_c = g u_c / (k s_c); compared without dividing.
+  const float kg = HalfToFloat(m[6][x]) * p.clip_expect * p.inv_g;
+  const float level = p.clip_level > 0 ? p.clip_level : 1e9f;
+  const bool clipped = (px[0] >= level && u0 >= kg * HalfToFloat(m[0][x])) |
+                       (px[1] >= level && u1 >= kg * HalfToFloat(m[1][x])) |
+                       (px[2] >= level && u2 >= kg * HalfToFloat(m[2][x]));
+  if (clipped && an_out) *an_out = 0;  // neither shadow nor highlight: unknown, left as background
+  return !clipped && ((cd2 > thr) | (ratio < p.smin) | (ratio > p.hmax));
 }
 
 

@@ -359,6 +359,55 @@ TEST(Segment, TextureCueTellsABodyFromAShadowOnATexturedFloor) {
   }
 }
 
+// A pale wall under a 25 % brighter light: green and blue clip at 255 while
+// red still scales, which reads as a change of colour unless clipping is
+// known. A dark body in front of the same wall is still foreground.
+TEST(Segment, ClippedChannelsAreNotAChangeOfColour) {
+  std::mt19937 rng(3);
+  std::normal_distribution<float> noise(0.0f, 1.5f);
+  auto wall = [&](float gain, cv::Mat* out) {
+    out->create(32, 64, CV_8UC3);
+    for (int y = 0; y < 32; ++y)
+      for (int x = 0; x < 64; ++x) {
+        // B, G, R: a pale cyan wall above, a grey floor (which sets the gain) below.
+        const float wall_bgr[3] = {235, 240, 150}, floor_bgr[3] = {100, 105, 110};
+        const float* base = y < 16 ? wall_bgr : floor_bgr;
+        cv::Vec3b& p = out->at<cv::Vec3b>(y, x);
+        for (int c = 0; c < 3; ++c) p[c] = cv::saturate_cast<uint8_t>(gain * base[c] + noise(rng));
+      }
+  };
+  std::vector<cv::Mat> empty(10);
+  for (cv::Mat& f : empty) wall(1.0f, &f);
+  cv::Mat img;
+  wall(1.25f, &img);
+  img(cv::Rect(40, 2, 16, 28)).setTo(cv::Scalar(40, 50, 60));  // a dark body, over wall and floor
+  for (float level : {0.0f, 250.0f}) {
+    SegmentOptions o;
+    o.clip_level = level;
+    o.learning_rate = 0;
+    auto seg = ColourDistortionSegmenter::FromEmptyFrames(empty, o);
+    ASSERT_TRUE(seg.ok());
+    BitMask mask, sparse;
+    cv::Mat classes;
+    ASSERT_TRUE((*seg)->Segment(img, &mask, &classes).ok());
+    ASSERT_TRUE((*seg)->SegmentSparse(img, &sparse).ok());
+    int wall_fg = 0, sparse_wall_fg = 0;
+    for (int y = 2; y < 14; ++y)
+      for (int x = 4; x < 32; ++x) wall_fg += mask.Get(x, y), sparse_wall_fg += sparse.Get(x, y);
+    SCOPED_TRACE(level);
+    EXPECT_TRUE(mask.Get(48, 8));  // the body in front of the wall
+    EXPECT_TRUE(sparse.Get(48, 8));
+    EXPECT_TRUE(mask.Get(48, 24));
+    if (level > 0) {
+      EXPECT_EQ(wall_fg, 0);
+      EXPECT_EQ(sparse_wall_fg, 0);
+      EXPECT_EQ(classes.at<uint8_t>(8, 16), kClassBackground);
+    } else {
+      EXPECT_GT(wall_fg, 12 * 28 / 2);  // without the rule the wall floods
+    }
+  }
+}
+
 TEST(BitMask, DilationMatchesBruteForce) {
   std::mt19937 rng(5);
   for (int w : {63, 64, 65, 130}) {

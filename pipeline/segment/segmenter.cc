@@ -36,6 +36,9 @@ Status SegmentOptions::Check() const {
   }
   if (min_blob_px < 0 || max_hole_px < 0) return InvalidArgumentError("blob sizes must be >= 0");
   if (!(texture_threshold > 0)) return InvalidArgumentError("texture_threshold must be > 0");
+  if (!(clip_level >= 0 && clip_level <= 255 && clip_expect >= 0 && clip_expect <= 255)) {
+    return InvalidArgumentError("clip_level and clip_expect must be in [0, 255]");
+  }
   return OkStatus();
 }
 
@@ -374,6 +377,8 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
   prm.smin = options_.shadow_min_ratio;
   prm.hmax = options_.highlight_max_ratio;
   prm.bleed = options_.bleed_brightness;
+  prm.clip_level = options_.clip_level;
+  prm.clip_expect = options_.clip_expect;
   // Slow adaptation of pixels that are plain background (not shadow, not
   // person). Each frame updates every 32nd row, in turn, with up to 32x the
   // rate: re-packing a pixel costs a square root and divisions, so updating

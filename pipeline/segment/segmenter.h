@@ -45,6 +45,13 @@ struct SegmentOptions {
   float min_sigma = 2.5f;            // grey levels: floor on the learned spread
   float learning_rate = 0.02f;       // background pixels follow slow changes (0 = frozen)
   bool compensate_gain = true;       // estimate and remove a global gain per frame
+  // Clipping: a pixel with a channel at or above `clip_level` where the
+  // background (gain included) is expected at or above `clip_expect` is left
+  // as background: the camera clipped it, so its colour says nothing (a white
+  // wall under a brighter light clips green and blue before red, which read
+  // as a change of colour). 0 turns the rule off.
+  float clip_level = 250.0f;
+  float clip_expect = 235.0f;
   // Texture cue: a pixel the colour rule calls shadow or highlight (the
   // background's chroma, darker or brighter) is foreground when the ratio of
   // the image to the background around it (8x8 pixels) is not a smooth
