@@ -3,7 +3,7 @@ voxcap_add_library(NAME voxcap_label_score SRCS label_score.cc
   DEPS voxcap_label voxcap_sim nlohmann_json::nlohmann_json)
 voxcap_add_executable(NAME voxcap-eval SRCS eval_main.cc
   DEPS voxcap_sim voxcap_segment voxcap_carve voxcap_label voxcap_label_score voxcap_pose_score CLI11::CLI11
-       nlohmann_json::nlohmann_json)
+       nlohmann_json::nlohmann_json opencv_imgcodecs)
 voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim benchmark::benchmark)
 # The evaluation harness is itself tested: a short scene must give a sane report.
 add_test(NAME eval_smoke COMMAND voxcap-eval --scene ${PROJECT_SOURCE_DIR}/scenes/two_people.yaml

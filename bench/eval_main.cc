@@ -10,6 +10,7 @@
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <tbb/global_control.h>
 #include <tbb/task_arena.h>
 
@@ -351,6 +352,8 @@ class Evaluation {
     t0 = Clock::now();
     if (!mog2[v]->Segment(dec, &m_mog, nullptr).ok()) return InternalError("segment");
     mog_ms.Add(MsSince(t0));
+    // --dump-frame: the errors drawn over the decoded image.
+    cv::Mat overlay = f == dump_frame ? dec.clone() : cv::Mat();
     for (int y = 0; y < ids.rows; ++y) {
       const uint8_t* idr = ids.ptr<uint8_t>(y);
       const uint8_t* a = bgr.ptr<uint8_t>(y);
@@ -360,6 +363,13 @@ class Evaluation {
         const bool is_shadow = !tr && (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]) > 60 &&
                                (a[3 * x] + a[3 * x + 1] + a[3 * x + 2]) <
                                    0.9 * (b[3 * x] + b[3 * x + 1] + b[3 * x + 2]);
+        if (!overlay.empty()) {
+          const bool got = m_ours.Get(x, y);
+          if (tr != got) {  // BGR: missed person yellow, shadow kept magenta, other false red
+            overlay.at<cv::Vec3b>(y, x) = tr ? cv::Vec3b(0, 255, 255)
+                                             : (is_shadow ? cv::Vec3b(255, 0, 255) : cv::Vec3b(0, 0, 255));
+          }
+        }
         for (int which = 0; which < 2; ++which) {
           Counts& c = which ? seg_mog[v] : seg_ours[v];
           const bool got = which ? m_mog.Get(x, y) : m_ours.Get(x, y);
@@ -371,6 +381,10 @@ class Evaluation {
         }
         if (tr && !classes.empty()) ++seg_ours[v].person_as[classes.at<uint8_t>(y, x) & 3];
       }
+    }
+    if (!overlay.empty()) {
+      const std::string out = dump_dir + "/" + scene.name + "_f" + std::to_string(f) + "_v" + std::to_string(v) + ".png";
+      if (!cv::imwrite(out, overlay)) return InternalError("cannot write " + out);
     }
     // Joints that land in the image and on their own person's silhouette.
     const Camera& cam = studio.rig().cameras[v];
@@ -442,6 +456,8 @@ class Evaluation {
   std::vector<Counts> seg_ours, seg_mog;
   bool pixel_classes = false;  // --pixel-classes
   SegmentOptions segment;      // ours (the pipeline's too); MOG2 keeps the defaults
+  int dump_frame = -1;         // --dump-frame: this frame's segmentation errors as images
+  std::string dump_dir;
   Samples seg_ms, mog_ms, carve_ms, hull_voxels, sparse_ms, label_ms, cc_ms, label_voxels;
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
   std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
@@ -475,6 +491,12 @@ int main(int argc, char** argv) {
   app.add_flag("--pixel-classes", pixel_classes,
                "also report the class each true person pixel was given (background, shadow, highlight, "
                "foreground); the segmentation timings are then not representative");
+  int dump_frame = -1;
+  std::string dump_dir = ".";
+  app.add_option("--dump-frame", dump_frame,
+                 "write this frame's segmentation errors over each view's image, as DIR/<scene>_f<F>_v<V>.png "
+                 "(missed person yellow, shadow kept as foreground magenta, other false foreground red)");
+  app.add_option("--dump-dir", dump_dir, "folder for --dump-frame (default: the current one)");
   bool texture_cue = false;
   app.add_flag("--texture-cue", texture_cue,
                "segment with the texture cue on (SegmentOptions::texture_cue, docs/segmentation.md)");
@@ -495,6 +517,8 @@ int main(int argc, char** argv) {
   Evaluation e(*scene, **studio, n, std::move(*table));
   e.pixel_classes = pixel_classes;
   e.segment.texture_cue = texture_cue;
+  e.dump_frame = dump_frame;
+  e.dump_dir = dump_dir;
   if (Status s = e.BuildModels(); !s.ok()) return Fail(s);
   ProgressBar bar("evaluating", n);
   for (int f = 0; f < n; ++f) {
