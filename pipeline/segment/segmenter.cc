@@ -9,7 +9,6 @@
 #include <mutex>
 
 
-#include <Eigen/Dense>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
 #include <tbb/parallel_for.h>
@@ -35,7 +34,7 @@ Status SegmentOptions::Check() const {
     return InvalidArgumentError("learning_rate must be in [0, 1)");
   }
   if (min_blob_px < 0 || max_hole_px < 0) return InvalidArgumentError("blob sizes must be >= 0");
-  if (!(texture_threshold > 0)) return InvalidArgumentError("texture_threshold must be > 0");
+  if (!(texture_kept > 0 && texture_kept < 1)) return InvalidArgumentError("texture_kept must be in (0, 1)");
   if (!(clip_level >= 0 && clip_level <= 255 && clip_expect >= 0 && clip_expect <= 255)) {
     return InvalidArgumentError("clip_level and clip_expect must be in [0, 255]");
   }
@@ -61,6 +60,7 @@ struct ColourDistortionSegmenter::Model {
   std::vector<float> w[3];      // alpha = w . I  (E_c / s_c^2 / sum E_k^2 / s_k^2)
   std::vector<float> inv_a;     // 1 / RMS of (alpha - 1) over training
   std::vector<float> inv_b;     // 1 / RMS of CD over training
+  std::vector<float> grey_var;  // variance of the grey level (B + G + R) / 3, from the spreads
   // The packed planes, half precision: s0 s1 s2 u0 u1 u2 k inv_a.
   static constexpr int kPlanes = 8;
   std::vector<uint16_t> packed[kPlanes];
@@ -105,6 +105,7 @@ struct ColourDistortionSegmenter::Model {
     }
     inv_a.assign(n, 0);
     inv_b.assign(n, 0);
+    grey_var.assign(n, 0);
     for (auto& plane : packed) plane.assign(n, 0);
   }
   void Pack(size_t i) {
@@ -263,6 +264,9 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
       // never changed (a saturated patch) must not get an infinite normaliser.
       model->inv_a[i] = 1.0f / std::max(a, 0.015f);
       model->inv_b[i] = 1.0f / std::max(b, 1.0f);
+      float gv = 0;
+      for (int c = 0; c < 3; ++c) gv += 1.0f / (model->is[c][i] * model->is[c][i]);
+      model->grey_var[i] = gv / 9;
       model->Pack(i);
     }
   }, tbb::simple_partitioner());
@@ -453,100 +457,120 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
   return OkStatus();
 }
 
+namespace {
+
+// An orthonormal basis of the quadratics (1, x, y, x^2, xy, y^2) over the
+// 8x8 window, row-major: what a quadratic explains of a window's values is
+// the sum of squares of their 6 projections (Gram-Schmidt, once).
+struct QuadraticBasis {
+  static constexpr int kN = 64, kK = 6;
+  float b[kK][kN];
+  QuadraticBasis() {
+    double v[kK][kN];
+    for (int i = 0; i < kN; ++i) {
+      const double x = (i % 8 - 3.5) / 3.5, y = (i / 8 - 3.5) / 3.5;
+      const double f[kK] = {1, x, y, x * x, x * y, y * y};
+      for (int k = 0; k < kK; ++k) v[k][i] = f[k];
+    }
+    for (int k = 0; k < kK; ++k) {
+      for (int j = 0; j < k; ++j) {
+        double d = 0;
+        for (int i = 0; i < kN; ++i) d += v[k][i] * v[j][i];
+        for (int i = 0; i < kN; ++i) v[k][i] -= d * v[j][i];
+      }
+      double norm = 0;
+      for (int i = 0; i < kN; ++i) norm += v[k][i] * v[k][i];
+      norm = std::sqrt(norm);
+      for (int i = 0; i < kN; ++i) v[k][i] /= norm;
+    }
+    for (int k = 0; k < kK; ++k)
+      for (int i = 0; i < kN; ++i) b[k][i] = static_cast<float>(v[k][i]);
+  }
+  // Sum of squares of `y` left after the quadratic fit, and the mean.
+  void Residual(const float* y, double* residual, double* mean) const {
+    double total = 0, explained = 0, sum = 0;
+    for (int i = 0; i < kN; ++i) total += double{y[i]} * y[i], sum += y[i];
+    for (int k = 0; k < kK; ++k) {
+      float d = 0;
+      for (int i = 0; i < kN; ++i) d += b[k][i] * y[i];
+      explained += double{d} * d;
+    }
+    *residual = total - explained;
+    *mean = sum / kN;
+  }
+};
+
+}  // namespace
+
 void ColourDistortionSegmenter::ApplyTextureCue(const cv::Mat& bgr, const BitMask& amb, BitMask* raw,
                                                 cv::Mat* classes) const {
-  // Per 4x4 block holding candidates, over the candidates in the 8x8 window
-  // centred on it (only those: the lit side of a shadow's edge is plain
-  // background and is left out, so the shadow's own step is not seen as
-  // roughness): the ratio r = I / E of grey levels (image over background
-  // mean) is fitted by a plane a + b x + c y (inside a shadow the ratio is
-  // smooth); the residual sum of squares is compared with the sum of the
-  // pixels' noise variances var(r) = var(I) / E^2 (from the learned
-  // per-channel spreads; sensor noise and compression are additive in I, so
-  // this holds in shadow too). Noise alone gives about 1; a body in front of
-  // a textured floor gives r = body / floor texture: rough.
-  // Blocks whose window leaves the image are skipped (2 px border).
+  // Per 4x4 block near the foreground (its 8x8 window holds a foreground or
+  // a shadow/highlight pixel), over the window centred on it: the fine
+  // texture of the image and of the background mean (grey levels), each what
+  // is left after a quadratic fit over the window, relative to the
+  // brightness. A shadow scales the floor, texture and all, so the relative
+  // texture stays (and a shadow's own sharp edge only adds to it); plain
+  // background keeps it too; a body in front covers it, whatever its
+  // brightness (parts of it that read as the room by colour included). Only
+  // the loss is evidence: the block's pixels that are not yet foreground
+  // become foreground when the image keeps less than `texture_kept` of the
+  // background's relative texture energy, net of the noise the pixels'
+  // learned spreads explain. Where the background has no texture to speak
+  // of (under twice the noise) the cue abstains. Blocks whose window leaves
+  // the image are skipped (2 px border).
+  static const QuadraticBasis basis;
   const Model& m = *model_;
   constexpr int kB = 4, kHalf = 2, kW = kB + 2 * kHalf;  // block, margin, window
-  constexpr int kMinCandidates = 16;
-  constexpr double kMaxCorrelation = 0.5, kMinTexture = 2.0;
-  const double thr = options_.texture_threshold;
+  constexpr double kMinTexture = 2.0;
+  const double kept = options_.texture_kept;
   const int wpr = amb.words_per_row();
   thread_local BitMask add;
   add.Reset(width_, height_);
-  auto candidate = [&](int x, int y) {
-    const uint64_t bit = uint64_t{1} << (x & 63);
-    return (amb.Row(y)[x >> 6] & bit) && !(raw->Row(y)[x >> 6] & bit);
-  };
+  float img[64], bg[64];
+  auto marks = [&](int y, int w) { return amb.Row(y)[w] | raw->Row(y)[w]; };
   for (int y0 = kHalf; y0 + kB + kHalf <= height_; y0 += kB) {
     for (int w = 0; w < wpr; ++w) {
-      uint64_t cand = 0;
-      for (int r = 0; r < kB; ++r) cand |= amb.Row(y0 + r)[w] & ~raw->Row(y0 + r)[w];
-      while (cand) {
-        const int nib = std::countr_zero(cand) / kB;
+      // Blocks with a pixel not yet foreground whose window (the block's
+      // rows +-2, its columns +-2) holds foreground or candidates.
+      uint64_t here = 0, left = 0, right = 0, open = 0;
+      for (int r = -kHalf; r < kB + kHalf; ++r) {
+        here |= marks(y0 + r, w);
+        if (w > 0) left |= marks(y0 + r, w - 1);
+        if (w + 1 < wpr) right |= marks(y0 + r, w + 1);
+      }
+      const uint64_t near = here | (here << 1) | (here << 2) | (here >> 1) | (here >> 2) | (left >> 62) |
+                            (right << 62);
+      for (int r = 0; r < kB; ++r) open |= ~raw->Row(y0 + r)[w];
+      uint64_t todo = 0;
+      for (int nib = 0; nib < 16; ++nib) {
         const uint64_t nibble = uint64_t{0xf} << (kB * nib);
-        cand &= ~nibble;
+        if ((near & nibble) && (open & nibble)) todo |= nibble;
+      }
+      while (todo) {
+        const int nib = std::countr_zero(todo) / kB;
+        const uint64_t nibble = uint64_t{0xf} << (kB * nib);
+        todo &= ~nibble;
         const int x0 = 64 * w + kB * nib;
         if (x0 < kHalf || x0 + kB + kHalf > width_) continue;
-        // A body covers area: at least 3/4 of the block must be foreground or
-        // candidate. Thin lines of candidates are the room's own edges seen a
-        // fraction of a pixel off (compression, a camera that moved a little).
-        int covered = 0;
-        for (int r = 0; r < kB; ++r) {
-          covered += std::popcount((amb.Row(y0 + r)[w] | raw->Row(y0 + r)[w]) & nibble);
-        }
-        if (covered < kB * kB * 3 / 4) continue;
-        // Sums over the window's candidates: plane-fit moments of the ratio,
-        // noise, and the image's correlation with the background.
-        // Normal equations of the fit of r on (1, x, y, x^2, xy, y^2).
-        Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
-        Eigen::Matrix<double, 6, 1> atr = Eigen::Matrix<double, 6, 1>::Zero();
-        double srr = 0, svar = 0, snoise = 0, si = 0, sii = 0, se = 0, see = 0, sie = 0;
-        int n = 0;
+        double noise = 0;
         for (int dy = 0; dy < kW; ++dy) {
           const int y = y0 - kHalf + dy;
-          const uint8_t* px = bgr.ptr<uint8_t>(y);
+          const uint8_t* px = bgr.ptr<uint8_t>(y) + 3 * (x0 - kHalf);
+          const size_t i0 = static_cast<size_t>(y) * width_ + (x0 - kHalf);
           for (int dx = 0; dx < kW; ++dx) {
-            const int x = x0 - kHalf + dx;
-            if (!candidate(x, y)) continue;
-            const size_t i = static_cast<size_t>(y) * width_ + x;
-            const float e = std::max(1.0f, (m.e[0][i] + m.e[1][i] + m.e[2][i]) * (1.0f / 3));
-            const float img = (px[3 * x] + px[3 * x + 1] + px[3 * x + 2]) * (1.0f / 3);
-            const float sp0 = 1 / m.is[0][i], sp1 = 1 / m.is[1][i], sp2 = 1 / m.is[2][i];
-            const float var_grey = (sp0 * sp0 + sp1 * sp1 + sp2 * sp2) * (1.0f / 9);
-            const double rr = img / e;
-            const double qx = (dx - 3.5) / 3.5, qy = (dy - 3.5) / 3.5;
-            Eigen::Matrix<double, 6, 1> q;
-            q << 1, qx, qy, qx * qx, qx * qy, qy * qy;
-            ata.selfadjointView<Eigen::Lower>().rankUpdate(q);
-            atr += rr * q;
-            srr += rr * rr;
-            svar += var_grey / (double{e} * e);
-            snoise += var_grey;
-            si += img;
-            sii += double{img} * img;
-            se += e;
-            see += double{e} * e;
-            sie += double{img} * e;
-            ++n;
+            const size_t i = i0 + dx;
+            img[8 * dy + dx] = (px[3 * dx] + px[3 * dx + 1] + px[3 * dx + 2]) * (1.0f / 3);
+            bg[8 * dy + dx] = (m.e[0][i] + m.e[1][i] + m.e[2][i]) * (1.0f / 3);
+            noise += m.grey_var[i];
           }
         }
-        if (n < kMinCandidates) continue;
-        const Eigen::Matrix<double, 6, 6> full = ata.selfadjointView<Eigen::Lower>();
-        const double residual = srr - atr.dot(full.ldlt().solve(atr));
-        if (!(residual > thr * svar)) continue;
-        // ... and the image must not be the background's own pattern: an edge
-        // of the room seen a fraction of a pixel off makes the ratio rough
-        // too, but the image still correlates with the background (a shadow
-        // does as well, where the floor has texture).
-        const double vi = sii - si * si / n, ve = see - se * se / n, cov = sie - si * se / n;
-        if (vi > 0 && ve > 0 && cov > kMaxCorrelation * std::sqrt(vi * ve)) continue;
-        // Where the background has no texture to speak of (its spread over
-        // the candidates under twice the noise) nothing survives or is
-        // replaced: the cue abstains (a contact shadow on a plain carpet is
-        // not smooth either).
-        if (ve < kMinTexture * kMinTexture * snoise) continue;
-        for (int r = 0; r < kB; ++r) add.Row(y0 + r)[w] |= amb.Row(y0 + r)[w] & ~raw->Row(y0 + r)[w] & nibble;
+        double tex_e, me, tex_i, mi;
+        basis.Residual(bg, &tex_e, &me);
+        if (!(tex_e > kMinTexture * kMinTexture * noise) || !(me > 1)) continue;  // no texture: abstain
+        basis.Residual(img, &tex_i, &mi);
+        tex_i -= noise;
+        if (!(mi > 1) || !(tex_i / (mi * mi) < kept * tex_e / (me * me))) continue;
+        for (int r = 0; r < kB; ++r) add.Row(y0 + r)[w] |= ~raw->Row(y0 + r)[w] & nibble;
       }
     }
   }

@@ -52,14 +52,14 @@ struct SegmentOptions {
   // as a change of colour). 0 turns the rule off.
   float clip_level = 250.0f;
   float clip_expect = 235.0f;
-  // Texture cue: a pixel the colour rule calls shadow or highlight (the
-  // background's chroma, darker or brighter) is foreground when the ratio of
-  // the image to the background around it (8x8 pixels) is not a smooth
-  // field: a shadow scales the floor's texture, a body in front replaces it.
-  // The test: the ratio's residual variance about a fitted plane, in units of
-  // the variance the pixels' own learned noise explains, above this.
+  // Texture cue: a pixel near the foreground (within a few pixels of a
+  // foreground, shadow or highlight pixel) is foreground when the floor's
+  // fine texture vanished around it (8x8 pixels): a shadow scales the
+  // texture, a body in front covers it. The test: the image keeps less than
+  // `texture_kept` of the background's texture energy, relative to the
+  // brightness and net of noise (docs/segmentation.md).
   bool texture_cue = false;  // off by default: docs/segmentation.md has what it costs
-  float texture_threshold = 3.0f;
+  float texture_kept = 0.25f;
   // Speckle clean-up (bit-parallel): a foreground pixel with fewer than 2 of
   // its 8 neighbours foreground is dropped, a background pixel with 6 or more
   // is filled. Unlike a majority vote it keeps 1-pixel-wide limbs, which the
