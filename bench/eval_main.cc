@@ -3,6 +3,7 @@
 // timings (docs/evaluation.md). Stages not built yet appear as null.
 //
 //   voxcap-eval --scene scenes/two_people.yaml --report out/report.json
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -238,6 +239,18 @@ class Evaluation {
     StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
     if (!run.ok()) return run.status().WithPrefix("pose");
     pj["score"] = run->score.ToJson();
+    // The pipeline's segmentation quality figures (what a live session reports).
+    auto stats = [](std::vector<double> v) {
+      nlohmann::json j = {{"count", v.size()}, {"median", nullptr}, {"max", nullptr}};
+      if (v.empty()) return j;
+      std::sort(v.begin(), v.end());
+      j["median"] = v[v.size() / 2];
+      j["max"] = v.back();
+      return j;
+    };
+    pj["quality"] = {{"predicted_empty_fraction", stats(run->predicted_empty)},
+                     {"ambiguous_fraction", stats(run->ambiguous)},
+                     {"segmentation_lost_events", run->segmentation_lost}};
     return pj;
   }
 
@@ -317,6 +330,14 @@ class Evaluation {
                   sc["max_joint_jump_m"].get<double>(), sc["median_ms"]["feature"].get<double>(),
                   sc["median_ms"]["retrieval"].get<double>(), sc["median_ms"]["decoding"].get<double>(),
                   sc["median_ms"]["refinement"].get<double>());
+      const nlohmann::json& q = pj["quality"];
+      std::printf("quality (the pipeline's own figures): predicted silhouette left empty median %s, max %s over "
+                  "%lld view-frames with a tracked person; ambiguous pixels median %s; %d segmentation_lost "
+                  "events\n",
+                  fig(q["predicted_empty_fraction"]["median"], "%.3f").c_str(),
+                  fig(q["predicted_empty_fraction"]["max"], "%.3f").c_str(),
+                  static_cast<long long>(q["predicted_empty_fraction"]["count"].get<int64_t>()),
+                  fig(q["ambiguous_fraction"]["median"], "%.4f").c_str(), q["segmentation_lost_events"].get<int>());
     }
     std::printf("report: %s\n", report_path.c_str());
   }

@@ -242,6 +242,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
   const int frames = o.max_frames > 0 ? std::min(o.max_frames, studio->num_frames())
                                       : studio->num_frames();
   std::vector<Status> errors(views);
+  PoseRun quality;  // its quality figures, filled frame by frame
   for (int f = 0; f < frames; ++f) {
     const FrameTruth truth = studio->Truth(f);
     std::vector<cv::Mat> images(views);
@@ -256,6 +257,11 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
     FrameOutput out;
     VOXCAP_RETURN_IF_ERROR(pipe->Process(images, f, truth.timestamp_us, &out));
     scorer.AddFrame(truth, out.poses);
+    for (const ViewQuality& q : out.views) {
+      if (std::isfinite(q.predicted_empty_fraction)) quality.predicted_empty.push_back(q.predicted_empty_fraction);
+      if (std::isfinite(q.ambiguous_fraction)) quality.ambiguous.push_back(q.ambiguous_fraction);
+    }
+    for (const LabelEvent& e : out.labels.events) quality.segmentation_lost += e.kind == LabelEvent::kSegmentationLost;
     if (std::find(o.dump_frames.begin(), o.dump_frames.end(), f) != o.dump_frames.end()) {
       cv::Mat img = images[0].clone();
       for (const PersonTruth& t : truth.people) {
@@ -283,7 +289,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
       cv::imwrite(o.dump_dir + "/" + scene.name + "_" + std::to_string(f) + ".png", img);
     }
   }
-  PoseRun run;
+  PoseRun run = std::move(quality);
   run.score = scorer.Finish();
   run.people = static_cast<int>(scene.people.size());
   run.frames = frames;

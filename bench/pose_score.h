@@ -107,6 +107,12 @@ struct PoseRun {
   int people = 0;
   int64_t frames = 0;
   double seconds = 0;
+  // The pipeline's own segmentation quality figures over every frame and
+  // view (docs/segmentation.md): the predicted-silhouette emptiness where a
+  // tracked person was in view, the ambiguous share, and the people it said
+  // the segmentation lost.
+  std::vector<double> predicted_empty, ambiguous;
+  int segmentation_lost = 0;
 };
 
 StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,

@@ -1,6 +1,8 @@
 #include "pipeline/pipeline.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include <tbb/parallel_for.h>
 
@@ -87,24 +89,30 @@ Status CapturePipeline::SetBackground(const std::vector<std::vector<cv::Mat>>& f
 Status CapturePipeline::Process(const std::vector<cv::Mat>& images, int64_t frame,
                                 int64_t timestamp_us, FrameOutput* out) {
   std::vector<BitMask> masks;
+  std::vector<double> ambiguous;
   double segment_ms = 0;
-  VOXCAP_RETURN_IF_ERROR(Segment(images, &masks, &segment_ms));
-  VOXCAP_RETURN_IF_ERROR(CarveAndLabel(masks, frame, timestamp_us, out));
+  VOXCAP_RETURN_IF_ERROR(Segment(images, &masks, &segment_ms, &ambiguous));
+  VOXCAP_RETURN_IF_ERROR(CarveAndLabel(masks, frame, timestamp_us, out, &ambiguous));
   out->timings.segment_ms = segment_ms;
   return EstimatePoses(out);
 }
 
 Status CapturePipeline::Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
-                                double* ms) {
+                                double* ms, std::vector<double>* ambiguous) {
   if (segmenters_.empty()) return FailedPreconditionError("pipeline: no background set");
   const auto t0 = std::chrono::steady_clock::now();
   VOXCAP_RETURN_IF_ERROR(SegmentViewsSparse(segmenter_ptrs_, images, masks));
   if (ms) *ms = Ms(t0, std::chrono::steady_clock::now());
+  if (ambiguous) {
+    ambiguous->clear();
+    for (const ColourDistortionSegmenter* s : segmenter_ptrs_) ambiguous->push_back(s->last_ambiguous_fraction());
+  }
   return OkStatus();
 }
 
 Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame,
-                                      int64_t timestamp_us, FrameOutput* out) {
+                                      int64_t timestamp_us, FrameOutput* out,
+                                      const std::vector<double>* ambiguous) {
   using Clock = std::chrono::steady_clock;
   out->frame = frame;
   out->timestamp_us = timestamp_us;
@@ -115,8 +123,81 @@ Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t
   const auto t1 = Clock::now();
   VOXCAP_RETURN_IF_ERROR(labeler_->Label(out->hull, frame, timestamp_us, &out->labels));
   out->timings.carve_ms = Ms(t0, t1);
+  Quality(masks, ambiguous, out);
   out->timings.label_ms = Ms(t1, Clock::now());
   return OkStatus();
+}
+
+void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vector<double>* ambiguous,
+                              FrameOutput* out) {
+  const int nc = table_->num_cameras();
+  const Volume& vol = *rig_.volume;
+  out->views.assign(static_cast<size_t>(nc), ViewQuality{});
+  for (int c = 0; c < nc && c < static_cast<int>(masks.size()); ++c) {
+    const BitMask& m = masks[c];
+    out->views[c].foreground_fraction =
+        static_cast<double>(m.Count()) / std::max(1.0, static_cast<double>(m.width()) * m.height());
+    if (ambiguous && c < static_cast<int>(ambiguous->size())) out->views[c].ambiguous_fraction = (*ambiguous)[c];
+  }
+  // The previous frame's people moved by their floor velocity (whole voxels;
+  // every 2nd voxel is enough for a share) through every camera's table.
+  const size_t nt = previous_.tracks.size();
+  std::vector<int64_t> seen(nt * nc, 0), empty(nt * nc, 0);
+  if (nt > 0 && masks.size() == static_cast<size_t>(nc)) {
+    const double dt = std::clamp((out->timestamp_us - previous_.timestamp_us) * 1e-6, 0.0, 1.0);
+    std::vector<Eigen::Vector2i> shift(nt);
+    for (size_t k = 0; k < nt; ++k) {
+      const Eigen::Vector2d d = previous_.tracks[k].velocity * dt / vol.voxel_size;
+      shift[k] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
+    }
+    for (size_t i = 0; i < previous_.voxels.size(); i += 2) {
+      const auto [v, id] = previous_.voxels[i];
+      size_t k = 0;
+      while (k < nt && previous_.tracks[k].id != id) ++k;
+      if (k == nt) continue;
+      const int x = static_cast<int>(v % vol.dims.x()) + shift[k].x();
+      const int y = static_cast<int>(v / vol.dims.x() % vol.dims.y()) + shift[k].y();
+      const int z = static_cast<int>(v / (static_cast<int64_t>(vol.dims.x()) * vol.dims.y()));
+      if (x < 0 || y < 0 || x >= vol.dims.x() || y >= vol.dims.y()) continue;
+      const size_t slot = table_->Slot(x, y, z);
+      for (int c = 0; c < nc; ++c) {
+        const uint32_t e = table_->entries(c)[slot];
+        if (e == ProjectionTable::kOutside) continue;
+        ++seen[k * nc + c];
+        empty[k * nc + c] += !((masks[c].Row(0)[e >> 6] >> (e & 63)) & 1);
+      }
+    }
+    for (int c = 0; c < nc; ++c) {
+      int64_t s = 0, e = 0;
+      for (size_t k = 0; k < nt; ++k) s += seen[k * nc + c], e += empty[k * nc + c];
+      if (s > 0) out->views[c].predicted_empty_fraction = static_cast<double>(e) / s;
+    }
+    // A person gone from this frame whose predicted silhouette came out
+    // mostly empty in at least half the views that see it: lost by the
+    // segmentation (one who walked out of the volume is not seen there).
+    for (size_t k = 0; k < nt; ++k) {
+      const int id = previous_.tracks[k].id;
+      bool here = false;
+      for (const TrackState& t : out->labels.tracks) here |= t.id == id;
+      if (here) continue;
+      int views = 0, emptied = 0;
+      for (int c = 0; c < nc; ++c) {
+        if (seen[k * nc + c] == 0) continue;
+        ++views;
+        emptied += 2 * empty[k * nc + c] >= seen[k * nc + c];
+      }
+      if (views > 0 && 2 * emptied >= views) {
+        out->labels.events.push_back({LabelEvent::kSegmentationLost, out->frame, id, 0});
+      }
+    }
+  }
+  // This frame's people for the next one.
+  previous_.timestamp_us = out->timestamp_us;
+  previous_.tracks = out->labels.tracks;
+  previous_.voxels.clear();
+  for (size_t i = 0; i < out->hull.voxels.size() && i < out->labels.voxel_track.size(); ++i) {
+    if (out->labels.voxel_track[i] > 0) previous_.voxels.emplace_back(out->hull.voxels[i], out->labels.voxel_track[i]);
+  }
 }
 
 Status CapturePipeline::EstimatePoses(FrameOutput* out) {
@@ -138,6 +219,7 @@ Status CapturePipeline::RestoreState(std::string_view label_state, std::string_v
   if (!pose_state.empty()) VOXCAP_RETURN_IF_ERROR(poses_->RestoreState(pose_state));
   if (!label_state.empty()) VOXCAP_RETURN_IF_ERROR(labeler_->RestoreState(label_state));
   labeler_->ReserveIds(next_track_id);
+  previous_ = {};  // no predicted silhouettes for the first frame after a resume
   return OkStatus();
 }
 

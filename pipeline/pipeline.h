@@ -10,6 +10,7 @@
 //   (*p)->Process(images, frame, timestamp_us, &out);
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -38,11 +39,27 @@ struct StageTimings {
   double carve_ms = 0, label_ms = 0, pose_ms = 0;
 };
 
+// How well one view's segmentation went (docs/segmentation.md, "Saying
+// when it fails"). NaN where a figure does not apply.
+struct ViewQuality {
+  double foreground_fraction = 0;  // of the view's pixels, in the mask
+  // Of the view's pixels, read as shadow or highlight (the background's
+  // chroma, darker or brighter): the ones the colour model cannot decide.
+  // Only pixels near a foreground sample are classified; the rest count as
+  // plain background. NaN when the client sent masks.
+  double ambiguous_fraction = std::numeric_limits<double>::quiet_NaN();
+  // Of the people tracked in the previous frame, moved by their floor
+  // velocity: the share of their voxels this view sees whose pixel is
+  // background in this frame's mask. NaN when no tracked person is in view.
+  double predicted_empty_fraction = std::numeric_limits<double>::quiet_NaN();
+};
+
 struct FrameOutput {
   int64_t frame = 0;
   int64_t timestamp_us = 0;
   Hull hull;
-  LabeledFrame labels;
+  LabeledFrame labels;  // its events include kSegmentationLost
+  std::vector<ViewQuality> views;  // per camera, in rig order
   std::vector<PersonPose> poses;  // poses that became final with this frame
   StageTimings timings;
 };
@@ -75,12 +92,16 @@ class CapturePipeline {
   // the same time on different frames (they share no state).
   // Stage 1: the foreground of every view (sparse classification, views in
   // parallel). Needs the background.
+  // `ambiguous` (optional): per view, the share of pixels read as shadow or
+  // highlight, for CarveAndLabel's quality figures.
   Status Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
-                 double* ms = nullptr);
+                 double* ms = nullptr, std::vector<double>* ambiguous = nullptr);
   // Stage 2: the visual hull of the masks (the client's own masks may come
   // here directly, skipping stage 1) and the people in it.
+  // Also fills out->views (with `ambiguous` from Segment, if given) and adds
+  // the kSegmentationLost events.
   Status CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame, int64_t timestamp_us,
-                       FrameOutput* out);
+                       FrameOutput* out, const std::vector<double>* ambiguous = nullptr);
   // Stage 3: the skeleton of every person in `out` (nothing without a codebook).
   Status EstimatePoses(FrameOutput* out);
   bool has_codebook() const { return codebook_ != nullptr; }
@@ -116,6 +137,15 @@ class CapturePipeline {
   std::vector<ColourDistortionSegmenter*> segmenter_ptrs_;  // the same, for SegmentViewsSparse
   std::unique_ptr<VolumeLabeler> labeler_;
   std::unique_ptr<PoseEstimator> poses_;
+  // The previous frame's people, for the predicted silhouettes of the
+  // quality figures: their voxels (volume index, track id), floor velocities.
+  struct Previous {
+    int64_t timestamp_us = 0;
+    std::vector<std::pair<uint32_t, int32_t>> voxels;
+    std::vector<TrackState> tracks;
+  };
+  Previous previous_;
+  void Quality(const std::vector<BitMask>& masks, const std::vector<double>* ambiguous, FrameOutput* out);
 };
 
 }  // namespace voxcap

@@ -1,5 +1,7 @@
 #include "server/convert.h"
 
+#include <cmath>
+
 #include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
 
@@ -154,6 +156,7 @@ const char* EventKindName(int kind) {
     case LabelEvent::kLeave: return "leave";
     case LabelEvent::kContactStart: return "contact_start";
     case LabelEvent::kContactEnd: return "contact_end";
+    case LabelEvent::kSegmentationLost: return "segmentation_lost";
   }
   return "unknown";
 }
@@ -186,6 +189,14 @@ void FillResult(const FrameOutput& out, pb::FrameResult* r) {
     ev->set_kind(EventKindName(e.kind));
     ev->set_track(e.track);
     ev->set_other(e.other);
+  }
+  for (const ViewQuality& q : out.views) {
+    pb::ViewQuality* v = r->add_views();
+    v->set_foreground_fraction(static_cast<float>(q.foreground_fraction));
+    if (std::isfinite(q.ambiguous_fraction)) v->set_ambiguous_fraction(static_cast<float>(q.ambiguous_fraction));
+    if (std::isfinite(q.predicted_empty_fraction)) {
+      v->set_predicted_empty_fraction(static_cast<float>(q.predicted_empty_fraction));
+    }
   }
   pb::StageTimings* tm = r->mutable_timings();
   tm->set_segment_ms(out.timings.segment_ms);

@@ -1,5 +1,7 @@
 #include "server/metrics.h"
 
+#include <cmath>
+
 #include <cstdio>
 
 namespace voxcap {
@@ -57,6 +59,9 @@ std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& 
   counter("voxcap_checkpoints_total", "Session checkpoints committed.", m.checkpoints);
   counter("voxcap_requests_refused_total", "Calls refused for a bad token or a limit.", m.requests_refused);
   counter("voxcap_http_requests_total", "HTTP requests served.", m.http_requests);
+  counter("voxcap_segmentation_lost_total",
+          "People lost by the segmentation (segmentation_lost events): gone while their predicted silhouette "
+          "came out empty in most views.", m.segmentation_lost);
   out += "# HELP voxcap_stage_latency_seconds Per-stage time of each frame set.\n"
          "# TYPE voxcap_stage_latency_seconds histogram\n";
   const std::pair<const char*, const LatencyHistogram*> stages[] = {
@@ -72,8 +77,14 @@ std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& 
     out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n";
     char line[160];
     for (const SessionGauge& s : sessions) {
-      std::snprintf(line, sizeof line, "%s{session=\"%lld\"} %g\n", name,
-                    static_cast<long long>(s.id), static_cast<double>(value(s)));  // NOLINT(runtime/int)
+      const double v = static_cast<double>(value(s));
+      if (std::isnan(v)) {
+        std::snprintf(line, sizeof line, "%s{session=\"%lld\"} NaN\n", name,
+                      static_cast<long long>(s.id));  // NOLINT(runtime/int)
+      } else {
+        std::snprintf(line, sizeof line, "%s{session=\"%lld\"} %g\n", name,
+                      static_cast<long long>(s.id), v);  // NOLINT(runtime/int)
+      }
       out += line;
     }
   };
@@ -85,6 +96,13 @@ std::string RenderPrometheus(const Metrics& m, const std::vector<SessionGauge>& 
               [](const SessionGauge& s) { return s.fps; });
   per_session("voxcap_session_subscribers", "Live subscribers.",
               [](const SessionGauge& s) { return s.subscribers; });
+  per_session("voxcap_session_predicted_empty_fraction",
+              "Last result, worst view: share of the tracked people's predicted silhouette left empty by the "
+              "segmentation (NaN: nobody tracked in view).",
+              [](const SessionGauge& s) { return s.worst_predicted_empty; });
+  per_session("voxcap_session_ambiguous_fraction",
+              "Last result, worst view: share of pixels read as shadow or highlight (NaN: masks sent).",
+              [](const SessionGauge& s) { return s.worst_ambiguous; });
   double fps = 0;
   for (const SessionGauge& s : sessions) fps += s.fps;
   char line[160];

@@ -39,6 +39,7 @@ struct Metrics {
   std::atomic<uint64_t> checkpoints{0};  // checkpoints committed
   std::atomic<uint64_t> requests_refused{0};  // bad token, over a limit
   std::atomic<uint64_t> http_requests{0};
+  std::atomic<uint64_t> segmentation_lost{0};  // segmentation_lost events
   LatencyHistogram queue, decode, segment, carve, label, pose, total;
 };
 
@@ -49,6 +50,8 @@ struct SessionGauge {
   int in_flight = 0;    // frame sets inside the stages
   double fps = 0;       // results per second over the last frames
   int subscribers = 0;
+  // The last result's worst view (NaN: no view had the figure).
+  double worst_predicted_empty = 0, worst_ambiguous = 0;
 };
 
 // The Prometheus text exposition of `m` and the sessions.

@@ -1,5 +1,7 @@
 #include "server/session.h"
 
+#include <limits>
+
 #include <exception>
 
 #include <tbb/flow_graph.h>
@@ -85,6 +87,7 @@ struct LiveSession::Job {
   Clock::time_point received, started;
   Status status;
   std::vector<BitMask> masks;
+  std::vector<double> ambiguous;  // per view, from stage 1 (empty when the client sent masks)
   FrameOutput out;
   double decode_ms = 0, segment_ms = 0;
   // A checkpoint goes with this frame's result: each stage's state right
@@ -330,11 +333,12 @@ void LiveSession::Stage1(Job& j) {
   last_frame_ = fs.frame();
   last_timestamp_us_ = fs.timestamp_us();
   last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
-  j.status = pipeline_->Segment(images, &j.masks, &j.segment_ms);
+  j.status = pipeline_->Segment(images, &j.masks, &j.segment_ms, &j.ambiguous);
 }
 
 void LiveSession::Stage2(Job& j) {
-  j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out);
+  j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out,
+                                      j.ambiguous.empty() ? nullptr : &j.ambiguous);
   j.masks.clear();
   if (!j.status.ok()) return;
   // Someone entered or left: the ids a resumed session must know changed.
@@ -391,6 +395,7 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
     std::lock_guard<std::mutex> l(mu_);
     ++processed_;
     if (!j.status.ok()) ++failed_;
+    if (j.status.ok()) last_views_.assign(r->views().begin(), r->views().end());
     r->set_dropped_frames(dropped_);
     subs = subscribers_;
     ++unstored_;
@@ -409,6 +414,9 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
     m.label.Observe(t->label_ms());
     m.pose.Observe(t->pose_ms());
     m.total.Observe(t->total_ms());
+    for (const pb::Event& e : r->events()) {
+      if (e.kind() == "segmentation_lost") m.segmentation_lost.fetch_add(1, std::memory_order_relaxed);
+    }
   }
   ResultPtr result = r;
   if (!subs.empty()) {
@@ -638,6 +646,17 @@ double LiveSession::fps() const {
   if (finished_at_.size() < 2 || Clock::now() - finished_at_.back() > std::chrono::seconds(2)) return 0;
   const double s = std::chrono::duration<double>(finished_at_.back() - finished_at_.front()).count();
   return s > 0 ? (finished_at_.size() - 1) / s : 0;
+}
+
+void LiveSession::WorstQuality(double* predicted_empty, double* ambiguous) const {
+  std::lock_guard<std::mutex> l(mu_);
+  *predicted_empty = *ambiguous = std::numeric_limits<double>::quiet_NaN();
+  for (const pb::ViewQuality& v : last_views_) {
+    if (v.has_predicted_empty_fraction() && !(v.predicted_empty_fraction() <= *predicted_empty)) {
+      *predicted_empty = v.predicted_empty_fraction();
+    }
+    if (v.has_ambiguous_fraction() && !(v.ambiguous_fraction() <= *ambiguous)) *ambiguous = v.ambiguous_fraction();
+  }
 }
 
 int LiveSession::subscribers() const {

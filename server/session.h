@@ -145,6 +145,9 @@ class LiveSession {
   // Results per second over the last (up to 32) results; 0 when idle for 2 s.
   double fps() const;
   int subscribers() const;
+  // Of the last good result's views: the largest predicted-empty and
+  // ambiguous shares (NaN where no view had the figure).
+  void WorstQuality(double* predicted_empty, double* ambiguous) const;
 
  public:
   struct Job;  // one frame set on its way through the stages
@@ -183,6 +186,7 @@ class LiveSession {
   int64_t checkpoint_frame_ = -1;
 
   mutable std::mutex mu_;
+  std::vector<pb::ViewQuality> last_views_;  // the last good result's, under mu_
   std::condition_variable cv_;  // queue space, idle
   std::deque<std::shared_ptr<Job>> pending_;
   int in_graph_ = 0;

@@ -336,7 +336,9 @@ std::vector<SessionGauge> SessionManager::Gauges() const {
   std::lock_guard<std::mutex> l(mu_);
   std::vector<SessionGauge> out;
   for (const auto& [id, s] : live_) {
-    out.push_back({id, s->queue_depth(), s->in_flight(), s->fps(), s->subscribers()});
+    SessionGauge g{id, s->queue_depth(), s->in_flight(), s->fps(), s->subscribers()};
+    s->WorstQuality(&g.worst_predicted_empty, &g.worst_ambiguous);
+    out.push_back(g);
   }
   return out;
 }

@@ -37,7 +37,7 @@ struct PoseRecord {
 struct EventRecord {
   int64_t frame = 0;
   int64_t timestamp_us = 0;
-  std::string kind;  // enter, leave, contact_start, contact_end
+  std::string kind;  // enter, leave, contact_start, contact_end, segmentation_lost
   int track = 0;
   int other = 0;
 };

@@ -4,6 +4,7 @@
 // pipeline restored from the labeler's and the pose stage's state after
 // frame k goes on exactly as the one that never stopped: the same voxel
 // labels, ids, events and joints, frame after frame.
+#include <cmath>
 #include <cstdio>
 
 #include <gtest/gtest.h>
@@ -139,6 +140,51 @@ TEST(Checkpoint, APoseStateIsRefusedWhenDamaged) {
   }
   std::printf("%zu-byte pose state: every truncation refused, %d of %zu byte flips accepted and run\n",
               pose.size(), accepted, (pose.size() + 2) / 3);
+}
+
+
+// The quality figures: with the true masks the people's predicted
+// silhouettes are filled; a frame whose masks come out empty loses both
+// people, and says so (segmentation_lost), where a miss would otherwise look
+// like two people leaving.
+TEST(Quality, PredictedSilhouettesAndALostPersonAreReported) {
+  const Take& t = TwoPeople();
+  auto p = CapturePipeline::Create(t.studio->rig(), {}, nullptr);
+  ASSERT_TRUE(p.ok()) << p.status().ToString();
+  const int nc = t.studio->num_views();
+  constexpr int kLast = 40;
+  FrameOutput out;
+  int lost = 0;
+  for (int f = 0; f <= kLast; ++f) {
+    ASSERT_TRUE((*p)->CarveAndLabel(t.masks[f], f, t.timestamps[f], &out).ok());
+    for (const LabelEvent& e : out.labels.events) lost += e.kind == LabelEvent::kSegmentationLost;
+    ASSERT_EQ(out.views.size(), static_cast<size_t>(nc));
+    for (int v = 0; v < nc; ++v) {
+      const BitMask& m = t.masks[f][v];
+      EXPECT_NEAR(out.views[v].foreground_fraction, static_cast<double>(m.Count()) / (m.width() * m.height()),
+                  1e-12);
+      EXPECT_TRUE(std::isnan(out.views[v].ambiguous_fraction));  // masks, not images
+      if (f == 0) EXPECT_TRUE(std::isnan(out.views[v].predicted_empty_fraction));  // nobody tracked yet
+    }
+  }
+  EXPECT_EQ(lost, 0);
+  ASSERT_EQ(out.labels.tracks.size(), 2u);
+  for (int v = 0; v < nc; ++v) {
+    EXPECT_LT(out.views[v].predicted_empty_fraction, 0.15) << "view " << v;  // filled: the masks hold the people
+  }
+  // The segmentation "loses" everyone: every view's mask comes out empty.
+  std::vector<BitMask> none(nc);
+  for (int v = 0; v < nc; ++v) none[v].Reset(t.masks[0][v].width(), t.masks[0][v].height());
+  ASSERT_TRUE((*p)->CarveAndLabel(none, kLast + 1, t.timestamps[kLast + 1], &out).ok());
+  std::vector<int> gone;
+  for (const LabelEvent& e : out.labels.events) {
+    if (e.kind == LabelEvent::kSegmentationLost) gone.push_back(e.track);
+  }
+  EXPECT_EQ(gone.size(), 2u);
+  for (int v = 0; v < nc; ++v) {
+    EXPECT_EQ(out.views[v].foreground_fraction, 0.0);
+    EXPECT_GT(out.views[v].predicted_empty_fraction, 0.99) << "view " << v;
+  }
 }
 
 }  // namespace

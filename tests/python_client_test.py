@@ -126,6 +126,18 @@ class PythonClientTest(unittest.TestCase):
             self.assertGreater(r.timings.total_ms, 0)
         last = results[-1]
         self.assertEqual(len(last.people), 2, "both studio people are tracked")
+        # Each view's segmentation quality: images were sent, so the ambiguous
+        # share is set; once both people are tracked their predicted
+        # silhouettes are filled.
+        for r in results:
+            self.assertEqual(len(r.views), len(self.views("frames", 0)))
+            for q in r.views:
+                self.assertTrue(q.HasField("ambiguous_fraction"))
+                self.assertTrue(0 <= q.ambiguous_fraction <= 1 and 0 < q.foreground_fraction < 1)
+        for q in last.views:
+            self.assertTrue(q.HasField("predicted_empty_fraction"))
+            self.assertLess(q.predicted_empty_fraction, 0.2)
+        self.assertNotIn("segmentation_lost", [e.kind for r in results for e in r.events])
         # Against the studio's ground truth (gt/joints.jsonl): each skeleton
         # matched to the true person nearest its pelvis.
         with open(os.path.join(self.dataset, "gt", "joints.jsonl")) as f:
@@ -203,6 +215,7 @@ class PythonClientTest(unittest.TestCase):
         with urllib.request.urlopen(self.server.http + "/metrics") as r:
             text = r.read().decode()
         self.assertRegex(text, r"(?m)^voxcap_frames_processed_total \d+$")
+        self.assertRegex(text, r"(?m)^voxcap_segmentation_lost_total \d+$")
         self.assertIn('voxcap_stage_latency_seconds_bucket{stage="decode",le="+Inf"}', text)
         with urllib.request.urlopen(self.server.http + "/openapi.json") as r:
             api = json.load(r)

@@ -192,6 +192,21 @@ TEST(Server, StreamedResultsEqualTheInProcessPipelineAndAreStored) {
     ASSERT_EQ(r.timestamp_us(), rec.timestamps[f]);
     EXPECT_FALSE(r.has_error()) << r.error().message();
     EXPECT_EQ(r.occupied_voxels(), static_cast<int>(out.hull.voxels.size())) << "frame " << f;
+    // Each view's segmentation quality, as the pipeline measured it.
+    ASSERT_EQ(r.views_size(), views) << "frame " << f;
+    for (int v = 0; v < views; ++v) {
+      const pb::ViewQuality& q = r.views(v);
+      EXPECT_FLOAT_EQ(q.foreground_fraction(), static_cast<float>(out.views[v].foreground_fraction));
+      ASSERT_TRUE(q.has_ambiguous_fraction());  // images were sent
+      EXPECT_FLOAT_EQ(q.ambiguous_fraction(), static_cast<float>(out.views[v].ambiguous_fraction));
+      EXPECT_GE(q.ambiguous_fraction(), 0.0f);
+      EXPECT_LE(q.ambiguous_fraction(), 1.0f);
+      ASSERT_EQ(q.has_predicted_empty_fraction(), std::isfinite(out.views[v].predicted_empty_fraction));
+      if (q.has_predicted_empty_fraction()) {
+        EXPECT_FLOAT_EQ(q.predicted_empty_fraction(), static_cast<float>(out.views[v].predicted_empty_fraction));
+        if (f >= 10) EXPECT_LT(q.predicted_empty_fraction(), 0.2f) << "frame " << f << " view " << v;
+      }
+    }
     ASSERT_EQ(r.people_size(), static_cast<int>(out.labels.tracks.size())) << "frame " << f;
     for (int p = 0; p < r.people_size(); ++p) {
       const pb::Person& got = r.people(p);

@@ -70,7 +70,10 @@ struct TrackState {
 };
 
 struct LabelEvent {
-  enum Kind { kEnter, kLeave, kContactStart, kContactEnd };
+  // kSegmentationLost (from CapturePipeline, not the labeler): a person seen
+  // in the previous frame is not in this one while their predicted
+  // silhouette came out empty in most views that see it.
+  enum Kind { kEnter, kLeave, kContactStart, kContactEnd, kSegmentationLost };
   Kind kind;
   int64_t frame;       // the frame it happened in (leave: the last frame the person was seen)
   int track = 0;

@@ -396,14 +396,14 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
   const int tx = (width_ + 7) / 8;
   BitMask raw(width_, height_);
   const bool cue = options_.texture_cue;
-  thread_local BitMask amb_mask;
-  if (cue) amb_mask.Reset(width_, height_);
+  thread_local BitMask amb_mask;  // shadow and highlight pixels: the quality figure, the cue's input
+  amb_mask.Reset(width_, height_);
   if (classes) classes->create(height_, width_, CV_8UC1);
   const SpanKernel classify = ClassifySpan();
   for (int y = 0; y < height_; ++y) {
     const uint8_t* px = bgr.ptr<uint8_t>(y);
     uint8_t* bits = reinterpret_cast<uint8_t*>(raw.Row(y));
-    uint8_t* amb = cue ? reinterpret_cast<uint8_t*>(amb_mask.Row(y)) : nullptr;
+    uint8_t* amb = reinterpret_cast<uint8_t*>(amb_mask.Row(y));
     const uint16_t* planes[8];
     m.Planes(static_cast<size_t>(y) * width_, planes);
     if (classes) {
@@ -431,6 +431,7 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
       }
     }
   }
+  ambiguous_ = static_cast<double>(amb_mask.Count()) / (static_cast<double>(width_) * height_);
   if (cue) ApplyTextureCue(bgr, amb_mask, &raw, classes);
 
   if (adapt) {

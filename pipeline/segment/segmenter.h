@@ -94,6 +94,9 @@ class ColourDistortionSegmenter : public Segmenter {
   Status Segment(const cv::Mat& bgr, BitMask* mask, cv::Mat* classes) override;
   std::string name() const override { return "colour_distortion"; }
   float last_gain() const { return gain_; }
+  // Of the last frame's pixels, the share read as shadow or highlight (in
+  // the sparse path only pixels near a foreground sample are classified).
+  double last_ambiguous_fraction() const { return ambiguous_; }
 
   // The same rule (and model update), but only where people may be: the
   // view is first classified on a stride-4 sample grid, and only the 8x8
@@ -126,6 +129,7 @@ class ColourDistortionSegmenter : public Segmenter {
   int width_ = 0, height_ = 0;
   std::shared_ptr<Model> model_;
   float gain_ = 1.0f;
+  double ambiguous_ = 0;
 };
 
 // OpenCV's MOG2 (detectShadows on; shadows count as background), trained on the
