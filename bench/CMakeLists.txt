@@ -13,7 +13,7 @@ set_tests_properties(eval_smoke PROPERTIES PASS_REGULAR_EXPRESSION "\"joints_on_
 # the segmentation loses is reported as a miss (null), never as 0 mm.
 add_test(NAME clothing_rooms_smoke
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/clothing_rooms.py --build ${PROJECT_BINARY_DIR}
-          --frames 8 --only saturated,floor_matching --rooms studio --check
+          --frames 8 --each-garment-once --check
           --json ${CMAKE_CURRENT_BINARY_DIR}/clothing_rooms_smoke.json)
 set_tests_properties(clothing_rooms_smoke PROPERTIES TIMEOUT 300)
 voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc

@@ -8,6 +8,7 @@ true joints, a miss counted, never scored as 0 mm).
 
     /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
         [--json out.json] [--only white_black] [--rooms studio,wood_white]
+        [--each-garment-once] [--texture-cue] [--check]
 
 Prints a Markdown table (the one in docs/segmentation.md) and writes the
 JSON report. Nothing here is fitted: garments and rooms are fixed lists,
@@ -98,6 +99,8 @@ def main():
     ap.add_argument("--json", default="clothing_rooms.json")
     ap.add_argument("--only", default="", help="comma-separated garments (default: all)")
     ap.add_argument("--rooms", default="", help="comma-separated room looks (default: all)")
+    ap.add_argument("--each-garment-once", action="store_true",
+                    help="each garment in one room only, the rooms in turn (CI's subset)")
     ap.add_argument("--texture-cue", action="store_true",
                     help="segment with the texture cue on (voxcap-eval --texture-cue)")
     ap.add_argument("--check", action="store_true",
@@ -117,8 +120,12 @@ def main():
             sys.exit("unknown room %s (expected one of %s)" % (r, ", ".join(ROOMS)))
     cells = []
     with tempfile.TemporaryDirectory(prefix="voxcap_clothing_") as tmp:
-        for room in rooms:
-            for g in garments:
+        if args.each_garment_once:
+            plan = [(rooms[i % len(rooms)], g) for i, g in enumerate(garments)]
+        else:
+            plan = [(room, g) for room in rooms for g in garments]
+        for room, g in plan:
+            if True:
                 shirt, pants = (ROOMS[room][c] if isinstance(c, str) else c for c in GARMENTS[g])
                 name = "%s-%s" % (room, g)
                 scene = os.path.join(tmp, name + ".yaml")
