@@ -8,7 +8,7 @@ true joints, a miss counted, never scored as 0 mm).
 
     /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
         [--json out.json] [--only white_black] [--rooms studio,wood_white]
-        [--each-garment-once] [--texture-cue] [--check]
+        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--check]
 
 Prints a Markdown table (the one in docs/segmentation.md) and writes the
 JSON report. Nothing here is fitted: garments and rooms are fixed lists,
@@ -103,6 +103,8 @@ def main():
                     help="each garment in one room only, the rooms in turn (CI's subset)")
     ap.add_argument("--texture-cue", action="store_true",
                     help="segment with the texture cue on (voxcap-eval --texture-cue)")
+    ap.add_argument("--carve-votes", type=int, default=0,
+                    help="carve k-of-n: voxels survive this many cameras saying background (voxcap-eval --carve-votes)")
     ap.add_argument("--check", action="store_true",
                     help="fail unless every cell is reported as it must be: a person never found "
                          "has no error figure (null, never 0 mm), one found has one")
@@ -141,6 +143,8 @@ def main():
                 cmd = [evaluator, "--scene", scene, "--report", report, "--pixel-classes"]
                 if args.texture_cue:
                     cmd.append("--texture-cue")
+                if args.carve_votes:
+                    cmd += ["--carve-votes", str(args.carve_votes)]
                 run = subprocess.run(cmd,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 cell = {"room": room, "garment": g, "shirt": shirt, "pants": pants}
@@ -172,7 +176,8 @@ def main():
                       file=sys.stderr)
                 cells.append(cell)
     with open(args.json, "w") as f:
-        json.dump({"frames": args.frames, "cells": cells}, f, indent=1)
+        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes,
+                   "cells": cells}, f, indent=1)
     print("| room | garment | F1 min / median | person pixels read as room / shadow / highlight "
           "| shadows kept as background | hull recall / precision | person-frames found | MPJPE |")
     print("|---|---|---|---|---|---|---|---|")

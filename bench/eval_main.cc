@@ -50,9 +50,10 @@ struct Counts {
 // one thread, so the timings are per-core figures.
 class Evaluation {
  public:
-  Evaluation(const SceneSpec& scene, const Studio& studio, int frames, ProjectionTable table)
+  Evaluation(const SceneSpec& scene, const Studio& studio, int frames, ProjectionTable table,
+             const CarveOptions& carve)
       : scene(scene), studio(studio), n(frames), views(studio.num_views()), table(std::move(table)),
-        carver(&this->table, {}), labeler(studio.volume(), label_options),
+        carve(carve), carver(&this->table, carve), labeler(studio.volume(), label_options),
         label_scorer(studio.volume(), static_cast<int>(scene.people.size()), labeler.min_person_voxels(),
                      label_options.birth_frames),
         seg_ours(views), seg_mog(views) {}
@@ -234,6 +235,7 @@ class Evaluation {
     PoseRunOptions po;
     po.max_frames = frames > 0 ? frames : 0;
     po.pipeline.segment = segment;
+    po.pipeline.carve = carve;
     tbb::global_control all_threads(tbb::global_control::max_allowed_parallelism,
                                     tbb::this_task_arena::max_concurrency());
     StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
@@ -467,6 +469,7 @@ class Evaluation {
   const Studio& studio;
   const int n, views;
   ProjectionTable table;
+  const CarveOptions carve;  // the pipeline's too
   const Carver carver;
   const LabelOptions label_options;
   VolumeLabeler labeler;
@@ -518,6 +521,10 @@ int main(int argc, char** argv) {
                  "write this frame's segmentation errors over each view's image, as DIR/<scene>_f<F>_v<V>.png "
                  "(missed person yellow, shadow kept as foreground magenta, other false foreground red)");
   app.add_option("--dump-dir", dump_dir, "folder for --dump-frame (default: the current one)");
+  int carve_votes = 0;
+  app.add_option("--carve-votes", carve_votes,
+                 "carve with k-of-n: a voxel survives this many cameras that call it background "
+                 "(CarveOptions::max_background_votes, default 0)");
   bool texture_cue = false;
   app.add_flag("--texture-cue", texture_cue,
                "segment with the texture cue on (SegmentOptions::texture_cue, docs/segmentation.md)");
@@ -535,7 +542,10 @@ int main(int argc, char** argv) {
   const int n = frames >= 0 ? std::min(frames, (*studio)->num_frames()) : (*studio)->num_frames();
   StatusOr<ProjectionTable> table = ProjectionTable::Build((*studio)->rig(), (*studio)->volume());
   if (!table.ok()) return Fail(table.status());
-  Evaluation e(*scene, **studio, n, std::move(*table));
+  CarveOptions carve;
+  carve.max_background_votes = carve_votes;
+  if (Status s = carve.Check(); !s.ok()) return Fail(s.WithPrefix("--carve-votes"));
+  Evaluation e(*scene, **studio, n, std::move(*table), carve);
   e.pixel_classes = pixel_classes;
   e.segment.texture_cue = texture_cue;
   e.dump_frame = dump_frame;
