@@ -64,25 +64,29 @@ void Run(benchmark::State& state, Segmenter* seg, bool sparse = false) {
 }
 
 // cleanup: 0 none, 1 speckle (default), 2 majority; adapt: background model
-// update on (default) or off; sparse: SegmentSparse (the carver's path).
+// update on (default) or off; sparse: SegmentSparse (the carver's path);
+// cue: the texture cue on (SegmentOptions::texture_cue, off by default).
 void BM_SegmentColourDistortion(benchmark::State& state) {
   cv::setNumThreads(1);
   SegmentOptions opt;
   opt.speckle_filter = state.range(0) == 1;
   opt.majority_filter = state.range(0) == 2;
   if (state.range(1) == 0) opt.learning_rate = 0;
+  opt.texture_cue = state.range(3) != 0;
   auto seg = ColourDistortionSegmenter::FromEmptyFrames(Data().backgrounds, opt);
   if (!seg.ok()) std::abort();
   Run(state, seg->get(), state.range(2) != 0);
 }
 BENCHMARK(BM_SegmentColourDistortion)
-    ->ArgNames({"cleanup", "adapt", "sparse"})
-    ->Args({1, 1, 0})
-    ->Args({0, 1, 0})
-    ->Args({2, 1, 0})
-    ->Args({1, 0, 0})
-    ->Args({1, 1, 1})
-    ->Args({1, 0, 1})
+    ->ArgNames({"cleanup", "adapt", "sparse", "cue"})
+    ->Args({1, 1, 0, 0})
+    ->Args({0, 1, 0, 0})
+    ->Args({2, 1, 0, 0})
+    ->Args({1, 0, 0, 0})
+    ->Args({1, 1, 1, 0})
+    ->Args({1, 0, 1, 0})
+    ->Args({1, 1, 0, 1})
+    ->Args({1, 1, 1, 1})
     ->Unit(benchmark::kMillisecond);
 
 void BM_SegmentMog2(benchmark::State& state) {

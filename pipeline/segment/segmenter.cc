@@ -487,14 +487,26 @@ struct QuadraticBasis {
     for (int k = 0; k < kK; ++k)
       for (int i = 0; i < kN; ++i) b[k][i] = static_cast<float>(v[k][i]);
   }
-  // Sum of squares of `y` left after the quadratic fit, and the mean.
+  // Sum of squares of `y` left after the quadratic fit, and the mean. Eight
+  // partial sums per product (one per lane): the library builds without
+  // reassociation (-ffp-contract=off, no fast-math), and a single running
+  // sum would keep the compiler from vectorising.
   void Residual(const float* y, double* residual, double* mean) const {
-    double total = 0, explained = 0, sum = 0;
-    for (int i = 0; i < kN; ++i) total += double{y[i]} * y[i], sum += y[i];
+    float sq[8] = {}, sm[8] = {}, dk[kK][8] = {};
+    for (int i = 0; i < kN; i += 8) {
+      for (int l = 0; l < 8; ++l) {
+        const float v = y[i + l];
+        sq[l] += v * v;
+        sm[l] += v;
+        for (int k = 0; k < kK; ++k) dk[k][l] += b[k][i + l] * v;
+      }
+    }
+    double total = 0, sum = 0, explained = 0;
+    for (int l = 0; l < 8; ++l) total += sq[l], sum += sm[l];
     for (int k = 0; k < kK; ++k) {
-      float d = 0;
-      for (int i = 0; i < kN; ++i) d += b[k][i] * y[i];
-      explained += double{d} * d;
+      double d = 0;
+      for (int l = 0; l < 8; ++l) d += dk[k][l];
+      explained += d * d;
     }
     *residual = total - explained;
     *mean = sum / kN;
@@ -553,18 +565,20 @@ void ColourDistortionSegmenter::ApplyTextureCue(const cv::Mat& bgr, const BitMas
         todo &= ~nibble;
         const int x0 = 64 * w + kB * nib;
         if (x0 < kHalf || x0 + kB + kHalf > width_) continue;
-        double noise = 0;
+        float noise_lanes[8] = {};
         for (int dy = 0; dy < kW; ++dy) {
           const int y = y0 - kHalf + dy;
           const uint8_t* px = bgr.ptr<uint8_t>(y) + 3 * (x0 - kHalf);
           const size_t i0 = static_cast<size_t>(y) * width_ + (x0 - kHalf);
+          const float *e0 = &m.e[0][i0], *e1 = &m.e[1][i0], *e2 = &m.e[2][i0], *gv = &m.grey_var[i0];
           for (int dx = 0; dx < kW; ++dx) {
-            const size_t i = i0 + dx;
-            img[8 * dy + dx] = (px[3 * dx] + px[3 * dx + 1] + px[3 * dx + 2]) * (1.0f / 3);
-            bg[8 * dy + dx] = (m.e[0][i] + m.e[1][i] + m.e[2][i]) * (1.0f / 3);
-            noise += m.grey_var[i];
+            img[8 * dy + dx] = static_cast<float>(px[3 * dx] + px[3 * dx + 1] + px[3 * dx + 2]) * (1.0f / 3);
+            bg[8 * dy + dx] = (e0[dx] + e1[dx] + e2[dx]) * (1.0f / 3);
+            noise_lanes[dx] += gv[dx];
           }
         }
+        double noise = 0;
+        for (float v : noise_lanes) noise += v;
         double tex_e, me, tex_i, mi;
         basis.Residual(bg, &tex_e, &me);
         if (!(tex_e > kMinTexture * kMinTexture * noise) || !(me > 1)) continue;  // no texture: abstain
