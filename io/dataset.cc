@@ -114,12 +114,24 @@ struct Dataset::Video {
 
 Dataset::~Dataset() = default;
 
+namespace {
+constexpr uintmax_t kMaxManifestBytes = uintmax_t{16} << 20;
+}  // namespace
+
 StatusOr<std::unique_ptr<Dataset>> Dataset::Open(const std::string& path) {
   std::string index = path;
   if (fs::is_directory(path)) index = (fs::path(path) / "dataset.yaml").string();
   if (!fs::exists(index)) {
     return NotFoundError(index + ": no dataset index (expected a dataset directory with "
                          "dataset.yaml, or a manifest .yaml)");
+  }
+  // A manifest is a small text file: a device or FIFO named here (or a huge
+  // file) would never finish reading.
+  std::error_code ec;
+  if (!fs::is_regular_file(index, ec)) return InvalidArgumentError(index + ": not a regular file");
+  if (fs::file_size(index, ec) > kMaxManifestBytes) {
+    return InvalidArgumentError(index + ": larger than " + std::to_string(kMaxManifestBytes >> 20) +
+                                " MiB, not a dataset manifest");
   }
   YAML::Node y;
   try {

@@ -149,6 +149,10 @@ Status ReadSurface(const Reader& r, const YAML::Node& n, const std::string& fiel
   VOXCAP_RETURN_IF_ERROR(r.Get(n, "texture", field + ".texture", &look->texture));
   if (!look->texture.empty()) {
     const std::string path = Resolve(look->texture, base_dir);
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+      return r.Error(n["texture"], field + ".texture", "not a regular file: " + path);
+    }
     look->image = cv::imread(path, cv::IMREAD_COLOR);
     if (look->image.empty()) return r.Error(n["texture"], field + ".texture", "cannot read image " + path);
     if (look->image.cols > 8192 || look->image.rows > 8192) {

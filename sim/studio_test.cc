@@ -381,6 +381,11 @@ TEST(BackgroundPlate, BadPlatesAreNamed) {
     return s.ok() ? std::string("ok") : s.status().ToString();
   };
   EXPECT_NE(err("room: {plate: no/such/dataset}\n").find("room.plate"), std::string::npos);
+  // Devices are refused before anything is read (reading /dev/zero never ends).
+  EXPECT_NE(err("room: {plate: /dev/zero}\n").find("not a regular file"), std::string::npos);
+  EXPECT_NE(err("rig: {file: /dev/zero}\n").find("not a regular file"), std::string::npos);
+  EXPECT_NE(err("rig: {ring: {}}\nroom: {floor: {texture: /dev/zero}}\n").find("room.floor.texture"),
+            std::string::npos);
   EXPECT_NE(err(PlateScene("look: studio")).find("room.look"), std::string::npos);
   EXPECT_NE(err("rig: {ring: {}}\n" + PlateScene("")).find("rig"), std::string::npos);
 }

@@ -546,6 +546,15 @@ StatusOr<Rig> ParseRig(const std::string& text, const std::string& format_hint,
 }
 
 StatusOr<Rig> ReadRig(const std::string& path) {
+  // A rig file is small text: a device or FIFO (or a huge file) named as one
+  // would never finish reading.
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
+    return InvalidArgumentError(path + ": not a regular file");
+  }
+  if (std::filesystem::file_size(path, ec) > (uintmax_t{64} << 20) && !ec) {
+    return InvalidArgumentError(path + ": larger than 64 MiB, not a rig file");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) return NotFoundError(path + ": cannot open rig file");
   std::stringstream ss;
