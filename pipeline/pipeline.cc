@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <unordered_map>
 
 #include <tbb/parallel_for.h>
 
@@ -58,10 +59,12 @@ int64_t CapturePipeline::EstimateBytes(const Rig& rig, int frames_in_flight) {
   // voxel (tests/pipeline_memory_test measures it).
   const int64_t labeler = voxels * 48;
   // Background model: ~62 bytes per pixel (11 float planes, 8 half planes,
-  // the sample grid); a frame in flight: its decoded image and masks.
+  // the sample grid), 66 with the texture cue's noise plane, and the
+  // shadow/highlight bits of a frame; a frame in flight: its decoded image
+  // and masks.
   int64_t pixels = 0;
   for (const Camera& c : rig.cameras) pixels += int64_t{c.width} * c.height;
-  const int64_t model = pixels * 64;
+  const int64_t model = pixels * 68;
   const int64_t frame = pixels * 3 + pixels / 4 + voxels / 8 * 2;
   return tables + labeler + model + int64_t{frames_in_flight} * frame;
 }
@@ -151,10 +154,7 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
       shift[k] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
     }
     for (size_t i = 0; i < previous_.voxels.size(); i += 2) {
-      const auto [v, id] = previous_.voxels[i];
-      size_t k = 0;
-      while (k < nt && previous_.tracks[k].id != id) ++k;
-      if (k == nt) continue;
+      const auto [v, k] = previous_.voxels[i];
       const int x = static_cast<int>(v % vol.dims.x()) + shift[k].x();
       const int y = static_cast<int>(v / vol.dims.x() % vol.dims.y()) + shift[k].y();
       const int z = static_cast<int>(v / (static_cast<int64_t>(vol.dims.x()) * vol.dims.y()));
@@ -195,8 +195,11 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
   previous_.timestamp_us = out->timestamp_us;
   previous_.tracks = out->labels.tracks;
   previous_.voxels.clear();
+  std::unordered_map<int32_t, uint32_t> index_of;  // track id -> its place in previous_.tracks
+  for (size_t k = 0; k < previous_.tracks.size(); ++k) index_of[previous_.tracks[k].id] = static_cast<uint32_t>(k);
   for (size_t i = 0; i < out->hull.voxels.size() && i < out->labels.voxel_track.size(); ++i) {
-    if (out->labels.voxel_track[i] > 0) previous_.voxels.emplace_back(out->hull.voxels[i], out->labels.voxel_track[i]);
+    const auto it = index_of.find(out->labels.voxel_track[i]);
+    if (it != index_of.end()) previous_.voxels.emplace_back(out->hull.voxels[i], it->second);
   }
 }
 

@@ -138,10 +138,11 @@ class CapturePipeline {
   std::unique_ptr<VolumeLabeler> labeler_;
   std::unique_ptr<PoseEstimator> poses_;
   // The previous frame's people, for the predicted silhouettes of the
-  // quality figures: their voxels (volume index, track id), floor velocities.
+  // quality figures: their voxels (volume index, index into `tracks`) and
+  // tracks (floor velocities).
   struct Previous {
     int64_t timestamp_us = 0;
-    std::vector<std::pair<uint32_t, int32_t>> voxels;
+    std::vector<std::pair<uint32_t, uint32_t>> voxels;
     std::vector<TrackState> tracks;
   };
   Previous previous_;

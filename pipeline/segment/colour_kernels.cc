@@ -99,8 +99,7 @@ VOXCAP_AVX2 inline void LoadBgr8(const uint8_t* s, __m256 out[3]) {
 // t, the chroma distortion^2 and the normalised brightness of 8 pixels (as ClassifyOne).
 VOXCAP_AVX2 inline void Distortions8(const uint8_t* bgr, Planes m, int x, __m256 inv_g,
                                      __m256* t_out, __m256* cd2_out, __m256* ratio_out,
-                                     __m256* an_out) {
-  __m256 in[3];
+                                     __m256* an_out, __m256 in[3]) {
   LoadBgr8(bgr + 3 * x, in);
   const __m256 j0 = _mm256_mul_ps(LoadHalves(m[0] + x), in[0]);
   const __m256 j1 = _mm256_mul_ps(LoadHalves(m[1] + x), in[1]);
@@ -123,7 +122,8 @@ VOXCAP_AVX2 void AlphaSpanAvx2(const uint8_t* bgr, Planes m, int n, float* out) 
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     __m256 t, cd2, ratio, an;
-    Distortions8(bgr, m, x, _mm256_set1_ps(1.0f), &t, &cd2, &ratio, &an);
+    __m256 in[3];
+    Distortions8(bgr, m, x, _mm256_set1_ps(1.0f), &t, &cd2, &ratio, &an, in);
     _mm256_storeu_ps(out + x, ratio);
   }
   if (x < n) {
@@ -149,11 +149,10 @@ VOXCAP_AVX2 void ClassifySpanAvx2(const uint8_t* bgr, Planes m, int n, const Cla
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     __m256 t, cd2, ratio, an;
-    Distortions8(bgr, m, x, inv_g, &t, &cd2, &ratio, &an);
+    __m256 in[3];  // the pixels' B, G, R
+    Distortions8(bgr, m, x, inv_g, &t, &cd2, &ratio, &an, in);
     // Clipped channels (as ClassifyOne): image at the clip level where the
     // background, gain included, is expected near it.
-    __m256 in[3];
-    LoadBgr8(bgr + 3 * x, in);
     const __m256 kg = _mm256_mul_ps(_mm256_mul_ps(LoadHalves(m[6] + x), expect), inv_g);
     __m256 clipped = zero;
     for (int c = 0; c < 3; ++c) {
@@ -195,15 +194,14 @@ VOXCAP_AVX2 void UpdateRowAvx2(const uint8_t* bgr, const uint8_t* fg_bits, int n
     const unsigned fg = fg_bits[x / 8];
     if (fg == 0xff) continue;
     __m256 t, cd2, ratio, an;
-    Distortions8(bgr, m.packed, x, inv_g, &t, &cd2, &ratio, &an);
+    __m256 in[3], mm[3];
+    Distortions8(bgr, m.packed, x, inv_g, &t, &cd2, &ratio, &an, in);
     const __m256i fg_lanes = _mm256_cmpeq_epi32(
         _mm256_and_si256(_mm256_set1_epi32(static_cast<int>(fg)), bit_of_lane), bit_of_lane);
     const __m256 upd = _mm256_andnot_ps(
         _mm256_castsi256_ps(fg_lanes),
         _mm256_and_ps(_mm256_cmp_ps(an, lo, _CMP_GE_OQ), _mm256_cmp_ps(an, hi, _CMP_LE_OQ)));
     if (_mm256_movemask_ps(upd) == 0) continue;
-    __m256 in[3], mm[3];
-    LoadBgr8(bgr + 3 * x, in);
     __m256 d = _mm256_setzero_ps();
     for (int c = 0; c < 3; ++c) {
       __m256 e = _mm256_loadu_ps(m.e[c] + x);

@@ -298,6 +298,18 @@ TEST(Segment, BadInputIsAnError) {
   EXPECT_FALSE(mask.Get(45, 15));
 }
 
+// `img` segmented by a model of `empty` under `o` (the background frozen,
+// so both calls see the same model), by the full path (with `classes`, if
+// given) and by the sparse one.
+void SegmentBothPaths(const std::vector<cv::Mat>& empty, SegmentOptions o, const cv::Mat& img, BitMask* full,
+                      BitMask* sparse, cv::Mat* classes) {
+  o.learning_rate = 0;
+  auto seg = ColourDistortionSegmenter::FromEmptyFrames(empty, o);
+  ASSERT_TRUE(seg.ok()) << seg.status().ToString();
+  ASSERT_TRUE((*seg)->Segment(img, full, classes).ok());
+  ASSERT_TRUE((*seg)->SegmentSparse(img, sparse).ok());
+}
+
 // The texture cue: over a textured floor a shadow keeps the texture (read as
 // shadow, background in the mask), a plain body of the same darkness replaces
 // it (foreground); on a floor without texture the cue abstains.
@@ -334,12 +346,8 @@ TEST(Segment, TextureCueTellsABodyFromAShadowOnATexturedFloor) {
     for (bool cue : {false, true}) {
       SegmentOptions o;
       o.texture_cue = cue;
-      o.learning_rate = 0;
-      auto seg = ColourDistortionSegmenter::FromEmptyFrames(empty, o);
-      ASSERT_TRUE(seg.ok());
       BitMask mask, sparse;
-      ASSERT_TRUE((*seg)->Segment(img, &mask, nullptr).ok());
-      ASSERT_TRUE((*seg)->SegmentSparse(img, &sparse).ok());
+      ASSERT_NO_FATAL_FAILURE(SegmentBothPaths(empty, o, img, &mask, &sparse, nullptr));
       int shadow_fg = 0, body_fg = 0, sparse_body = 0;
       for (int y = 20; y < 44; ++y)
         for (int x = 12; x < 84; ++x) {
@@ -384,13 +392,9 @@ TEST(Segment, ClippedChannelsAreNotAChangeOfColour) {
   for (float level : {0.0f, 250.0f}) {
     SegmentOptions o;
     o.clip_level = level;
-    o.learning_rate = 0;
-    auto seg = ColourDistortionSegmenter::FromEmptyFrames(empty, o);
-    ASSERT_TRUE(seg.ok());
     BitMask mask, sparse;
     cv::Mat classes;
-    ASSERT_TRUE((*seg)->Segment(img, &mask, &classes).ok());
-    ASSERT_TRUE((*seg)->SegmentSparse(img, &sparse).ok());
+    ASSERT_NO_FATAL_FAILURE(SegmentBothPaths(empty, o, img, &mask, &sparse, &classes));
     int wall_fg = 0, sparse_wall_fg = 0;
     for (int y = 2; y < 14; ++y)
       for (int x = 4; x < 32; ++x) wall_fg += mask.Get(x, y), sparse_wall_fg += sparse.Get(x, y);

@@ -60,7 +60,9 @@ struct ColourDistortionSegmenter::Model {
   std::vector<float> w[3];      // alpha = w . I  (E_c / s_c^2 / sum E_k^2 / s_k^2)
   std::vector<float> inv_a;     // 1 / RMS of (alpha - 1) over training
   std::vector<float> inv_b;     // 1 / RMS of CD over training
-  std::vector<float> grey_var;  // variance of the grey level (B + G + R) / 3, from the spreads
+  // Variance of the grey level (B + G + R) / 3 from the spreads: the texture
+  // cue's noise figure, allocated only when the cue is on.
+  std::vector<float> grey_var;
   // The packed planes, half precision: s0 s1 s2 u0 u1 u2 k inv_a.
   static constexpr int kPlanes = 8;
   std::vector<uint16_t> packed[kPlanes];
@@ -105,7 +107,6 @@ struct ColourDistortionSegmenter::Model {
     }
     inv_a.assign(n, 0);
     inv_b.assign(n, 0);
-    grey_var.assign(n, 0);
     for (auto& plane : packed) plane.assign(n, 0);
   }
   void Pack(size_t i) {
@@ -190,6 +191,7 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
   const size_t nf = frames.size();
   auto model = std::make_shared<Model>();
   model->Resize(n);
+  if (options.texture_cue) model->grey_var.assign(n, 0);
   model->width = seg->width_;
   model->height = seg->height_;
   auto px = [&](size_t f, size_t i, int c) {
@@ -264,9 +266,11 @@ StatusOr<std::unique_ptr<ColourDistortionSegmenter>> ColourDistortionSegmenter::
       // never changed (a saturated patch) must not get an infinite normaliser.
       model->inv_a[i] = 1.0f / std::max(a, 0.015f);
       model->inv_b[i] = 1.0f / std::max(b, 1.0f);
-      float gv = 0;
-      for (int c = 0; c < 3; ++c) gv += 1.0f / (model->is[c][i] * model->is[c][i]);
-      model->grey_var[i] = gv / 9;
+      if (options.texture_cue) {  // the cue's noise figure; no plane without it
+        float gv = 0;
+        for (int c = 0; c < 3; ++c) gv += 1.0f / (model->is[c][i] * model->is[c][i]);
+        model->grey_var[i] = gv / 9;
+      }
       model->Pack(i);
     }
   }, tbb::simple_partitioner());
@@ -395,7 +399,6 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
   if (sparse) SampleTiles(samples, prm, &tiles);
   const int tx = (width_ + 7) / 8;
   BitMask raw(width_, height_);
-  const bool cue = options_.texture_cue;
   thread_local BitMask amb_mask;  // shadow and highlight pixels: the quality figure, the cue's input
   amb_mask.Reset(width_, height_);
   if (classes) classes->create(height_, width_, CV_8UC1);
@@ -409,7 +412,7 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
     if (classes) {
       uint8_t* cls = classes->ptr<uint8_t>(y);
       ClassifyRowClasses(px, planes, width_, prm, bits, cls);
-      for (int x = 0; amb && x < width_; ++x) {
+      for (int x = 0; x < width_; ++x) {
         if (cls[x] == kClassShadow || cls[x] == kClassHighlight) amb[x >> 3] |= uint8_t(1u << (x & 7));
       }
     } else if (!sparse || y % kStride == phase) {
@@ -426,13 +429,13 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
         const int x0 = 8 * a, x1 = std::min(width_, 8 * b);
         const uint16_t* span[8];
         for (int c = 0; c < 8; ++c) span[c] = planes[c] + x0;
-        classify(px + 3 * x0, span, x1 - x0, prm, bits + a, amb ? amb + a : nullptr);
+        classify(px + 3 * x0, span, x1 - x0, prm, bits + a, amb + a);
         a = b;
       }
     }
   }
   ambiguous_ = static_cast<double>(amb_mask.Count()) / (static_cast<double>(width_) * height_);
-  if (cue) ApplyTextureCue(bgr, amb_mask, &raw, classes);
+  if (options_.texture_cue) ApplyTextureCue(bgr, amb_mask, &raw, classes);
 
   if (adapt) {
     const UpdateParams up{std::min(0.5f, kStride * options_.learning_rate), prm.inv_g, prm.lo,
