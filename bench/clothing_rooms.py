@@ -8,7 +8,7 @@ true joints, a miss counted, never scored as 0 mm).
 
     /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
         [--json out.json] [--only white_black] [--rooms studio,wood_white]
-        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--check]
+        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--guide] [--check]
 
 Prints a Markdown table (the one in docs/segmentation.md) and writes the
 JSON report. Nothing here is fitted: garments and rooms are fixed lists,
@@ -105,6 +105,10 @@ def main():
                     help="segment with the texture cue on (voxcap-eval --texture-cue)")
     ap.add_argument("--carve-votes", type=int, default=0,
                     help="carve k-of-n: voxels survive this many cameras saying background (voxcap-eval --carve-votes)")
+    ap.add_argument("--guide", action="store_true",
+                    help="guided carving: the previous frame's people as a prior (voxcap-eval --guide)")
+    ap.add_argument("--guide-untracked", action="store_true",
+                    help="guided carving, the voxels of nobody yet in the prior too (voxcap-eval --guide-untracked)")
     ap.add_argument("--check", action="store_true",
                     help="fail unless every cell is reported as it must be: a person never found "
                          "has no error figure (null, never 0 mm), one found has one")
@@ -145,6 +149,10 @@ def main():
                     cmd.append("--texture-cue")
                 if args.carve_votes:
                     cmd += ["--carve-votes", str(args.carve_votes)]
+                if args.guide:
+                    cmd.append("--guide")
+                if args.guide_untracked:
+                    cmd.append("--guide-untracked")
                 run = subprocess.run(cmd,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 cell = {"room": room, "garment": g, "shirt": shirt, "pants": pants}
@@ -163,8 +171,12 @@ def main():
                     "shadow_as_background_min": seg.get("shadow_as_background_fraction_min"),
                     # Where the person's true pixels went (before the mask's clean-up).
                     "person_pixels_as": seg.get("person_pixels_as"),
-                    "hull_recall": hull["recall_fraction"],
-                    "hull_precision": hull["precision_fraction"],
+                    # The pipeline's path (sparse segmentation, guided carving when on);
+                    # the full masks' hull beside it.
+                    "hull_recall": hull["sparse_recall_fraction"],
+                    "hull_precision": hull["sparse_precision_fraction"],
+                    "hull_recall_full_masks": hull["recall_fraction"],
+                    "guided_voxels_per_frame": hull.get("guided_voxels_per_frame"),
                     "ids": rep["labeling"].get("tracks"),
                     "person_frames": score.get("truth_poses"),
                     "missing_person_frames": score.get("missing_poses"),
@@ -176,7 +188,7 @@ def main():
                       file=sys.stderr)
                 cells.append(cell)
     with open(args.json, "w") as f:
-        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes,
+        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes, "guide": args.guide, "guide_untracked": args.guide_untracked,
                    "cells": cells}, f, indent=1)
     print("| room | garment | F1 min / median | person pixels read as room / shadow / highlight "
           "| shadows kept as background | hull recall / precision | person-frames found | MPJPE |")

@@ -22,6 +22,7 @@
 #include "pipeline/codec/codec.h"
 #include "pipeline/label/components.h"
 #include "pipeline/label/labeler.h"
+#include "pipeline/pipeline.h"
 #include "pipeline/segment/segmenter.h"
 #include "io/files.h"
 #include "sim/progress.h"
@@ -59,9 +60,9 @@ class Evaluation {
         seg_ours(views), seg_mog(views) {}
 
   // Background models per view from the empty-room frames, through JPEG like
-  // everything a client sends. `sparse`: a second set of our models for the
-  // pipeline's path (SegmentViewsSparse, then Carver::Carve), so each set
-  // sees every frame once.
+  // everything a client sends. `pipe`: the pipeline's path (its own models,
+  // sparse segmentation, carving, guided carving when on, labeling), so each
+  // set of models sees every frame once.
   Status BuildModels() {
     std::vector<uint8_t> buf;
     for (int v = 0; v < views; ++v) {
@@ -75,13 +76,19 @@ class Evaluation {
       if (bgs.empty()) return InvalidArgumentError("the scene has no background frames");
       auto a = ColourDistortionSegmenter::FromEmptyFrames(bgs, segment);
       auto b = Mog2Segmenter::Create(bgs, {});
-      auto c = ColourDistortionSegmenter::FromEmptyFrames(bgs, segment);
-      if (!a.ok() || !b.ok() || !c.ok()) return InternalError("background models");
-      sparse.push_back(std::move(*c));
+      if (!a.ok() || !b.ok()) return InternalError("background models");
       ours.push_back(std::move(*a));
       mog2.push_back(std::move(*b));
+      backgrounds.push_back(std::move(bgs));
     }
-    for (auto& p : sparse) sparse_segs.push_back(p.get());
+    PipelineOptions po;
+    po.segment = segment;
+    po.carve = carve;
+    po.label = label_options;
+    po.guide = guide;
+    VOXCAP_ASSIGN_OR_RETURN(pipe, CapturePipeline::Create(studio.rig(), po, nullptr));
+    VOXCAP_RETURN_IF_ERROR(pipe->SetBackground(backgrounds));
+    backgrounds.clear();
     return OkStatus();
   }
 
@@ -194,6 +201,8 @@ class Evaluation {
     hull["sparse_precision_fraction"] =
         static_cast<double>(sparse_kept) / std::max<int64_t>(1, sparse_total);
     sparse_ms.WriteMs(hull, "sparse_segment_and_carve_frame");
+    hull["guided"] = guide.enabled;
+    hull["guided_voxels_per_frame"] = static_cast<double>(guided_total) / std::max(1, n);
     return hull;
   }
 
@@ -236,6 +245,7 @@ class Evaluation {
     po.max_frames = frames > 0 ? frames : 0;
     po.pipeline.segment = segment;
     po.pipeline.carve = carve;
+    po.pipeline.guide = guide;
     tbb::global_control all_threads(tbb::global_control::max_allowed_parallelism,
                                     tbb::this_task_arena::max_concurrency());
     StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
@@ -433,19 +443,22 @@ class Evaluation {
     carve_ms.Add(MsSince(t0));
     hull_voxels.Add(static_cast<double>(hull.voxels.size()));
     hull_total += static_cast<int64_t>(hull.voxels.size());
-    // The pipeline's path: sparse segmentation, then carving.
-    Hull sparse_hull;
-    std::vector<BitMask> sparse_masks;
+    // The pipeline's path: sparse segmentation, carving (guided when on),
+    // labeling.
+    std::vector<BitMask> sparse_masks, undecided;
+    std::vector<double> ambiguous;
+    FrameOutput out;
     t0 = Clock::now();
-    if (!SegmentViewsSparse(sparse_segs, decoded, &sparse_masks).ok()) return InternalError("carve/label");
-    if (!carver.Carve(sparse_masks, &sparse_hull).ok()) return InternalError("carve/label");
-    sparse_ms.Add(MsSince(t0));
+    VOXCAP_RETURN_IF_ERROR(pipe->Segment(decoded, &sparse_masks, nullptr, &ambiguous, &undecided));
+    VOXCAP_RETURN_IF_ERROR(pipe->CarveAndLabel(sparse_masks, f, static_cast<int64_t>(f * 1e6 / scene.fps), &out,
+                                               &ambiguous, &undecided));
+    sparse_ms.Add(MsSince(t0) - out.timings.label_ms);
+    const Hull& sparse_hull = out.hull;
     sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
+    guided_total += out.guided_voxels;
     {
-      LabeledFrame labeled;
-      t0 = Clock::now();
-      VOXCAP_RETURN_IF_ERROR(labeler.Label(sparse_hull, f, static_cast<int64_t>(f * 1e6 / scene.fps), &labeled));
-      label_ms.Add(MsSince(t0));
+      const LabeledFrame& labeled = out.labels;
+      label_ms.Add(out.timings.label_ms);
       Components cc;
       t0 = Clock::now();
       ConnectedComponents6(studio.volume(), sparse_hull.voxels, nullptr, &cc);
@@ -475,8 +488,9 @@ class Evaluation {
   VolumeLabeler labeler;
   LabelScorer label_scorer;
   std::vector<std::unique_ptr<Segmenter>> ours, mog2;
-  std::vector<std::unique_ptr<ColourDistortionSegmenter>> sparse;
-  std::vector<ColourDistortionSegmenter*> sparse_segs;
+  std::vector<std::vector<cv::Mat>> backgrounds;  // until the pipeline has them
+  std::unique_ptr<CapturePipeline> pipe;          // the pipeline's path, no skeletons
+  GuideOptions guide;                             // --guide
   std::vector<Counts> seg_ours, seg_mog;
   bool pixel_classes = false;  // --pixel-classes
   SegmentOptions segment;      // ours (the pipeline's too); MOG2 keeps the defaults
@@ -486,9 +500,9 @@ class Evaluation {
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
   std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
   std::vector<uint8_t> jpg;
-  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0, sparse_kept = 0, sparse_total = 0;
+  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0, sparse_kept = 0, sparse_total = 0, guided_total = 0;
   int64_t visible_joints = 0, projected_joints = 0;
-  int label_events[4] = {0, 0, 0, 0};
+  int label_events[5] = {0, 0, 0, 0, 0};
 };
 
 int Fail(const Status& s) {
@@ -528,6 +542,13 @@ int main(int argc, char** argv) {
   bool texture_cue = false;
   app.add_flag("--texture-cue", texture_cue,
                "segment with the texture cue on (SegmentOptions::texture_cue, docs/segmentation.md)");
+  bool guide = false;
+  app.add_flag("--guide", guide,
+               "guided carving: the previous frame's people as this frame's prior (GuideOptions, "
+               "docs/segmentation.md)");
+  bool guide_untracked = false;
+  app.add_flag("--guide-untracked", guide_untracked,
+               "guided carving with the voxels of nobody yet in the prior too (GuideOptions::untracked_prior)");
   CLI11_PARSE(app, argc, argv);
   // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
   cv::setNumThreads(1);
@@ -548,6 +569,8 @@ int main(int argc, char** argv) {
   Evaluation e(*scene, **studio, n, std::move(*table), carve);
   e.pixel_classes = pixel_classes;
   e.segment.texture_cue = texture_cue;
+  e.guide.enabled = guide || guide_untracked;
+  e.guide.untracked_prior = guide_untracked;
   e.dump_frame = dump_frame;
   e.dump_dir = dump_dir;
   if (Status s = e.BuildModels(); !s.ok()) return Fail(s);

@@ -7,7 +7,17 @@
 
 #include <tbb/parallel_for.h>
 
+#include "pipeline/segment/morphology.h"
+
 namespace voxcap {
+
+Status GuideOptions::Check() const {
+  if (margin_voxels < 0 || margin_voxels > 8) return InvalidArgumentError("guide margin_voxels must be in [0, 8]");
+  if (!(min_foreground_share > 0 && min_foreground_share <= 1)) {
+    return InvalidArgumentError("guide min_foreground_share must be in (0, 1]");
+  }
+  return OkStatus();
+}
 
 namespace {
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
@@ -22,10 +32,13 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   if (!rig.volume) return InvalidArgumentError("pipeline: the rig has no capture volume");
   if (rig.cameras.empty()) return InvalidArgumentError("pipeline: the rig has no cameras");
   VOXCAP_RETURN_IF_ERROR(options.label.Check());
+  VOXCAP_RETURN_IF_ERROR(options.guide.Check());
   if (codebook) VOXCAP_RETURN_IF_ERROR(options.pose.Check());
   std::unique_ptr<CapturePipeline> p(new CapturePipeline());
   p->rig_ = rig;
   p->options_ = options;
+  // Guided carving reads the shadow and highlight pixels near people too.
+  if (options.guide.enabled) p->options_.segment.undecided_tiles = true;
   p->codebook_ = std::move(codebook);
   VOXCAP_ASSIGN_OR_RETURN(ProjectionTable table, ProjectionTable::Build(rig, *rig.volume));
   p->table_ = std::make_unique<ProjectionTable>(std::move(table));
@@ -65,7 +78,8 @@ int64_t CapturePipeline::EstimateBytes(const Rig& rig, int frames_in_flight) {
   int64_t pixels = 0;
   for (const Camera& c : rig.cameras) pixels += int64_t{c.width} * c.height;
   const int64_t model = pixels * 68;
-  const int64_t frame = pixels * 3 + pixels / 4 + voxels / 8 * 2;
+  // (masks, the undecided bits guided carving reads, their dilations)
+  const int64_t frame = pixels * 3 + pixels / 2 + voxels / 8 * 2;
   return tables + labeler + model + int64_t{frames_in_flight} * frame;
 }
 
@@ -91,17 +105,18 @@ Status CapturePipeline::SetBackground(const std::vector<std::vector<cv::Mat>>& f
 
 Status CapturePipeline::Process(const std::vector<cv::Mat>& images, int64_t frame,
                                 int64_t timestamp_us, FrameOutput* out) {
-  std::vector<BitMask> masks;
+  std::vector<BitMask> masks, undecided;
   std::vector<double> ambiguous;
   double segment_ms = 0;
-  VOXCAP_RETURN_IF_ERROR(Segment(images, &masks, &segment_ms, &ambiguous));
-  VOXCAP_RETURN_IF_ERROR(CarveAndLabel(masks, frame, timestamp_us, out, &ambiguous));
+  VOXCAP_RETURN_IF_ERROR(Segment(images, &masks, &segment_ms, &ambiguous, &undecided));
+  VOXCAP_RETURN_IF_ERROR(CarveAndLabel(masks, frame, timestamp_us, out, &ambiguous, &undecided));
   out->timings.segment_ms = segment_ms;
   return EstimatePoses(out);
 }
 
 Status CapturePipeline::Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
-                                double* ms, std::vector<double>* ambiguous) {
+                                double* ms, std::vector<double>* ambiguous,
+                                std::vector<BitMask>* undecided) {
   if (segmenters_.empty()) return FailedPreconditionError("pipeline: no background set");
   const auto t0 = std::chrono::steady_clock::now();
   VOXCAP_RETURN_IF_ERROR(SegmentViewsSparse(segmenter_ptrs_, images, masks));
@@ -110,12 +125,19 @@ Status CapturePipeline::Segment(const std::vector<cv::Mat>& images, std::vector<
     ambiguous->clear();
     for (const ColourDistortionSegmenter* s : segmenter_ptrs_) ambiguous->push_back(s->last_ambiguous_fraction());
   }
+  if (undecided) {
+    undecided->clear();
+    if (options_.guide.enabled) {
+      for (const ColourDistortionSegmenter* s : segmenter_ptrs_) undecided->push_back(s->last_undecided());
+    }
+  }
   return OkStatus();
 }
 
 Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame,
                                       int64_t timestamp_us, FrameOutput* out,
-                                      const std::vector<double>* ambiguous) {
+                                      const std::vector<double>* ambiguous,
+                                      const std::vector<BitMask>* undecided) {
   using Clock = std::chrono::steady_clock;
   out->frame = frame;
   out->timestamp_us = timestamp_us;
@@ -123,12 +145,105 @@ Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t
   out->timings = {};
   const auto t0 = Clock::now();
   VOXCAP_RETURN_IF_ERROR(carver_->Carve(masks, &out->hull));
+  out->guided_voxels = 0;
+  if (options_.guide.enabled && undecided && undecided->size() == masks.size()) {
+    out->guided_voxels = Guide(masks, *undecided, timestamp_us, &out->hull);
+  }
   const auto t1 = Clock::now();
   VOXCAP_RETURN_IF_ERROR(labeler_->Label(out->hull, frame, timestamp_us, &out->labels));
   out->timings.carve_ms = Ms(t0, t1);
   Quality(masks, ambiguous, out);
   out->timings.label_ms = Ms(t1, Clock::now());
   return OkStatus();
+}
+
+int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vector<BitMask>& undecided,
+                               int64_t timestamp_us, Hull* hull) const {
+  const size_t nt = previous_.tracks.size();
+  const int nc = table_->num_cameras();
+  if ((nt == 0 && previous_.untracked.empty()) || static_cast<int>(masks.size()) != nc) return 0;
+  for (int c = 0; c < nc; ++c) {
+    // A view without undecided bits (the client sent its mask) cannot say
+    // "undecided": nothing to guide with.
+    if (undecided[c].width() != masks[c].width() || undecided[c].height() != masks[c].height()) return 0;
+  }
+  const Volume& vol = *rig_.volume;
+  // Both read as the carver reads its masks: grown by a pixel, since a
+  // voxel's centre lands up to half a pixel from the true edge.
+  std::vector<BitMask> fg(nc), und(nc);
+  for (int c = 0; c < nc; ++c) {
+    if (options_.carve.dilate_masks) {
+      Dilate3x3(masks[c], &fg[c]);
+      Dilate3x3(undecided[c], &und[c]);
+    } else {
+      fg[c] = masks[c];
+      und[c] = undecided[c];
+    }
+  }
+  const double dt = std::clamp((timestamp_us - previous_.timestamp_us) * 1e-6, 0.0, 1.0);
+  std::vector<Eigen::Vector2i> shift(nt);
+  for (size_t k = 0; k < nt; ++k) {
+    const Eigen::Vector2d d = previous_.tracks[k].velocity * dt / vol.voxel_size;
+    shift[k] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
+  }
+  const int64_t nv = vol.NumVoxels();
+  const size_t words = static_cast<size_t>((nv + 63) / 64);
+  std::vector<uint64_t> prior(words, 0), tested(words, 0);
+  auto get = [](const std::vector<uint64_t>& b, int64_t v) { return (b[v >> 6] >> (v & 63)) & 1; };
+  auto set = [](std::vector<uint64_t>& b, int64_t v) { b[v >> 6] |= uint64_t{1} << (v & 63); };
+  std::vector<Eigen::Vector3i> core;
+  core.reserve(previous_.voxels.size());
+  for (const auto& [v, k] : previous_.voxels) {
+    const Eigen::Vector3i p = vol.Coord(v) + Eigen::Vector3i(shift[k].x(), shift[k].y(), 0);
+    if ((p.array() < 0).any() || (p.array() >= vol.dims.array()).any()) continue;
+    const int64_t i = vol.Index(p);
+    if (!get(prior, i)) set(prior, i), core.push_back(p);
+  }
+  for (uint32_t v : previous_.untracked) {  // no velocity: where they were
+    if (!get(prior, v)) set(prior, v), core.push_back(vol.Coord(v));
+  }
+  // Every camera that sees the voxel: foreground or undecided; `fg_views`
+  // of them foreground. Too few cameras see it: no.
+  auto supported = [&](const Eigen::Vector3i& p, int* fg_views, int* seen_views) {
+    const size_t slot = table_->Slot(p.x(), p.y(), p.z());
+    int& seen = *seen_views;
+    seen = 0;
+    *fg_views = 0;
+    for (int c = 0; c < nc; ++c) {
+      const uint32_t e = table_->entries(c)[slot];
+      if (e == ProjectionTable::kOutside) continue;
+      ++seen;
+      const bool f = (fg[c].Row(0)[e >> 6] >> (e & 63)) & 1;
+      if (!f && !((und[c].Row(0)[e >> 6] >> (e & 63)) & 1)) return false;
+      *fg_views += f;
+    }
+    return seen >= options_.carve.min_views;
+  };
+  int64_t added = 0;
+  const int m = options_.guide.margin_voxels;
+  for (const Eigen::Vector3i& p : core) {
+    for (int dz = -m; dz <= m; ++dz) {
+      for (int dy = -m; dy <= m; ++dy) {
+        for (int dx = -m; dx <= m; ++dx) {
+          const Eigen::Vector3i q = p + Eigen::Vector3i(dx, dy, dz);
+          if ((q.array() < 0).any() || (q.array() >= vol.dims.array()).any()) continue;
+          const int64_t i = vol.Index(q);
+          if (get(tested, i) || hull->Get(i)) continue;
+          set(tested, i);
+          int fg_views = 0, seen = 0;
+          // Most cameras must still see foreground: a soft shadow on the
+          // floor is undecided in every view, and a prior that kept it
+          // would creep over it frame after frame.
+          if (supported(q, &fg_views, &seen) && fg_views >= options_.guide.min_foreground_share * seen) {
+            hull->occupancy[i >> 6] |= uint64_t{1} << (i & 63);
+            ++added;
+          }
+        }
+      }
+    }
+  }
+  if (added > 0) FinishHull(vol, hull);
+  return added;
 }
 
 void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vector<double>* ambiguous,
@@ -197,10 +312,17 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
   previous_.voxels.clear();
   std::unordered_map<int32_t, uint32_t> index_of;  // track id -> its place in previous_.tracks
   for (size_t k = 0; k < previous_.tracks.size(); ++k) index_of[previous_.tracks[k].id] = static_cast<uint32_t>(k);
+  previous_.untracked.clear();
+  const bool untracked = options_.guide.enabled && options_.guide.untracked_prior;
   for (size_t i = 0; i < out->hull.voxels.size() && i < out->labels.voxel_track.size(); ++i) {
     const auto it = index_of.find(out->labels.voxel_track[i]);
     if (it != index_of.end()) previous_.voxels.emplace_back(out->hull.voxels[i], it->second);
+    else if (untracked) previous_.untracked.push_back(out->hull.voxels[i]);
   }
+  // A flooded frame (all-foreground masks) is no one to find, and would
+  // make the next frame's guided carving visit the whole volume.
+  constexpr size_t kMaxUntracked = size_t{1} << 18;
+  if (previous_.untracked.size() > kMaxUntracked) previous_.untracked.clear();
 }
 
 Status CapturePipeline::EstimatePoses(FrameOutput* out) {

@@ -27,11 +27,34 @@
 
 namespace voxcap {
 
+// Guided carving (papers/002's guided segmentation, in the volume): the
+// people of the previous frame, moved by their floor velocity, are this
+// frame's prior. Within `margin_voxels` of it, a voxel the carving lost is
+// kept when every camera that sees it says foreground or "undecided" (a
+// shadow- or highlight-like pixel: the background's chroma, darker or
+// brighter, which colour alone cannot tell from a white shirt in front of
+// a pale wall) and at least `min_foreground_share` of them say foreground.
+// A pixel that matches the background is never overruled, so a prior with
+// nobody under it adds nothing; the share keeps a soft shadow on the floor
+// (undecided in every view) from being taken (docs/segmentation.md).
+struct GuideOptions {
+  bool enabled = false;
+  int margin_voxels = 1;
+  float min_foreground_share = 0.75f;  // of the cameras that see a guided voxel
+  // The previous frame's voxels that belong to nobody yet (a person not yet
+  // confirmed, or too little of one to be a person) are part of the prior
+  // too, where they were: so a person the colour model half loses from the
+  // first frame can still be found.
+  bool untracked_prior = false;
+  Status Check() const;
+};
+
 struct PipelineOptions {
   SegmentOptions segment;
   CarveOptions carve;
   LabelOptions label;
   PoseOptions pose;
+  GuideOptions guide;
 };
 
 struct StageTimings {
@@ -58,6 +81,7 @@ struct FrameOutput {
   int64_t frame = 0;
   int64_t timestamp_us = 0;
   Hull hull;
+  int64_t guided_voxels = 0;  // of the hull's voxels, the ones guided carving kept
   LabeledFrame labels;  // its events include kSegmentationLost
   std::vector<ViewQuality> views;  // per camera, in rig order
   std::vector<PersonPose> poses;  // poses that became final with this frame
@@ -93,15 +117,20 @@ class CapturePipeline {
   // Stage 1: the foreground of every view (sparse classification, views in
   // parallel). Needs the background.
   // `ambiguous` (optional): per view, the share of pixels read as shadow or
-  // highlight, for CarveAndLabel's quality figures.
+  // highlight, for CarveAndLabel's quality figures. `undecided` (optional):
+  // per view, those pixels (guided carving's input; empty views when it is
+  // off).
   Status Segment(const std::vector<cv::Mat>& images, std::vector<BitMask>* masks,
-                 double* ms = nullptr, std::vector<double>* ambiguous = nullptr);
+                 double* ms = nullptr, std::vector<double>* ambiguous = nullptr,
+                 std::vector<BitMask>* undecided = nullptr);
   // Stage 2: the visual hull of the masks (the client's own masks may come
   // here directly, skipping stage 1) and the people in it.
   // Also fills out->views (with `ambiguous` from Segment, if given) and adds
-  // the kSegmentationLost events.
+  // the kSegmentationLost events. With guided carving on, `undecided` from
+  // Segment (null or empty views: nothing to guide with, e.g. client masks).
   Status CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame, int64_t timestamp_us,
-                       FrameOutput* out, const std::vector<double>* ambiguous = nullptr);
+                       FrameOutput* out, const std::vector<double>* ambiguous = nullptr,
+                       const std::vector<BitMask>* undecided = nullptr);
   // Stage 3: the skeleton of every person in `out` (nothing without a codebook).
   Status EstimatePoses(FrameOutput* out);
   bool has_codebook() const { return codebook_ != nullptr; }
@@ -144,8 +173,12 @@ class CapturePipeline {
     int64_t timestamp_us = 0;
     std::vector<std::pair<uint32_t, uint32_t>> voxels;
     std::vector<TrackState> tracks;
+    std::vector<uint32_t> untracked;  // hull voxels of no track (guided carving's untracked prior)
   };
   Previous previous_;
+  // Guided carving: adds to `hull` the voxels the prior keeps (GuideOptions).
+  int64_t Guide(const std::vector<BitMask>& masks, const std::vector<BitMask>& undecided,
+                int64_t timestamp_us, Hull* hull) const;
   void Quality(const std::vector<BitMask>& masks, const std::vector<double>* ambiguous, FrameOutput* out);
 };
 

@@ -88,6 +88,7 @@ struct LiveSession::Job {
   Status status;
   std::vector<BitMask> masks;
   std::vector<double> ambiguous;  // per view, from stage 1 (empty when the client sent masks)
+  std::vector<BitMask> undecided;  // per view, from stage 1 when guided carving is on
   FrameOutput out;
   double decode_ms = 0, segment_ms = 0;
   // A checkpoint goes with this frame's result: each stage's state right
@@ -333,13 +334,14 @@ void LiveSession::Stage1(Job& j) {
   last_frame_ = fs.frame();
   last_timestamp_us_ = fs.timestamp_us();
   last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
-  j.status = pipeline_->Segment(images, &j.masks, &j.segment_ms, &j.ambiguous);
+  j.status = pipeline_->Segment(images, &j.masks, &j.segment_ms, &j.ambiguous, &j.undecided);
 }
 
 void LiveSession::Stage2(Job& j) {
   j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out,
-                                      j.ambiguous.empty() ? nullptr : &j.ambiguous);
+                                      j.ambiguous.empty() ? nullptr : &j.ambiguous, &j.undecided);
   j.masks.clear();
+  j.undecided.clear();
   if (!j.status.ok()) return;
   // Someone entered or left: the ids a resumed session must know changed.
   bool people_changed = false;

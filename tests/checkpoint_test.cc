@@ -187,5 +187,140 @@ TEST(Quality, PredictedSilhouettesAndALostPersonAreReported) {
   }
 }
 
+// Guided carving with the true masks: in two of the eight views the
+// colour model "could not decide" on the people (their pixels moved from
+// the mask to the undecided set). Colour alone then carves most of them
+// away; with the previous frame's people as the prior they come back, and
+// nothing outside the hull of the whole masks is added. With nobody left
+// to see, an all-undecided view adds nothing: the prior fades.
+TEST(Guide, ThePreviousFramesPeopleKeepWhatTwoViewsCouldNotDecide) {
+  const Take& t = TwoPeople();
+  const int nc = t.studio->num_views();
+  PipelineOptions opt;
+  opt.guide.enabled = true;
+  auto guided = CapturePipeline::Create(t.studio->rig(), opt, nullptr);
+  auto plain = CapturePipeline::Create(t.studio->rig(), {}, nullptr);
+  auto whole = CapturePipeline::Create(t.studio->rig(), {}, nullptr);
+  ASSERT_TRUE(guided.ok() && plain.ok() && whole.ok());
+  auto blank = [&](int v) {
+    BitMask b;
+    b.Reset(t.masks[0][v].width(), t.masks[0][v].height());
+    return b;
+  };
+  int64_t truth = 0, kept_plain = 0, kept_guided = 0, outside = 0;
+  double worst = 1;  // the guided hull's worst frame
+  FrameOutput g, q, w;
+  for (int f = 0; f < 40; ++f) {
+    std::vector<BitMask> masks = t.masks[f], undecided(nc);
+    for (int v = 0; v < nc; ++v) undecided[v] = blank(v);
+    if (f >= 10) {  // views 2 and 5 lose the people to "undecided"
+      for (int v : {2, 5}) std::swap(masks[v], undecided[v]);
+    }
+    ASSERT_TRUE((*guided)->CarveAndLabel(masks, f, t.timestamps[f], &g, nullptr, &undecided).ok());
+    ASSERT_TRUE((*plain)->CarveAndLabel(masks, f, t.timestamps[f], &q, nullptr, &undecided).ok());
+    ASSERT_TRUE((*whole)->CarveAndLabel(t.masks[f], f, t.timestamps[f], &w).ok());
+    EXPECT_EQ(q.guided_voxels, 0);
+    if (f < 10) {
+      EXPECT_EQ(g.guided_voxels, 0) << "frame " << f;  // nothing undecided
+      continue;
+    }
+    truth += static_cast<int64_t>(w.hull.voxels.size());
+    int64_t kf = 0;
+    for (uint32_t v : w.hull.voxels) kf += g.hull.Get(v);
+    worst = std::min(worst, static_cast<double>(kf) / std::max<size_t>(1, w.hull.voxels.size()));
+    for (uint32_t v : w.hull.voxels) kept_plain += q.hull.Get(v), kept_guided += g.hull.Get(v);
+    for (uint32_t v : g.hull.voxels) outside += !w.hull.Get(v);
+    EXPECT_EQ(g.labels.tracks.size(), 2u) << "frame " << f;
+  }
+  ASSERT_GT(truth, 0);
+  const double plain_recall = static_cast<double>(kept_plain) / truth;
+  const double guided_recall = static_cast<double>(kept_guided) / truth;
+  std::printf("whole-mask hull kept: colour alone %.3f, guided %.3f (worst frame %.3f); %lld voxels outside it\n",
+              plain_recall, guided_recall, worst, static_cast<long long>(outside));
+  // 30 frames with two views blind: the limbs that swing faster than the
+  // margin are lost for a while (0.97 on the first frame, 0.89 at worst).
+  EXPECT_LT(plain_recall, 0.1);
+  EXPECT_GT(guided_recall, 0.92);
+  EXPECT_GT(worst, 0.85);
+  EXPECT_EQ(outside, 0);
+  // Everyone gone, every pixel of every view undecided: nothing is kept.
+  std::vector<BitMask> none(nc), all(nc);
+  for (int v = 0; v < nc; ++v) {
+    none[v] = blank(v);
+    all[v] = blank(v);
+    for (int y = 0; y < all[v].height(); ++y)
+      for (int x = 0; x < all[v].width(); ++x) all[v].Set(x, y);
+  }
+  ASSERT_TRUE((*guided)->CarveAndLabel(none, 40, t.timestamps[40], &g, nullptr, &all).ok());
+  EXPECT_EQ(g.guided_voxels, 0);
+  EXPECT_TRUE(g.hull.voxels.empty());
+  // Masks from a client carry no undecided pixels: nothing to guide with.
+  ASSERT_TRUE((*guided)->CarveAndLabel(t.masks[41], 41, t.timestamps[41], &g).ok());
+  EXPECT_EQ(g.guided_voxels, 0);
+}
+
+// A person the colour model half loses from the very first frame: in two
+// views the upper half of everyone's silhouette is "undecided". Colour alone
+// carves only the legs, too little to be a person; with the untracked prior
+// the guided carving grows the hull back up frame by frame (a voxel of
+// margin each), the people are found, and nothing outside the hull of the
+// whole masks is added.
+TEST(Guide, TheUntrackedPriorFindsPeopleHalfLostFromTheStart) {
+  const Take& t = TwoPeople();
+  const int nc = t.studio->num_views();
+  auto run = [&](bool untracked, int64_t* kept, int64_t* truth, int64_t* outside, size_t* people) {
+    PipelineOptions opt;
+    opt.guide.enabled = true;
+    opt.guide.untracked_prior = untracked;
+    auto p = CapturePipeline::Create(t.studio->rig(), opt, nullptr);
+    auto whole = CapturePipeline::Create(t.studio->rig(), {}, nullptr);
+    ASSERT_TRUE(p.ok() && whole.ok());
+    *kept = *truth = *outside = 0;
+    FrameOutput g, w;
+    for (int f = 0; f < 30; ++f) {
+      std::vector<BitMask> masks = t.masks[f], undecided(nc);
+      for (int v = 0; v < nc; ++v) {
+        undecided[v].Reset(masks[v].width(), masks[v].height());
+        if (v != 2 && v != 5) continue;
+        int top = masks[v].height(), bottom = -1;
+        for (int y = 0; y < masks[v].height(); ++y)
+          for (int x = 0; x < masks[v].width(); ++x)
+            if (masks[v].Get(x, y)) top = std::min(top, y), bottom = std::max(bottom, y);
+        for (int y = 0; y <= (top + bottom) / 2; ++y) {
+          for (int x = 0; x < masks[v].width(); ++x) {
+            if (!masks[v].Get(x, y)) continue;
+            masks[v].Row(y)[x >> 6] &= ~(uint64_t{1} << (x & 63));
+            undecided[v].Set(x, y);
+          }
+        }
+      }
+      ASSERT_TRUE((*p)->CarveAndLabel(masks, f, t.timestamps[f], &g, nullptr, &undecided).ok());
+      ASSERT_TRUE((*whole)->CarveAndLabel(t.masks[f], f, t.timestamps[f], &w).ok());
+      if (f < 20) continue;  // the last ten frames are scored
+      *truth += static_cast<int64_t>(w.hull.voxels.size());
+      for (uint32_t v : w.hull.voxels) *kept += g.hull.Get(v);
+      for (uint32_t v : g.hull.voxels) *outside += !w.hull.Get(v);
+    }
+    *people = g.labels.tracks.size();
+  };
+  int64_t kept = 0, truth = 0, outside = 0;
+  size_t people = 0;
+  run(false, &kept, &truth, &outside, &people);
+  const double tracked_only = static_cast<double>(kept) / std::max<int64_t>(1, truth);
+  const size_t people_tracked_only = people;
+  run(true, &kept, &truth, &outside, &people);
+  const double with_untracked = static_cast<double>(kept) / std::max<int64_t>(1, truth);
+  std::printf("whole-mask hull kept: tracked prior %.3f (%zu people), untracked prior too %.3f (%zu people); "
+              "%lld voxels outside it\n",
+              tracked_only, people_tracked_only, with_untracked, people, static_cast<long long>(outside));
+  EXPECT_EQ(people_tracked_only, 0u);
+  EXPECT_LT(tracked_only, 0.6);
+  EXPECT_EQ(people, 2u);
+  // Growing back a voxel of margin a frame, the upper bodies (~30 voxels
+  // tall at 30 mm) are not all back by frames 20-29 (0.77 of the hull).
+  EXPECT_GT(with_untracked, 0.7);
+  EXPECT_EQ(outside, 0);
+}
+
 }  // namespace
 }  // namespace voxcap

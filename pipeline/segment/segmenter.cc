@@ -330,11 +330,13 @@ void ColourDistortionSegmenter::SampleTiles(const std::vector<uint8_t>& samples,
   bits.assign((ns + 7) / 8, 0);
   const uint16_t* planes[8];
   m.SamplePlanes(0, planes);
-  // With the texture cue, shadow and highlight samples count too: the cue
-  // may turn them into foreground, so their tiles must be classified.
-  amb.assign(options_.texture_cue ? bits.size() : 0, 0);
+  // With the texture cue (or for the guided carving), shadow and highlight
+  // samples count too: they may become foreground, so their tiles must be
+  // classified.
+  const bool undecided = options_.texture_cue || options_.undecided_tiles;
+  amb.assign(undecided ? bits.size() : 0, 0);
   ClassifySpan()(samples.data(), planes, static_cast<int>(ns), prm, bits.data(),
-                 options_.texture_cue ? amb.data() : nullptr);
+                 undecided ? amb.data() : nullptr);
   for (size_t k = 0; k < amb.size(); ++k) bits[k] |= amb[k];
   // A foreground sample says "foreground near here": it may reach up to 3
   // pixels towards each neighbouring sample, so every tile holding the sample
@@ -399,7 +401,7 @@ Status ColourDistortionSegmenter::Run(const cv::Mat& bgr, BitMask* mask, cv::Mat
   if (sparse) SampleTiles(samples, prm, &tiles);
   const int tx = (width_ + 7) / 8;
   BitMask raw(width_, height_);
-  thread_local BitMask amb_mask;  // shadow and highlight pixels: the quality figure, the cue's input
+  BitMask& amb_mask = undecided_;  // shadow and highlight pixels: the quality figure, the cue's input
   amb_mask.Reset(width_, height_);
   if (classes) classes->create(height_, width_, CV_8UC1);
   const SpanKernel classify = ClassifySpan();

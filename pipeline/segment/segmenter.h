@@ -60,6 +60,11 @@ struct SegmentOptions {
   // brightness and net of noise (docs/segmentation.md).
   bool texture_cue = false;  // off by default: docs/segmentation.md has what it costs
   float texture_kept = 0.25f;
+  // Sparse path: the tiles of shadow and highlight samples are classified
+  // too, not only those of foreground samples, so last_undecided() covers
+  // them (the texture cue always does this; the pipeline's guided carving
+  // sets it).
+  bool undecided_tiles = false;
   // Speckle clean-up (bit-parallel): a foreground pixel with fewer than 2 of
   // its 8 neighbours foreground is dropped, a background pixel with 6 or more
   // is filled. Unlike a majority vote it keeps 1-pixel-wide limbs, which the
@@ -97,6 +102,10 @@ class ColourDistortionSegmenter : public Segmenter {
   // Of the last frame's pixels, the share read as shadow or highlight (in
   // the sparse path only pixels near a foreground sample are classified).
   double last_ambiguous_fraction() const { return ambiguous_; }
+  // The last frame's shadow and highlight pixels (the background's chroma,
+  // darker or brighter: what the colour model cannot decide), before the
+  // clean-up; in the sparse path only in the tiles it classified.
+  const BitMask& last_undecided() const { return undecided_; }
 
   // The same rule (and model update), but only where people may be: the
   // view is first classified on a stride-4 sample grid, and only the 8x8
@@ -130,6 +139,7 @@ class ColourDistortionSegmenter : public Segmenter {
   std::shared_ptr<Model> model_;
   float gain_ = 1.0f;
   double ambiguous_ = 0;
+  BitMask undecided_;
 };
 
 // OpenCV's MOG2 (detectShadows on; shadows count as background), trained on the
