@@ -8,7 +8,8 @@ true joints, a miss counted, never scored as 0 mm).
 
     /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
         [--json out.json] [--only white_black] [--rooms studio,wood_white]
-        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--guide] [--check]
+        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--guide] [--guide-untracked]
+        [--held-out] [--check]
 
 Prints a Markdown table (the one in docs/segmentation.md) and writes the
 JSON report. Nothing here is fitted: garments and rooms are fixed lists,
@@ -48,20 +49,40 @@ ROOMS = {
 }
 PLATE = "tests/data/uu-infomcv-4cam-1person"
 
+# --held-out: garments of the same kinds in other colours, another clip,
+# another place and heading, and (studio rooms) a 6-camera ring at another
+# radius, height and resolution. Nothing of the method was chosen on these.
+HELD_OUT_GARMENTS = {
+    "saturated": ([0.15, 0.55, 0.20], [0.55, 0.30, 0.10]),
+    "skin_khaki": ([0.66, 0.46, 0.36], [0.70, 0.62, 0.45]),
+    "mid_grey": ([0.50, 0.50, 0.52], [0.40, 0.40, 0.41]),
+    "dark_grey": ([0.25, 0.24, 0.22], [0.20, 0.20, 0.22]),
+    "black": ([0.03, 0.03, 0.04], [0.08, 0.07, 0.07]),
+    "white_black": ([0.85, 0.86, 0.88], [0.08, 0.09, 0.14]),
+    "floor_matching": ("floor", "floor"),
+    "wall_matching": ("wall", "wall"),
+}
+HELD_OUT = {"clip": "mocap/cmu/131_03.bvh", "position": "[0.4, -0.2]", "heading": 140, "offset": 1.0,
+            "plate_position": "[-0.2, -1.0]",
+            "ring": "{cameras: 6, radius_m: 3.6, height_m: 2.3, width: 800, height: 600, hfov_deg: 62}"}
+DEFAULT = {"clip": "mocap/cmu/18_01.bvh", "position": "[-0.5, 0.3]", "heading": 20, "offset": 2.0,
+           "plate_position": "[-0.7, -0.6]",
+           "ring": "{cameras: 8, radius_m: 4.0, height_m: 2.6, width: 640, height: 480, hfov_deg: 68}"}
+
 SCENE = """name: {name}
 seed: 7
 fps: 30
 frames: {frames}
 background_frames: 10
 rig:
-  ring: {{cameras: 8, radius_m: 4.0, height_m: 2.6, width: 640, height: 480, hfov_deg: 68}}
+  ring: {ring}
 volume: {{min_corner: [-2, -2, 0], voxel_size_m: 0.03, dims: [134, 134, 70]}}
 room: {{look: {room}}}
 people:
-  - bvh: mocap/cmu/18_01.bvh
-    position: [-0.5, 0.3]
-    heading_deg: 20
-    time_offset_s: 2.0
+  - bvh: {clip}
+    position: {position}
+    heading_deg: {heading}
+    time_offset_s: {offset}
     clothing: {{shirt: {shirt}, pants: {pants}, long_sleeves: true}}
 lighting: {{drift: 0.25, period_s: 4}}
 shadows: {{strength: 0.5}}
@@ -78,10 +99,10 @@ background_frames: 10
 room: {{plate: {plate}}}
 volume: {{min_corner: [-1.75, -2.05, 0], voxel_size_m: 0.03, dims: [109, 112, 67]}}
 people:
-  - bvh: mocap/cmu/18_01.bvh
-    position: [-0.7, -0.6]
-    heading_deg: 20
-    time_offset_s: 2.0
+  - bvh: {clip}
+    position: {plate_position}
+    heading_deg: {heading}
+    time_offset_s: {offset}
     clothing: {{shirt: {shirt}, pants: {pants}, long_sleeves: true}}
 lighting: {{drift: 0.25, period_s: 4}}
 shadows: {{strength: 0.5}}
@@ -109,6 +130,9 @@ def main():
                     help="guided carving: the previous frame's people as a prior (voxcap-eval --guide)")
     ap.add_argument("--guide-untracked", action="store_true",
                     help="guided carving, the voxels of nobody yet in the prior too (voxcap-eval --guide-untracked)")
+    ap.add_argument("--held-out", action="store_true",
+                    help="the held-out variant: other garment colours of each kind, another clip and place, "
+                         "a 6-camera ring in the studio rooms")
     ap.add_argument("--check", action="store_true",
                     help="fail unless every cell is reported as it must be: a person never found "
                          "has no error figure (null, never 0 mm), one found has one")
@@ -132,16 +156,19 @@ def main():
             plan = [(room, g) for room in rooms for g in garments]
         for room, g in plan:
             if True:
-                shirt, pants = (ROOMS[room][c] if isinstance(c, str) else c for c in GARMENTS[g])
+                table = HELD_OUT_GARMENTS if args.held_out else GARMENTS
+                setup = HELD_OUT if args.held_out else DEFAULT
+                shirt, pants = (ROOMS[room][c] if isinstance(c, str) else c for c in table[g])
                 name = "%s-%s" % (room, g)
                 scene = os.path.join(tmp, name + ".yaml")
                 with open(scene, "w") as f:
                     if room == "uu_plate":
                         plate = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", PLATE)
                         f.write(PLATE_SCENE.format(name=name, frames=args.frames, plate=plate, shirt=shirt,
-                                                   pants=pants))
+                                                   pants=pants, **setup))
                     else:
-                        f.write(SCENE.format(name=name, frames=args.frames, room=room, shirt=shirt, pants=pants))
+                        f.write(SCENE.format(name=name, frames=args.frames, room=room, shirt=shirt, pants=pants,
+                                             **setup))
                 report = os.path.join(tmp, name + ".json")
                 print("%-28s ..." % name, end=" ", flush=True, file=sys.stderr)
                 cmd = [evaluator, "--scene", scene, "--report", report, "--pixel-classes"]
@@ -189,6 +216,7 @@ def main():
                 cells.append(cell)
     with open(args.json, "w") as f:
         json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes, "guide": args.guide, "guide_untracked": args.guide_untracked,
+                   "held_out": args.held_out,
                    "cells": cells}, f, indent=1)
     print("| room | garment | F1 min / median | person pixels read as room / shadow / highlight "
           "| shadows kept as background | hull recall / precision | person-frames found | MPJPE |")

@@ -13,6 +13,7 @@ namespace voxcap {
 
 Status GuideOptions::Check() const {
   if (margin_voxels < 0 || margin_voxels > 8) return InvalidArgumentError("guide margin_voxels must be in [0, 8]");
+  if (!(floor_band_m >= 0 && floor_band_m <= 10)) return InvalidArgumentError("guide floor_band_m must be in [0, 10]");
   if (!(min_foreground_share > 0 && min_foreground_share <= 1)) {
     return InvalidArgumentError("guide min_foreground_share must be in (0, 1]");
   }
@@ -168,17 +169,26 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
     if (undecided[c].width() != masks[c].width() || undecided[c].height() != masks[c].height()) return 0;
   }
   const Volume& vol = *rig_.volume;
-  // Both read as the carver reads its masks: grown by a pixel, since a
-  // voxel's centre lands up to half a pixel from the true edge.
+  // Foreground reads as the carver reads it: grown by a pixel, since a
+  // voxel's centre lands up to half a pixel from the true edge. Undecided
+  // reads as the closing (a 3x3 dilation, then erosion) of foreground and
+  // undecided together: a white shirt's undecided pixels are patchy (some
+  // match the wall outright), so pinholes are filled, but the region is
+  // not widened, since the mixed pixels along every silhouette's edge are
+  // often shadow- or highlight-like already, and growing them would widen
+  // every silhouette in the views that disagree (phantom voxels).
   std::vector<BitMask> fg(nc), und(nc);
   for (int c = 0; c < nc; ++c) {
-    if (options_.carve.dilate_masks) {
-      Dilate3x3(masks[c], &fg[c]);
-      Dilate3x3(undecided[c], &und[c]);
-    } else {
-      fg[c] = masks[c];
-      und[c] = undecided[c];
+    if (options_.carve.dilate_masks) Dilate3x3(masks[c], &fg[c]);
+    else fg[c] = masks[c];
+    BitMask either = undecided[c], grown;
+    for (int y = 0; y < either.height(); ++y) {
+      uint64_t* r = either.Row(y);
+      const uint64_t* m = masks[c].Row(y);
+      for (int k = 0; k < either.words_per_row(); ++k) r[k] |= m[k];
     }
+    Dilate3x3(either, &grown);
+    Erode3x3(grown, &und[c]);
   }
   const double dt = std::clamp((timestamp_us - previous_.timestamp_us) * 1e-6, 0.0, 1.0);
   std::vector<Eigen::Vector2i> shift(nt);
@@ -221,6 +231,7 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
   };
   int64_t added = 0;
   const int m = options_.guide.margin_voxels;
+  const int floor_band = static_cast<int>(std::ceil(options_.guide.floor_band_m / vol.voxel_size - vol.min_corner.z() / vol.voxel_size));
   for (const Eigen::Vector3i& p : core) {
     for (int dz = -m; dz <= m; ++dz) {
       for (int dy = -m; dy <= m; ++dy) {
@@ -229,6 +240,10 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
           if ((q.array() < 0).any() || (q.array() >= vol.dims.array()).any()) continue;
           const int64_t i = vol.Index(q);
           if (get(tested, i) || hull->Get(i)) continue;
+          // Near the floor the prior keeps what it held and does not grow:
+          // there a soft shadow is undecided in every view (and its dark
+          // core foreground in some), and growth would creep over it.
+          if (q.z() < floor_band && !get(prior, i)) continue;
           set(tested, i);
           int fg_views = 0, seen = 0;
           // Most cameras must still see foreground: a soft shadow on the

@@ -41,6 +41,10 @@ struct GuideOptions {
   bool enabled = false;
   int margin_voxels = 1;
   float min_foreground_share = 0.75f;  // of the cameras that see a guided voxel
+  // Below this height (m, world z) the prior only keeps the voxels it
+  // holds and does not grow by the margin: a person's soft shadow on the
+  // floor is undecided in every view.
+  double floor_band_m = 0.15;
   // The previous frame's voxels that belong to nobody yet (a person not yet
   // confirmed, or too little of one to be a person) are part of the prior
   // too, where they were: so a person the colour model half loses from the

@@ -107,6 +107,30 @@ void Dilate3x3(const BitMask& in, BitMask* out) {
   }
 }
 
+void Erode3x3(const BitMask& in, BitMask* out) {
+  const int w = in.width(), h = in.height(), nw = in.words_per_row();
+  out->Reset(w, h);
+  if (h < 3) return;  // every pixel touches the border
+  const uint64_t last_mask = (w % 64) ? ((uint64_t{1} << (w % 64)) - 1) : ~uint64_t{0};
+  // Outside the image counts as background: the first and last columns go.
+  std::vector<uint64_t> horiz(static_cast<size_t>(nw) * h);
+  for (int y = 0; y < h; ++y) {
+    const uint64_t* r = in.Row(y);
+    for (int k = 0; k < nw; ++k) {
+      const uint64_t cur = k == nw - 1 ? r[k] & last_mask : r[k];
+      const uint64_t prev = k > 0 ? r[k - 1] : 0, next = k + 1 < nw ? r[k + 1] : 0;
+      horiz[static_cast<size_t>(y) * nw + k] = cur & ((cur << 1) | (prev >> 63)) & ((cur >> 1) | (next << 63));
+    }
+  }
+  for (int y = 1; y + 1 < h; ++y) {
+    uint64_t* dst = out->Row(y);
+    for (int k = 0; k < nw; ++k) {
+      dst[k] = horiz[static_cast<size_t>(y) * nw + k] & horiz[static_cast<size_t>(y - 1) * nw + k] &
+               horiz[static_cast<size_t>(y + 1) * nw + k];
+    }
+  }
+}
+
 namespace {
 
 // Sets to `value` the pixels of `m` in components of `parts` (nonzero

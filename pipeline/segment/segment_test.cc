@@ -424,6 +424,19 @@ TEST(BitMask, DilationMatchesBruteForce) {
   }
 }
 
+TEST(BitMask, ErosionMatchesBruteForce) {
+  std::mt19937 rng(6);
+  for (int w : {63, 64, 65, 130}) {
+    const cv::Mat m = 255 - RandomMask(rng, 19, w, 9);  // mostly set: erosion keeps something
+    BitMask out;
+    Erode3x3(BitMask::FromMat(m), &out);
+    cv::Mat ref;  // outside the image is background
+    cv::erode(m, ref, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+    EXPECT_GT(cv::countNonZero(ref), 0) << w;
+    EXPECT_EQ(cv::countNonZero(out.ToMat() != ref), 0) << w;
+  }
+}
+
 TEST(BitMask, SpeckleFilterMatchesBruteForce) {
   std::mt19937 rng(7);
   for (int w : {63, 64, 65, 130, 200, 300}) {
