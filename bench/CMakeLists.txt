@@ -19,7 +19,7 @@ set_tests_properties(clothing_rooms_smoke PROPERTIES TIMEOUT 300)
 voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc
   DEPS voxcap_segment voxcap_sim benchmark::benchmark)
 voxcap_add_executable(NAME carve_bench SRCS carve_bench.cc
-  DEPS voxcap_carve voxcap_segment voxcap_sim benchmark::benchmark)
+  DEPS voxcap_pipeline voxcap_carve voxcap_segment voxcap_sim benchmark::benchmark)
 voxcap_add_executable(NAME label_bench SRCS label_bench.cc
   DEPS voxcap_label voxcap_carve voxcap_sim benchmark::benchmark TBB::tbb)
 voxcap_add_executable(NAME storage_bench SRCS storage_bench.cc

@@ -1,7 +1,8 @@
 // Carving benchmarks (one thread unless the name says otherwise):
 //   - the Shimosaka et al. volume (120x120x68 at 35 mm), 8 VGA views: table carver
 //     (coarse-to-fine and flat) against the straightforward per-voxel loop;
-//   - segmentation + carving of an 8-view frame set against decoding its 8 JPEGs;
+//   - segmentation + carving of an 8-view frame set against decoding its 8 JPEGs,
+//     also through the pipeline with the texture cue and guided carving;
 //   - scaling with views (4, 8, 16), resolution (VGA, 720p) and voxel size.
 // Run: build/bench/carve_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only
 #include <chrono>
@@ -14,6 +15,7 @@
 
 #include "pipeline/carve/carver.h"
 #include "pipeline/codec/codec.h"
+#include "pipeline/pipeline.h"
 #include "pipeline/segment/segmenter.h"
 #include "io/files.h"
 #include "sim/scene.h"
@@ -186,6 +188,54 @@ void BM_SparseSegmentAndCarve8(benchmark::State& state) {
   state.counters["voxels"] = static_cast<double>(hull.voxels.size());
 }
 BENCHMARK(BM_SparseSegmentAndCarve8)->Arg(1)->Arg(0)->ArgName("adapt")->Unit(benchmark::kMillisecond);
+
+// The same through CapturePipeline (Segment + CarveAndLabel, the labeling
+// not counted), with the texture cue and guided carving (untracked prior
+// included) on or off: what those cost per frame set.
+void BM_PipelineSegmentAndCarve8(benchmark::State& state) {
+  OneThread();
+  const Setup& s = GetClip();
+  PipelineOptions po;
+  po.segment.texture_cue = state.range(0) != 0;
+  po.guide.enabled = state.range(1) != 0;
+  po.guide.untracked_prior = po.guide.enabled;
+  auto pipe = CapturePipeline::Create(s.studio->rig(), po, nullptr);
+  if (!pipe.ok()) std::abort();
+  std::vector<std::vector<cv::Mat>> backgrounds(8);
+  std::vector<uint8_t> jpg;
+  for (int v = 0; v < 8; ++v) {
+    for (int k = 0; k < 10; ++k) {
+      cv::Mat img;
+      s.studio->RenderBackground(k, v, &img);
+      if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
+      backgrounds[v].push_back(*DecodeJpeg(jpg.data(), jpg.size()));
+    }
+  }
+  if (!(*pipe)->SetBackground(backgrounds).ok()) std::abort();
+  std::vector<BitMask> masks, undecided;
+  std::vector<double> ambiguous;
+  FrameOutput out;
+  int64_t frame = 0, guided = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto& images = s.clip_images[frame % s.clip_images.size()];
+    if (!(*pipe)->Segment(images, &masks, nullptr, &ambiguous, &undecided).ok()) std::abort();
+    if (!(*pipe)->CarveAndLabel(masks, frame, frame * 33333, &out, &ambiguous, &undecided).ok()) std::abort();
+    const double s_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    state.SetIterationTime(s_total - out.timings.label_ms * 1e-3);
+    guided += out.guided_voxels;
+    ++frame;
+  }
+  state.counters["guided_voxels"] = static_cast<double>(guided) / std::max<int64_t>(1, frame);
+}
+BENCHMARK(BM_PipelineSegmentAndCarve8)
+    ->ArgNames({"cue", "guide"})
+    ->Args({0, 0})
+    ->Args({1, 0})
+    ->Args({0, 1})
+    ->Args({1, 1})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 // ...against decoding the same 8 JPEGs.
 void BM_Decode8(benchmark::State& state) {

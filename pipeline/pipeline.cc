@@ -168,6 +168,10 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
     // "undecided": nothing to guide with.
     if (undecided[c].width() != masks[c].width() || undecided[c].height() != masks[c].height()) return 0;
   }
+  // A prior of more than ~100 people (a flooded frame) guides nothing, and
+  // visiting its neighbourhood would cost more than the carving.
+  constexpr size_t kMaxPrior = size_t{1} << 18;
+  if (previous_.voxels.size() + previous_.untracked.size() > kMaxPrior) return 0;
   const Volume& vol = *rig_.volume;
   // Foreground reads as the carver reads it: grown by a pixel, since a
   // voxel's centre lands up to half a pixel from the true edge. Undecided
@@ -336,7 +340,7 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
   }
   // A flooded frame (all-foreground masks) is no one to find, and would
   // make the next frame's guided carving visit the whole volume.
-  constexpr size_t kMaxUntracked = size_t{1} << 18;
+  constexpr size_t kMaxUntracked = size_t{1} << 16;  // ~25 people at 30 mm
   if (previous_.untracked.size() > kMaxUntracked) previous_.untracked.clear();
 }
 

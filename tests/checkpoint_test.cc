@@ -259,6 +259,13 @@ TEST(Guide, ThePreviousFramesPeopleKeepWhatTwoViewsCouldNotDecide) {
   // Masks from a client carry no undecided pixels: nothing to guide with.
   ASSERT_TRUE((*guided)->CarveAndLabel(t.masks[41], 41, t.timestamps[41], &g).ok());
   EXPECT_EQ(g.guided_voxels, 0);
+  // A flooded frame (every pixel foreground), then every pixel undecided: the
+  // whole volume is no prior (it would cost more than the carving).
+  ASSERT_TRUE((*guided)->CarveAndLabel(all, 42, t.timestamps[42], &g, nullptr, &all).ok());
+  const size_t flooded = g.hull.voxels.size();
+  ASSERT_GT(flooded, size_t{1} << 18);
+  ASSERT_TRUE((*guided)->CarveAndLabel(none, 43, t.timestamps[43], &g, nullptr, &all).ok());
+  EXPECT_EQ(g.guided_voxels, 0);
 }
 
 // A person the colour model half loses from the very first frame: in two
