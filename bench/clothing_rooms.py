@@ -8,7 +8,7 @@ true joints, a miss counted, never scored as 0 mm).
 
     /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
         [--json out.json] [--only white_black] [--rooms studio,wood_white]
-        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--guide] [--guide-untracked]
+        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--guide off|all|tracked]
         [--held-out] [--check]
 
 Prints a Markdown table (the one in docs/segmentation.md) and writes the
@@ -126,10 +126,9 @@ def main():
                     help="segment with the texture cue on (voxcap-eval --texture-cue)")
     ap.add_argument("--carve-votes", type=int, default=0,
                     help="carve k-of-n: voxels survive this many cameras saying background (voxcap-eval --carve-votes)")
-    ap.add_argument("--guide", action="store_true",
-                    help="guided carving: the previous frame's people as a prior (voxcap-eval --guide)")
-    ap.add_argument("--guide-untracked", action="store_true",
-                    help="guided carving, the voxels of nobody yet in the prior too (voxcap-eval --guide-untracked)")
+    ap.add_argument("--guide", default="off", choices=["off", "all", "tracked"],
+                    help="guided carving: off (the default), all (tracked people and the voxels of nobody yet), "
+                         "tracked people only (voxcap-eval --guide)")
     ap.add_argument("--held-out", action="store_true",
                     help="the held-out variant: other garment colours of each kind, another clip and place, "
                          "a 6-camera ring in the studio rooms")
@@ -176,10 +175,7 @@ def main():
                     cmd.append("--texture-cue")
                 if args.carve_votes:
                     cmd += ["--carve-votes", str(args.carve_votes)]
-                if args.guide:
-                    cmd.append("--guide")
-                if args.guide_untracked:
-                    cmd.append("--guide-untracked")
+                cmd += ["--guide", args.guide]
                 run = subprocess.run(cmd,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                 cell = {"room": room, "garment": g, "shirt": shirt, "pants": pants}
@@ -215,7 +211,7 @@ def main():
                       file=sys.stderr)
                 cells.append(cell)
     with open(args.json, "w") as f:
-        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes, "guide": args.guide, "guide_untracked": args.guide_untracked,
+        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes, "guide": args.guide,
                    "held_out": args.held_out,
                    "cells": cells}, f, indent=1)
     print("| room | garment | F1 min / median | person pixels read as room / shadow / highlight "

@@ -201,7 +201,7 @@ class Evaluation {
     hull["sparse_precision_fraction"] =
         static_cast<double>(sparse_kept) / std::max<int64_t>(1, sparse_total);
     sparse_ms.WriteMs(hull, "sparse_segment_and_carve_frame");
-    hull["guided"] = guide.enabled;
+    hull["guided"] = pipe && pipe->guided();  // asked for and the rig has the cameras for it
     hull["guided_voxels_per_frame"] = static_cast<double>(guided_total) / std::max(1, n);
     return hull;
   }
@@ -490,7 +490,7 @@ class Evaluation {
   std::vector<std::unique_ptr<Segmenter>> ours, mog2;
   std::vector<std::vector<cv::Mat>> backgrounds;  // until the pipeline has them
   std::unique_ptr<CapturePipeline> pipe;          // the pipeline's path, no skeletons
-  GuideOptions guide;                             // --guide
+  GuideOptions guide;                             // --guide (the pipeline's default: off)
   std::vector<Counts> seg_ours, seg_mog;
   bool pixel_classes = false;  // --pixel-classes
   SegmentOptions segment;      // ours (the pipeline's too); MOG2 keeps the defaults
@@ -542,13 +542,11 @@ int main(int argc, char** argv) {
   bool texture_cue = false;
   app.add_flag("--texture-cue", texture_cue,
                "segment with the texture cue on (SegmentOptions::texture_cue, docs/segmentation.md)");
-  bool guide = false;
-  app.add_flag("--guide", guide,
-               "guided carving: the previous frame's people as this frame's prior (GuideOptions, "
-               "docs/segmentation.md)");
-  bool guide_untracked = false;
-  app.add_flag("--guide-untracked", guide_untracked,
-               "guided carving with the voxels of nobody yet in the prior too (GuideOptions::untracked_prior)");
+  std::string guide = "off";
+  app.add_option("--guide", guide,
+                 "guided carving (docs/carving.md): off (the default, colour alone), all (tracked people and "
+                 "the voxels of nobody yet as the prior), tracked (tracked people only)")
+      ->check(CLI::IsMember({"all", "tracked", "off"}));
   CLI11_PARSE(app, argc, argv);
   // Per-core figures: MOG2 (OpenCV) and the carver (oneTBB) would otherwise use every core.
   cv::setNumThreads(1);
@@ -569,8 +567,8 @@ int main(int argc, char** argv) {
   Evaluation e(*scene, **studio, n, std::move(*table), carve);
   e.pixel_classes = pixel_classes;
   e.segment.texture_cue = texture_cue;
-  e.guide.enabled = guide || guide_untracked;
-  e.guide.untracked_prior = guide_untracked;
+  e.guide.enabled = guide != "off";
+  e.guide.untracked_prior = guide == "all";
   e.dump_frame = dump_frame;
   e.dump_dir = dump_dir;
   if (Status s = e.BuildModels(); !s.ok()) return Fail(s);

@@ -14,6 +14,7 @@ namespace voxcap {
 Status GuideOptions::Check() const {
   if (margin_voxels < 0 || margin_voxels > 8) return InvalidArgumentError("guide margin_voxels must be in [0, 8]");
   if (!(floor_band_m >= 0 && floor_band_m <= 10)) return InvalidArgumentError("guide floor_band_m must be in [0, 10]");
+  if (min_foreground_views < 1) return InvalidArgumentError("guide min_foreground_views must be >= 1");
   if (!(min_foreground_share > 0 && min_foreground_share <= 1)) {
     return InvalidArgumentError("guide min_foreground_share must be in (0, 1]");
   }
@@ -38,8 +39,10 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   std::unique_ptr<CapturePipeline> p(new CapturePipeline());
   p->rig_ = rig;
   p->options_ = options;
-  // Guided carving reads the shadow and highlight pixels near people too.
-  if (options.guide.enabled) p->options_.segment.undecided_tiles = true;
+  // Guided carving needs min_foreground_views cameras; with them it reads
+  // the shadow and highlight pixels near people too.
+  if (static_cast<int>(rig.cameras.size()) < options.guide.min_foreground_views) p->options_.guide.enabled = false;
+  if (p->options_.guide.enabled) p->options_.segment.undecided_tiles = true;
   p->codebook_ = std::move(codebook);
   VOXCAP_ASSIGN_OR_RETURN(ProjectionTable table, ProjectionTable::Build(rig, *rig.volume));
   p->table_ = std::make_unique<ProjectionTable>(std::move(table));
@@ -253,7 +256,8 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
           // Most cameras must still see foreground: a soft shadow on the
           // floor is undecided in every view, and a prior that kept it
           // would creep over it frame after frame.
-          if (supported(q, &fg_views, &seen) && fg_views >= options_.guide.min_foreground_share * seen) {
+          if (supported(q, &fg_views, &seen) && fg_views >= options_.guide.min_foreground_share * seen &&
+              fg_views >= options_.guide.min_foreground_views) {
             hull->occupancy[i >> 6] |= uint64_t{1} << (i & 63);
             ++added;
           }

@@ -165,6 +165,7 @@ void FillResult(const FrameOutput& out, pb::FrameResult* r) {
   r->set_frame(out.frame);
   r->set_timestamp_us(out.timestamp_us);
   r->set_occupied_voxels(static_cast<int32_t>(out.hull.voxels.size()));
+  r->set_guided_voxels(static_cast<int32_t>(out.guided_voxels));
   for (const TrackState& t : out.labels.tracks) {
     pb::Person* p = r->add_people();
     p->set_id(t.id);

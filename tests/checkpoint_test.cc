@@ -196,10 +196,12 @@ TEST(Quality, PredictedSilhouettesAndALostPersonAreReported) {
 TEST(Guide, ThePreviousFramesPeopleKeepWhatTwoViewsCouldNotDecide) {
   const Take& t = TwoPeople();
   const int nc = t.studio->num_views();
-  PipelineOptions opt;
+  PipelineOptions opt, off;
   opt.guide.enabled = true;
+  opt.guide.untracked_prior = false;  // the tracked people alone
+  off.guide.enabled = false;
   auto guided = CapturePipeline::Create(t.studio->rig(), opt, nullptr);
-  auto plain = CapturePipeline::Create(t.studio->rig(), {}, nullptr);
+  auto plain = CapturePipeline::Create(t.studio->rig(), off, nullptr);
   auto whole = CapturePipeline::Create(t.studio->rig(), {}, nullptr);
   ASSERT_TRUE(guided.ok() && plain.ok() && whole.ok());
   auto blank = [&](int v) {

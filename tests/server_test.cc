@@ -192,6 +192,7 @@ TEST(Server, StreamedResultsEqualTheInProcessPipelineAndAreStored) {
     ASSERT_EQ(r.timestamp_us(), rec.timestamps[f]);
     EXPECT_FALSE(r.has_error()) << r.error().message();
     EXPECT_EQ(r.occupied_voxels(), static_cast<int>(out.hull.voxels.size())) << "frame " << f;
+    EXPECT_EQ(r.guided_voxels(), static_cast<int>(out.guided_voxels)) << "frame " << f;
     // Each view's segmentation quality, as the pipeline measured it.
     ASSERT_EQ(r.views_size(), views) << "frame " << f;
     for (int v = 0; v < views; ++v) {
