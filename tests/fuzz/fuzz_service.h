@@ -38,7 +38,12 @@ struct FuzzService {
         std::fputs("<html></html>", page);
         std::fclose(page);
       }
-      auto store = SqliteStore::Open((f->dir / "fuzz.db").string(), SqliteOptions{});
+      // Commit each frame within a millisecond: every input waits for its
+      // result, and a result waits for its commit (the default 100 ms batch
+      // window made frameset_fuzz run ~1,000 inputs in 20 s; this, ~220,000).
+      SqliteOptions so;
+      so.batch_ms = 1;
+      auto store = SqliteStore::Open((f->dir / "fuzz.db").string(), so);
       if (!store.ok()) std::abort();
       f->store = std::move(*store);
       ServerLimits limits;
