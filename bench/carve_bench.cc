@@ -29,6 +29,7 @@ struct Setup {
   std::unique_ptr<ProjectionTable> table;
   std::vector<BitMask> masks;                         // exact masks of one frame
   std::vector<std::vector<uint8_t>> jpegs;            // that frame's views, JPEG q85
+  std::vector<std::vector<cv::Mat>> backgrounds;      // per view, the empty room through JPEG
   std::vector<std::unique_ptr<Segmenter>> segmenters;  // one per view
   std::vector<std::unique_ptr<Segmenter>> frozen;      // the same, background update off
   // A clip of consecutive frame sets (JPEG q85 and decoded) for the benchmarks
@@ -76,6 +77,7 @@ const Setup& Get(int views, int width, int voxel_mm) {
       if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
       bgs.push_back(*DecodeJpeg(jpg.data(), jpg.size()));
     }
+    slot->backgrounds.push_back(bgs);
     auto seg = ColourDistortionSegmenter::FromEmptyFrames(bgs, {});
     SegmentOptions frozen_opt;
     frozen_opt.learning_rate = 0;
@@ -200,18 +202,7 @@ void BM_PipelineSegmentAndCarve8(benchmark::State& state) {
   po.guide.enabled = state.range(1) != 0;
   po.guide.untracked_prior = po.guide.enabled;
   auto pipe = CapturePipeline::Create(s.studio->rig(), po, nullptr);
-  if (!pipe.ok()) std::abort();
-  std::vector<std::vector<cv::Mat>> backgrounds(8);
-  std::vector<uint8_t> jpg;
-  for (int v = 0; v < 8; ++v) {
-    for (int k = 0; k < 10; ++k) {
-      cv::Mat img;
-      s.studio->RenderBackground(k, v, &img);
-      if (!EncodeJpeg(img, 85, &jpg).ok()) std::abort();
-      backgrounds[v].push_back(*DecodeJpeg(jpg.data(), jpg.size()));
-    }
-  }
-  if (!(*pipe)->SetBackground(backgrounds).ok()) std::abort();
+  if (!pipe.ok() || !(*pipe)->SetBackground(s.backgrounds).ok()) std::abort();
   std::vector<BitMask> masks, undecided;
   std::vector<double> ambiguous;
   FrameOutput out;

@@ -161,6 +161,16 @@ Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t
   return OkStatus();
 }
 
+std::vector<Eigen::Vector2i> CapturePipeline::PredictedShifts(int64_t timestamp_us) const {
+  const double dt = std::clamp((timestamp_us - previous_.timestamp_us) * 1e-6, 0.0, 1.0);
+  std::vector<Eigen::Vector2i> shift(previous_.tracks.size());
+  for (size_t k = 0; k < shift.size(); ++k) {
+    const Eigen::Vector2d d = previous_.tracks[k].velocity * dt / rig_.volume->voxel_size;
+    shift[k] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
+  }
+  return shift;
+}
+
 int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vector<BitMask>& undecided,
                                int64_t timestamp_us, Hull* hull) const {
   const size_t nt = previous_.tracks.size();
@@ -197,12 +207,7 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
     Dilate3x3(either, &grown);
     Erode3x3(grown, &und[c]);
   }
-  const double dt = std::clamp((timestamp_us - previous_.timestamp_us) * 1e-6, 0.0, 1.0);
-  std::vector<Eigen::Vector2i> shift(nt);
-  for (size_t k = 0; k < nt; ++k) {
-    const Eigen::Vector2d d = previous_.tracks[k].velocity * dt / vol.voxel_size;
-    shift[k] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
-  }
+  const std::vector<Eigen::Vector2i> shift = PredictedShifts(timestamp_us);
   const int64_t nv = vol.NumVoxels();
   const size_t words = static_cast<size_t>((nv + 63) / 64);
   std::vector<uint64_t> prior(words, 0), tested(words, 0);
@@ -253,9 +258,9 @@ int64_t CapturePipeline::Guide(const std::vector<BitMask>& masks, const std::vec
           if (q.z() < floor_band && !get(prior, i)) continue;
           set(tested, i);
           int fg_views = 0, seen = 0;
-          // Most cameras must still see foreground: a soft shadow on the
-          // floor is undecided in every view, and a prior that kept it
-          // would creep over it frame after frame.
+          // Most cameras, and enough of them, must still see foreground:
+          // the fewer say it, the more phantom volume around a person
+          // passes (GuideOptions).
           if (supported(q, &fg_views, &seen) && fg_views >= options_.guide.min_foreground_share * seen &&
               fg_views >= options_.guide.min_foreground_views) {
             hull->occupancy[i >> 6] |= uint64_t{1} << (i & 63);
@@ -285,12 +290,7 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
   const size_t nt = previous_.tracks.size();
   std::vector<int64_t> seen(nt * nc, 0), empty(nt * nc, 0);
   if (nt > 0 && masks.size() == static_cast<size_t>(nc)) {
-    const double dt = std::clamp((out->timestamp_us - previous_.timestamp_us) * 1e-6, 0.0, 1.0);
-    std::vector<Eigen::Vector2i> shift(nt);
-    for (size_t k = 0; k < nt; ++k) {
-      const Eigen::Vector2d d = previous_.tracks[k].velocity * dt / vol.voxel_size;
-      shift[k] = Eigen::Vector2i(static_cast<int>(std::lround(d.x())), static_cast<int>(std::lround(d.y())));
-    }
+    const std::vector<Eigen::Vector2i> shift = PredictedShifts(out->timestamp_us);
     for (size_t i = 0; i < previous_.voxels.size(); i += 2) {
       const auto [v, k] = previous_.voxels[i];
       const int x = static_cast<int>(v % vol.dims.x()) + shift[k].x();

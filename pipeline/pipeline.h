@@ -35,8 +35,9 @@ namespace voxcap {
 // brighter, which colour alone cannot tell from a white shirt in front of
 // a pale wall) and at least `min_foreground_share` of them say foreground.
 // A pixel that matches the background is never overruled, so a prior with
-// nobody under it adds nothing; the share keeps a soft shadow on the floor
-// (undecided in every view) from being taken (docs/segmentation.md).
+// nobody under it adds nothing; the share keeps the phantom volume around
+// a person small, and near the floor the prior does not grow, so it does
+// not creep over a soft shadow (undecided in every view) (docs/carving.md).
 struct GuideOptions {
   bool enabled = false;  // off by default: docs/segmentation.md has what it costs
   int margin_voxels = 1;
@@ -189,6 +190,8 @@ class CapturePipeline {
     std::vector<uint32_t> untracked;  // hull voxels of no track (guided carving's untracked prior)
   };
   Previous previous_;
+  // Per previous track, its floor motion until `timestamp_us`, in whole voxels.
+  std::vector<Eigen::Vector2i> PredictedShifts(int64_t timestamp_us) const;
   // Guided carving: adds to `hull` the voxels the prior keeps (GuideOptions).
   int64_t Guide(const std::vector<BitMask>& masks, const std::vector<BitMask>& undecided,
                 int64_t timestamp_us, Hull* hull) const;
