@@ -192,8 +192,9 @@ void BM_SparseSegmentAndCarve8(benchmark::State& state) {
 BENCHMARK(BM_SparseSegmentAndCarve8)->Arg(1)->Arg(0)->ArgName("adapt")->Unit(benchmark::kMillisecond);
 
 // The same through CapturePipeline (Segment + CarveAndLabel, the labeling
-// not counted), with the texture cue and guided carving (untracked prior
-// included) on or off: what those cost per frame set.
+// not counted), with the texture cue, guided carving (untracked prior
+// included) and cross-view abstention on or off: what those cost per frame
+// set.
 void BM_PipelineSegmentAndCarve8(benchmark::State& state) {
   OneThread();
   const Setup& s = GetClip();
@@ -201,12 +202,13 @@ void BM_PipelineSegmentAndCarve8(benchmark::State& state) {
   po.segment.texture_cue = state.range(0) != 0;
   po.guide.enabled = state.range(1) != 0;
   po.guide.untracked_prior = po.guide.enabled;
+  po.carve.abstain.enabled = state.range(2) != 0;
   auto pipe = CapturePipeline::Create(s.studio->rig(), po, nullptr);
   if (!pipe.ok() || !(*pipe)->SetBackground(s.backgrounds).ok()) std::abort();
   std::vector<BitMask> masks, undecided;
   std::vector<double> ambiguous;
   FrameOutput out;
-  int64_t frame = 0, guided = 0;
+  int64_t frame = 0, guided = 0, abstained = 0;
   for (auto _ : state) {
     const auto t0 = std::chrono::steady_clock::now();
     const auto& images = s.clip_images[frame % s.clip_images.size()];
@@ -215,16 +217,20 @@ void BM_PipelineSegmentAndCarve8(benchmark::State& state) {
     const double s_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     state.SetIterationTime(s_total - out.timings.label_ms * 1e-3);
     guided += out.guided_voxels;
+    abstained += out.abstained_voxels;
     ++frame;
   }
   state.counters["guided_voxels"] = static_cast<double>(guided) / std::max<int64_t>(1, frame);
+  state.counters["abstained_voxels"] = static_cast<double>(abstained) / std::max<int64_t>(1, frame);
 }
 BENCHMARK(BM_PipelineSegmentAndCarve8)
-    ->ArgNames({"cue", "guide"})
-    ->Args({0, 0})
-    ->Args({1, 0})
-    ->Args({0, 1})
-    ->Args({1, 1})
+    ->ArgNames({"cue", "guide", "abstain"})
+    ->Args({0, 0, 0})
+    ->Args({1, 0, 0})
+    ->Args({0, 1, 0})
+    ->Args({1, 1, 0})
+    ->Args({0, 0, 1})
+    ->Args({1, 1, 1})
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
 

@@ -8,7 +8,7 @@ true joints, a miss counted, never scored as 0 mm).
 
     /usr/bin/python3 bench/clothing_rooms.py --build build [--frames 30]
         [--json out.json] [--only white_black] [--rooms studio,wood_white]
-        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--guide off|all|tracked]
+        [--each-garment-once] [--texture-cue] [--carve-votes 1] [--abstain] [--guide off|all|tracked]
         [--held-out] [--check]
 
 Prints a Markdown table (the one in docs/segmentation.md) and writes the
@@ -126,6 +126,8 @@ def main():
                     help="segment with the texture cue on (voxcap-eval --texture-cue)")
     ap.add_argument("--carve-votes", type=int, default=0,
                     help="carve k-of-n: voxels survive this many cameras saying background (voxcap-eval --carve-votes)")
+    ap.add_argument("--abstain", action="store_true",
+                    help="carve with cross-view abstention (voxcap-eval --abstain)")
     ap.add_argument("--guide", default="off", choices=["off", "all", "tracked"],
                     help="guided carving: off (the default), all (tracked people and the voxels of nobody yet), "
                          "tracked people only (voxcap-eval --guide)")
@@ -175,6 +177,8 @@ def main():
                     cmd.append("--texture-cue")
                 if args.carve_votes:
                     cmd += ["--carve-votes", str(args.carve_votes)]
+                if args.abstain:
+                    cmd.append("--abstain")
                 cmd += ["--guide", args.guide]
                 run = subprocess.run(cmd,
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -200,6 +204,8 @@ def main():
                     "hull_precision": hull["sparse_precision_fraction"],
                     "hull_recall_full_masks": hull["recall_fraction"],
                     "guided_voxels_per_frame": hull.get("guided_voxels_per_frame"),
+                    "abstained_voxels_per_frame": hull.get("abstained_voxels_per_frame"),
+                    "missed_by_background_votes": hull.get("missed_by_background_votes"),
                     "ids": rep["labeling"].get("tracks"),
                     "person_frames": score.get("truth_poses"),
                     "missing_person_frames": score.get("missing_poses"),
@@ -211,7 +217,7 @@ def main():
                       file=sys.stderr)
                 cells.append(cell)
     with open(args.json, "w") as f:
-        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes, "guide": args.guide,
+        json.dump({"frames": args.frames, "texture_cue": args.texture_cue, "carve_votes": args.carve_votes, "abstain": args.abstain, "guide": args.guide,
                    "held_out": args.held_out,
                    "cells": cells}, f, indent=1)
     print("| room | garment | F1 min / median | person pixels read as room / shadow / highlight "

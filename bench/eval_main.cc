@@ -4,6 +4,7 @@
 //
 //   voxcap-eval --scene scenes/two_people.yaml --report out/report.json
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -23,6 +24,7 @@
 #include "pipeline/label/components.h"
 #include "pipeline/label/labeler.h"
 #include "pipeline/pipeline.h"
+#include "pipeline/segment/morphology.h"
 #include "pipeline/segment/segmenter.h"
 #include "io/files.h"
 #include "sim/progress.h"
@@ -203,6 +205,18 @@ class Evaluation {
     sparse_ms.WriteMs(hull, "sparse_segment_and_carve_frame");
     hull["guided"] = pipe && pipe->guided();  // asked for and the rig has the cameras for it
     hull["guided_voxels_per_frame"] = static_cast<double>(guided_total) / std::max(1, n);
+    {
+      // Of the true voxels the pipeline's hull missed, the share that 0, 1,
+      // 2, 3 and 4+ cameras read as background (0: too few cameras see it,
+      // or it was carved and nothing put it back, e.g. under a floor rule).
+      int64_t missed = 0;
+      for (int64_t k : missed_by_votes) missed += k;
+      nlohmann::json shares = nlohmann::json::array();
+      for (int64_t k : missed_by_votes) shares.push_back(static_cast<double>(k) / std::max<int64_t>(1, missed));
+      hull["missed_by_background_votes"] = shares;
+    }
+    hull["abstain"] = carve.abstain.enabled;
+    hull["abstained_voxels_per_frame"] = static_cast<double>(abstained_total) / std::max(1, n);
     return hull;
   }
 
@@ -456,6 +470,7 @@ class Evaluation {
     const Hull& sparse_hull = out.hull;
     sparse_total += static_cast<int64_t>(sparse_hull.voxels.size());
     guided_total += out.guided_voxels;
+    abstained_total += out.abstained_voxels;
     {
       const LabeledFrame& labeled = out.labels;
       label_ms.Add(out.timings.label_ms);
@@ -469,6 +484,29 @@ class Evaluation {
     }
     for (const auto& list : vox.per_person) {
       for (uint32_t idx : list) sparse_kept += sparse_hull.Get(idx);
+    }
+    // Why the pipeline's hull missed a true voxel: how many of the cameras
+    // that see it read background there (as the carver reads the masks).
+    {
+      std::vector<BitMask> read(sparse_masks.size());
+      for (size_t c = 0; c < read.size(); ++c) {
+        if (carve.dilate_masks) Dilate3x3(sparse_masks[c], &read[c]);
+        else read[c] = sparse_masks[c];
+      }
+      for (const auto& list : vox.per_person) {
+        for (uint32_t idx : list) {
+          if (sparse_hull.Get(idx)) continue;
+          const Eigen::Vector3i p = studio.volume().Coord(idx);
+          const size_t slot = table.Slot(p.x(), p.y(), p.z());
+          int against = 0;
+          for (int c = 0; c < table.num_cameras(); ++c) {
+            const uint32_t en = table.entries(c)[slot];
+            if (en != ProjectionTable::kOutside) against += !((read[c].Row(0)[en >> 6] >> (en & 63)) & 1);
+          }
+          ++missed_by_votes[std::min<int>(against, static_cast<int>(missed_by_votes.size()) - 1)];
+
+        }
+      }
     }
     for (const auto& list : vox.per_person) {
       for (uint32_t idx : list) hull_kept += hull.Get(idx);
@@ -500,7 +538,9 @@ class Evaluation {
   Samples render_ms, truth_ms, voxel_ms, encode_ms, decode_ms, fg_fraction, voxels_per_person;
   std::vector<std::vector<uint8_t>> kept_jpegs;  // decode is timed on its own, after the loop
   std::vector<uint8_t> jpg;
-  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0, sparse_kept = 0, sparse_total = 0, guided_total = 0;
+  int64_t hull_kept = 0, hull_truth = 0, hull_total = 0, sparse_kept = 0, sparse_total = 0, guided_total = 0,
+          abstained_total = 0;
+  std::array<int64_t, 5> missed_by_votes{};  // pipeline hull's missed true voxels, by background votes
   int64_t visible_joints = 0, projected_joints = 0;
   int label_events[5] = {0, 0, 0, 0, 0};
 };
@@ -543,6 +583,9 @@ int main(int argc, char** argv) {
   app.add_flag("--texture-cue", texture_cue,
                "segment with the texture cue on (SegmentOptions::texture_cue, docs/segmentation.md)");
   std::string guide = "off";
+  bool abstain = false;
+  app.add_flag("--abstain", abstain,
+               "carve with cross-view abstention (CarveOptions::abstain, docs/carving.md; off by default)");
   app.add_option("--guide", guide,
                  "guided carving (docs/carving.md): off (the default, colour alone), all (tracked people and "
                  "the voxels of nobody yet as the prior), tracked (tracked people only)")
@@ -563,6 +606,7 @@ int main(int argc, char** argv) {
   if (!table.ok()) return Fail(table.status());
   CarveOptions carve;
   carve.max_background_votes = carve_votes;
+  carve.abstain.enabled = abstain;
   if (Status s = carve.Check(); !s.ok()) return Fail(s.WithPrefix("--carve-votes"));
   Evaluation e(*scene, **studio, n, std::move(*table), carve);
   e.pixel_classes = pixel_classes;

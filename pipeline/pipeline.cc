@@ -148,7 +148,7 @@ Status CapturePipeline::CarveAndLabel(const std::vector<BitMask>& masks, int64_t
   out->poses.clear();
   out->timings = {};
   const auto t0 = Clock::now();
-  VOXCAP_RETURN_IF_ERROR(carver_->Carve(masks, &out->hull));
+  VOXCAP_RETURN_IF_ERROR(carver_->Carve(masks, &out->hull, &out->abstained_voxels));
   out->guided_voxels = 0;
   if (options_.guide.enabled && undecided && undecided->size() == masks.size()) {
     out->guided_voxels = Guide(masks, *undecided, timestamp_us, &out->hull);

@@ -94,6 +94,7 @@ struct FrameOutput {
   int64_t timestamp_us = 0;
   Hull hull;
   int64_t guided_voxels = 0;  // of the hull's voxels, the ones guided carving kept
+  int64_t abstained_voxels = 0;  // ... and the ones cross-view abstention admitted
   LabeledFrame labels;  // its events include kSegmentationLost
   std::vector<ViewQuality> views;  // per camera, in rig order
   std::vector<PersonPose> poses;  // poses that became final with this frame

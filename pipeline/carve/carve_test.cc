@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "pipeline/codec/codec.h"
+#include "pipeline/segment/morphology.h"
 #include "pipeline/segment/segmenter.h"
 #include "io/files.h"
 #include "sim/studio.h"
@@ -113,6 +114,114 @@ TEST(Carve, OneMissedSilhouetteIsToleratedWithKOfN) {
   int64_t kept = 0;
   for (uint32_t v : all.voxels) kept += tolerant.Get(v);
   EXPECT_EQ(kept, static_cast<int64_t>(all.voxels.size())) << "m = 1 keeps every voxel";
+}
+
+// Cross-view abstention: one camera loses a person's forearm and hand (a
+// skin-coloured hand against a floor of its colour does this); the other
+// seven still see them. The strict hull carves them away; with abstention
+// that camera abstains over them and the forearm comes back, without the
+// hull growing elsewhere.
+TEST(Carve, ACameraThatLostALimbAbstainsThere) {
+  auto studio = MakeStudio(8, 320, 240, 0.04);
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+  ASSERT_TRUE(table.ok());
+  const Volume& vol = studio->volume();
+  int frames = 0;  // in which the limb came back
+  for (int f : {4, 12, 20, 28}) {
+    const FrameTruth t = studio->Truth(f);
+    ASSERT_FALSE(t.people.empty());
+    const PersonTruth& person = t.people[0];
+    const VoxelTruth vt = studio->Voxels(t);
+    // The limb: the person's true voxels within 0.15 m of the forearm's
+    // far half (wrist to hand tip).
+    const Eigen::Vector3d a = person.points[kRWrist], b = person.points[kRHandTip];
+    std::vector<uint32_t> limb;
+    for (uint32_t v : vt.per_person[0]) {
+      const Eigen::Vector3d p = vol.Center(vol.Coord(v));
+      const double u = std::clamp((p - a).dot(b - a) / std::max(1e-9, (b - a).squaredNorm()), 0.0, 1.0);
+      if ((p - (a + u * (b - a))).norm() < 0.15) limb.push_back(v);
+    }
+    ASSERT_GT(limb.size(), 10u);
+    std::vector<BitMask> masks = TruthMasks(*studio, t);
+    Hull all;
+    ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &all).ok());
+    // The camera that sees most of the limb loses it: its pixels (and a
+    // pixel around) go to background in that view.
+    int cam = -1;
+    size_t best = 0;
+    for (int c = 0; c < table->num_cameras(); ++c) {
+      size_t n = 0;
+      for (uint32_t v : limb) {
+        const Eigen::Vector3i q = vol.Coord(v);
+        n += table->entries(c)[table->Slot(q.x(), q.y(), q.z())] != ProjectionTable::kOutside;
+      }
+      if (n > best) best = n, cam = c;
+    }
+    ASSERT_GE(cam, 0);
+    BitMask lost(masks[cam].width(), masks[cam].height()), grown;
+    for (uint32_t v : limb) {
+      const Eigen::Vector3i q = vol.Coord(v);
+      const uint32_t e = table->entries(cam)[table->Slot(q.x(), q.y(), q.z())];
+      if (e != ProjectionTable::kOutside) lost.Row(0)[e >> 6] |= uint64_t{1} << (e & 63);
+    }
+    for (int k = 0; k < 3; ++k) Dilate3x3(lost, &grown), std::swap(lost, grown);
+    for (int y = 0; y < lost.height(); ++y) {
+      for (int k = 0; k < lost.words_per_row(); ++k) masks[cam].Row(y)[k] &= ~lost.Row(y)[k];
+    }
+    Hull strict, abstained;
+    ASSERT_TRUE(Carver(&*table, {}).Carve(masks, &strict).ok());
+    CarveOptions opt;
+    opt.abstain.enabled = true;
+    int64_t admitted = 0;
+    ASSERT_TRUE(Carver(&*table, opt).Carve(masks, &abstained, &admitted).ok());
+    int64_t strict_kept = 0, kept = 0, in_all = 0;
+    for (uint32_t v : limb) strict_kept += strict.Get(v), kept += abstained.Get(v), in_all += all.Get(v);
+    int64_t outside_all = 0;
+    for (uint32_t v : abstained.voxels) outside_all += !all.Get(v);
+    std::printf("frame %d, camera %d loses %zu limb voxels: strict hull keeps %lld, abstention %lld (of %lld the "
+                "whole masks keep); %lld admitted, %lld outside the whole masks' hull\n",
+                f, cam, limb.size(), static_cast<long long>(strict_kept), static_cast<long long>(kept),
+                static_cast<long long>(in_all), static_cast<long long>(admitted),
+                static_cast<long long>(outside_all));
+    ASSERT_LE(strict_kept, in_all / 2) << "the lost pixels must take the limb from the strict hull";
+    // A hand held against the body in the other views is explained by the
+    // body there: nothing says it is missing, and it stays lost (docs/carving.md).
+    frames += kept >= in_all * 8 / 10;
+    // What it admits beyond the whole masks' hull (phantom): a tenth at most.
+    EXPECT_LE(outside_all * 10, std::max<int64_t>(admitted, 10)) << "frame " << f;
+    // The strict hull is the same where nobody lost anything.
+    int64_t lost_elsewhere = 0;
+    for (uint32_t v : strict.voxels) lost_elsewhere += !abstained.Get(v);
+    EXPECT_EQ(lost_elsewhere, 0);
+  }
+  EXPECT_GE(frames, 3) << "the limb must come back in 3 of the 4 frames";
+}
+
+// A flood (every view all foreground but one, empty) abstains nowhere: the
+// hull is past the cap, and nothing is visited.
+TEST(Carve, AbstentionIgnoresAFloodedFrame) {
+  auto studio = MakeStudio(6, 160, 120, 0.04);
+  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
+  ASSERT_TRUE(table.ok());
+  std::vector<BitMask> masks;
+  for (int v = 0; v < 6; ++v) {
+    cv::Mat m(120, 160, CV_8UC1, cv::Scalar(v == 2 ? 0 : 255));
+    masks.push_back(BitMask::FromMat(m));
+  }
+  CarveOptions opt;
+  opt.abstain.enabled = true;
+  opt.max_background_votes = 1;
+  Hull hull;
+  int64_t admitted = -1;
+  ASSERT_TRUE(Carver(&*table, opt).Carve(masks, &hull, &admitted).ok());
+  EXPECT_GT(hull.voxels.size(), size_t{1} << 18);
+  EXPECT_EQ(admitted, 0);
+  CarveOptions bad;
+  bad.abstain.min_needed_share = 2;
+  EXPECT_FALSE(bad.Check().ok());
+  bad = {};
+  bad.abstain.min_unexplained_views = 9;
+  EXPECT_FALSE(bad.Check().ok());
 }
 
 TEST(Carve, CamerasThatDoNotSeeAVoxelAbstain) {

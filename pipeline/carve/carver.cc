@@ -17,6 +17,21 @@ namespace voxcap {
 Status CarveOptions::Check() const {
   if (max_background_votes < 0) return InvalidArgumentError("max_background_votes must be >= 0");
   if (min_views < 1) return InvalidArgumentError("min_views must be >= 1");
+  return abstain.Check();
+}
+
+Status AbstainOptions::Check() const {
+  if (min_foreground_views < 1 || min_foreground_views > 255) {
+    return InvalidArgumentError("abstain.min_foreground_views must be in [1, 255]");
+  }
+  if (min_unexplained_views < 0 || min_unexplained_views > min_foreground_views) {
+    return InvalidArgumentError("abstain.min_unexplained_views must be in [0, min_foreground_views]");
+  }
+  if (!(min_needed_share >= 0 && min_needed_share <= 1)) {
+    return InvalidArgumentError("abstain.min_needed_share must be in [0, 1]");
+  }
+  if (min_region_voxels < 1) return InvalidArgumentError("abstain.min_region_voxels must be >= 1");
+  if (!std::isfinite(floor_band_m)) return InvalidArgumentError("abstain.floor_band_m must be finite");
   return OkStatus();
 }
 
@@ -87,6 +102,33 @@ StatusOr<ProjectionTable> ProjectionTable::Build(const Rig& rig, const Volume& v
     });
     t.entries_.push_back(std::move(e));
     t.rects_.push_back(std::move(rects));
+    // A voxel's width in pixels: the largest image step of its three edges,
+    // median over a coarse grid of the volume's voxels in view.
+    std::vector<double> widths;
+    const Eigen::Vector3i step = (d / 8).cwiseMax(Eigen::Vector3i::Ones());
+    for (int z = 0; z < d.z(); z += step.z()) {
+      for (int y = 0; y < d.y(); y += step.y()) {
+        for (int x = 0; x < d.x(); x += step.x()) {
+          const Eigen::Vector3d c = volume.Center(Eigen::Vector3i(x, y, z));
+          Eigen::Vector2d p0;
+          if (!cam.ProjectInView(c, fold, &p0)) continue;
+          double w = 0;
+          bool ok = true;
+          for (int a = 0; a < 3 && ok; ++a) {
+            Eigen::Vector2d p1;
+            ok = cam.ProjectInView(c + volume.voxel_size * Eigen::Vector3d::Unit(a), fold, &p1);
+            if (ok) w = std::max(w, (p1 - p0).norm());
+          }
+          if (ok) widths.push_back(w);
+        }
+      }
+    }
+    double median = 1;
+    if (!widths.empty()) {
+      std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+      median = widths[widths.size() / 2];
+    }
+    t.voxel_px_.push_back(median);
   }
   t.build_ms_ =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -248,7 +290,160 @@ void FinishHull(const Volume& volume, Hull* hull) {
   }
 }
 
-Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const {
+namespace {
+
+// Cross-view abstention (AbstainOptions), on the carved hull and the masks
+// the carver read. Hand-written: a region growing over the few thousand
+// voxels around the hull, which no library does for us.
+int64_t Abstain(const ProjectionTable& t, const CarveOptions& options,
+                const std::vector<BitMask>& masks, Hull* hull) {
+  const AbstainOptions& ab = options.abstain;
+  const Volume& vol = t.volume();
+  const int nc = t.num_cameras();
+  // A flooded frame (more than ~100 people's voxels) abstains nowhere, and
+  // the growing stops past 2^16 candidates: it would cost more than the
+  // carving.
+  constexpr size_t kMaxHull = size_t{1} << 18, kMaxCandidates = size_t{1} << 16;
+  if (hull->voxels.empty() || hull->voxels.size() > kMaxHull || nc < 2) return 0;
+  // What the hull explains in each view: its voxels' centres, grown by half
+  // a voxel's width and the pixel the carver grows each mask by; the rest
+  // of the mask is foreground no voxel of the hull accounts for.
+  std::vector<BitMask> unexplained(nc);
+  tbb::parallel_for(0, nc, [&](int c) {
+    BitMask e(masks[c].width(), masks[c].height()), grown;
+    uint64_t* bits = e.Row(0);
+    for (uint32_t v : hull->voxels) {
+      const Eigen::Vector3i p = vol.Coord(v);
+      const uint32_t entry = t.entries(c)[t.Slot(p.x(), p.y(), p.z())];
+      if (entry != ProjectionTable::kOutside) bits[entry >> 6] |= uint64_t{1} << (entry & 63);
+    }
+    const int r = static_cast<int>(std::ceil(0.5 * t.voxel_pixels(c))) + 1;
+    for (int k = 0; k < r; ++k) {
+      Dilate3x3(e, &grown);
+      std::swap(e, grown);
+    }
+    BitMask& u = unexplained[c];
+    u = masks[c];
+    for (int y = 0; y < u.height(); ++y) {
+      uint64_t* row = u.Row(y);
+      const uint64_t* er = e.Row(y);
+      for (int k = 0; k < u.words_per_row(); ++k) row[k] &= ~er[k];
+    }
+  });
+  const int floor_band = static_cast<int>(std::ceil((ab.floor_band_m - vol.min_corner.z()) / vol.voxel_size));
+  const int64_t nv = vol.NumVoxels();
+  std::vector<uint64_t> tested((nv + 63) / 64, 0);
+  auto get = [](const std::vector<uint64_t>& b, int64_t v) { return (b[v >> 6] >> (v & 63)) & 1; };
+  auto set = [](std::vector<uint64_t>& b, int64_t v) { b[v >> 6] |= uint64_t{1} << (v & 63); };
+  // A candidate: exactly one camera calls it background, enough call it
+  // foreground. Returns the dissenting camera (-1: not a candidate) and
+  // whether enough of the others see foreground there the hull leaves
+  // unexplained.
+  auto candidate = [&](const Eigen::Vector3i& p, bool* needed) {
+    const size_t slot = t.Slot(p.x(), p.y(), p.z());
+    int seen = 0, fg = 0, unexpl = 0, against = -1;
+    for (int c = 0; c < nc; ++c) {
+      const uint32_t e = t.entries(c)[slot];
+      if (e == ProjectionTable::kOutside) continue;
+      ++seen;
+      if ((masks[c].Row(0)[e >> 6] >> (e & 63)) & 1) {
+        ++fg;
+        unexpl += (unexplained[c].Row(0)[e >> 6] >> (e & 63)) & 1;
+      } else {
+        if (against >= 0) return -1;  // two cameras disagree: carved
+        against = c;
+      }
+    }
+    *needed = unexpl >= ab.min_unexplained_views;
+    return seen >= options.min_views && fg >= ab.min_foreground_views ? against : -1;
+  };
+  // Grow from the hull's surface through candidates (a lost hand's first
+  // layer of voxels is explained by the forearm beside it; the layers past
+  // it are not, so the growing must pass through the first).
+  struct Candidate {
+    uint32_t voxel;
+    int against;
+    bool needed;
+  };
+  std::vector<Candidate> found;
+  std::vector<uint32_t> frontier(hull->surface.begin(), hull->surface.end());
+  auto neighbours = [&](const Eigen::Vector3i& p, auto&& visit) {
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const Eigen::Vector3i q = p + Eigen::Vector3i(dx, dy, dz);
+          if ((q.array() < 0).any() || (q.array() >= vol.dims.array()).any()) continue;
+          visit(q);
+        }
+      }
+    }
+  };
+  while (!frontier.empty() && found.size() < kMaxCandidates) {
+    const uint32_t v = frontier.back();
+    frontier.pop_back();
+    neighbours(vol.Coord(v), [&](const Eigen::Vector3i& q) {
+      if (q.z() < floor_band) return;
+      const int64_t i = vol.Index(q);
+      if (get(tested, i) || hull->Get(i)) return;
+      set(tested, i);
+      bool needed = false;
+      const int c = candidate(q, &needed);
+      if (c < 0) return;
+      found.push_back({static_cast<uint32_t>(i), c, needed});
+      frontier.push_back(static_cast<uint32_t>(i));
+    });
+  }
+  if (found.empty()) return 0;
+  // Regions: candidates connected through candidates of the same dissenter.
+  // A region is the dissenter's lost part when enough of it is needed by
+  // the other views; a phantom shell beside a body projects onto that body
+  // in the others (explained), so it goes.
+  std::sort(found.begin(), found.end(), [](const Candidate& a, const Candidate& b) { return a.voxel < b.voxel; });
+  auto find = [&](int64_t v) -> int64_t {
+    auto it = std::lower_bound(found.begin(), found.end(), v,
+                               [](const Candidate& c, int64_t x) { return c.voxel < x; });
+    return it != found.end() && it->voxel == v ? it - found.begin() : -1;
+  };
+  std::vector<char> visited(found.size(), 0);
+  std::vector<size_t> region, stack;
+  int64_t kept = 0;
+  for (size_t s = 0; s < found.size(); ++s) {
+    if (visited[s]) continue;
+    region.clear();
+    stack.assign(1, s);
+    visited[s] = 1;
+    int needed = 0;
+    while (!stack.empty()) {
+      const size_t k = stack.back();
+      stack.pop_back();
+      region.push_back(k);
+      needed += found[k].needed;
+      neighbours(vol.Coord(found[k].voxel), [&](const Eigen::Vector3i& q) {
+        const int64_t j = find(vol.Index(q));
+        if (j >= 0 && !visited[j] && found[j].against == found[s].against) {
+          visited[j] = 1;
+          stack.push_back(static_cast<size_t>(j));
+        }
+      });
+    }
+    if (static_cast<int>(region.size()) < ab.min_region_voxels ||
+        needed < ab.min_needed_share * static_cast<double>(region.size())) {
+      continue;
+    }
+    for (size_t k : region) {
+      const uint32_t v = found[k].voxel;
+      hull->occupancy[v >> 6] |= uint64_t{1} << (v & 63);
+    }
+    kept += static_cast<int64_t>(region.size());
+  }
+  if (kept > 0) FinishHull(vol, hull);
+  return kept;
+}
+
+}  // namespace
+
+Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull, int64_t* abstained) const {
+  if (abstained) *abstained = 0;
   VOXCAP_RETURN_IF_ERROR(options_.Check());
   std::vector<BitMask> dilated;
   if (options_.dilate_masks) {
@@ -282,6 +477,10 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull) const 
   CarveBlocks(t, options_, options_.coarse_to_fine ? &tiles : nullptr, words,
               hull->occupancy.data());
   FinishHull(vol, hull);
+  if (options_.abstain.enabled) {
+    const int64_t n = Abstain(t, options_, masks, hull);
+    if (abstained) *abstained = n;
+  }
   return OkStatus();
 }
 

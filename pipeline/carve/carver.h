@@ -19,6 +19,31 @@
 
 namespace voxcap {
 
+// Cross-view abstention (off by default; docs/carving.md has its figures):
+// a camera whose mask disagrees with all the others over a region next to
+// the hull abstains there, instead of carving that region away. The
+// candidates are the voxels next to the hull (or next to a candidate) that
+// exactly one camera, the dissenter, calls background and at least
+// `min_foreground_views` call foreground; a candidate is "needed" when at
+// least `min_unexplained_views` cameras see foreground there that no voxel
+// of the hull explains. Candidates connected (26-neighbours) through
+// candidates of the same dissenter form a region, kept as a whole when at
+// least `min_needed_share` of it is needed and it has `min_region_voxels`:
+// the hand one camera lost against a floor of its colour is foreground
+// beyond the forearm in the others; a phantom shell beside a body projects
+// onto that body in the others, explained, and goes.
+struct AbstainOptions {
+  bool enabled = false;
+  int min_foreground_views = 5;
+  int min_unexplained_views = 2;
+  float min_needed_share = 0.25f;
+  int min_region_voxels = 2;
+  // Below this height (m, world z) nothing is admitted: a soft floor shadow
+  // is foreground in the views that see its dark core.
+  double floor_band_m = 0.15;
+  Status Check() const;
+};
+
 struct CarveOptions {
   // k-of-n: a voxel survives when at most this many of the cameras that see it
   // say background (1 tolerates one missed silhouette). Default 0: all agree.
@@ -32,6 +57,7 @@ struct CarveOptions {
   // edge really is; without this, boundary voxels of the true body are lost
   // in some view (hull recall 0.98 instead of >= 0.995 from exact masks).
   bool dilate_masks = true;
+  AbstainOptions abstain;
   Status Check() const;
 };
 
@@ -66,6 +92,8 @@ class ProjectionTable {
     uint16_t x0, y0, x1, y1;  // inclusive tile range; x0 > x1 = block not fully in view
   };
   const TileRect* rects(int cam) const { return rects_[cam].data(); }
+  // A voxel's width in camera `cam`'s pixels (median over the volume).
+  double voxel_pixels(int cam) const { return voxel_px_[cam]; }
   size_t MemoryBytes() const;
   double build_ms() const { return build_ms_; }
 
@@ -75,6 +103,7 @@ class ProjectionTable {
   std::vector<std::pair<int, int>> sizes_;
   std::vector<std::vector<uint32_t>> entries_;
   std::vector<std::vector<TileRect>> rects_;
+  std::vector<double> voxel_px_;
   double build_ms_ = 0;
 };
 
@@ -89,8 +118,9 @@ class Carver {
  public:
   Carver(const ProjectionTable* table, const CarveOptions& options)
       : table_(table), options_(options) {}
-  // `masks[c]` must match camera c's image size.
-  Status Carve(const std::vector<BitMask>& masks, Hull* hull) const;
+  // `masks[c]` must match camera c's image size. `abstained` (optional):
+  // how many of the hull's voxels cross-view abstention admitted.
+  Status Carve(const std::vector<BitMask>& masks, Hull* hull, int64_t* abstained = nullptr) const;
 
  private:
   const ProjectionTable* table_;
