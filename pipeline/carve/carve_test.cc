@@ -197,20 +197,19 @@ TEST(Carve, ACameraThatLostALimbAbstainsThere) {
   EXPECT_GE(frames, 3) << "the limb must come back in 3 of the 4 frames";
 }
 
-// A flood (every view all foreground but one, empty) abstains nowhere: the
-// hull is past the cap, and nothing is visited.
+// A flood (every view all foreground) abstains nowhere: the hull is past
+// the cap, and nothing is visited.
 TEST(Carve, AbstentionIgnoresAFloodedFrame) {
   auto studio = MakeStudio(6, 160, 120, 0.04);
   StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
   ASSERT_TRUE(table.ok());
   std::vector<BitMask> masks;
   for (int v = 0; v < 6; ++v) {
-    cv::Mat m(120, 160, CV_8UC1, cv::Scalar(v == 2 ? 0 : 255));
+    cv::Mat m(120, 160, CV_8UC1, cv::Scalar(255));
     masks.push_back(BitMask::FromMat(m));
   }
   CarveOptions opt;
   opt.abstain.enabled = true;
-  opt.max_background_votes = 1;
   Hull hull;
   int64_t admitted = -1;
   ASSERT_TRUE(Carver(&*table, opt).Carve(masks, &hull, &admitted).ok());
@@ -221,6 +220,10 @@ TEST(Carve, AbstentionIgnoresAFloodedFrame) {
   EXPECT_FALSE(bad.Check().ok());
   bad = {};
   bad.abstain.min_unexplained_views = 9;
+  EXPECT_FALSE(bad.Check().ok());
+  bad = {};
+  bad.abstain.enabled = true;
+  bad.max_background_votes = 1;  // k-of-n already tolerates the camera
   EXPECT_FALSE(bad.Check().ok());
 }
 

@@ -17,6 +17,9 @@ namespace voxcap {
 Status CarveOptions::Check() const {
   if (max_background_votes < 0) return InvalidArgumentError("max_background_votes must be >= 0");
   if (min_views < 1) return InvalidArgumentError("min_views must be >= 1");
+  if (abstain.enabled && max_background_votes != 0) {
+    return InvalidArgumentError("abstain needs max_background_votes 0 (k-of-n already lets one camera disagree)");
+  }
   return abstain.Check();
 }
 
@@ -295,8 +298,10 @@ namespace {
 // Cross-view abstention (AbstainOptions), on the carved hull and the masks
 // the carver read. Hand-written: a region growing over the few thousand
 // voxels around the hull, which no library does for us.
+// `one_off`: the voxels at most one camera calls background (a carving
+// with k-of-n, m = 1); the candidates are among them.
 int64_t Abstain(const ProjectionTable& t, const CarveOptions& options,
-                const std::vector<BitMask>& masks, Hull* hull) {
+                const std::vector<BitMask>& masks, const std::vector<uint64_t>& one_off, Hull* hull) {
   const AbstainOptions& ab = options.abstain;
   const Volume& vol = t.volume();
   const int nc = t.num_cameras();
@@ -384,7 +389,7 @@ int64_t Abstain(const ProjectionTable& t, const CarveOptions& options,
     neighbours(vol.Coord(v), [&](const Eigen::Vector3i& q) {
       if (q.z() < floor_band) return;
       const int64_t i = vol.Index(q);
-      if (get(tested, i) || hull->Get(i)) return;
+      if (get(tested, i) || hull->Get(i) || !get(one_off, i)) return;
       set(tested, i);
       bool needed = false;
       const int c = candidate(q, &needed);
@@ -478,7 +483,14 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull, int64_
               hull->occupancy.data());
   FinishHull(vol, hull);
   if (options_.abstain.enabled) {
-    const int64_t n = Abstain(t, options_, masks, hull);
+    // The voxels one camera alone carved: a second pass with k-of-n (m = 1),
+    // so the region growing tests a bit, not every camera's table, for each
+    // voxel around the hull.
+    CarveOptions one = options_;
+    one.max_background_votes = 1;
+    std::vector<uint64_t> one_off(hull->occupancy.size(), 0);
+    CarveBlocks(t, one, options_.coarse_to_fine ? &tiles : nullptr, words, one_off.data());
+    const int64_t n = Abstain(t, options_, masks, one_off, hull);
     if (abstained) *abstained = n;
   }
   return OkStatus();
