@@ -11,6 +11,9 @@ with pose_eval. A person never found is a miss (null), never 0 mm.
         [--kinds walk,dance] [--frames 60] [--pool default|all]
         [--extra-mocap ../shared/data/mocap] [--json out.json] [--check]
 
+--check (the CI smoke test): every run reported, a clip with no pose has
+a null MPJPE, and no fold's codebook holds a clip of a group it evaluates.
+
 Prints a Markdown table per rig (the one in docs/pose.md) and writes the
 JSON report. Nothing here is fitted: the clips, rigs and bodies are fixed
 lists chosen before any figure was read; the folds are by actor and motion
@@ -207,7 +210,8 @@ def main():
     ap.add_argument("--fps", type=int, default=120, help="codebook poses sampled per second of clip")
     ap.add_argument("--json", default="pose_generalization.json")
     ap.add_argument("--check", action="store_true",
-                    help="exit 1 unless every run produced a report (a CI smoke test; no accuracy target)")
+                    help="exit 1 unless every run reported, misses are null and the folds hold nothing out of "
+                         "place (a CI smoke test; no accuracy target)")
     args = ap.parse_args()
 
     pose_eval = os.path.join(args.build, "bench", "pose_eval")
@@ -270,6 +274,7 @@ def main():
                          scene_text(name, 300, min(f for _, f in parts), rig, people)))
 
     results = {}
+    codebooks = {}  # fold -> the clip files its codebook was built from
     t_start = time.time()
     with tempfile.TemporaryDirectory(prefix="voxcap_posegen_") as tmp:
         for fold in range(args.folds):
@@ -283,6 +288,7 @@ def main():
                   (fold, len(inputs), len(pool), ", ".join(sorted(held))), file=sys.stderr, flush=True)
             if not inputs:
                 sys.exit("fold %d: nothing left for the codebook" % fold)
+            codebooks[fold] = sorted(os.path.relpath(p, ROOT) for p in inputs)
             b = subprocess.run([builder, "build"] + inputs + ["--render", args.render, "--fps", str(args.fps),
                                                               "-o", cb],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -327,15 +333,31 @@ def main():
     summary = summarise(cells, rigs, takes)
     with open(args.json, "w") as f:
         json.dump({"frames": args.frames, "folds": args.folds, "pool": args.pool, "render": args.render,
-                   "fps": args.fps, "groups": fold_of, "seconds": round(time.time() - t_start),
+                   "fps": args.fps, "groups": fold_of, "codebook_clips": codebooks,
+                   "seconds": round(time.time() - t_start),
                    "summary": summary, "cells": cells}, f, indent=1)
     print_tables(cells, rigs, summary)
     print("report: %s" % args.json)
-    if args.check and any("error" in c for c in cells):
+    if args.check:
+        problems = []
         for c in cells:
             if "error" in c:
-                print("%s: %s" % (c["run"], c["error"]), file=sys.stderr)
-        sys.exit(1)
+                problems.append("%s: %s" % (c["run"], c["error"]))
+                continue
+            # A miss is null, never a score.
+            if not c.get("poses") and c.get("mpjpe_mm") is not None:
+                problems.append("%s: no pose, yet MPJPE %s" % (c["run"], c["mpjpe_mm"]))
+            # No fold's codebook holds a clip of a group it evaluates.
+            held = {group_of(CLIPS[m][0]) for m in c["clips"]}
+            leaked = [p for p in codebooks.get(c["fold"], []) if group_of(p) in held]
+            if leaked:
+                problems.append("%s: its fold's codebook holds %s" % (c["run"], ", ".join(leaked)))
+        if len(cells) != len(runs):
+            problems.append("%d of %d runs reported" % (len(cells), len(runs)))
+        for p in problems:
+            print(p, file=sys.stderr)
+        if problems:
+            sys.exit(1)
 
 
 def fmt(v, spec):
