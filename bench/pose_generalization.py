@@ -321,6 +321,7 @@ def main():
                         "max_joint_jump_at": rep.get("max_joint_jump_at"),
                         "swaps": (rep.get("left_right_swapped_arms") or 0) + (rep.get("left_right_swapped_legs") or 0),
                         "poses_fraction": rep.get("poses_fraction"),
+                        "poses_fraction_after_birth": rep.get("poses_fraction_after_birth"),
                         "poses": rep.get("poses"), "truth_poses": rep.get("truth_poses"),
                         "missing_poses": rep.get("missing_poses"),
                     })
@@ -384,7 +385,8 @@ def summarise(cells, rigs, takes):
             s["median_pck100"] = statistics.median(c["pck100"] for c in scored)
             s["max_joint_jump_m"] = max(c["max_joint_jump_m"] or 0 for c in scored)
             s["clips_with_swaps"] = sum(1 for c in scored if c["swaps"])
-            s["clips_under_98pct_poses"] = sum(1 for c in single if (c.get("poses_fraction") or 0) < 0.98)
+            s["clips_under_98pct_poses"] = sum(1 for c in single
+                                               if (c.get("poses_fraction_after_birth") or 0) < 0.98)
         for t in takes:
             take = next((c for c in cells if c["rig"] == rig and c["run"].startswith(t + "-")), None)
             alone = [c for c in single if c["clips"][0] in TAKES[t]]
@@ -399,7 +401,7 @@ def summarise(cells, rigs, takes):
 def print_tables(cells, rigs, summary):
     for rig in rigs:
         print("\n### %s\n" % rig)
-        print("| clip | kind | family | MPJPE | wrists | PCK@100 | largest jump | swaps | poses |")
+        print("| clip | kind | family | MPJPE | wrists | PCK@100 | largest jump | swaps | poses once born |")
         print("|---|---|---|---|---|---|---|---|---|")
         for c in cells:
             if c["rig"] != rig:
@@ -410,10 +412,10 @@ def print_tables(cells, rigs, summary):
             print("| %s | %s | %s | %s | %s | %s | %s | %d | %s |" % (
                 "+".join(c["clips"]), c["kind"], c["family"], fmt(c["mpjpe_mm"], "%.1f mm"),
                 fmt(c["wrist_mm"], "%.0f mm"), fmt(c["pck100"], "%.2f"), fmt(c["max_joint_jump_m"], "%.2f m"),
-                c["swaps"], fmt(c["poses_fraction"], "%.2f")))
+                c["swaps"], fmt(c.get("poses_fraction_after_birth"), "%.2f")))
         s = summary[rig]
         print("\nmedian MPJPE %s, worst %s (%s), wrists median %s, PCK@100 median %s, largest jump %s, "
-              "clips with swaps %s, clips under 98 %% poses %s, no pose at all: %s" % (
+              "clips with swaps %s, clips under 98 %% poses once born %s, no pose at all: %s" % (
                   fmt(s.get("median_mpjpe_mm"), "%.1f mm"), fmt(s.get("worst_mpjpe_mm"), "%.1f mm"),
                   s.get("worst_clip"), fmt(s.get("median_wrist_mm"), "%.0f mm"), fmt(s.get("median_pck100"), "%.2f"),
                   fmt(s.get("max_joint_jump_m"), "%.2f m"), s.get("clips_with_swaps"),

@@ -70,6 +70,7 @@ nlohmann::json PoseScore::ToJson() const {
   j["truth_poses"] = truth_poses;
   j["missing_poses"] = missing_poses;
   j["poses_fraction"] = Figure(poses_fraction);
+  j["poses_fraction_after_birth"] = Figure(poses_fraction_after_birth);
   j["refined"] = refined.ToJson();
   j["codebook_only"] = decoded.ToJson();
   j["max_joint_jump_m"] = max_jump_m;
@@ -166,6 +167,23 @@ PoseScore PoseScorer::Finish() const {
   s.truth_poses = truth_poses_;
   s.missing_poses = truth_poses_ - static_cast<int64_t>(found_.size());
   s.poses_fraction = truth_poses_ ? static_cast<double>(found_.size()) / static_cast<double>(truth_poses_) : NAN;
+  // From each person's first pose on (the track is born): the share of
+  // their truth frames with a pose. A person never found is not in it.
+  std::map<int, int64_t> first;
+  for (const auto& [frame, id] : found_) {
+    auto [it, fresh] = first.emplace(id, frame);
+    if (!fresh) it->second = std::min(it->second, frame);
+  }
+  int64_t after = 0, after_found = 0;
+  for (const auto& [frame, people] : truth_) {
+    for (const PersonTruth& t : people) {
+      auto it = first.find(t.id);
+      if (it == first.end() || frame < it->second) continue;
+      ++after;
+      after_found += found_.count({frame, t.id});
+    }
+  }
+  s.poses_fraction_after_birth = after ? static_cast<double>(after_found) / static_cast<double>(after) : NAN;
   std::vector<std::array<float, kNumJoints>> r, d;
   for (const Sample& x : samples_) {
     r.push_back(x.refined_err);

@@ -46,6 +46,9 @@ struct PoseScore {
   // of truth person-frames that had one (NaN with no truth).
   int64_t missing_poses = 0;
   double poses_fraction = NAN;
+  // The same from each person's first pose on (once the track is born);
+  // NaN when nobody was found.
+  double poses_fraction_after_birth = NAN;
   PoseErrors refined, decoded; // after refinement / codebook only
   double max_jump_m = 0;       // largest joint move between consecutive frames of a track
   int max_jump_joint = 0;
