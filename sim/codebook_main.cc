@@ -1,6 +1,7 @@
 // voxcap-codebook: builds a pose codebook from BVH clips and describes one.
 // docs/pose.md has examples; docs/codebook-format.md the file layout.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -9,7 +10,9 @@
 #include <CLI/CLI.hpp>
 #include <tbb/global_control.h>
 
+#include "sim/bvh.h"
 #include "sim/codebook_builder.h"
+#include "sim/mocap.h"
 #include "sim/progress.h"
 
 using namespace voxcap;
@@ -96,6 +99,82 @@ int Info(const std::string& path) {
   return 0;
 }
 
+// Per clip, its skeleton family and the proportions the family's joint
+// placement gives (median over the clip, divided by the standing height),
+// then the median per family: how alike the families place the neck,
+// shoulders, hips and head (docs/skeleton.md).
+int BonesCommand(const std::vector<std::string>& inputs, bool markdown) {
+  StatusOr<std::vector<std::string>> clips = ExpandClips(inputs, {});
+  if (!clips.ok()) return Fail(clips.status());
+  struct Ratio {
+    const char* name;
+    int a, b;  // joints (distance a-b); b < 0: a is the shoulder or hip pair's left side
+  };
+  // Distances between joints; the two "width" ones are left to right.
+  const std::vector<Ratio> ratios = {
+      {"shoulder_width", kLShoulder, kRShoulder}, {"hip_width", kLHip, kRHip},
+      {"pelvis_chest", kPelvis, kChest},          {"chest_neck", kChest, kNeck},
+      {"neck_head", kNeck, kHead},                {"head_top", kHead, kHeadTop},
+      {"neck_shoulder", kNeck, kLShoulder},       {"upper_arm", kLShoulder, kLElbow},
+      {"forearm", kLElbow, kLWrist},              {"thigh", kLHip, kLKnee},
+      {"shin", kLKnee, kLAnkle}};
+  std::map<std::string, std::vector<std::vector<double>>> by_family;  // family -> per clip -> ratios
+  auto median = [](std::vector<double> v) {
+    if (v.empty()) return std::nan("");
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  if (!markdown) std::printf("{\"clips\": [\n");
+  bool first = true;
+  for (const std::string& path : *clips) {
+    StatusOr<BvhMotion> bvh = ReadBvh(path);
+    if (!bvh.ok()) return Fail(bvh.status());
+    const std::string family = SkeletonFamily(*bvh);
+    StatusOr<MocapClip> clip = ClipFromBvh(*bvh, path, {});
+    if (!clip.ok()) return Fail(clip.status());
+    std::vector<double> row;
+    const size_t step = std::max<size_t>(1, static_cast<size_t>(clip->fps / 10));  // ~10 samples a second
+    for (const Ratio& r : ratios) {
+      std::vector<double> d;
+      for (size_t f = 0; f < clip->frames.size(); f += step) {
+        const BodyPoints& p = clip->frames[f];
+        d.push_back((p[r.a] - p[r.b]).norm() / clip->height_m);
+      }
+      row.push_back(median(d));
+    }
+    row.push_back(clip->height_m);
+    by_family[family].push_back(row);
+    if (!markdown) {
+      std::printf("%s {\"clip\": \"%s\", \"family\": \"%s\", \"height_m\": %.3f", first ? " " : ",",
+                  std::filesystem::path(path).filename().string().c_str(), family.c_str(), clip->height_m);
+      for (size_t k = 0; k < ratios.size(); ++k) std::printf(", \"%s\": %.4f", ratios[k].name, row[k]);
+      std::printf("}\n");
+      first = false;
+    }
+  }
+  if (!markdown) {
+    std::printf("]}\n");
+    return 0;
+  }
+  std::printf("| family | clips | height (m) |");
+  for (const Ratio& r : ratios) std::printf(" %s |", r.name);
+  std::printf("\n|---|---|---|");
+  for (size_t k = 0; k < ratios.size(); ++k) std::printf("---|");
+  std::printf("\n");
+  for (const auto& [family, rows] : by_family) {
+    std::vector<double> heights;
+    for (const auto& row : rows) heights.push_back(row.back());
+    std::printf("| %s | %zu | %.2f |", family.c_str(), rows.size(), median(heights));
+    for (size_t k = 0; k < ratios.size(); ++k) {
+      std::vector<double> v;
+      for (const auto& row : rows) v.push_back(row[k]);
+      std::printf(" %.3f |", median(v));
+    }
+    std::printf("\n");
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -127,6 +206,12 @@ int main(int argc, char** argv) {
   std::string info_path;
   info->add_option("codebook", info_path, "codebook file")->required();
 
+  auto* bones = app.add_subcommand("bones", "skeleton family and proportions of BVH clips (docs/skeleton.md)");
+  std::vector<std::string> bone_inputs;
+  bool markdown = false;
+  bones->add_option("clips", bone_inputs, "BVH files or directories (searched recursively)")->required();
+  bones->add_flag("--markdown", markdown, "a table of the median per family instead of JSON per clip");
+
   CLI11_PARSE(app, argc, argv);
   std::unique_ptr<tbb::global_control> limit;
   if (threads > 0)
@@ -138,5 +223,6 @@ int main(int argc, char** argv) {
     o.mirror = !no_mirror;
     return BuildCommand(inputs, exclude, out, o, render);
   }
+  if (*bones) return BonesCommand(bone_inputs, markdown);
   return Info(info_path);
 }

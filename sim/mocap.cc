@@ -59,6 +59,19 @@ int RightOf(int left_point) {
 
 }  // namespace
 
+std::string SkeletonFamily(const BvhMotion& bvh) {
+  auto has = [&](const char* name) { return bvh.FindJoint(name) >= 0; };
+  // Most specific first: several families share generic names (LeftHip).
+  if (has("joint_Root")) return "bandai";
+  if (has("CC_Base_Hip") || has("RL_BoneRoot")) return "iclone";
+  if (has("lfemur")) return "cmu-amc";
+  if (has("lThigh")) return "daz";
+  if (has("lowerneck")) return "cmu-3dsmax";
+  if (has("LeftUpLeg")) return "cmu-mb";
+  if (has("LeftHip") && has("Chest2")) return "perfume";
+  return "unknown";
+}
+
 Eigen::Vector3d FacingDirection(const BodyPoints& p) {
   Eigen::Vector3d left = p[kLHip] - p[kRHip];
   left.z() = 0;

@@ -53,6 +53,11 @@ StatusOr<MocapClip> ClipFromBvh(const BvhMotion& bvh, const std::string& name,
                                 const MocapOptions& options);
 StatusOr<MocapClip> LoadMocapClip(const std::string& path, const MocapOptions& options);
 
+// The skeleton family of a BVH file (the columns of docs/skeleton.md's
+// family table), from its joint names: "cmu-mb", "cmu-3dsmax", "cmu-amc",
+// "daz", "iclone", "bandai", "perfume", or "unknown".
+std::string SkeletonFamily(const BvhMotion& bvh);
+
 // Facing direction on the floor (unit, z = 0): perpendicular to the hip line.
 Eigen::Vector3d FacingDirection(const BodyPoints& p);
 
