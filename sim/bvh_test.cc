@@ -343,3 +343,30 @@ TEST(Bvh, CorruptedFilesNeverCrash) {
 
 }  // namespace
 }  // namespace voxcap
+
+namespace voxcap {
+namespace {
+
+// One clip of every family in the project: SkeletonFamily names each as
+// docs/skeleton.md's family table does.
+TEST(Mocap, NamesEverySkeletonFamily) {
+  const std::vector<std::pair<std::string, std::string>> clips = {
+      {"data/mocap/cmu/05_20-mb.bvh", "cmu-mb"},        {"data/mocap/cmu/131_01.bvh", "cmu-3dsmax"},
+      {"data/mocap/cmu/18_01.bvh", "cmu-amc"},          {"tests/data/mocap/pirouette.bvh", "daz"},
+      {"data/mocap/cmu/002_01.bvh", "iclone"},          {"tests/data/mocap/dataset-1_walk_normal_001.bvh", "bandai"},
+      {"tests/data/mocap/aachan.bvh", "perfume"}};
+  for (const auto& [path, family] : clips) {
+    StatusOr<BvhMotion> bvh = ReadBvh(std::string(VOXCAP_SOURCE_DIR) + "/" + path);
+    ASSERT_TRUE(bvh.ok()) << bvh.status().ToString();
+    EXPECT_EQ(SkeletonFamily(*bvh), family) << path;
+  }
+  StatusOr<BvhMotion> tiny = ParseBvh(
+      "HIERARCHY\nROOT Body\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
+      " End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.033\n0 0 0\n",
+      "tiny.bvh");
+  ASSERT_TRUE(tiny.ok()) << tiny.status().ToString();
+  EXPECT_EQ(SkeletonFamily(*tiny), "unknown");
+}
+
+}  // namespace
+}  // namespace voxcap
