@@ -64,7 +64,11 @@ LabelScore LabelScorer::Finish() const {
   std::vector<int64_t> enter(np, -1);
   for (size_t p = 0; p < np; ++p) {
     for (size_t f = 0; f < frames_.size(); ++f) {
-      if (frames_[f].body[p] >= min_voxels_) {
+      // The labeler's minimum is for hull voxels; a hull holds about twice
+      // the true body's voxels (hull precision 0.5-0.65, docs/carving.md),
+      // so a true body half that size is a person the labeler can find (a
+      // slim 1.55 m dancer's body is ~0.04 m^3, under the hull minimum).
+      if (2 * frames_[f].body[p] >= min_voxels_) {
         enter[p] = static_cast<int64_t>(f);
         break;
       }

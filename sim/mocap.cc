@@ -57,6 +57,44 @@ int RightOf(int left_point) {
   return JointMirror(left_point);
 }
 
+// The common convention (docs/skeleton.md, "How alike the families are"):
+// the families agree on the pelvis (the hips' midpoint) and on the head
+// joint at the skull's base (pelvis-to-head spine 0.34-0.39 of the height
+// in all seven), not on where along that spine their chest and neck joints
+// sit (the neck 0.12-0.13 of the height below the head in the CMU
+// families, 0.04-0.06 in the others). Chest and neck go to the shares of
+// the spine's length (along the family's own pelvis-chest-neck-head
+// polyline, so its curve is kept) that the CMU families' medians give, and
+// the head top to the CMU share of the spine beyond the head, along the
+// neck-to-head direction. Shoulders are left as they are: where a family's
+// shoulders are narrow its elbows hang under them, a narrower character's
+// build, not a convention.
+constexpr double kChestShare = 0.149 / 0.358, kNeckShare = (0.149 + 0.079) / 0.358;
+constexpr double kHeadTopShare = 0.066 / 0.358;
+
+void ApplyCommonConvention(BodyPoints* points) {
+  BodyPoints& b = *points;
+  const Eigen::Vector3d chain[4] = {b[kPelvis], b[kChest], b[kNeck], b[kHead]};
+  double seg[3], total = 0;
+  for (int k = 0; k < 3; ++k) total += seg[k] = (chain[k + 1] - chain[k]).norm();
+  if (!(total > 1e-6)) return;
+  auto at = [&](double share) {
+    double d = share * total;
+    for (int k = 0; k < 3; ++k) {
+      if (d <= seg[k] || k == 2) {
+        const double t = seg[k] > 1e-9 ? std::clamp(d / seg[k], 0.0, 1.0) : 0.0;
+        return Eigen::Vector3d(chain[k] + t * (chain[k + 1] - chain[k]));
+      }
+      d -= seg[k];
+    }
+    return chain[3];
+  };
+  b[kChest] = at(kChestShare);
+  b[kNeck] = at(kNeckShare);
+  const Eigen::Vector3d up = b[kHead] - b[kNeck];
+  if (up.norm() > 1e-6) b[kHeadTop] = b[kHead] + kHeadTopShare * total * up.normalized();
+}
+
 }  // namespace
 
 std::string SkeletonFamily(const BvhMotion& bvh) {
@@ -216,6 +254,9 @@ StatusOr<MocapClip> ClipFromBvh(const BvhMotion& bvh, const std::string& name,
         b[toe] = b[ankle] + 0.14 * FacingDirection(b) - Eigen::Vector3d(0, 0, 0.05);
       }
     }
+  }
+  if (options.common_convention) {
+    for (BodyPoints& b : clip.frames) ApplyCommonConvention(&b);
   }
   // Floor: the lowest foot point sits on z = 0 in most frames (5th percentile, so
   // jumps and a few bad frames do not lift the floor).

@@ -32,6 +32,11 @@ using BodyPoints = std::array<Eigen::Vector3d, kNumBodyPoints>;
 struct MocapOptions {
   double unit_m = 0;  // metres per file unit; 0 = detect from the skeleton's height
   int up_axis = -1;   // 0/1/2 = X/Y/Z up in the file (sign detected); -1 = detect
+  // One convention for every skeleton family (docs/skeleton.md): chest and
+  // neck re-placed at fixed shares of the pelvis-to-head spine, the head
+  // top at a fixed share of it beyond the head. Off: each family's joints
+  // as its file places them.
+  bool common_convention = true;
 };
 
 struct MocapClip {
