@@ -23,7 +23,8 @@ Codebook pools: `default` is the shipped default codebook's recipe (the CMU
 clips in data/mocap/cmu, rendered as hulls, 120 poses/s) minus each fold's
 groups; `all` adds every BVH under --extra-mocap (the development set, the
 CMU iClone re-exports and the Bandai dataset-1 clips in ../shared/data/mocap),
-again minus each fold's groups.
+again minus each fold's groups; `cmu` adds only the CMU takes among them
+(the ones whose terms allow a shipped default).
 """
 import argparse
 import json
@@ -203,7 +204,7 @@ def main():
     ap.add_argument("--kinds", default="", help="comma-separated motion kinds (default: all)")
     ap.add_argument("--takes", default=",".join(TAKES), help="multi-person takes ('' for none)")
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--pool", default="default", choices=["default", "all"])
+    ap.add_argument("--pool", default="default", choices=["default", "cmu", "all"])
     ap.add_argument("--extra-mocap", default=os.path.join(ROOT, "..", "shared", "data", "mocap"),
                     help="with --pool all: more BVH clips for the codebooks (searched recursively)")
     ap.add_argument("--render", default="hull", choices=["hull", "solid"], help="codebook entries (voxcap-codebook)")
@@ -241,12 +242,17 @@ def main():
     # The codebook pool and its groups.
     pool = sorted(os.path.join(ROOT, "data", "mocap", "cmu", f)
                   for f in os.listdir(os.path.join(ROOT, "data", "mocap", "cmu")) if f.endswith(".bvh"))
-    if args.pool == "all":
+    if args.pool in ("cmu", "all"):
         if not os.path.isdir(args.extra_mocap):
             sys.exit("--pool all: %s is not a folder" % args.extra_mocap)
         seen = {os.path.basename(p) for p in pool}
         for d, _, files in sorted(os.walk(args.extra_mocap)):
             for f in sorted(files):
+                # `cmu`: only the CMU takes (their terms allow a shipped
+                # default), whatever their export.
+                # (The Daz pirouette's source is unverified: not CMU's for this.)
+                if args.pool == "cmu" and (not group_of(f).startswith("cmu") or f == "pirouette.bvh"):
+                    continue
                 if f.endswith(".bvh") and f not in seen:
                     seen.add(f)
                     pool.append(os.path.join(d, f))
