@@ -108,9 +108,9 @@ int BonesCommand(const std::vector<std::string>& inputs, bool markdown) {
   if (!clips.ok()) return Fail(clips.status());
   struct Ratio {
     const char* name;
-    int a, b;  // joints (distance a-b); b < 0: a is the shoulder or hip pair's left side
+    int a, b;  // the distance between joints a and b
   };
-  // Distances between joints; the two "width" ones are left to right.
+  // The two "width" ones are left to right; the limbs are the left side's.
   const std::vector<Ratio> ratios = {
       {"shoulder_width", kLShoulder, kRShoulder}, {"hip_width", kLHip, kRHip},
       {"pelvis_chest", kPelvis, kChest},          {"chest_neck", kChest, kNeck},
@@ -118,7 +118,8 @@ int BonesCommand(const std::vector<std::string>& inputs, bool markdown) {
       {"neck_shoulder", kNeck, kLShoulder},       {"upper_arm", kLShoulder, kLElbow},
       {"forearm", kLElbow, kLWrist},              {"thigh", kLHip, kLKnee},
       {"shin", kLKnee, kLAnkle}};
-  std::map<std::string, std::vector<std::vector<double>>> by_family;  // family -> per clip -> ratios
+  // family -> per clip: the ratios, then the clip's standing height
+  std::map<std::string, std::vector<std::vector<double>>> by_family;
   auto median = [](std::vector<double> v) {
     if (v.empty()) return std::nan("");
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());

@@ -193,33 +193,29 @@ TEST(Carve, ACameraThatLostALimbAbstainsThere) {
     int64_t lost_elsewhere = 0;
     for (uint32_t v : strict.voxels) lost_elsewhere += !abstained.Get(v);
     EXPECT_EQ(lost_elsewhere, 0);
+    // A hull over max_hull_voxels (a flooded frame) abstains nowhere.
+    if (admitted > 0) {
+      CarveOptions capped = opt;
+      capped.abstain.max_hull_voxels = static_cast<int64_t>(strict.voxels.size()) - 1;
+      Hull h;
+      int64_t n = -1;
+      ASSERT_TRUE(Carver(&*table, capped).Carve(masks, &h, &n).ok());
+      EXPECT_EQ(n, 0);
+      EXPECT_EQ(h.voxels, strict.voxels);
+    }
   }
   EXPECT_GE(frames, 3) << "the limb must come back in 3 of the 4 frames";
 }
 
-// A flood (every view all foreground) abstains nowhere: the hull is past
-// the cap, and nothing is visited.
-TEST(Carve, AbstentionIgnoresAFloodedFrame) {
-  auto studio = MakeStudio(6, 160, 120, 0.04);
-  StatusOr<ProjectionTable> table = ProjectionTable::Build(studio->rig(), studio->volume());
-  ASSERT_TRUE(table.ok());
-  std::vector<BitMask> masks;
-  for (int v = 0; v < 6; ++v) {
-    cv::Mat m(120, 160, CV_8UC1, cv::Scalar(255));
-    masks.push_back(BitMask::FromMat(m));
-  }
-  CarveOptions opt;
-  opt.abstain.enabled = true;
-  Hull hull;
-  int64_t admitted = -1;
-  ASSERT_TRUE(Carver(&*table, opt).Carve(masks, &hull, &admitted).ok());
-  EXPECT_GT(hull.voxels.size(), size_t{1} << 18);
-  EXPECT_EQ(admitted, 0);
+TEST(Carve, AbstentionOptionsAreChecked) {
   CarveOptions bad;
   bad.abstain.min_needed_share = 2;
   EXPECT_FALSE(bad.Check().ok());
   bad = {};
   bad.abstain.min_unexplained_views = 9;
+  EXPECT_FALSE(bad.Check().ok());
+  bad = {};
+  bad.abstain.max_hull_voxels = 0;
   EXPECT_FALSE(bad.Check().ok());
   bad = {};
   bad.abstain.enabled = true;

@@ -35,6 +35,7 @@ Status AbstainOptions::Check() const {
   }
   if (min_region_voxels < 1) return InvalidArgumentError("abstain.min_region_voxels must be >= 1");
   if (!std::isfinite(floor_band_m)) return InvalidArgumentError("abstain.floor_band_m must be finite");
+  if (max_hull_voxels < 1) return InvalidArgumentError("abstain.max_hull_voxels must be >= 1");
   return OkStatus();
 }
 
@@ -305,11 +306,9 @@ int64_t Abstain(const ProjectionTable& t, const CarveOptions& options,
   const AbstainOptions& ab = options.abstain;
   const Volume& vol = t.volume();
   const int nc = t.num_cameras();
-  // A flooded frame (more than ~100 people's voxels) abstains nowhere, and
-  // the growing stops past 2^16 candidates: it would cost more than the
-  // carving.
-  constexpr size_t kMaxHull = size_t{1} << 18, kMaxCandidates = size_t{1} << 16;
-  if (hull->voxels.empty() || hull->voxels.size() > kMaxHull || nc < 2) return 0;
+  // The growing stops past 2^16 candidates: it would cost more than the
+  // carving. (A flooded hull never gets here: max_hull_voxels.)
+  constexpr size_t kMaxCandidates = size_t{1} << 16;
   // What the hull explains in each view: its voxels' centres, grown by half
   // a voxel's width and the pixel the carver grows each mask by; the rest
   // of the mask is foreground no voxel of the hull accounts for.
@@ -482,7 +481,8 @@ Status Carver::Carve(const std::vector<BitMask>& input_masks, Hull* hull, int64_
   CarveBlocks(t, options_, options_.coarse_to_fine ? &tiles : nullptr, words,
               hull->occupancy.data());
   FinishHull(vol, hull);
-  if (options_.abstain.enabled) {
+  const int64_t n_hull = static_cast<int64_t>(hull->voxels.size());
+  if (options_.abstain.enabled && n_hull > 0 && n_hull <= options_.abstain.max_hull_voxels && nc >= 2) {
     // The voxels one camera alone carved: a second pass with k-of-n (m = 1),
     // so the region growing tests a bit, not every camera's table, for each
     // voxel around the hull.

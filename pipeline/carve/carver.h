@@ -41,6 +41,9 @@ struct AbstainOptions {
   // Below this height (m, world z) nothing is admitted: a soft floor shadow
   // is foreground in the views that see its dark core.
   double floor_band_m = 0.15;
+  // A hull of more voxels (a flooded frame: ~100 people) abstains nowhere;
+  // growing around it would cost more than the carving.
+  int64_t max_hull_voxels = int64_t{1} << 18;
   Status Check() const;
 };
 
