@@ -149,12 +149,15 @@ def bvh_duration(path):
     frames = frame_time = None
     with open(path, errors="replace") as f:
         for line in f:
-            if line.startswith("Frames:"):
-                frames = int(line.split()[1])
-            elif line.startswith("Frame Time:"):
-                frame_time = float(line.split()[2])
-                break
-    if not frames or not frame_time:
+            try:
+                if line.startswith("Frames:"):
+                    frames = int(line.split()[1])
+                elif line.startswith("Frame Time:"):
+                    frame_time = float(line.split()[2])
+                    break
+            except (IndexError, ValueError):
+                sys.exit("%s: unreadable line %r" % (path, line[:80]))
+    if not frames or not frame_time or frames < 0 or frame_time <= 0:
         sys.exit("%s: no Frames / Frame Time header" % path)
     return frames * frame_time
 
