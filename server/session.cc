@@ -232,11 +232,15 @@ StatusOr<bool> LiveSession::Enqueue(pb::FrameSet& frames, const std::shared_ptr<
   ++received_;
   metrics_->frames_received.fetch_add(1, std::memory_order_relaxed);
   sink->Expect();
+  // A ResultQueue's Forget and Push call its reader back synchronously, and
+  // a gRPC stream's reader holds its own lock while it calls Offer (which
+  // takes mu_): so no queue is told anything while mu_ is held.
+  std::shared_ptr<ResultQueue> forgotten;
   if (static_cast<int>(pending_.size()) >= depth_) {
     if (options_.overflow() == pb::OVERFLOW_DROP_OLDEST) {
       std::shared_ptr<Job> victim = std::move(pending_.front());
       pending_.pop_front();
-      victim->sink->Forget();
+      forgotten = std::move(victim->sink);
       ++dropped_;
       metrics_->frames_dropped.fetch_add(1, std::memory_order_relaxed);
     } else {
@@ -244,6 +248,7 @@ StatusOr<bool> LiveSession::Enqueue(pb::FrameSet& frames, const std::shared_ptr<
       // waits that little instead.)
       cv_.wait(l, [&] { return static_cast<int>(pending_.size()) < depth_ || closing_; });
       if (closing_) {
+        l.unlock();
         sink->Forget();
         return FailedPreconditionError("session " + std::to_string(id_) + " closed while the frame set waited");
       }
@@ -251,6 +256,8 @@ StatusOr<bool> LiveSession::Enqueue(pb::FrameSet& frames, const std::shared_ptr<
   }
   pending_.push_back(std::move(job));
   FeedLocked();
+  l.unlock();
+  if (forgotten) forgotten->Forget();
   return true;
 }
 
@@ -456,15 +463,15 @@ void LiveSession::Finish(std::shared_ptr<Job> job) {
     --unstored_;
     cv_.notify_all();
   });
-  std::lock_guard<std::mutex> l(mu_);
   if (!appended.ok()) {
-    --unstored_;
     metrics_->store_errors.fetch_add(1, std::memory_order_relaxed);
     auto copy = std::make_shared<pb::FrameResult>(*r);
     copy->mutable_error()->set_code(static_cast<int>(StatusCode::kUnavailable));
     copy->mutable_error()->set_message("the result was not stored: " + appended.message());
-    sink->Push(copy);
+    sink->Push(copy);  // outside mu_ (see Enqueue)
   }
+  std::lock_guard<std::mutex> l(mu_);
+  if (!appended.ok()) --unstored_;
   --in_graph_;
   FeedLocked();
 }
@@ -602,8 +609,10 @@ Status LiveSession::Close(bool mark_closed) {
   }
   l.lock();
   closed_ = true;
-  for (const auto& sub : subscribers_) sub->Close();
-  subscribers_.clear();
+  std::vector<std::shared_ptr<Subscription>> subs;
+  subs.swap(subscribers_);
+  l.unlock();
+  for (const auto& sub : subs) sub->Close();  // outside mu_ (see Enqueue)
   return s;
 }
 
@@ -621,8 +630,10 @@ StatusOr<std::shared_ptr<Subscription>> LiveSession::Subscribe() {
 }
 
 void LiveSession::Unsubscribe(const std::shared_ptr<Subscription>& s) {
-  std::lock_guard<std::mutex> l(mu_);
-  std::erase(subscribers_, s);
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    std::erase(subscribers_, s);
+  }
   s->Close();
 }
 
