@@ -2,6 +2,8 @@
 // (docs/pose.md). Prints one JSON object per scene.
 //
 //   build/bench/pose_eval --codebook cb.vxcb --cameras 8 tests/data/scenes/pose_walk.yaml
+//   build/bench/pose_eval --codebook cb.vxcb --record walk.vxpr scene.yaml  # and keep the pose input
+//   build/bench/pose_eval --codebook cb.vxcb --replay walk.vxpr             # the pose stage alone on it
 #include <cstdio>
 #include <memory>
 
@@ -19,7 +21,10 @@ int main(int argc, char** argv) {
   o.dump_dir = ".";
   double voxel_mm = 30;
   bool no_refine = false;
-  app.add_option("scenes", scenes, "scene files")->required();
+  bool replay = false;
+  app.add_option("scenes", scenes, "scene files (with --replay: recordings)")->required();
+  app.add_option("--record", o.record_path, "write the pose stage's input of the (one) scene here");
+  app.add_flag("--replay", replay, "the arguments are recordings (--record): run the pose stage alone");
   app.add_option("--codebook", codebook_path, "codebook file")->required();
   app.add_option("--cameras", o.cameras, "ring of this many cameras (0: the scene's)");
   app.add_option("--voxel-mm", voxel_mm, "voxel size (0: the scene's)")->capture_default_str();
@@ -30,6 +35,12 @@ int main(int argc, char** argv) {
   app.add_option("--emission", o.pipeline.pose.decode.emission_scale, "emission scale")->capture_default_str();
   app.add_option("--jump", o.pipeline.pose.decode.jump_penalty, "jump penalty")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "codebook pose only");
+  app.add_option("--height-from-pose", o.pipeline.pose.height_from_pose,
+                 "standing height from the hull's top and the decoded pose's reach (0/1)")
+      ->capture_default_str();
+  app.add_option("--track-hypothesis", o.pipeline.pose.refine.track_hypothesis,
+                 "start the fit from the previous pose when it explains the voxels better (0/1)")
+      ->capture_default_str();
   app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
   app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();
@@ -38,6 +49,10 @@ int main(int argc, char** argv) {
   app.add_option("--dump-frames", o.dump_frames, "write view 0 of these frames with skeletons drawn");
   app.add_option("--dump-dir", o.dump_dir, "where --dump-frames go")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (!o.record_path.empty() && (scenes.size() != 1 || replay)) {
+    std::fprintf(stderr, "pose_eval: --record takes one scene, and not with --replay\n");
+    return 2;
+  }
   o.voxel_size_m = voxel_mm * 1e-3;
   o.pipeline.pose.refine_enabled = !no_refine;
   StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(codebook_path);
@@ -47,7 +62,7 @@ int main(int argc, char** argv) {
   }
   std::shared_ptr<const Codebook> shared(std::move(*cb));
   for (const std::string& s : scenes) {
-    StatusOr<PoseRun> run = RunPoseScene(s, shared, o);
+    StatusOr<PoseRun> run = replay ? ReplayPoseScene(s, shared, o) : RunPoseScene(s, shared, o);
     if (!run.ok()) {
       std::fprintf(stderr, "pose_eval: %s: %s\n", s.c_str(), run.status().ToString().c_str());
       return 1;

@@ -11,6 +11,13 @@ with pose_eval. A person never found is a miss (null), never 0 mm.
         [--kinds walk,dance] [--frames 60] [--pool default|all]
         [--extra-mocap ../shared/data/mocap] [--json out.json] [--check]
 
+--cache DIR keeps each fold's codebook (keyed by the builder binary, its
+inputs and recipe) and each cell's pose-stage input (pose_eval --record;
+keyed by the scene text) in DIR; a later run with the same DIR builds no
+codebook it has and replays the recorded cells through the pose stage alone
+(pose_eval --replay), about ten times faster. The recordings go stale when
+segmentation, carving or labeling change: clear DIR then.
+
 --check (the CI smoke test): every run reported, a clip with no pose has
 a null MPJPE, and no fold's codebook holds a clip of a group it evaluates.
 
@@ -27,6 +34,7 @@ again minus each fold's groups; `cmu` adds only the CMU takes among them
 (the ones whose terms allow a shipped default).
 """
 import argparse
+import hashlib
 import json
 import os
 import re
@@ -213,6 +221,8 @@ def main():
     ap.add_argument("--render", default="hull", choices=["hull", "solid"], help="codebook entries (voxcap-codebook)")
     ap.add_argument("--fps", type=int, default=120, help="codebook poses sampled per second of clip")
     ap.add_argument("--json", default="pose_generalization.json")
+    ap.add_argument("--pose-args", default="", help="more pose_eval options, space-separated (experiments)")
+    ap.add_argument("--cache", default="", help="keep codebooks and pose-stage recordings here (see above)")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 unless every run reported, misses are null and the folds hold nothing out of "
                          "place (a CI smoke test; no accuracy target)")
@@ -285,6 +295,11 @@ def main():
     results = {}
     codebooks = {}  # fold -> the clip files its codebook was built from
     t_start = time.time()
+    builder_hash = None
+    if args.cache:
+        os.makedirs(args.cache, exist_ok=True)
+        with open(builder, "rb") as f:
+            builder_hash = hashlib.sha1(f.read()).hexdigest()
     with tempfile.TemporaryDirectory(prefix="voxcap_posegen_") as tmp:
         for fold in range(args.folds):
             fold_runs = [r for r in runs if r[1] == fold]
@@ -293,28 +308,43 @@ def main():
             held = {g for g, f in fold_of.items() if f == fold}
             inputs = [p for p in pool if group_of(p) not in held]
             cb = os.path.join(tmp, "fold%d.vxcb" % fold)
+            build_args = inputs + ["--render", args.render, "--fps", str(args.fps)]
+            if args.cache:
+                key = hashlib.sha1("\n".join([builder_hash] + build_args).encode()).hexdigest()[:16]
+                cb = os.path.join(args.cache, "codebook-%s.vxcb" % key)
             print("fold %d: codebook from %d of %d pool clips (held out: %s) ..." %
                   (fold, len(inputs), len(pool), ", ".join(sorted(held))), file=sys.stderr, flush=True)
             if not inputs:
                 sys.exit("fold %d: nothing left for the codebook" % fold)
             codebooks[fold] = sorted(os.path.relpath(p, ROOT) for p in inputs)
-            b = subprocess.run([builder, "build"] + inputs + ["--render", args.render, "--fps", str(args.fps),
-                                                              "-o", cb],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-            if b.returncode != 0:
-                sys.exit("fold %d: codebook build failed:\n%s" % (fold, b.stdout[-2000:]))
+            if not os.path.exists(cb):
+                b = subprocess.run([builder, "build"] + build_args + ["-o", cb + ".part"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                if b.returncode != 0:
+                    sys.exit("fold %d: codebook build failed:\n%s" % (fold, b.stdout[-2000:]))
+                os.replace(cb + ".part", cb)
+                if os.path.exists(cb + ".part.hnsw"):  # the index beside it
+                    os.replace(cb + ".part.hnsw", cb + ".hnsw")
             for name, _, rig, members, text in fold_runs:
                 scene = os.path.join(tmp, name + ".yaml")
                 with open(scene, "w") as f:
                     f.write(text)
                 print("  %-34s ..." % name, end=" ", flush=True, file=sys.stderr)
                 t0 = time.time()
-                run = subprocess.run([pose_eval, "--codebook", cb, scene],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                command = [pose_eval, "--codebook", cb, scene]
+                if args.cache:
+                    rec = os.path.join(args.cache, "%s-%s.vxpr" % (name, hashlib.sha1(text.encode()).hexdigest()[:12]))
+                    command = ([pose_eval, "--codebook", cb, "--replay", rec] if os.path.exists(rec) else
+                               [pose_eval, "--codebook", cb, "--record", rec, scene])
+                command += args.pose_args.split()
+                run = subprocess.run(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                 cell = {"run": name, "rig": rig, "clips": members, "fold": fold,
                         "kind": CLIPS[members[0]][1] if len(members) == 1 else "take",
                         "family": CLIPS[members[0]][2] if len(members) == 1 else "perfume",
                         "seconds": round(time.time() - t0, 1)}
+                if args.cache:
+                    cell["recording"] = rec
+                    cell["codebook"] = cb
                 if run.returncode != 0:
                     cell["error"] = (run.stderr or run.stdout)[-2000:]
                     print("FAILED", file=sys.stderr)
@@ -333,6 +363,7 @@ def main():
                         "poses_fraction_after_birth": rep.get("poses_fraction_after_birth"),
                         "poses": rep.get("poses"), "truth_poses": rep.get("truth_poses"),
                         "missing_poses": rep.get("missing_poses"),
+                        "bone_length_ratio": rep.get("bone_length_ratio"),
                     })
                     m = cell["mpjpe_mm"]
                     print("MPJPE %s, wrists %s, PCK %s, poses %s (%.0f s)" %

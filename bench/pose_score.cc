@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
+#include "core/bytes.h"
 #include "io/files.h"
 #include "pipeline/codec/codec.h"
 #include "sim/mocap.h"
@@ -76,6 +77,7 @@ nlohmann::json PoseScore::ToJson() const {
   j["max_joint_jump_m"] = max_jump_m;
   j["max_joint_jump_at"] = {{"joint", std::string(JointName(max_jump_joint))}, {"frame", max_jump_frame}};
   j["left_right_swapped_arms"] = arm_swaps;
+  j["bone_length_ratio"] = Figure(bone_length_ratio);
   for (int k = 0; k < kNumJoints; ++k)
     j["bias_mm"][std::string(JointName(k))] = {bias_mm[k].x(), bias_mm[k].y(), bias_mm[k].z()};
   j["left_right_swapped_legs"] = leg_swaps;
@@ -106,6 +108,12 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
       s.refined_err[j] = 1e3f * (p.joints[j] - t).norm();
       s.decoded_err[j] = 1e3f * (p.decoded[j] - t).norm();
     }
+    double est_len = 0, true_len = 0;
+    for (int j = 1; j < kNumJoints; ++j) {
+      est_len += (p.joints[j] - p.joints[JointParent(j)]).norm();
+      true_len += (best->points[j] - best->points[JointParent(j)]).norm();
+    }
+    s.size_ratio = true_len > 0 ? static_cast<float>(est_len / true_len) : NAN;
     // Left-right confusions: the limb error would be lower with sides swapped.
     for (int limb = 0; limb < 2; ++limb) {
       const int l[3] = {limb ? kLHip : kLShoulder, limb ? kLKnee : kLElbow, limb ? kLAnkle : kLWrist};
@@ -135,10 +143,12 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
         mean += s.refined_err[j] / static_cast<double>(kNumJoints);
         if (s.refined_err[j] > s.refined_err[worst]) worst = j;
       }
-      std::printf("frame %lld track %d: mean %.0f mm, worst %s %.0f mm (codebook %.0f), entry %d shift %d bc %.3f\n",
+      std::printf("frame %lld track %d: mean %.0f mm, worst %s %.0f mm (codebook %.0f), entry %d shift %d bc %.3f, "
+                  "height %.2f m, size %.2f\n",
                   static_cast<long long>(p.frame), p.track, mean, std::string(JointName(worst)).c_str(),
                   s.refined_err[worst], s.decoded_err[worst], p.entry,
-                  static_cast<int>(std::lround(p.heading_rad * kAngleBins / (2 * M_PI))), p.bc);
+                  static_cast<int>(std::lround(p.heading_rad * kAngleBins / (2 * M_PI))), p.bc, p.height_m,
+                  s.size_ratio);
     }
     samples_.push_back(s);
     auto& last = last_[p.track];
@@ -191,6 +201,13 @@ PoseScore PoseScorer::Finish() const {
   }
   s.refined = Summarise(r);
   s.decoded = Summarise(d);
+  std::vector<float> ratios;
+  for (const Sample& x : samples_)
+    if (std::isfinite(x.size_ratio)) ratios.push_back(x.size_ratio);
+  if (!ratios.empty()) {
+    std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
+    s.bone_length_ratio = ratios[ratios.size() / 2];
+  }
   s.max_jump_m = max_jump_m_;
   s.max_jump_joint = max_jump_joint_;
   s.max_jump_frame = max_jump_frame_;
@@ -218,6 +235,119 @@ void DrawSkeleton(const Camera& camera, const JointPositions& joints, const cv::
   }
   for (int j = 0; j < kNumJoints; ++j)
     if (ok[j]) cv::circle(*bgr, cv::Point2d(px[j].x(), px[j].y()), 3, colour, cv::FILLED, cv::LINE_AA);
+}
+
+namespace {
+
+// A recording (bench only, not a user format): magic, the volume, then per
+// frame its index, time, true people (id, body points), tracks (id, height)
+// and tracked voxels (index deltas ascending, track id).
+constexpr uint32_t kRecordingMagic = 0x31525056;  // "VPR1": bump when the layout changes
+
+void RecordVolume(const Volume& v, ByteWriter* b) {
+  b->U32(kRecordingMagic);
+  for (int k = 0; k < 3; ++k) b->F64(v.min_corner[k]);
+  b->F64(v.voxel_size);
+  for (int k = 0; k < 3; ++k) b->Varint(static_cast<uint64_t>(v.dims[k]));
+}
+
+void RecordFrame(const FrameTruth& truth, const Hull& hull, const LabeledFrame& labels, ByteWriter* b) {
+  b->I64(labels.frame);
+  b->I64(truth.timestamp_us);
+  b->Varint(truth.people.size());
+  for (const PersonTruth& p : truth.people) {
+    b->Varint(static_cast<uint64_t>(p.id));
+    for (const Eigen::Vector3d& q : p.points)
+      for (int k = 0; k < 3; ++k) b->F64(q[k]);
+  }
+  b->Varint(labels.tracks.size());
+  for (const TrackState& t : labels.tracks) {
+    b->Varint(static_cast<uint64_t>(t.id));
+    b->F64(t.height_m);
+  }
+  uint64_t n = 0;
+  for (int32_t id : labels.voxel_track) n += id > 0;
+  b->Varint(n);
+  uint32_t last = 0;
+  for (size_t i = 0; i < hull.voxels.size(); ++i) {
+    if (labels.voxel_track[i] <= 0) continue;
+    b->Varint(hull.voxels[i] - last);
+    b->Varint(static_cast<uint64_t>(labels.voxel_track[i]));
+    last = hull.voxels[i];
+  }
+}
+
+}  // namespace
+
+StatusOr<PoseRun> ReplayPoseScene(const std::string& path, std::shared_ptr<const Codebook> codebook,
+                                  const PoseRunOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!codebook) return InvalidArgumentError("replay: no codebook");
+  VOXCAP_ASSIGN_OR_RETURN(std::vector<uint8_t> bytes, ReadFileBytes(path));
+  ByteReader r(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+  auto bad = [&](const std::string& what) { return DataLossError(path + ": not a pose recording (" + what + ")"); };
+  uint32_t magic = 0;
+  if (!r.U32(&magic) || magic != kRecordingMagic) return bad("magic");
+  Volume volume;
+  for (int k = 0; k < 3; ++k)
+    if (!r.F64(&volume.min_corner[k])) return bad("volume");
+  if (!r.F64(&volume.voxel_size) || !(volume.voxel_size > 0)) return bad("volume");
+  for (int k = 0; k < 3; ++k) {
+    uint64_t d = 0;
+    if (!r.Varint(&d) || d < 1 || d > 4096) return bad("volume");
+    volume.dims[k] = static_cast<int>(d);
+  }
+  const uint64_t voxels_max = static_cast<uint64_t>(volume.NumVoxels());
+  VOXCAP_RETURN_IF_ERROR(o.pipeline.pose.Check());
+  PoseEstimator est(codebook.get(), volume, o.pipeline.pose);
+  PoseScorer scorer;
+  scorer.set_trace(o.trace);
+  PoseRun run;
+  std::set<int> people;
+  while (!r.done() && (o.max_frames <= 0 || run.frames < o.max_frames)) {
+    FrameTruth truth;
+    LabeledFrame labels;
+    Hull hull;
+    uint64_t n = 0;
+    if (!r.I64(&labels.frame) || !r.I64(&truth.timestamp_us)) return bad("frame");
+    truth.frame = static_cast<int>(labels.frame);
+    if (!r.Varint(&n) || n > 64) return bad("people");
+    truth.people.resize(n);
+    for (PersonTruth& p : truth.people) {
+      uint64_t id = 0;
+      if (!r.Varint(&id) || id > 255) return bad("person id");
+      p.id = static_cast<int>(id);
+      people.insert(p.id);
+      for (Eigen::Vector3d& q : p.points)
+        for (int k = 0; k < 3; ++k)
+          if (!r.F64(&q[k])) return bad("body points");
+    }
+    if (!r.Varint(&n) || n > 1024) return bad("tracks");
+    labels.tracks.resize(n);
+    for (TrackState& t : labels.tracks) {
+      uint64_t id = 0;
+      if (!r.Varint(&id) || id < 1 || id > INT32_MAX || !r.F64(&t.height_m)) return bad("track");
+      t.id = static_cast<int>(id);
+    }
+    if (!r.Varint(&n) || n > voxels_max || n > r.left()) return bad("voxels");
+    uint64_t at = 0;
+    for (uint64_t i = 0; i < n; ++i) {
+      uint64_t d = 0, id = 0;
+      if (!r.Varint(&d) || !r.Varint(&id) || id < 1 || id > INT32_MAX) return bad("voxel");
+      at += d;
+      if (at >= voxels_max || (i > 0 && d == 0)) return bad("voxel index");
+      hull.voxels.push_back(static_cast<uint32_t>(at));
+      labels.voxel_track.push_back(static_cast<int32_t>(id));
+    }
+    std::vector<PersonPose> poses;
+    VOXCAP_RETURN_IF_ERROR(est.Estimate(hull, labels, truth.timestamp_us, &poses));
+    scorer.AddFrame(truth, poses);
+    ++run.frames;
+  }
+  run.score = scorer.Finish();
+  run.people = static_cast<int>(people.size());
+  run.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return run;
 }
 
 StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
@@ -257,6 +387,8 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
   VOXCAP_RETURN_IF_ERROR(pipe->SetBackground(bgs));
   PoseScorer scorer;
   scorer.set_trace(o.trace);
+  ByteWriter recording;
+  if (!o.record_path.empty()) RecordVolume(*studio->rig().volume, &recording);
   const int frames = o.max_frames > 0 ? std::min(o.max_frames, studio->num_frames())
                                       : studio->num_frames();
   std::vector<Status> errors(views);
@@ -275,6 +407,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
     FrameOutput out;
     VOXCAP_RETURN_IF_ERROR(pipe->Process(images, f, truth.timestamp_us, &out));
     scorer.AddFrame(truth, out.poses);
+    if (!o.record_path.empty()) RecordFrame(truth, out.hull, out.labels, &recording);
     for (const ViewQuality& q : out.views) {
       if (std::isfinite(q.predicted_empty_fraction)) quality.predicted_empty.push_back(q.predicted_empty_fraction);
       if (std::isfinite(q.ambiguous_fraction)) quality.ambiguous.push_back(q.ambiguous_fraction);
@@ -306,6 +439,10 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
       }
       cv::imwrite(o.dump_dir + "/" + scene.name + "_" + std::to_string(f) + ".png", img);
     }
+  }
+  if (!o.record_path.empty()) {
+    const std::string bytes = recording.Take();
+    VOXCAP_RETURN_IF_ERROR(WriteFileAtomic(o.record_path, bytes.data(), bytes.size()));
   }
   PoseRun run = std::move(quality);
   run.score = scorer.Finish();

@@ -55,6 +55,9 @@ struct PoseScore {
   int64_t max_jump_frame = 0;
   std::array<Eigen::Vector3d, kNumJoints> bias_mm{};  // mean signed error, body frame (fwd, left, up)
   int64_t arm_swaps = 0, leg_swaps = 0;  // poses whose arms (legs) fit better with sides swapped
+  // The skeleton's size against the truth: the median over poses of the sum
+  // of its bone lengths over the true sum (1 = right; NaN with no pose).
+  double bone_length_ratio = NAN;
   std::array<double, 4> median_ms{};  // feature, retrieval, decoding, refinement
   std::array<double, 4> p99_ms{};
   nlohmann::json ToJson() const;
@@ -75,6 +78,7 @@ class PoseScorer {
   bool trace_ = false;
   struct Sample {
     std::array<float, kNumJoints> refined_err, decoded_err;
+    float size_ratio;  // the pose's total bone length over the truth's
   };
   std::map<int64_t, std::vector<PersonTruth>> truth_;  // by frame
   std::vector<Sample> samples_;
@@ -103,6 +107,10 @@ struct PoseRunOptions {
   double voxel_size_m = 0;    // 0: the scene's volume; else re-gridded to this size
   int max_frames = 0;         // 0: all
   PipelineOptions pipeline;
+  // Non-empty: the pose stage's input of every frame (each tracked person's
+  // voxels, the tracks' heights, the true joints) is written here, for
+  // ReplayPoseScene.
+  std::string record_path;
 };
 
 struct PoseRun {
@@ -121,5 +129,17 @@ struct PoseRun {
 StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
                                std::shared_ptr<const Codebook> codebook,
                                const PoseRunOptions& options);
+
+// The pose stage alone on what RunPoseScene recorded (record_path): the same
+// voxels and tracks frame by frame, so a change to the skeleton stage is
+// measured in a tenth of the time (nothing is rendered, segmented, carved or
+// labelled). Its figures equal RunPoseScene's with the same codebook and
+// pose options; the recording is stale once segmentation, carving or
+// labeling change. Uses options.pipeline.pose, options.trace and
+// options.max_frames; the rest is fixed by the recording. DATA_LOSS for a
+// file that is not a recording this build wrote.
+StatusOr<PoseRun> ReplayPoseScene(const std::string& recording_path,
+                                  std::shared_ptr<const Codebook> codebook,
+                                  const PoseRunOptions& options);
 
 }  // namespace voxcap

@@ -34,6 +34,13 @@ JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float heig
   return out;
 }
 
+float PoseReach(const CanonicalJoints& j) {
+  // A hand's tip is about 0.1 of the standing height beyond the wrist.
+  constexpr float kHand = 0.1f;
+  const float top = std::max({j[kHeadTop].z(), j[kLWrist].z() + kHand, j[kRWrist].z() + kHand});
+  return std::clamp(top, 0.4f, 1.6f);
+}
+
 namespace {
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
@@ -59,8 +66,12 @@ struct PoseEstimator::Person {
   std::array<double, kNumJoints> bone_sum{};
   int bone_frames = 0;
   float trunk_scale = 1.0f;
+  // How high the last decoded pose reaches, as a share of standing height
+  // (PoseOptions::height_from_pose); 1 before any.
+  float reach = 1.0f;
   bool have_previous = false;
   JointPositions previous{};
+  Eigen::Vector2f previous_axis{0, 0};  // the voxels' axis at the previous pose
   int64_t previous_us = 0;
   int64_t last_frame = 0;
   // Work of this frame.
@@ -129,7 +140,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     Person& p = *work[w];
     using Clock = std::chrono::steady_clock;
     const auto t0 = Clock::now();
-    p.heights.push_back(static_cast<float>(p.frame_height));
+    p.heights.push_back(static_cast<float>(p.frame_height) / (options_.height_from_pose ? p.reach : 1.0f));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
     const float height = p.StandingHeight(options_.height_percentile);
     CylinderFeature f;
@@ -151,6 +162,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     const auto t3 = Clock::now();
     while (static_cast<int>(p.pending.size()) > options_.decode.lag + 1) p.pending.pop_front();
     if (!ready) return;
+    if (options_.height_from_pose) p.reach = PoseReach(cb_->Joints(decided.entry));
     Person::Pending& use = p.pending.front();
     PersonPose& r = p.result;
     r = PersonPose{};
@@ -185,9 +197,13 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
         alts.push_back(PlaceEntry(*cb_, c, use.height_m, use.axis, options_.floor_z_m));
       const bool recent = p.have_previous && dt < 0.5f;
       if (recent) alts.push_back(p.previous);
+      // The previous pose moved with the person (the voxels' axis).
+      JointPositions predicted = p.previous;
+      const Eigen::Vector3f moved(use.axis.x() - p.previous_axis.x(), use.axis.y() - p.previous_axis.y(), 0);
+      for (Eigen::Vector3f& j : predicted) j += moved;
       PoseRefiner refiner(options_.refine);
       p.status = refiner.Refine(use.voxels, voxel, model, r.decoded, alts,
-                                recent ? &p.previous : nullptr, dt, &rr);
+                                recent ? &p.previous : nullptr, dt, &rr, recent ? &predicted : nullptr);
       if (p.status.ok()) {
         r.joints = rr.joints;
         r.confidence = rr.confidence;
@@ -205,6 +221,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     r.timings.decoding_ms = Ms(t2, t3);
     r.timings.refinement_ms = Ms(t4, t5);
     p.previous = r.joints;
+    p.previous_axis = use.axis;
     p.previous_us = r.timestamp_us;
     p.have_previous = true;
     p.produced = true;
@@ -220,7 +237,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
 
 namespace {
 
-constexpr uint32_t kPoseStateMagic = 0x32455056;  // "VPE2": bump when the layout changes
+constexpr uint32_t kPoseStateMagic = 0x33455056;  // "VPE3": bump when the layout changes
 constexpr uint64_t kMaxPeople = 0xffff;
 
 }  // namespace
@@ -237,10 +254,13 @@ std::string PoseEstimator::SaveState() const {
     for (double s : p->bone_sum) b.F64(s);
     b.Varint(static_cast<uint64_t>(p->bone_frames));
     b.F32(p->trunk_scale);
+    b.F32(p->reach);
     b.U8(p->have_previous);
     for (const Eigen::Vector3f& j : p->previous) {
       for (int k = 0; k < 3; ++k) b.F32(j[k]);
     }
+    b.F32(p->previous_axis.x());
+    b.F32(p->previous_axis.y());
     b.I64(p->previous_us);
     b.I64(p->last_frame);
     // The decoder's newest layer, with lag 0 only: with a lag, the frames it
@@ -281,7 +301,8 @@ Status PoseEstimator::RestoreState(std::string_view state) {
     if (!r.Varint(&bone_frames) || bone_frames > INT32_MAX) return bad("bone lengths");
     p->bone_frames = static_cast<int>(bone_frames);
     uint8_t have_previous = 0;
-    if (!r.F32(&p->trunk_scale) || !std::isfinite(p->trunk_scale) || !r.U8(&have_previous) ||
+    if (!r.F32(&p->trunk_scale) || !std::isfinite(p->trunk_scale) || !r.F32(&p->reach) ||
+        !(p->reach >= 0.4f && p->reach <= 1.6f) || !r.U8(&have_previous) ||
         have_previous > 1) {
       return bad("truncated");
     }
@@ -290,6 +311,10 @@ Status PoseEstimator::RestoreState(std::string_view state) {
       for (int k = 0; k < 3; ++k) {
         if (!r.F32(&j[k]) || !std::isfinite(j[k])) return bad("previous pose");
       }
+    }
+    if (!r.F32(&p->previous_axis.x()) || !r.F32(&p->previous_axis.y()) || !std::isfinite(p->previous_axis.x()) ||
+        !std::isfinite(p->previous_axis.y())) {
+      return bad("previous axis");
     }
     if (!r.I64(&p->previous_us) || !r.I64(&p->last_frame)) return bad("truncated");
     uint8_t decoder = 0;

@@ -419,12 +419,61 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
   return replaced;
 }
 
+// How well a pose explains the voxels, in voxels: the surface voxels within
+// 1.5 voxels of some capsule, less the support penalty of its bones (the
+// distance of points along them outside the hull), as limb recombination
+// weighs them.
+double Explained(const DistanceField& df, const std::vector<Eigen::Vector3d>& surface, const BodyModel& model,
+                 double scale, float support_voxels, const double* root, const double (*dir)[3]) {
+  JointPositions cur;
+  Positions(model, root, dir, &cur);
+  double pos[kNumJoints][3];
+  for (int j = 0; j < kNumJoints; ++j)
+    for (int k = 0; k < 3; ++k) pos[j][k] = cur[j][k];
+  const std::vector<CapsuleDef>& caps = Capsules();
+  std::vector<std::array<double, 7>> seg(caps.size());
+  const double voxel = df.voxel;
+  double unsupported = 0;
+  for (size_t c = 0; c < caps.size(); ++c) {
+    Endpoints(caps[c], pos, scale, seg[c].data(), seg[c].data() + 3);
+    seg[c][6] = caps[c].radius * scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0) + 1.5 * voxel;
+    for (int s = 1; s <= 3; ++s) {
+      const double t = s / 4.0;
+      double q[3];
+      for (int k = 0; k < 3; ++k) q[k] = seg[c][k] + t * (seg[c][3 + k] - seg[c][k]);
+      unsupported += df.Sample(q) / voxel;
+    }
+  }
+  int covered = 0;
+  for (const Eigen::Vector3d& v : surface) {
+    for (const auto& sg : seg) {
+      if (SegmentDistance(sg.data(), sg.data() + 3, v.data()) < sg[6]) {
+        ++covered;
+        break;
+      }
+    }
+  }
+  return covered - support_voxels * unsupported;
+}
+
+// The fit's unknowns for a start pose: root position, unit bone directions.
+void StartFrom(const JointPositions& start, double* root, double (*dir)[3]) {
+  for (int k = 0; k < 3; ++k) root[k] = start[0][k];
+  for (int j = 1; j < kNumJoints; ++j) {
+    Eigen::Vector3d d = (start[j] - start[JointParent(j)]).cast<double>();
+    if (d.norm() < 1e-6) d = Eigen::Vector3d::UnitZ();
+    d.normalize();
+    for (int k = 0; k < 3; ++k) dir[j][k] = d[k];
+  }
+}
+
 }  // namespace
 
 Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                            const BodyModel& model, const JointPositions& init,
                            std::span<const JointPositions> alternatives,
-                           const JointPositions* previous, float dt_s, RefineResult* out) const {
+                           const JointPositions* previous, float dt_s, RefineResult* out,
+                           const JointPositions* predicted) const {
   VOXCAP_RETURN_IF_ERROR(o_.Check());
   if (voxels.empty()) return InvalidArgumentError("refine: no voxels");
   if (!(voxel_size_m > 0)) return InvalidArgumentError("refine: voxel size must be positive");
@@ -458,31 +507,40 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   }
 
   Problem pb{&model, &df, &o_, model.height_m / 1.75};
-  double root[3] = {init[0].x(), init[0].y(), init[0].z()};
+  double root[3];
   double dir[kNumJoints][3] = {};
-  for (int j = 1; j < kNumJoints; ++j) {
-    Eigen::Vector3d d = (init[j] - init[JointParent(j)]).cast<double>();
-    if (d.norm() < 1e-6) d = Eigen::Vector3d::UnitZ();
-    d.normalize();
-    for (int k = 0; k < 3; ++k) dir[j][k] = d[k];
-  }
+  StartFrom(init, root, dir);
   const std::vector<CapsuleDef>& caps = Capsules();
   out->limbs_replaced = 0;
+  out->started_from_prediction = false;
   // Limb moves are measured from the previous frame, or, on a track's first
   // frame, from the decoded pose with a wider allowance (no history yet, and
   // a fresh track's voxels may still carry phantom volume).
-  if (o_.recombine_limbs && !alternatives.empty())
-    out->limbs_replaced = RecombineLimbs(
-        df, surface, model, pb.scale, alternatives, o_.recombine_support_voxels,
-        previous ? previous : &init,
-        previous ? o_.limb_speed_m_s * std::max(dt_s, 1.0f / 120) : o_.first_frame_allowance_m,
-        o_.recombine_temporal_voxels, root, dir);
+  auto recombine = [&](double* r, double (*d)[3]) {
+    if (!o_.recombine_limbs || alternatives.empty()) return 0;
+    return RecombineLimbs(df, surface, model, pb.scale, alternatives, o_.recombine_support_voxels,
+                          previous ? previous : &init,
+                          previous ? o_.limb_speed_m_s * std::max(dt_s, 1.0f / 120) : o_.first_frame_allowance_m,
+                          o_.recombine_temporal_voxels, r, d);
+  };
+  out->limbs_replaced = recombine(root, dir);
+  // A second start: the predicted pose (RefineOptions::track_hypothesis).
+  const bool second = o_.track_hypothesis && predicted;
+  double proot[3];
+  double pdir[kNumJoints][3] = {};
+  int preplaced = 0;
+  if (second) {
+    StartFrom(*predicted, proot, pdir);
+    preplaced = recombine(proot, pdir);
+  }
   std::vector<uint32_t> masks(caps.size());
   for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
   const double smooth =
       o_.smooth_weight * std::min(1.0, (1.0 / 30) / std::max(1e-3f, dt_s));
 
   out->iterations = 0;
+  // The ICP fit of (r, d) from `from`.
+  auto fit = [&](double* root, double (*dir)[3], const JointPositions& from) {
   for (int round = 0; round < o_.icp_rounds; ++round) {
     // Assign every surface voxel to the capsule whose surface is nearest.
     JointPositions cur;
@@ -514,7 +572,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir));
     }
     const uint32_t all = (1u << kNumJoints) - 1;
-    auto* prior = new PriorCost{&pb, init, previous, smooth};
+    auto* prior = new PriorCost{&pb, from, previous, smooth};
     problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir));
 
     ceres::Solver::Options so;
@@ -530,6 +588,28 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     out->final_cost = summary.final_cost;
     out->iterations += static_cast<int>(summary.iterations.size());
     // Ceres owns the manifold through the problem (one instance, shared).
+  }
+  };
+  fit(root, dir, init);
+  if (second) {
+    JointPositions pstart;
+    Positions(model, proot, pdir, &pstart);
+    const int iterations = out->iterations;
+    const double initial = out->initial_cost, final_cost = out->final_cost;
+    fit(proot, pdir, pstart);
+    out->iterations += iterations;
+    // The fit that explains the voxels better (data terms only: the
+    // smoothness term would favour the prediction by construction).
+    if (Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, proot, pdir) >
+        Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, root, dir)) {
+      std::copy(proot, proot + 3, root);
+      std::copy(&pdir[0][0], &pdir[0][0] + 3 * kNumJoints, &dir[0][0]);
+      out->limbs_replaced = preplaced;
+      out->started_from_prediction = true;
+    } else {
+      out->initial_cost = initial;
+      out->final_cost = final_cost;
+    }
   }
   Positions(model, root, dir, &out->joints);
   {

@@ -59,6 +59,11 @@ struct RefineOptions {
   float recombine_temporal_voxels = 1.0f;
   float limb_speed_m_s = 4.0f;
   float first_frame_allowance_m = 0.25f;  // without a previous frame: from the decoded limb
+  // With a predicted pose (the previous frame's, moved with the person):
+  // the fit starts from whichever of it and the decoded pose explains the
+  // voxels better (each after limb recombination), and its prior holds to
+  // that start. Off: the decoded pose is always the start.
+  bool track_hypothesis = false;
   Status Check() const;
 };
 
@@ -68,6 +73,7 @@ struct RefineResult {
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;
   int limbs_replaced = 0;  // by recombination
+  bool started_from_prediction = false;  // track_hypothesis chose the predicted pose
   // Median distance of the surface voxels nearest the trunk beyond its
   // capsules (m): how much thicker the person's trunk looks than the model's.
   float trunk_excess_m = 0;
@@ -85,7 +91,7 @@ class PoseRefiner {
   Status Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                 const BodyModel& model, const JointPositions& init,
                 std::span<const JointPositions> alternatives, const JointPositions* previous,
-                float dt_s, RefineResult* out) const;
+                float dt_s, RefineResult* out, const JointPositions* predicted = nullptr) const;
 
  private:
   RefineOptions o_;
