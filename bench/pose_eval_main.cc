@@ -35,9 +35,6 @@ int main(int argc, char** argv) {
   app.add_option("--emission", o.pipeline.pose.decode.emission_scale, "emission scale")->capture_default_str();
   app.add_option("--jump", o.pipeline.pose.decode.jump_penalty, "jump penalty")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "codebook pose only");
-  app.add_option("--height-from-pose", o.pipeline.pose.height_from_pose,
-                 "standing height from the hull's top and the decoded pose's reach (0/1)")
-      ->capture_default_str();
   app.add_option("--track-hypothesis", o.pipeline.pose.refine.track_hypothesis,
                  "start the fit from the previous pose when it explains the voxels better (0/1)")
       ->capture_default_str();

@@ -100,10 +100,11 @@ class Refine : public ::testing::Test {
     ASSERT_TRUE(clip.ok());
     truth_ = Placed(*clip, 5.0, 0.7, {0.4, 0.3});
     other_ = Placed(*clip, 5.75, 0.7, {0.4, 0.3});  // later in the walk: arms and legs elsewhere
+    before_ = Placed(*clip, 5.0 - 1.0 / 30, 0.7, {0.4, 0.3});  // the frame before
     voxels_ = VoxelizeBody(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f));
     model_ = BodyModel::FromJoints(Joints(truth_), 1.75f);
   }
-  BodyPoints truth_, other_;
+  BodyPoints truth_, other_, before_;
   std::vector<Eigen::Vector3f> voxels_;
   BodyModel model_;
 };
@@ -146,6 +147,38 @@ TEST_F(Refine, RecombinationTakesTheLimbThatExplainsTheVoxels) {
   EXPECT_GE(with.limbs_replaced, 1);
   EXPECT_LT(e_with, 40);
   EXPECT_LE(e_with, e_without + 1);
+}
+
+TEST_F(Refine, AWrongRetrievalIsOutFittedByThePreviousPose) {
+  // The decoder retrieved a pose from elsewhere in the walk (no alternative
+  // holds the true limbs); the previous frame's pose, moved with the person,
+  // is the second start, and its fit explains the voxels better.
+  const JointPositions decoded = Joints(other_), predicted = Joints(before_);
+  RefineOptions off;
+  off.track_hypothesis = false;
+  RefineResult tracked, alone;
+  ASSERT_TRUE(PoseRefiner({}).Refine(voxels_, 0.03f, model_, decoded, {}, &predicted, 1.0f / 30, &tracked,
+                                     &predicted).ok());
+  ASSERT_TRUE(PoseRefiner(off).Refine(voxels_, 0.03f, model_, decoded, {}, &predicted, 1.0f / 30, &alone,
+                                      &predicted).ok());
+  const double e_tracked = MeanErrorMm(tracked.joints, Joints(truth_));
+  const double e_alone = MeanErrorMm(alone.joints, Joints(truth_));
+  std::printf("wrong retrieval (%.1f mm off): %.1f mm with the track hypothesis, %.1f mm without\n",
+              MeanErrorMm(decoded, Joints(truth_)), e_tracked, e_alone);
+  EXPECT_TRUE(tracked.started_from_prediction);
+  EXPECT_FALSE(alone.started_from_prediction);
+  EXPECT_LT(e_tracked, 25);
+  EXPECT_GT(e_alone, e_tracked + 10);
+}
+
+TEST_F(Refine, ALostTrackDoesNotOverruleARightRetrieval) {
+  // The other way round: the prediction is wrong (the track lost the pose),
+  // the decoded pose is the frame before's; the decoded fit is kept.
+  const JointPositions decoded = Joints(before_), predicted = Joints(other_);
+  RefineResult out;
+  ASSERT_TRUE(PoseRefiner({}).Refine(voxels_, 0.03f, model_, decoded, {}, nullptr, 1.0f / 30, &out, &predicted).ok());
+  EXPECT_FALSE(out.started_from_prediction);
+  EXPECT_LT(MeanErrorMm(out.joints, Joints(truth_)), 25);
 }
 
 TEST_F(Refine, BadInputIsRefused) {

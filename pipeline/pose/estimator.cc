@@ -34,13 +34,6 @@ JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float heig
   return out;
 }
 
-float PoseReach(const CanonicalJoints& j) {
-  // A hand's tip is about 0.1 of the standing height beyond the wrist.
-  constexpr float kHand = 0.1f;
-  const float top = std::max({j[kHeadTop].z(), j[kLWrist].z() + kHand, j[kRWrist].z() + kHand});
-  return std::clamp(top, 0.4f, 1.6f);
-}
-
 namespace {
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
@@ -66,9 +59,6 @@ struct PoseEstimator::Person {
   std::array<double, kNumJoints> bone_sum{};
   int bone_frames = 0;
   float trunk_scale = 1.0f;
-  // How high the last decoded pose reaches, as a share of standing height
-  // (PoseOptions::height_from_pose); 1 before any.
-  float reach = 1.0f;
   bool have_previous = false;
   JointPositions previous{};
   Eigen::Vector2f previous_axis{0, 0};  // the voxels' axis at the previous pose
@@ -140,7 +130,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     Person& p = *work[w];
     using Clock = std::chrono::steady_clock;
     const auto t0 = Clock::now();
-    p.heights.push_back(static_cast<float>(p.frame_height) / (options_.height_from_pose ? p.reach : 1.0f));
+    p.heights.push_back(static_cast<float>(p.frame_height));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
     const float height = p.StandingHeight(options_.height_percentile);
     CylinderFeature f;
@@ -162,7 +152,6 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     const auto t3 = Clock::now();
     while (static_cast<int>(p.pending.size()) > options_.decode.lag + 1) p.pending.pop_front();
     if (!ready) return;
-    if (options_.height_from_pose) p.reach = PoseReach(cb_->Joints(decided.entry));
     Person::Pending& use = p.pending.front();
     PersonPose& r = p.result;
     r = PersonPose{};
@@ -254,7 +243,6 @@ std::string PoseEstimator::SaveState() const {
     for (double s : p->bone_sum) b.F64(s);
     b.Varint(static_cast<uint64_t>(p->bone_frames));
     b.F32(p->trunk_scale);
-    b.F32(p->reach);
     b.U8(p->have_previous);
     for (const Eigen::Vector3f& j : p->previous) {
       for (int k = 0; k < 3; ++k) b.F32(j[k]);
@@ -301,8 +289,7 @@ Status PoseEstimator::RestoreState(std::string_view state) {
     if (!r.Varint(&bone_frames) || bone_frames > INT32_MAX) return bad("bone lengths");
     p->bone_frames = static_cast<int>(bone_frames);
     uint8_t have_previous = 0;
-    if (!r.F32(&p->trunk_scale) || !std::isfinite(p->trunk_scale) || !r.F32(&p->reach) ||
-        !(p->reach >= 0.4f && p->reach <= 1.6f) || !r.U8(&have_previous) ||
+    if (!r.F32(&p->trunk_scale) || !std::isfinite(p->trunk_scale) || !r.U8(&have_previous) ||
         have_previous > 1) {
       return bad("truncated");
     }

@@ -37,11 +37,6 @@ struct PoseOptions {
   float floor_z_m = 0;            // the floor's height in world coordinates
   int height_window = 150;        // frames of per-frame heights the standing height is taken from
   float height_percentile = 0.75f;
-  // The hull's top is the standing height only for someone standing: each
-  // frame's top is divided by how high the decoded pose reaches (its head
-  // top, or a raised hand's tip, as a share of standing height), so a seated
-  // or bowing person is not taken for a short one.
-  bool height_from_pose = false;
   int min_voxels = 50;            // fewer voxels: no pose this frame
   int recombine_candidates = 48;  // decoder states offered to limb recombination
   // Per-person trunk thickness: the excess (in voxels) an average build
@@ -97,10 +92,6 @@ class PoseEstimator {
   PoseOptions options_;
   std::map<int, std::unique_ptr<Person>> people_;
 };
-
-// How high a codebook pose reaches (its head top, or a hand's tip above
-// it), as a share of standing height, within [0.4, 1.6].
-float PoseReach(const CanonicalJoints& joints);
 
 // Codebook entry `c` placed in the world: turned by its shift, scaled to
 // `height_m`, standing on the vertical axis `axis`.

@@ -1,7 +1,8 @@
 // Articulated refinement (Feldmann et al. §ICP): the skeleton's root position and
 // bone directions (ball joints; bone lengths are the person's, held fixed)
 // fitted to the person's voxels with Ceres Levenberg-Marquardt, starting from
-// the decoded codebook pose.
+// the decoded codebook pose and from the previous frame's pose moved with the
+// person (RefineOptions::track_hypothesis); the better fit is kept.
 //
 // The body is a set of capsules hung on the joints (trunk, head, limbs, hands,
 // feet; radii scale with height). Residuals, each robust (c * asinh(r / c)):
@@ -10,7 +11,7 @@
 //    to capsules, re-assigned between rounds);
 //  - support: points along every bone must lie inside the hull (trilinear
 //    distance field of the person's voxels);
-//  - prior: joints stay near the decoded pose (weak);
+//  - prior: joints stay near the fit's start (weak);
 //  - smoothness: joints stay near the previous frame's refined pose;
 //  - joint limits: knees do not hyperextend.
 //
@@ -60,10 +61,12 @@ struct RefineOptions {
   float limb_speed_m_s = 4.0f;
   float first_frame_allowance_m = 0.25f;  // without a previous frame: from the decoded limb
   // With a predicted pose (the previous frame's, moved with the person):
-  // the fit starts from whichever of it and the decoded pose explains the
-  // voxels better (each after limb recombination), and its prior holds to
-  // that start. Off: the decoded pose is always the start.
-  bool track_hypothesis = false;
+  // the pose is fitted twice, from the decoded pose and from the predicted
+  // one (each after limb recombination, each fit's prior holding to its
+  // start), and the fit that explains the voxels better is kept, so the
+  // skeleton can leave the codebook where the voxels say so (papers/001,
+  // 002). Twice the fitting time. Off: the decoded pose is the only start.
+  bool track_hypothesis = true;
   Status Check() const;
 };
 
@@ -73,7 +76,7 @@ struct RefineResult {
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;
   int limbs_replaced = 0;  // by recombination
-  bool started_from_prediction = false;  // track_hypothesis chose the predicted pose
+  bool started_from_prediction = false;  // track_hypothesis kept the fit from the prediction
   // Median distance of the surface voxels nearest the trunk beyond its
   // capsules (m): how much thicker the person's trunk looks than the model's.
   float trunk_excess_m = 0;
