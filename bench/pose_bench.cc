@@ -202,14 +202,17 @@ void BM_Refinement(benchmark::State& state) {
     in.model = BodyModel::FromJoints(in.init, fr.height);
     inputs.push_back(std::move(in));
   }
-  PoseRefiner refiner({});
+  // Arg: the track hypothesis (a second fit from the previous pose) off / on.
+  RefineOptions ro;
+  ro.track_hypothesis = state.range(0) != 0;
+  PoseRefiner refiner(ro);
   size_t f = 0;
   JointPositions prev = inputs[0].init;
   for (auto _ : state) {
     const size_t k = f++ % inputs.size();
     RefineResult r;
     if (!refiner.Refine(s.frames[k].person, 0.03f, inputs[k].model, inputs[k].init, inputs[k].alts,
-                        k ? &prev : nullptr, 1.0f / 30, &r).ok())
+                        k ? &prev : nullptr, 1.0f / 30, &r, k ? &prev : nullptr).ok())
       std::abort();
     prev = r.joints;
   }
@@ -220,7 +223,9 @@ void EstimateFrames(benchmark::State& state, const std::string& scene, bool para
   const auto one = parallel ? nullptr : OneThread();
   const Sequence& s = GetSequence(scene);
   auto cb = GetCodebook();
-  auto est = std::make_unique<PoseEstimator>(cb.get(), s.volume, PoseOptions{});
+  PoseOptions po;
+  po.refine.track_hypothesis = state.range(0) != 0;  // Arg: off / on
+  auto est = std::make_unique<PoseEstimator>(cb.get(), s.volume, po);
   size_t f = 0;
   int64_t people = 0;
   std::vector<PersonPose> out;
@@ -228,7 +233,7 @@ void EstimateFrames(benchmark::State& state, const std::string& scene, bool para
     const size_t k = f++ % s.frames.size();
     if (k == 0) {
       state.PauseTiming();
-      est = std::make_unique<PoseEstimator>(cb.get(), s.volume, PoseOptions{});
+      est = std::make_unique<PoseEstimator>(cb.get(), s.volume, po);
       state.ResumeTiming();
     }
     out.clear();
@@ -249,9 +254,9 @@ BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_Retrieval)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_RetrievalExactScan)->Unit(benchmark::kMillisecond)->Iterations(20);
 BENCHMARK(BM_Decoding)->Unit(benchmark::kMillisecond)->Iterations(400);
-BENCHMARK(BM_Refinement)->Unit(benchmark::kMillisecond)->Iterations(200);
-BENCHMARK(BM_PersonTotal)->Unit(benchmark::kMillisecond)->Iterations(200);
-BENCHMARK(BM_FourPeopleParallel)->Unit(benchmark::kMillisecond)->Iterations(100);
+BENCHMARK(BM_Refinement)->Unit(benchmark::kMillisecond)->Iterations(200)->Arg(0)->Arg(1);
+BENCHMARK(BM_PersonTotal)->Unit(benchmark::kMillisecond)->Iterations(200)->Arg(0)->Arg(1);
+BENCHMARK(BM_FourPeopleParallel)->Unit(benchmark::kMillisecond)->Iterations(100)->Arg(0)->Arg(1);
 
 }  // namespace
 }  // namespace voxcap

@@ -35,6 +35,9 @@ int main(int argc, char** argv) {
   app.add_option("--emission", o.pipeline.pose.decode.emission_scale, "emission scale")->capture_default_str();
   app.add_option("--jump", o.pipeline.pose.decode.jump_penalty, "jump penalty")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "codebook pose only");
+  app.add_option("--same-basin-voxels", o.pipeline.pose.refine.same_basin_voxels,
+                 "skip the second fit when the first ends this close to the prediction")
+      ->capture_default_str();
   app.add_option("--track-hypothesis", o.pipeline.pose.refine.track_hypothesis,
                  "start the fit from the previous pose when it explains the voxels better (0/1)")
       ->capture_default_str();

@@ -26,6 +26,7 @@ Status RefineOptions::Check() const {
   if (coverage_weight < 0 || support_weight < 0 || prior_weight < 0 || smooth_weight < 0 ||
       limit_weight < 0)
     return InvalidArgumentError("refine: weights must be non-negative");
+  if (!(same_basin_voxels >= 0)) return InvalidArgumentError("refine: same_basin_voxels must be >= 0");
   return OkStatus();
 }
 
@@ -525,7 +526,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   };
   out->limbs_replaced = recombine(root, dir);
   // A second start: the predicted pose (RefineOptions::track_hypothesis).
-  const bool second = o_.track_hypothesis && predicted;
+  bool second = o_.track_hypothesis && predicted;
   double proot[3];
   double pdir[kNumJoints][3] = {};
   int preplaced = 0;
@@ -591,9 +592,18 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   }
   };
   fit(root, dir, init);
+  JointPositions pstart;
   if (second) {
-    JointPositions pstart;
+    // A fit that ended where the prediction starts is in the prediction's
+    // basin already: the second fit would end there too.
     Positions(model, proot, pdir, &pstart);
+    JointPositions fitted;
+    Positions(model, root, dir, &fitted);
+    float farthest = 0;
+    for (int j = 0; j < kNumJoints; ++j) farthest = std::max(farthest, (fitted[j] - pstart[j]).norm());
+    second = farthest > o_.same_basin_voxels * voxel_size_m;
+  }
+  if (second) {
     const int iterations = out->iterations;
     const double initial = out->initial_cost, final_cost = out->final_cost;
     fit(proot, pdir, pstart);

@@ -67,6 +67,9 @@ struct RefineOptions {
   // skeleton can leave the codebook where the voxels say so (papers/001,
   // 002). Twice the fitting time. Off: the decoded pose is the only start.
   bool track_hypothesis = true;
+  // The second fit is skipped when the first ended with every joint within
+  // this many voxels of the prediction (0: always both).
+  float same_basin_voxels = 2.0f;
   Status Check() const;
 };
 
