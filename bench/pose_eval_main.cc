@@ -38,6 +38,9 @@ int main(int argc, char** argv) {
   app.add_option("--same-basin-voxels", o.pipeline.pose.refine.same_basin_voxels,
                  "skip the second fit when the first ends this close to the prediction")
       ->capture_default_str();
+  app.add_option("--disagreement-m", o.pipeline.pose.refine.disagreement_scale_m,
+                 "confidence scale of the two fits' disagreement (0: off)")
+      ->capture_default_str();
   app.add_option("--track-hypothesis", o.pipeline.pose.refine.track_hypothesis,
                  "start the fit from the previous pose when it explains the voxels better (0/1)")
       ->capture_default_str();

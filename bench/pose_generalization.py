@@ -364,6 +364,10 @@ def main():
                         "poses": rep.get("poses"), "truth_poses": rep.get("truth_poses"),
                         "missing_poses": rep.get("missing_poses"),
                         "bone_length_ratio": rep.get("bone_length_ratio"),
+                        "confidently_wrong_share": rep.get("confidently_wrong_share"),
+                        "confident_error_mm": rep.get("confident_error_mm"),
+                        "unconfident_error_mm": rep.get("unconfident_error_mm"),
+                        "unconfident_share": rep.get("unconfident_share"),
                     })
                     m = cell["mpjpe_mm"]
                     print("MPJPE %s, wrists %s, PCK %s, poses %s (%.0f s)" %

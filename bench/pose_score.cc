@@ -78,6 +78,10 @@ nlohmann::json PoseScore::ToJson() const {
   j["max_joint_jump_at"] = {{"joint", std::string(JointName(max_jump_joint))}, {"frame", max_jump_frame}};
   j["left_right_swapped_arms"] = arm_swaps;
   j["bone_length_ratio"] = Figure(bone_length_ratio);
+  j["confidently_wrong_share"] = Figure(confidently_wrong_share);
+  j["confident_error_mm"] = Figure(confident_error_mm);
+  j["unconfident_error_mm"] = Figure(unconfident_error_mm);
+  j["unconfident_share"] = Figure(unconfident_share);
   for (int k = 0; k < kNumJoints; ++k)
     j["bias_mm"][std::string(JointName(k))] = {bias_mm[k].x(), bias_mm[k].y(), bias_mm[k].z()};
   j["left_right_swapped_legs"] = leg_swaps;
@@ -114,6 +118,7 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
       true_len += (best->points[j] - best->points[JointParent(j)]).norm();
     }
     s.size_ratio = true_len > 0 ? static_cast<float>(est_len / true_len) : NAN;
+    s.confidence = p.confidence;
     // Left-right confusions: the limb error would be lower with sides swapped.
     for (int limb = 0; limb < 2; ++limb) {
       const int l[3] = {limb ? kLHip : kLShoulder, limb ? kLKnee : kLElbow, limb ? kLAnkle : kLWrist};
@@ -201,6 +206,28 @@ PoseScore PoseScorer::Finish() const {
   }
   s.refined = Summarise(r);
   s.decoded = Summarise(d);
+  {
+    int64_t n = 0, wrong = 0, confident = 0;
+    double confident_sum = 0, unconfident_sum = 0;
+    for (const Sample& x : samples_) {
+      for (int j = 0; j < kNumJoints; ++j) {
+        ++n;
+        if (x.confidence[j] >= 0.5f) {
+          ++confident;
+          confident_sum += x.refined_err[j];
+          wrong += x.refined_err[j] > 100;
+        } else {
+          unconfident_sum += x.refined_err[j];
+        }
+      }
+    }
+    if (n > 0) {
+      s.confidently_wrong_share = static_cast<double>(wrong) / static_cast<double>(n);
+      s.unconfident_share = static_cast<double>(n - confident) / static_cast<double>(n);
+      if (confident > 0) s.confident_error_mm = confident_sum / static_cast<double>(confident);
+      if (n > confident) s.unconfident_error_mm = unconfident_sum / static_cast<double>(n - confident);
+    }
+  }
   std::vector<float> ratios;
   for (const Sample& x : samples_)
     if (std::isfinite(x.size_ratio)) ratios.push_back(x.size_ratio);

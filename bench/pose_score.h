@@ -58,6 +58,12 @@ struct PoseScore {
   // The skeleton's size against the truth: the median over poses of the sum
   // of its bone lengths over the true sum (1 = right; NaN with no pose).
   double bone_length_ratio = NAN;
+  // Never confidently wrong: over every scored joint, the share reported
+  // with confidence >= 0.5 yet more than 100 mm off (NaN with no pose), and
+  // the mean error of the confident and of the unconfident joints.
+  double confidently_wrong_share = NAN;
+  double confident_error_mm = NAN, unconfident_error_mm = NAN;
+  double unconfident_share = NAN;
   std::array<double, 4> median_ms{};  // feature, retrieval, decoding, refinement
   std::array<double, 4> p99_ms{};
   nlohmann::json ToJson() const;
@@ -79,6 +85,7 @@ class PoseScorer {
   struct Sample {
     std::array<float, kNumJoints> refined_err, decoded_err;
     float size_ratio;  // the pose's total bone length over the truth's
+    std::array<float, kNumJoints> confidence;
   };
   std::map<int64_t, std::vector<PersonTruth>> truth_;  // by frame
   std::vector<Sample> samples_;

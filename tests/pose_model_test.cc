@@ -167,6 +167,24 @@ TEST_F(Refine, AWrongRetrievalIsOutFittedByThePreviousPose) {
               MeanErrorMm(decoded, Joints(truth_)), e_tracked, e_alone);
   EXPECT_TRUE(tracked.started_from_prediction);
   EXPECT_FALSE(alone.started_from_prediction);
+  // Where the two fits placed a joint far apart, it is reported uncertain;
+  // where they agree, not.
+  int uncertain = 0, agreed = 0;
+  for (int j = 0; j < kNumJoints; ++j) {
+    const float apart = (tracked.joints[j] - alone.joints[j]).norm();
+    std::printf("%s %.0f mm apart, confidence %.2f\n", std::string(JointName(j)).c_str(), 1e3 * apart,
+                tracked.confidence[j]);
+    if (apart > 0.2f) {
+      ++uncertain;
+      EXPECT_LT(tracked.confidence[j], 0.1f) << JointName(j);
+    }
+    if (apart < 0.05f) {
+      ++agreed;
+      EXPECT_GT(tracked.confidence[j], 0.5f) << JointName(j);
+    }
+  }
+  EXPECT_GT(uncertain, 0);
+  EXPECT_GT(agreed, 0);
   EXPECT_LT(e_tracked, 25);
   EXPECT_GT(e_alone, e_tracked + 10);
 }

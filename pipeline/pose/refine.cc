@@ -26,7 +26,8 @@ Status RefineOptions::Check() const {
   if (coverage_weight < 0 || support_weight < 0 || prior_weight < 0 || smooth_weight < 0 ||
       limit_weight < 0)
     return InvalidArgumentError("refine: weights must be non-negative");
-  if (!(same_basin_voxels >= 0)) return InvalidArgumentError("refine: same_basin_voxels must be >= 0");
+  if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
+    return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
 }
 
@@ -603,11 +604,17 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     for (int j = 0; j < kNumJoints; ++j) farthest = std::max(farthest, (fitted[j] - pstart[j]).norm());
     second = farthest > o_.same_basin_voxels * voxel_size_m;
   }
+  // Where the two fits disagree, the joint is uncertain (see confidence).
+  std::array<float, kNumJoints> disagreement{};
   if (second) {
     const int iterations = out->iterations;
     const double initial = out->initial_cost, final_cost = out->final_cost;
     fit(proot, pdir, pstart);
     out->iterations += iterations;
+    JointPositions a, b;
+    Positions(model, root, dir, &a);
+    Positions(model, proot, pdir, &b);
+    for (int j = 0; j < kNumJoints; ++j) disagreement[j] = (a[j] - b[j]).norm();
     // The fit that explains the voxels better (data terms only: the
     // smoothness term would favour the prediction by construction).
     if (Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, proot, pdir) >
@@ -659,6 +666,12 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       if (df.Sample(qd) <= 1.0 * voxel_size_m) ++inside;
     }
     out->confidence[j] = static_cast<float>(inside) / (kSamples + 1);
+    // Two fits that explain the voxels nearly as well yet place the joint
+    // apart: it is not known where it is.
+    if (o_.disagreement_scale_m > 0) {
+      const float x = disagreement[j] / o_.disagreement_scale_m;
+      out->confidence[j] *= std::exp(-x * x);
+    }
   }
   return OkStatus();
 }

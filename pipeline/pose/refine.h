@@ -70,12 +70,17 @@ struct RefineOptions {
   // The second fit is skipped when the first ended with every joint within
   // this many voxels of the prediction (0: always both).
   float same_basin_voxels = 2.0f;
+  // Confidence falls with the distance d between the two fits' joint:
+  // times exp(-(d / scale)^2); the scale is PCK's "wrong", 100 mm (0: off).
+  float disagreement_scale_m = 0.1f;
   Status Check() const;
 };
 
 struct RefineResult {
   JointPositions joints{};
-  std::array<float, kNumJoints> confidence{};  // 0..1: support of the joint's bones by voxels
+  // 0..1: the share of the joint's bone inside the hull, times the two
+  // fits' agreement on the joint (RefineOptions::disagreement_scale_m).
+  std::array<float, kNumJoints> confidence{};
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;
   int limbs_replaced = 0;  // by recombination
