@@ -8,6 +8,8 @@
 #include <cstdio>
 
 #include <gtest/gtest.h>
+
+#include "core/bytes.h"
 #include <tbb/parallel_for.h>
 
 #include "pipeline/pipeline.h"
@@ -107,6 +109,95 @@ TEST(Checkpoint, ARestoredPipelineGoesOnExactlyAsTheOriginal) {
     EXPECT_GT(poses, 0);
     std::printf("cut after frame %d: label state %zu bytes, pose state %zu bytes; %d poses equal\n", cut,
                 label.size(), pose.size(), poses);
+  }
+}
+
+// The pose state as the previous release wrote it ("VPE2": no previous
+// axis per person), made from this build's by leaving the axis out.
+std::string AsPreviousLayout(const std::string& state) {
+  ByteReader r(state);
+  ByteWriter w;
+  bool ok = true;
+  auto f32 = [&](bool keep) {
+    float f = 0;
+    ok = ok && r.F32(&f);
+    if (keep) w.F32(f);
+  };
+  auto f64 = [&] {
+    double d = 0;
+    ok = ok && r.F64(&d);
+    w.F64(d);
+  };
+  auto i64 = [&] {
+    int64_t i = 0;
+    ok = ok && r.I64(&i);
+    w.I64(i);
+  };
+  auto u8 = [&] {
+    uint8_t u = 0;
+    ok = ok && r.U8(&u);
+    w.U8(u);
+    return u;
+  };
+  auto varint = [&] {
+    uint64_t v = 0;
+    ok = ok && r.Varint(&v);
+    w.Varint(v);
+    return v;
+  };
+  uint32_t magic = 0;
+  ok = r.U32(&magic);
+  w.U32(0x32455056);
+  const uint64_t joints = varint(), count = varint();
+  for (uint64_t p = 0; p < count && ok; ++p) {
+    varint();  // id
+    const uint64_t heights = varint();
+    for (uint64_t k = 0; k < heights; ++k) f32(true);
+    for (uint64_t k = 0; k < joints; ++k) f64();  // bone sums
+    varint();                                     // bone frames
+    f32(true);                                    // trunk scale
+    u8();                                         // have previous
+    for (uint64_t k = 0; k < 3 * joints; ++k) f32(true);
+    f32(false);  // the previous axis: left out
+    f32(false);
+    i64();  // previous time, last frame
+    i64();
+    if (u8()) {  // the decoder's newest layer
+      const uint64_t n = varint();
+      for (uint64_t k = 0; k < n; ++k) {
+        varint();
+        varint();
+        f32(true);
+        f32(true);
+      }
+    }
+  }
+  EXPECT_TRUE(ok && r.done());
+  return w.Take();
+}
+
+TEST(Checkpoint, APoseStateOfThePreviousReleaseResumes) {
+  const Take& t = TwoPeople();
+  auto cb = DefaultCodebook();
+  ASSERT_TRUE(cb);
+  auto p = CapturePipeline::Create(t.studio->rig(), {}, cb);
+  ASSERT_TRUE(p.ok());
+  FrameOutput out;
+  for (int f = 0; f < 30; ++f) ASSERT_TRUE(Step(**p, t, f, &out).ok());
+  ASSERT_FALSE(out.poses.empty());
+  const std::string old = AsPreviousLayout((*p)->PoseState());
+  auto q = CapturePipeline::Create(t.studio->rig(), {}, cb);
+  ASSERT_TRUE(q.ok());
+  const Status restored = (*q)->RestoreState((*p)->LabelState(), old, 1);
+  ASSERT_TRUE(restored.ok()) << restored.ToString();
+  // It goes on from there: the same people, close to the original's poses.
+  FrameOutput a, b;
+  ASSERT_TRUE(Step(**p, t, 30, &a).ok());
+  ASSERT_TRUE(Step(**q, t, 30, &b).ok());
+  ASSERT_EQ(a.poses.size(), b.poses.size());
+  for (size_t k = 0; k < a.poses.size(); ++k) {
+    EXPECT_EQ(a.poses[k].track, b.poses[k].track);
+    EXPECT_LT((a.poses[k].joints[kPelvis] - b.poses[k].joints[kPelvis]).norm(), 0.1f);
   }
 }
 

@@ -227,6 +227,9 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
 namespace {
 
 constexpr uint32_t kPoseStateMagic = 0x33455056;  // "VPE3": bump when the layout changes
+// The layout before the previous axis was kept (read: the axis is taken as
+// the previous pose's pelvis), so sessions checkpointed by the last release resume.
+constexpr uint32_t kPoseStateMagicV2 = 0x32455056;  // "VPE2"
 constexpr uint64_t kMaxPeople = 0xffff;
 
 }  // namespace
@@ -267,7 +270,8 @@ Status PoseEstimator::RestoreState(std::string_view state) {
   ByteReader r(state);
   uint32_t magic = 0;
   uint64_t joints = 0, count = 0;
-  if (!r.U32(&magic) || magic != kPoseStateMagic) return bad("unknown format");
+  if (!r.U32(&magic) || (magic != kPoseStateMagic && magic != kPoseStateMagicV2)) return bad("unknown format");
+  const bool has_axis = magic == kPoseStateMagic;
   if (!r.Varint(&joints) || joints != kNumJoints) return bad("another joint set");
   if (!r.Varint(&count) || count > kMaxPeople || count > r.left()) return bad("person count");
   std::map<int, std::unique_ptr<Person>> people;
@@ -299,8 +303,10 @@ Status PoseEstimator::RestoreState(std::string_view state) {
         if (!r.F32(&j[k]) || !std::isfinite(j[k])) return bad("previous pose");
       }
     }
-    if (!r.F32(&p->previous_axis.x()) || !r.F32(&p->previous_axis.y()) || !std::isfinite(p->previous_axis.x()) ||
-        !std::isfinite(p->previous_axis.y())) {
+    if (!has_axis) {
+      p->previous_axis = p->previous[kPelvis].head<2>();
+    } else if (!r.F32(&p->previous_axis.x()) || !r.F32(&p->previous_axis.y()) ||
+               !std::isfinite(p->previous_axis.x()) || !std::isfinite(p->previous_axis.y())) {
       return bad("previous axis");
     }
     if (!r.I64(&p->previous_us) || !r.I64(&p->last_frame)) return bad("truncated");

@@ -541,56 +541,56 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       o_.smooth_weight * std::min(1.0, (1.0 / 30) / std::max(1e-3f, dt_s));
 
   out->iterations = 0;
-  // The ICP fit of (r, d) from `from`.
+  // The ICP fit of (root, dir), its prior holding to `from`.
   auto fit = [&](double* root, double (*dir)[3], const JointPositions& from) {
-  for (int round = 0; round < o_.icp_rounds; ++round) {
-    // Assign every surface voxel to the capsule whose surface is nearest.
-    JointPositions cur;
-    Positions(model, root, dir, &cur);
-    double pos[kNumJoints][3];
-    for (int j = 0; j < kNumJoints; ++j)
-      for (int k = 0; k < 3; ++k) pos[j][k] = cur[j][k];
-    std::vector<std::array<double, 6>> seg(caps.size());
-    for (size_t c = 0; c < caps.size(); ++c)
-      Endpoints(caps[c], pos, pb.scale, seg[c].data(), seg[c].data() + 3);
-    std::vector<std::vector<Eigen::Vector3d>> assigned(caps.size());
-    for (const Eigen::Vector3d& v : surface) {
-      double best = std::numeric_limits<double>::infinity();
-      size_t arg = 0;
-      for (size_t c = 0; c < caps.size(); ++c) {
-        const double e = SegmentDistance(seg[c].data(), seg[c].data() + 3, v.data()) -
-                         caps[c].radius * pb.scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0);
-        if (e < best) best = e, arg = c;
+    for (int round = 0; round < o_.icp_rounds; ++round) {
+      // Assign every surface voxel to the capsule whose surface is nearest.
+      JointPositions cur;
+      Positions(model, root, dir, &cur);
+      double pos[kNumJoints][3];
+      for (int j = 0; j < kNumJoints; ++j)
+        for (int k = 0; k < 3; ++k) pos[j][k] = cur[j][k];
+      std::vector<std::array<double, 6>> seg(caps.size());
+      for (size_t c = 0; c < caps.size(); ++c)
+        Endpoints(caps[c], pos, pb.scale, seg[c].data(), seg[c].data() + 3);
+      std::vector<std::vector<Eigen::Vector3d>> assigned(caps.size());
+      for (const Eigen::Vector3d& v : surface) {
+        double best = std::numeric_limits<double>::infinity();
+        size_t arg = 0;
+        for (size_t c = 0; c < caps.size(); ++c) {
+          const double e = SegmentDistance(seg[c].data(), seg[c].data() + 3, v.data()) -
+                           caps[c].radius * pb.scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0);
+          if (e < best) best = e, arg = c;
+        }
+        assigned[arg].push_back(v);
       }
-      assigned[arg].push_back(v);
-    }
 
-    ceres::Problem problem;
-    auto* sphere = new ceres::SphereManifold<3>();
-    problem.AddParameterBlock(root, 3);
-    for (int j = 1; j < kNumJoints; ++j) problem.AddParameterBlock(dir[j], 3, sphere);
-    for (size_t c = 0; c < caps.size(); ++c) {
-      auto* cost = new CapsuleCost{&pb, caps[c], masks[c], std::move(assigned[c])};
-      problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir));
-    }
-    const uint32_t all = (1u << kNumJoints) - 1;
-    auto* prior = new PriorCost{&pb, from, previous, smooth};
-    problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir));
+      ceres::Problem problem;
+      auto* sphere = new ceres::SphereManifold<3>();
+      problem.AddParameterBlock(root, 3);
+      for (int j = 1; j < kNumJoints; ++j) problem.AddParameterBlock(dir[j], 3, sphere);
+      for (size_t c = 0; c < caps.size(); ++c) {
+        auto* cost = new CapsuleCost{&pb, caps[c], masks[c], std::move(assigned[c])};
+        problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir));
+      }
+      const uint32_t all = (1u << kNumJoints) - 1;
+      auto* prior = new PriorCost{&pb, from, previous, smooth};
+      problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir));
 
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-    so.max_num_iterations = o_.iterations;
-    so.function_tolerance = o_.function_tolerance;
-    so.num_threads = 1;
-    so.logging_type = ceres::SILENT;
-    so.minimizer_progress_to_stdout = false;
-    ceres::Solver::Summary summary;
-    ceres::Solve(so, &problem, &summary);
-    if (round == 0) out->initial_cost = summary.initial_cost;
-    out->final_cost = summary.final_cost;
-    out->iterations += static_cast<int>(summary.iterations.size());
-    // Ceres owns the manifold through the problem (one instance, shared).
-  }
+      ceres::Solver::Options so;
+      so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+      so.max_num_iterations = o_.iterations;
+      so.function_tolerance = o_.function_tolerance;
+      so.num_threads = 1;
+      so.logging_type = ceres::SILENT;
+      so.minimizer_progress_to_stdout = false;
+      ceres::Solver::Summary summary;
+      ceres::Solve(so, &problem, &summary);
+      if (round == 0) out->initial_cost = summary.initial_cost;
+      out->final_cost = summary.final_cost;
+      out->iterations += static_cast<int>(summary.iterations.size());
+      // Ceres owns the manifold through the problem (one instance, shared).
+    }
   };
   fit(root, dir, init);
   JointPositions pstart;
@@ -666,8 +666,8 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       if (df.Sample(qd) <= 1.0 * voxel_size_m) ++inside;
     }
     out->confidence[j] = static_cast<float>(inside) / (kSamples + 1);
-    // Two fits that explain the voxels nearly as well yet place the joint
-    // apart: it is not known where it is.
+    // Two fits from different starts that place the joint apart: which of
+    // them is right is not known well.
     if (o_.disagreement_scale_m > 0) {
       const float x = disagreement[j] / o_.disagreement_scale_m;
       out->confidence[j] *= std::exp(-x * x);
