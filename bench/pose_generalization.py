@@ -358,6 +358,7 @@ def main():
                         "codebook_only_mpjpe_mm": (rep.get("codebook_only") or {}).get("mpjpe_mm"),
                         "max_joint_jump_m": rep.get("max_joint_jump_m"),
                         "max_joint_jump_at": rep.get("max_joint_jump_at"),
+                        "truth_max_joint_jump_m": rep.get("truth_max_joint_jump_m"),
                         "swaps": (rep.get("left_right_swapped_arms") or 0) + (rep.get("left_right_swapped_legs") or 0),
                         "poses_fraction": rep.get("poses_fraction"),
                         "poses_fraction_after_birth": rep.get("poses_fraction_after_birth"),

@@ -75,6 +75,7 @@ nlohmann::json PoseScore::ToJson() const {
   j["refined"] = refined.ToJson();
   j["codebook_only"] = decoded.ToJson();
   j["max_joint_jump_m"] = max_jump_m;
+  j["truth_max_joint_jump_m"] = truth_max_jump_m;
   j["max_joint_jump_at"] = {{"joint", std::string(JointName(max_jump_joint))}, {"frame", max_jump_frame}};
   j["left_right_swapped_arms"] = arm_swaps;
   j["bone_length_ratio"] = Figure(bone_length_ratio);
@@ -94,6 +95,14 @@ nlohmann::json PoseScore::ToJson() const {
 }
 
 void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>& poses) {
+  // The true joints' own largest move between frames: what a jump target
+  // at this frame rate can ask of a fast motion.
+  if (auto prev = truth_.find(truth.frame - 1); prev != truth_.end()) {
+    for (const PersonTruth& t : truth.people)
+      for (const PersonTruth& u : prev->second)
+        if (u.id == t.id)
+          for (int j = 0; j < kNumJoints; ++j) truth_max_jump_m_ = std::max(truth_max_jump_m_, (t.points[j] - u.points[j]).norm());
+  }
   truth_[truth.frame] = truth.people;
   truth_poses_ += static_cast<int64_t>(truth.people.size());
   for (const PersonPose& p : poses) {
@@ -236,6 +245,7 @@ PoseScore PoseScorer::Finish() const {
     s.bone_length_ratio = ratios[ratios.size() / 2];
   }
   s.max_jump_m = max_jump_m_;
+  s.truth_max_jump_m = truth_max_jump_m_;
   s.max_jump_joint = max_jump_joint_;
   s.max_jump_frame = max_jump_frame_;
   s.arm_swaps = arm_swaps_;

@@ -51,6 +51,7 @@ struct PoseScore {
   double poses_fraction_after_birth = NAN;
   PoseErrors refined, decoded; // after refinement / codebook only
   double max_jump_m = 0;       // largest joint move between consecutive frames of a track
+  double truth_max_jump_m = 0; // the true joints' largest move between consecutive frames
   int max_jump_joint = 0;
   int64_t max_jump_frame = 0;
   std::array<Eigen::Vector3d, kNumJoints> bias_mm{};  // mean signed error, body frame (fwd, left, up)
@@ -90,7 +91,7 @@ class PoseScorer {
   std::map<int64_t, std::vector<PersonTruth>> truth_;  // by frame
   std::vector<Sample> samples_;
   std::map<int, std::pair<int64_t, JointPositions>> last_;  // per track
-  double max_jump_m_ = 0;
+  double max_jump_m_ = 0, truth_max_jump_m_ = 0;
   int max_jump_joint_ = 0;
   int64_t max_jump_frame_ = 0;
   int64_t arm_swaps_ = 0, leg_swaps_ = 0;
