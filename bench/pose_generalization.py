@@ -15,7 +15,7 @@ with pose_eval. A person never found is a miss (null), never 0 mm.
 inputs and recipe) and each cell's pose-stage input (pose_eval --record;
 keyed by the scene text) in DIR; a later run with the same DIR builds no
 codebook it has and replays the recorded cells through the pose stage alone
-(pose_eval --replay), about ten times faster. The recordings go stale when
+(pose_eval --replay), about eight times faster. The recordings go stale when
 segmentation, carving or labeling change: clear DIR then.
 
 --check (the CI smoke test): every run reported, a clip with no pose has
