@@ -154,10 +154,11 @@ TEST_F(Refine, AWrongRetrievalIsOutFittedByThePreviousPose) {
   // holds the true limbs); the previous frame's pose, moved with the person,
   // is the second start, and its fit explains the voxels better.
   const JointPositions decoded = Joints(other_), predicted = Joints(before_);
-  RefineOptions off;
+  RefineOptions on, off;
+  on.track_hypothesis = true;
   off.track_hypothesis = false;
   RefineResult tracked, alone;
-  ASSERT_TRUE(PoseRefiner({}).Refine(voxels_, 0.03f, model_, decoded, {}, &predicted, 1.0f / 30, &tracked,
+  ASSERT_TRUE(PoseRefiner(on).Refine(voxels_, 0.03f, model_, decoded, {}, &predicted, 1.0f / 30, &tracked,
                                      &predicted).ok());
   ASSERT_TRUE(PoseRefiner(off).Refine(voxels_, 0.03f, model_, decoded, {}, &predicted, 1.0f / 30, &alone,
                                       &predicted).ok());
@@ -193,8 +194,10 @@ TEST_F(Refine, ALostTrackDoesNotOverruleARightRetrieval) {
   // The other way round: the prediction is wrong (the track lost the pose),
   // the decoded pose is the frame before's; the decoded fit is kept.
   const JointPositions decoded = Joints(before_), predicted = Joints(other_);
+  RefineOptions on;
+  on.track_hypothesis = true;
   RefineResult out;
-  ASSERT_TRUE(PoseRefiner({}).Refine(voxels_, 0.03f, model_, decoded, {}, nullptr, 1.0f / 30, &out, &predicted).ok());
+  ASSERT_TRUE(PoseRefiner(on).Refine(voxels_, 0.03f, model_, decoded, {}, nullptr, 1.0f / 30, &out, &predicted).ok());
   EXPECT_FALSE(out.started_from_prediction);
   EXPECT_LT(MeanErrorMm(out.joints, Joints(truth_)), 25);
 }
