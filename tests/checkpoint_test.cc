@@ -176,23 +176,32 @@ std::string AsPreviousLayout(const std::string& state) {
   return w.Take();
 }
 
-TEST(Checkpoint, APoseStateOfThePreviousReleaseResumes) {
-  const Take& t = TwoPeople();
-  auto cb = DefaultCodebook();
+// A pipeline with the default codebook run over the take's first `frames`;
+// `out` gets the last frame's output.
+void RunTo(const Take& t, const std::shared_ptr<const Codebook>& cb, int frames,
+           std::unique_ptr<CapturePipeline>* pipe, FrameOutput* out) {
   ASSERT_TRUE(cb);
   auto p = CapturePipeline::Create(t.studio->rig(), {}, cb);
   ASSERT_TRUE(p.ok());
+  for (int f = 0; f < frames; ++f) ASSERT_TRUE(Step(**p, t, f, out).ok());
+  *pipe = std::move(*p);
+}
+
+TEST(Checkpoint, APoseStateOfThePreviousReleaseResumes) {
+  const Take& t = TwoPeople();
+  auto cb = DefaultCodebook();
+  std::unique_ptr<CapturePipeline> p;
   FrameOutput out;
-  for (int f = 0; f < 30; ++f) ASSERT_TRUE(Step(**p, t, f, &out).ok());
+  ASSERT_NO_FATAL_FAILURE(RunTo(t, cb, 30, &p, &out));
   ASSERT_FALSE(out.poses.empty());
-  const std::string old = AsPreviousLayout((*p)->PoseState());
+  const std::string old = AsPreviousLayout(p->PoseState());
   auto q = CapturePipeline::Create(t.studio->rig(), {}, cb);
   ASSERT_TRUE(q.ok());
-  const Status restored = (*q)->RestoreState((*p)->LabelState(), old, 1);
+  const Status restored = (*q)->RestoreState(p->LabelState(), old, 1);
   ASSERT_TRUE(restored.ok()) << restored.ToString();
   // It goes on from there: the same people, close to the original's poses.
   FrameOutput a, b;
-  ASSERT_TRUE(Step(**p, t, 30, &a).ok());
+  ASSERT_TRUE(Step(*p, t, 30, &a).ok());
   ASSERT_TRUE(Step(**q, t, 30, &b).ok());
   ASSERT_EQ(a.poses.size(), b.poses.size());
   for (size_t k = 0; k < a.poses.size(); ++k) {
@@ -204,12 +213,10 @@ TEST(Checkpoint, APoseStateOfThePreviousReleaseResumes) {
 TEST(Checkpoint, APoseStateIsRefusedWhenDamaged) {
   const Take& t = TwoPeople();
   auto cb = DefaultCodebook();
-  ASSERT_TRUE(cb);
-  auto p = CapturePipeline::Create(t.studio->rig(), {}, cb);
-  ASSERT_TRUE(p.ok());
+  std::unique_ptr<CapturePipeline> p;
   FrameOutput out;
-  for (int f = 0; f < 20; ++f) ASSERT_TRUE(Step(**p, t, f, &out).ok());
-  const std::string label = (*p)->LabelState(), pose = (*p)->PoseState();
+  ASSERT_NO_FATAL_FAILURE(RunTo(t, cb, 20, &p, &out));
+  const std::string label = p->LabelState(), pose = p->PoseState();
   ASSERT_FALSE(pose.empty());
   // One pipeline takes every attempt: a refused state leaves it as it was.
   auto q = CapturePipeline::Create(t.studio->rig(), {}, cb);
