@@ -6,7 +6,7 @@ voxcap_add_library(NAME voxcap_sim
 target_compile_definitions(voxcap_sim PRIVATE VOXCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 voxcap_add_test(NAME bvh_test SRCS bvh_test.cc DEPS voxcap_sim)
 voxcap_add_test(NAME studio_test SRCS studio_test.cc DEPS voxcap_sim opencv_imgcodecs)
-voxcap_add_executable(NAME voxcap-studio SRCS studio_main.cc DEPS voxcap_sim CLI11::CLI11)
+voxcap_add_executable(NAME voxcap-studio SRCS studio_main.cc DEPS voxcap_sim CLI11::CLI11 opencv_imgcodecs)
 voxcap_add_test(NAME dataset_test SRCS dataset_test.cc DEPS voxcap_sim)
 voxcap_add_executable(NAME voxcap-codebook SRCS codebook_main.cc DEPS voxcap_sim CLI11::CLI11)
 # The default codebook (docs/pose.md): the shipped CMU clips at 120 poses/s,

@@ -6,6 +6,8 @@
 #include <CLI/CLI.hpp>
 #include <tbb/global_control.h>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "io/dataset.h"
 #include "sim/studio_dataset.h"
 #include "sim/progress.h"
@@ -86,6 +88,43 @@ int Info(const std::string& path) {
   return 0;
 }
 
+// Writes every `every`-th frame of each view as DIR/fNNNNN_<view>.<format>
+// (frame numbers zero-padded to five digits), for tools outside voxcap that
+// read images (bench/real_reference runs a 2D pose detector on them).
+int Frames(const std::string& path, const std::string& out, int every, int first, int last,
+           const std::string& format) {
+  if (every < 1) return Fail(InvalidArgumentError("--every must be at least 1"));
+  if (format != "png" && format != "ppm" && format != "jpg")
+    return Fail(InvalidArgumentError("--format must be png, ppm or jpg"));
+  StatusOr<std::unique_ptr<Dataset>> ds = Dataset::Open(path);
+  if (!ds.ok()) return Fail(ds.status());
+  Dataset& d = **ds;
+  const int end = last >= 0 ? std::min(last + 1, d.num_frames()) : d.num_frames();
+  if (first < 0 || first >= end)
+    return Fail(InvalidArgumentError("--first is outside the dataset's " +
+                                     std::to_string(d.num_frames()) + " frames"));
+  std::error_code ec;
+  std::filesystem::create_directories(out, ec);
+  if (ec) return Fail(InternalError("cannot create " + out + ": " + ec.message()));
+  std::vector<cv::Mat> views;
+  int written = 0;
+  ProgressBar bar("frames", (end - first + every - 1) / every);
+  for (int f = first; f < end; f += every) {
+    Status s = d.ReadFrame(f, &views);
+    if (!s.ok()) return Fail(s);
+    char stem[16];
+    std::snprintf(stem, sizeof stem, "f%05d_", f);
+    for (int c = 0; c < d.num_views(); ++c) {
+      const std::string file = out + "/" + stem + d.rig().cameras[c].name + "." + format;
+      if (!cv::imwrite(file, views[c])) return Fail(InternalError("cannot write " + file));
+      ++written;
+    }
+    bar.Update((f - first) / every + 1);
+  }
+  std::printf("wrote %d images of %d views to %s\n", written, d.num_views(), out.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -119,6 +158,17 @@ int main(int argc, char** argv) {
   std::string info_path;
   info->add_option("dataset", info_path)->required();
 
+  auto* frames_cmd = app.add_subcommand("frames", "write a dataset's frames as image files");
+  std::string frames_path, frames_out, frames_format = "png";
+  int every = 1, first = 0, last = -1;
+  frames_cmd->add_option("dataset", frames_path)->required();
+  frames_cmd->add_option("--out", frames_out, "directory to write fNNNNN_<view>.<format> into")
+      ->required();
+  frames_cmd->add_option("--every", every, "write every N-th frame (default 1)");
+  frames_cmd->add_option("--first", first, "first frame (default 0)");
+  frames_cmd->add_option("--last", last, "last frame, inclusive (default: the last)");
+  frames_cmd->add_option("--format", frames_format, "png (default), ppm or jpg");
+
   CLI11_PARSE(app, argc, argv);
   std::unique_ptr<tbb::global_control> limit;
   if (threads > 0) {
@@ -128,5 +178,6 @@ int main(int argc, char** argv) {
   if (*render) return Render(scene, out, frames, no_truth);
   if (*import) return ImportRig(files, rig_out, unit, width, height);
   if (*info) return Info(info_path);
+  if (*frames_cmd) return Frames(frames_path, frames_out, every, first, last, frames_format);
   return 0;
 }
