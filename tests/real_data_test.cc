@@ -6,9 +6,13 @@
 // pictures used in docs/segmentation.md.
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <limits>
 #include <map>
+#include <optional>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -16,6 +20,7 @@
 
 #include "bench/pose_score.h"
 #include "pipeline/carve/carver.h"
+#include "pipeline/geometry/triangulate.h"
 #include "pipeline/pipeline.h"
 #include "pipeline/segment/segmenter.h"
 #include "sim/codebook_builder.h"
@@ -255,69 +260,255 @@ TEST(RealData, PetsForegroundSitsOnTheAnnotatedPedestrians) {
 
 
 // Skeletons on the real recording: the whole pipeline (sparse segmentation +
-// carving at 30 mm, labeling, pose) on all 426 frames. No ground truth, so
-// the check is steadiness: the largest move of any joint between consecutive
-// frames. VOXCAP_REAL_DATA_OUT=dir writes every camera's view of frames 150
-// and 300 with the skeleton drawn (docs/pose.md).
-TEST(RealData, UuInfomcvSkeletonIsSteady) {
-  StatusOr<std::unique_ptr<Dataset>> ds =
-      Dataset::Open(kSrc + "/tests/data/uu-infomcv-4cam-1person/dataset.yaml");
-  ASSERT_TRUE(ds.ok()) << ds.status().ToString();
-  Dataset& d = **ds;
-  const int nc = d.num_views();
-  Rig rig = d.rig();
-  rig.volume = CommonVolume(rig, 0.03);
-  // No ground truth to hold out from: every clip of the project, the
-  // sitting one (CMU 01_08) included, since the person sits on a chair.
-  CodebookBuildOptions co;
-  for (const std::string dir : {"/data/mocap/cmu", "/tests/data/mocap"})
-    for (const auto& e : fs::directory_iterator(kSrc + dir))
-      if (e.path().extension() == ".bvh") co.clips.push_back(e.path().string());
-  std::sort(co.clips.begin(), co.clips.end());
-  co.sample_fps = 30;
-  StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(co, {});
-  ASSERT_TRUE(cb.ok()) << cb.status().ToString();
-  StatusOr<std::unique_ptr<CapturePipeline>> pipe =
-      CapturePipeline::Create(rig, {}, std::shared_ptr<const Codebook>(std::move(*cb)));
-  ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
-  std::vector<std::vector<cv::Mat>> backgrounds;
-  ASSERT_TRUE(ReadBackgrounds(d, &backgrounds).ok());
-  std::vector<cv::Mat> views;
-  ASSERT_TRUE((*pipe)->SetBackground(backgrounds).ok());
-  double max_jump = 0;
-  int jump_frame = -1, jump_joint = -1, posed = 0, people_max = 0;
-  std::map<int, std::pair<int, JointPositions>> last;  // track -> (frame, joints)
-  for (int f = 0; f < d.num_frames(); ++f) {
-    ASSERT_TRUE(d.ReadFrame(f, &views).ok());
-    FrameOutput out;
-    ASSERT_TRUE((*pipe)->Process(views, f, static_cast<int64_t>(f * 1e6 / d.fps()), &out).ok());
-    people_max = std::max(people_max, static_cast<int>(out.poses.size()));
-    for (const PersonPose& p : out.poses) {
-      ++posed;
-      auto it = last.find(p.track);
-      if (it != last.end() && it->second.first == f - 1)
-        for (int j = 0; j < kNumJoints; ++j) {
-          const double m = (p.joints[j] - it->second.second[j]).norm();
-          if (m > max_jump) max_jump = m, jump_frame = f, jump_joint = j;
+// carving at 30 mm, labeling, pose) on all 426 frames, once for the tests
+// below. No motion-capture truth exists; the references are steadiness, a 2D
+// detector's keypoints triangulated across the four views, and each view's
+// silhouette of the carved hull. VOXCAP_REAL_DATA_OUT=dir writes every
+// camera's view of frames 150 and 300 with the skeleton drawn (docs/pose.md).
+struct UuRun {
+  Rig rig;
+  int frames = 0;
+  int people_max = 0;
+  std::map<int64_t, std::vector<PersonPose>> poses;  // by the frame they are of
+  std::map<int64_t, Hull> hulls;  // frames of the keypoint reference only
+  std::vector<cv::Mat> views300;  // frame 300's images, when VOXCAP_REAL_DATA_OUT is set
+};
+
+// Frames the keypoint reference holds: every 5th (scripts/real_reference.sh).
+bool InReference(int f) { return f % 5 == 0; }
+
+const UuRun& RunUu() {
+  static const UuRun* run = [] {
+    auto* r = new UuRun;
+    StatusOr<std::unique_ptr<Dataset>> ds =
+        Dataset::Open(kSrc + "/tests/data/uu-infomcv-4cam-1person/dataset.yaml");
+    EXPECT_TRUE(ds.ok()) << ds.status().ToString();
+    if (!ds.ok()) return r;
+    Dataset& d = **ds;
+    r->rig = d.rig();
+    r->rig.volume = CommonVolume(r->rig, 0.03);
+    // No ground truth to hold out from: every clip of the project, the
+    // sitting one (CMU 01_08) included, since the person sits on a chair.
+    CodebookBuildOptions co;
+    for (const std::string dir : {"/data/mocap/cmu", "/tests/data/mocap"})
+      for (const auto& e : fs::directory_iterator(kSrc + dir))
+        if (e.path().extension() == ".bvh") co.clips.push_back(e.path().string());
+    std::sort(co.clips.begin(), co.clips.end());
+    co.sample_fps = 30;
+    StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(co, {});
+    EXPECT_TRUE(cb.ok()) << cb.status().ToString();
+    if (!cb.ok()) return r;
+    StatusOr<std::unique_ptr<CapturePipeline>> pipe =
+        CapturePipeline::Create(r->rig, {}, std::shared_ptr<const Codebook>(std::move(*cb)));
+    EXPECT_TRUE(pipe.ok()) << pipe.status().ToString();
+    if (!pipe.ok()) return r;
+    std::vector<std::vector<cv::Mat>> backgrounds;
+    EXPECT_TRUE(ReadBackgrounds(d, &backgrounds).ok());
+    EXPECT_TRUE((*pipe)->SetBackground(backgrounds).ok());
+    std::vector<cv::Mat> views;
+    for (int f = 0; f < d.num_frames(); ++f) {
+      const Status read = d.ReadFrame(f, &views);
+      EXPECT_TRUE(read.ok()) << read.ToString();
+      if (!read.ok()) break;
+      FrameOutput out;
+      const Status s = (*pipe)->Process(views, f, static_cast<int64_t>(f * 1e6 / d.fps()), &out);
+      EXPECT_TRUE(s.ok()) << s.ToString();
+      if (!s.ok()) break;
+      ++r->frames;
+      r->people_max = std::max(r->people_max, static_cast<int>(out.poses.size()));
+      for (const PersonPose& p : out.poses) r->poses[p.frame].push_back(p);
+      if (InReference(f)) r->hulls[f] = out.hull;
+      if (OutDir() && f == 300)
+        for (const cv::Mat& v : views) r->views300.push_back(v.clone());
+      if (OutDir() && (f == 150 || f == 300)) {
+        for (int c = 0; c < d.num_views(); ++c) {
+          cv::Mat vis = views[c].clone();
+          for (const PersonPose& p : out.poses)
+            DrawSkeleton(r->rig.cameras[c], p.joints, cv::Scalar(0, 0, 255), &vis);
+          cv::imwrite(std::string(OutDir()) + "/uu_pose_f" + std::to_string(f) + "_cam" +
+                          std::to_string(c + 1) + ".png", vis);
         }
-      last[p.track] = {f, p.joints};
+      }
     }
-    if (OutDir() && (f == 150 || f == 300)) {
-      for (int c = 0; c < nc; ++c) {
-        cv::Mat vis = views[c].clone();
-        for (const PersonPose& p : out.poses) DrawSkeleton(rig.cameras[c], p.joints, cv::Scalar(0, 0, 255), &vis);
-        cv::imwrite(std::string(OutDir()) + "/uu_pose_f" + std::to_string(f) + "_cam" +
-                        std::to_string(c + 1) + ".png", vis);
+    return r;
+  }();
+  return *run;
+}
+
+// The steadiness check: the largest move of any joint between consecutive
+// frames.
+TEST(RealData, UuInfomcvSkeletonIsSteady) {
+  const UuRun& run = RunUu();
+  ASSERT_GT(run.frames, 0);
+  double max_jump = 0;
+  int jump_frame = -1, jump_joint = -1, posed = 0;
+  for (const auto& [f, ps] : run.poses)
+    for (const PersonPose& p : ps) {
+      ++posed;
+      auto prev = run.poses.find(f - 1);
+      if (prev == run.poses.end()) continue;
+      for (const PersonPose& q : prev->second) {
+        if (q.track != p.track) continue;
+        for (int j = 0; j < kNumJoints; ++j) {
+          const double m = (p.joints[j] - q.joints[j]).norm();
+          if (m > max_jump) max_jump = m, jump_frame = static_cast<int>(f), jump_joint = j;
+        }
+      }
+    }
+  std::printf("uu-infomcv skeletons: %d poses over %d frames (at most %d people at once); largest "
+              "joint move between consecutive frames %.3f m (%s, frame %d)\n",
+              posed, run.frames, run.people_max, max_jump,
+              jump_joint >= 0 ? std::string(JointName(jump_joint)).c_str() : "-", jump_frame);
+  EXPECT_GE(posed, run.frames * 9 / 10);  // the person is posed in (almost) every frame
+  EXPECT_EQ(run.people_max, 1);
+  EXPECT_LT(max_jump, 0.3);
+}
+
+// The limbs against a 2D detector: MoveNet's keypoints of every 5th frame
+// (tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json) triangulated
+// where at least three of the four views agree within 10 px, against
+// voxcap's shoulders, elbows, wrists, hips, knees and ankles (COCO indices 5
+// to 16 are voxcap's joints 5 to 16). A reference joint with no voxcap pose
+// counts as a miss. The detector and the mocap skeletons place hips and
+// shoulders a few centimetres differently, so this is a bound on gross
+// errors, not a millimetre score.
+TEST(RealData, UuInfomcvSkeletonMatchesTriangulatedKeypoints) {
+  const UuRun& run = RunUu();
+  ASSERT_GT(run.frames, 0);
+  std::ifstream in(kSrc + "/tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json");
+  ASSERT_TRUE(in.good());
+  const nlohmann::json ref = nlohmann::json::parse(in);
+  // file fNNNNN_camK.ppm -> (frame, view)
+  std::map<int, std::vector<std::optional<std::array<Eigen::Vector3d, 17>>>> detected;
+  for (const nlohmann::json& im : ref.at("images")) {
+    const std::string file = im.at("file");
+    const int f = std::stoi(file.substr(1, 5));
+    int view = -1;
+    for (int c = 0; c < static_cast<int>(run.rig.cameras.size()); ++c)
+      if (file.find("_" + run.rig.cameras[c].name + ".") != std::string::npos) view = c;
+    ASSERT_GE(view, 0) << file;
+    auto& slot = detected[f];
+    slot.resize(run.rig.cameras.size());
+    std::array<Eigen::Vector3d, 17> k;
+    for (int i = 0; i < 17; ++i)
+      k[i] = Eigen::Vector3d(im["keypoints"][i][0], im["keypoints"][i][1], im["keypoints"][i][2]);
+    slot[view] = k;
+  }
+  TriangulationOptions topt;
+  topt.max_reprojection_px = 10;
+  topt.min_views = 3;
+  std::vector<double> errors;  // per (frame, joint); +inf for a miss
+  std::array<std::vector<double>, kNumJoints> per_joint;
+  int references = 0, misses = 0, swapped_frames = 0, frames = 0;
+  for (const auto& [f, views] : detected) {
+    std::array<std::optional<Eigen::Vector3d>, kNumJoints> truth;
+    for (int j = kLShoulder; j <= kRAnkle; ++j) {
+      std::vector<ViewPixel> seen;
+      for (int c = 0; c < static_cast<int>(views.size()); ++c)
+        if (views[c] && (*views[c])[j].z() >= 0.3) seen.push_back({c, (*views[c])[j].head<2>(), 1.0});
+      const std::optional<TriangulatedPoint> t = Triangulate(run.rig.cameras, seen, topt);
+      if (t) truth[j] = t->point, ++references;
+    }
+    auto it = run.poses.find(f);
+    const PersonPose* pose = it != run.poses.end() && it->second.size() == 1 ? &it->second[0] : nullptr;
+    double direct = 0, mirrored = 0;
+    for (int j = kLShoulder; j <= kRAnkle; ++j) {
+      if (!truth[j]) continue;
+      const double e = pose ? (pose->joints[j].cast<double>() - *truth[j]).norm()
+                            : std::numeric_limits<double>::infinity();
+      if (!pose) ++misses;
+      errors.push_back(e);
+      per_joint[j].push_back(e);
+      if (pose) direct += e, mirrored += (pose->joints[JointMirror(j)].cast<double>() - *truth[j]).norm();
+    }
+    if (OutDir() && f == 300 && !run.views300.empty()) {
+      // Reference (green, the triangulated limbs), voxcap (red), the hull's outline (blue).
+      for (int c = 0; c < static_cast<int>(run.rig.cameras.size()); ++c) {
+        cv::Mat vis = run.views300[c].clone();
+        const auto hull = run.hulls.find(f);
+        if (hull != run.hulls.end()) {
+          std::vector<std::vector<cv::Point>> contours;
+          cv::findContours(ProjectHull(hull->second, *run.rig.volume, run.rig.cameras[c]), contours,
+                           cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+          cv::drawContours(vis, contours, -1, cv::Scalar(255, 128, 0), 1, cv::LINE_AA);
+        }
+        if (pose) DrawSkeleton(run.rig.cameras[c], pose->joints, cv::Scalar(0, 0, 255), &vis);
+        for (int j = kLShoulder; j <= kRAnkle; ++j) {
+          Eigen::Vector2d a, b;
+          const int parent = j == kLElbow || j == kRElbow ? j - 2 : j == kLWrist || j == kRWrist ? j - 2
+                             : j >= kLKnee ? j - 2 : -1;
+          if (truth[j] && run.rig.cameras[c].Project(*truth[j], &a))
+            cv::circle(vis, cv::Point2d(a.x(), a.y()), 3, cv::Scalar(0, 200, 0), cv::FILLED, cv::LINE_AA);
+          if (parent >= 0 && truth[j] && truth[parent] && run.rig.cameras[c].Project(*truth[j], &a) &&
+              run.rig.cameras[c].Project(*truth[parent], &b))
+            cv::line(vis, cv::Point2d(a.x(), a.y()), cv::Point2d(b.x(), b.y()), cv::Scalar(0, 200, 0), 2, cv::LINE_AA);
+        }
+        cv::imwrite(std::string(OutDir()) + "/uu_reference_f300_cam" + std::to_string(c + 1) + ".png", vis);
+      }
+    }
+    ++frames;
+    swapped_frames += pose && mirrored < 0.7 * direct;
+  }
+  ASSERT_GT(references, 0);
+  std::sort(errors.begin(), errors.end());
+  const double median = errors[errors.size() / 2];
+  const double within = static_cast<double>(std::count_if(errors.begin(), errors.end(),
+                                                          [](double e) { return e <= 0.1; })) /
+                        errors.size();
+  std::printf("uu-infomcv vs MoveNet triangulated (%d frames, %d reference joints, %d with no "
+              "voxcap pose): median %.0f mm, %.2f within 100 mm, %d frames left/right swapped\n",
+              frames, references, misses, 1e3 * median, within, swapped_frames);
+  for (int j = kLShoulder; j <= kRAnkle; ++j) {
+    if (per_joint[j].empty()) continue;
+    std::sort(per_joint[j].begin(), per_joint[j].end());
+    std::printf("  %-11s %3zu  median %5.0f mm\n", std::string(JointName(j)).c_str(),
+                per_joint[j].size(), 1e3 * per_joint[j][per_joint[j].size() / 2]);
+  }
+  EXPECT_GT(references, frames * 6);  // the reference holds at least half the joints
+  EXPECT_LE(misses, references / 50);  // a pose for >= 98 % of the reference's joints
+  // Issue 15's target is a median of 80 mm; measured 473 mm at this commit
+  // (the codebook holds no chair-sitting pose; docs/pose.md). This bound
+  // only catches a further regression and is not the target.
+  EXPECT_LT(median, 0.55);
+}
+
+// The skeleton on the person in every view: points sampled along each bone
+// (every 2 cm) must project inside the view's silhouette of the carved hull,
+// which the first test shows explains each view's foreground.
+TEST(RealData, UuInfomcvBonesLieOnEverySilhouette) {
+  const UuRun& run = RunUu();
+  ASSERT_GT(run.frames, 0);
+  int64_t inside = 0, total = 0;
+  std::vector<double> per_view(run.rig.cameras.size(), 0), per_view_total(run.rig.cameras.size(), 0);
+  for (const auto& [f, hull] : run.hulls) {
+    auto it = run.poses.find(f);
+    if (it == run.poses.end() || it->second.size() != 1) continue;
+    const PersonPose& p = it->second[0];
+    for (int c = 0; c < static_cast<int>(run.rig.cameras.size()); ++c) {
+      const Camera& cam = run.rig.cameras[c];
+      const cv::Mat sil = ProjectHull(hull, *run.rig.volume, cam);
+      for (int j = 1; j < kNumJoints; ++j) {
+        const Eigen::Vector3d a = p.joints[j].cast<double>(), b = p.joints[JointParent(j)].cast<double>();
+        const int n = std::max(2, static_cast<int>(std::ceil((a - b).norm() / 0.02)));
+        for (int k = 0; k <= n; ++k) {
+          Eigen::Vector2d px;
+          const bool in = cam.Project(a + (b - a) * (static_cast<double>(k) / n), &px) && cam.InImage(px) &&
+                          sil.at<uint8_t>(static_cast<int>(std::lround(px.y())),
+                                          static_cast<int>(std::lround(px.x()))) != 0;
+          inside += in;
+          per_view[c] += in;
+          ++total;
+          ++per_view_total[c];
+        }
       }
     }
   }
-  std::printf("uu-infomcv skeletons: %d poses over %d frames (at most %d people at once); largest "
-              "joint move between consecutive frames %.3f m (%s, frame %d)\n",
-              posed, d.num_frames(), people_max, max_jump,
-              jump_joint >= 0 ? std::string(JointName(jump_joint)).c_str() : "-", jump_frame);
-  EXPECT_GE(posed, d.num_frames() * 9 / 10);  // the person is posed in (almost) every frame
-  EXPECT_EQ(people_max, 1);
-  EXPECT_LT(max_jump, 0.3);
+  ASSERT_GT(total, 0);
+  std::printf("uu-infomcv bones on the silhouettes: %.3f of %lld points (per view:", 
+              static_cast<double>(inside) / total, static_cast<long long>(total));
+  for (size_t c = 0; c < per_view.size(); ++c) std::printf(" %.3f", per_view[c] / per_view_total[c]);
+  std::printf(")\n");
+  EXPECT_GE(static_cast<double>(inside) / total, 0.95);
 }
 
 }  // namespace
