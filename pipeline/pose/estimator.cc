@@ -17,6 +17,8 @@ Status PoseOptions::Check() const {
   VOXCAP_RETURN_IF_ERROR(decode.Check());
   VOXCAP_RETURN_IF_ERROR(refine.Check());
   if (query.k < 1 || query.ann_k < 1) return InvalidArgumentError("pose: query k >= 1");
+  if (!(max_joint_speed_m_s >= 0) || !std::isfinite(max_joint_speed_m_s))
+    return InvalidArgumentError("pose: max_joint_speed_m_s must be finite and >= 0");
   if (height_window < 1 || !(height_percentile > 0 && height_percentile <= 1) || min_voxels < 1)
     return InvalidArgumentError(
         "pose: height_window >= 1, 0 < height_percentile <= 1, min_voxels >= 1");
@@ -41,6 +43,19 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
 }
 
 }  // namespace
+
+void HoldBackJoints(const JointPositions& previous, float dt, const PoseOptions& options,
+                    PersonPose* r) {
+  if (options.max_joint_speed_m_s <= 0) return;
+  const float reach = options.max_joint_speed_m_s * dt;
+  for (int j = 0; j < kNumJoints; ++j) {
+    const Eigen::Vector3f want = r->joints[j] - previous[j];
+    const float len = want.norm();
+    if (len <= reach) continue;
+    r->joints[j] = previous[j] + (reach / len) * want;
+    r->confidence[j] *= reach / len;
+  }
+}
 
 struct PoseEstimator::Person {
   Person(const Codebook* cb, const DecodeOptions& o) : decoder(cb, o) {}
@@ -202,6 +217,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
         const float r_ref = 0.11f * use.height_m / 1.75f;
         const float err = rr.trunk_excess_m - options_.trunk_excess_voxels * voxel;
         p.trunk_scale = std::clamp(p.trunk_scale + options_.trunk_rate * err / r_ref, 0.8f, 1.5f);
+        if (recent) HoldBackJoints(p.previous, dt, options_, &r);
       }
     }
     const auto t5 = Clock::now();

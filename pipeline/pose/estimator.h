@@ -43,6 +43,13 @@ struct PoseOptions {
   // shows in the hull, and the rate the scale follows the measured excess.
   float trunk_excess_voxels = 0.48f;
   float trunk_rate = 0.2f;
+  // Reported joints move at most this fast from their previous report
+  // (0: no limit); a joint held back is reported with its confidence
+  // scaled by the share of the move it made. Off by default: on the
+  // skeleton benchmark 12 m/s (the fastest true joint of its clips is
+  // 10.8 m/s) leaves the error as it was and caps the largest jump by
+  // construction, so it hides jumps rather than mending them (docs/pose.md).
+  float max_joint_speed_m_s = 0;
   Status Check() const;
 };
 
@@ -97,5 +104,11 @@ class PoseEstimator {
 // `height_m`, standing on the vertical axis `axis`.
 JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float height_m,
                           const Eigen::Vector2f& axis, float floor_z_m);
+
+// What the estimator reports of a fit `r` a time `dt` after the report
+// `previous`: options.max_joint_speed_m_s applied to r's joints and
+// confidences (nothing changes when it is 0).
+void HoldBackJoints(const JointPositions& previous, float dt, const PoseOptions& options,
+                    PersonPose* r);
 
 }  // namespace voxcap

@@ -1,9 +1,10 @@
 // Unit tests of the pose stage's parts: the cylindrical feature, the codebook
-// file and index, the Viterbi decoder. (The refinement and the builder are
+// file and index, the Viterbi decoder, what the estimator reports of a fit. (The refinement and the builder are
 // tested against studio bodies in codebook_test and refine_test.)
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <random>
 
@@ -11,6 +12,7 @@
 
 #include "pipeline/pose/codebook.h"
 #include "pipeline/pose/decoder.h"
+#include "pipeline/pose/estimator.h"
 #include "pipeline/pose/feature.h"
 
 namespace voxcap {
@@ -273,6 +275,64 @@ TEST(Decoder, HeadingChangesArePenalised) {
   dec.Push(f.values.data(), {{0, 12, 0.951f}, {0, 4, 0.95f}});
   EXPECT_EQ(dec.Best().shift, 4);
   EXPECT_FALSE(DecodeOptions{.lag = -1}.Check().ok());
+}
+
+// A fit whose joints all move 1 m from the previous report in 1/30 s.
+PersonPose FitOneMetreAway(const JointPositions& previous, float confidence) {
+  PersonPose r;
+  for (int j = 0; j < kNumJoints; ++j) r.joints[j] = previous[j] + Eigen::Vector3f(1, 0, 0);
+  r.confidence.fill(confidence);
+  return r;
+}
+
+JointPositions Standing() {
+  JointPositions p;
+  for (int j = 0; j < kNumJoints; ++j) p[j] = Eigen::Vector3f(0.1f * j, 0, 0.1f * j);
+  return p;
+}
+
+TEST(HoldBack, OffChangesNothing) {
+  const JointPositions prev = Standing();
+  PersonPose r = FitOneMetreAway(prev, 0.3f);
+  const PersonPose fit = r;
+  HoldBackJoints(prev, 1 / 30.0f, PoseOptions{}, &r);
+  for (int j = 0; j < kNumJoints; ++j) {
+    EXPECT_EQ(r.joints[j], fit.joints[j]);
+    EXPECT_EQ(r.confidence[j], fit.confidence[j]);
+  }
+}
+
+TEST(HoldBack, ASpeedLimitHoldsAJumpAndSaysSo) {
+  PoseOptions o;
+  o.max_joint_speed_m_s = 12;
+  const JointPositions prev = Standing();
+  PersonPose r = FitOneMetreAway(prev, 1.0f);
+  HoldBackJoints(prev, 1 / 30.0f, o, &r);
+  for (int j = 0; j < kNumJoints; ++j) {
+    EXPECT_NEAR((r.joints[j] - prev[j]).norm(), 0.4f, 1e-5f);  // 12 m/s for 1/30 s
+    EXPECT_NEAR(r.joints[j].x() - prev[j].x(), 0.4f, 1e-5f);   // towards the fit
+    EXPECT_NEAR(r.confidence[j], 0.4f, 1e-5f);                  // the share of the move made
+  }
+  // A move within the limit is the fit's, at its confidence.
+  PersonPose slow = r;
+  for (int j = 0; j < kNumJoints; ++j) slow.joints[j] = prev[j] + Eigen::Vector3f(0, 0.1f, 0);
+  slow.confidence.fill(0.9f);
+  const PersonPose fit = slow;
+  HoldBackJoints(prev, 1 / 30.0f, o, &slow);
+  for (int j = 0; j < kNumJoints; ++j) {
+    EXPECT_EQ(slow.joints[j], fit.joints[j]);
+    EXPECT_FLOAT_EQ(slow.confidence[j], 0.9f);
+  }
+}
+
+TEST(HoldBack, OptionsAreChecked) {
+  PoseOptions o;
+  o.max_joint_speed_m_s = -1;
+  EXPECT_FALSE(o.Check().ok());
+  o.max_joint_speed_m_s = std::numeric_limits<float>::infinity();
+  EXPECT_FALSE(o.Check().ok());
+  o.max_joint_speed_m_s = 12;
+  EXPECT_TRUE(o.Check().ok());
 }
 
 }  // namespace
