@@ -5,6 +5,7 @@
 #include <climits>
 #include <cmath>
 #include <deque>
+#include <map>
 #include <numbers>
 
 #include <tbb/parallel_for.h>
@@ -17,6 +18,9 @@ Status PoseOptions::Check() const {
   VOXCAP_RETURN_IF_ERROR(decode.Check());
   VOXCAP_RETURN_IF_ERROR(refine.Check());
   if (query.k < 1 || query.ann_k < 1) return InvalidArgumentError("pose: query k >= 1");
+  if (!(head_area_m2 >= 0) || !std::isfinite(head_area_m2) || !(head_crown_m >= 0) ||
+      !std::isfinite(head_crown_m))
+    return InvalidArgumentError("pose: head_area_m2 and head_crown_m must be finite and >= 0");
   if (!(max_joint_speed_m_s >= 0) || !std::isfinite(max_joint_speed_m_s))
     return InvalidArgumentError("pose: max_joint_speed_m_s must be finite and >= 0");
   if (height_window < 1 || !(height_percentile > 0 && height_percentile <= 1) || min_voxels < 1)
@@ -43,6 +47,51 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
 }
 
 }  // namespace
+
+float HeadTopZ(std::span<const Eigen::Vector3f> voxels, float voxel, float hull_top_z,
+               const PoseOptions& options) {
+  if (options.head_area_m2 <= 0 || voxels.empty() || !(voxel > 0)) return hull_top_z;
+  // Voxels by slice, on the integer grid of their centres.
+  float z0 = voxels[0].z();
+  for (const Eigen::Vector3f& v : voxels) z0 = std::min(z0, v.z());
+  std::map<int, std::vector<std::pair<int, int>>> slices;  // level -> (x, y)
+  for (const Eigen::Vector3f& v : voxels)
+    slices[static_cast<int>(std::lround((v.z() - z0) / voxel))].emplace_back(
+        static_cast<int>(std::lround(v.x() / voxel)), static_cast<int>(std::lround(v.y() / voxel)));
+  const size_t need = static_cast<size_t>(std::ceil(options.head_area_m2 / (voxel * voxel)));
+  for (auto it = slices.rbegin(); it != slices.rend(); ++it) {
+    std::vector<std::pair<int, int>>& cells = it->second;
+    if (cells.size() < need) continue;
+    std::sort(cells.begin(), cells.end());
+    // The largest 4-connected blob (flood fill over the sorted cells).
+    std::vector<bool> seen(cells.size(), false);
+    std::vector<size_t> stack;
+    size_t largest = 0;
+    for (size_t s0 = 0; s0 < cells.size() && largest < need; ++s0) {
+      if (seen[s0]) continue;
+      size_t size = 0;
+      seen[s0] = true;
+      stack.assign(1, s0);
+      while (!stack.empty()) {
+        const auto [x, y] = cells[stack.back()];
+        stack.pop_back();
+        ++size;
+        for (const auto& n : {std::pair{x - 1, y}, std::pair{x + 1, y}, std::pair{x, y - 1}, std::pair{x, y + 1}}) {
+          const auto f = std::lower_bound(cells.begin(), cells.end(), n);
+          if (f == cells.end() || *f != n) continue;
+          const size_t k = static_cast<size_t>(f - cells.begin());
+          if (!seen[k]) seen[k] = true, stack.push_back(k);
+        }
+      }
+      largest = std::max(largest, size);
+    }
+    if (largest >= need) {
+      const float slice_top = z0 + (static_cast<float>(it->first) + 0.5f) * voxel;
+      return std::min(hull_top_z, slice_top + options.head_crown_m);
+    }
+  }
+  return hull_top_z;
+}
 
 void HoldBackJoints(const JointPositions& previous, float dt, const PoseOptions& options,
                     PersonPose* r) {
@@ -145,7 +194,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     Person& p = *work[w];
     using Clock = std::chrono::steady_clock;
     const auto t0 = Clock::now();
-    p.heights.push_back(static_cast<float>(p.frame_height));
+    p.heights.push_back(HeadTopZ(p.voxels, voxel, static_cast<float>(p.frame_height), options_));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
     const float height = p.StandingHeight(options_.height_percentile);
     CylinderFeature f;

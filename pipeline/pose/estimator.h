@@ -17,6 +17,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <span>
 #include <string_view>
 #include <vector>
 
@@ -43,6 +44,13 @@ struct PoseOptions {
   // shows in the hull, and the rate the scale follows the measured excess.
   float trunk_excess_voxels = 0.48f;
   float trunk_rate = 0.2f;
+  // The top of the head, not of the hull: a frame's height is where the
+  // hull's top is at most head_crown_m above the highest slice holding a
+  // blob of at least head_area_m2 (a head is 15-20 cm across; a raised
+  // forearm and hand about 8 cm), so raised hands do not make the person
+  // taller. head_area_m2 = 0 takes the hull's top.
+  float head_area_m2 = 0.01f;
+  float head_crown_m = 0.06f;
   // Reported joints move at most this fast from their previous report
   // (0: no limit); a joint held back is reported with its confidence
   // scaled by the share of the move it made. Off by default: on the
@@ -110,5 +118,13 @@ JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float heig
 // confidences (nothing changes when it is 0).
 void HoldBackJoints(const JointPositions& previous, float dt, const PoseOptions& options,
                     PersonPose* r);
+
+// The top of the person's head in one frame (world z, metres): the hull's
+// top `hull_top_z`, lowered to head_crown_m above the highest horizontal
+// slice of `voxels` (centres, voxel size `voxel`) that holds a 4-connected
+// blob of at least head_area_m2; `hull_top_z` when no slice does or
+// head_area_m2 is 0.
+float HeadTopZ(std::span<const Eigen::Vector3f> voxels, float voxel, float hull_top_z,
+               const PoseOptions& options);
 
 }  // namespace voxcap

@@ -335,5 +335,64 @@ TEST(HoldBack, OptionsAreChecked) {
   EXPECT_TRUE(o.Check().ok());
 }
 
+// A crude voxel body at 30 mm: a 0.3 x 0.2 m trunk up to 1.45 m, a round
+// head of radius 0.1 m up to 1.75 m, and optionally a 0.06 m forearm raised
+// to 2.2 m.
+std::vector<Eigen::Vector3f> Body(bool raised_arm, float voxel = 0.03f) {
+  std::vector<Eigen::Vector3f> v;
+  auto box = [&](Eigen::Vector3f lo, Eigen::Vector3f hi) {
+    for (float z = lo.z(); z < hi.z(); z += voxel)
+      for (float y = lo.y(); y < hi.y(); y += voxel)
+        for (float x = lo.x(); x < hi.x(); x += voxel) v.emplace_back(x, y, z);
+  };
+  box({-0.15f, -0.10f, 0.015f}, {0.15f, 0.10f, 1.45f});
+  for (float z = 1.455f; z < 1.75f; z += voxel)
+    for (float y = -0.1f; y < 0.1f; y += voxel)
+      for (float x = -0.1f; x < 0.1f; x += voxel)
+        if (Eigen::Vector3f(x, y, z - 1.65f).norm() <= 0.1f) v.emplace_back(x, y, z);
+  if (raised_arm) box({0.2f, -0.03f, 1.2f}, {0.26f, 0.03f, 2.19f});
+  return v;
+}
+
+float Top(const std::vector<Eigen::Vector3f>& v, float voxel) {
+  float top = -1;
+  for (const Eigen::Vector3f& p : v) top = std::max(top, p.z() + voxel / 2);
+  return top;
+}
+
+TEST(HeadTop, ARaisedHandDoesNotMakeThePersonTaller) {
+  const PoseOptions o;
+  const std::vector<Eigen::Vector3f> down = Body(false), up = Body(true);
+  const float down_top = Top(down, 0.03f), up_top = Top(up, 0.03f);
+  EXPECT_GT(up_top, down_top + 0.4f);
+  // Arms down: the hull's top is the head's.
+  EXPECT_FLOAT_EQ(HeadTopZ(down, 0.03f, down_top, o), down_top);
+  // Arm up: at most the crown allowance above the head's top, not the hand's.
+  EXPECT_GE(HeadTopZ(up, 0.03f, up_top, o), down_top);
+  EXPECT_LE(HeadTopZ(up, 0.03f, up_top, o), down_top + o.head_crown_m + 1e-4f);
+  // Off: the hull's top.
+  PoseOptions off;
+  off.head_area_m2 = 0;
+  EXPECT_FLOAT_EQ(HeadTopZ(up, 0.03f, up_top, off), up_top);
+}
+
+TEST(HeadTop, TwoRaisedHandsAreTwoBlobsNotAHead) {
+  std::vector<Eigen::Vector3f> v = Body(false);
+  const float head = Top(v, 0.03f);
+  for (float x : {-0.26f, 0.2f})
+    for (float z = 1.2f; z < 2.19f; z += 0.03f)
+      for (float y = -0.03f; y < 0.03f; y += 0.03f)
+        for (float dx = 0; dx < 0.06f; dx += 0.03f) v.emplace_back(x + dx, y, z);
+  EXPECT_GE(HeadTopZ(v, 0.03f, Top(v, 0.03f), PoseOptions{}), head);
+  EXPECT_LE(HeadTopZ(v, 0.03f, Top(v, 0.03f), PoseOptions{}), head + PoseOptions{}.head_crown_m + 1e-4f);
+}
+
+TEST(HeadTop, NoSliceWideEnoughKeepsTheHullTop) {
+  std::vector<Eigen::Vector3f> pole;
+  for (float z = 0.015f; z < 2.0f; z += 0.03f) pole.emplace_back(0, 0, z);
+  EXPECT_FLOAT_EQ(HeadTopZ(pole, 0.03f, 2.0f, PoseOptions{}), 2.0f);
+  EXPECT_FLOAT_EQ(HeadTopZ({}, 0.03f, 1.7f, PoseOptions{}), 1.7f);
+}
+
 }  // namespace
 }  // namespace voxcap
