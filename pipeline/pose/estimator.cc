@@ -63,7 +63,7 @@ float HeadTopZ(std::span<const Eigen::Vector3f> voxels, float voxel, float hull_
     std::vector<std::pair<int, int>>& cells = it->second;
     if (cells.size() < need) continue;
     std::sort(cells.begin(), cells.end());
-    // The largest 4-connected blob (flood fill over the sorted cells).
+    // The largest blob (flood fill over the sorted cells).
     std::vector<bool> seen(cells.size(), false);
     std::vector<size_t> stack;
     size_t largest = 0;
@@ -76,12 +76,16 @@ float HeadTopZ(std::span<const Eigen::Vector3f> voxels, float voxel, float hull_
         const auto [x, y] = cells[stack.back()];
         stack.pop_back();
         ++size;
-        for (const auto& n : {std::pair{x - 1, y}, std::pair{x + 1, y}, std::pair{x, y - 1}, std::pair{x, y + 1}}) {
-          const auto f = std::lower_bound(cells.begin(), cells.end(), n);
-          if (f == cells.end() || *f != n) continue;
-          const size_t k = static_cast<size_t>(f - cells.begin());
-          if (!seen[k]) seen[k] = true, stack.push_back(k);
-        }
+        // Cells up to two apart are one blob: a hull carved from few views
+        // leaves one-voxel gaps inside a head's slice.
+        for (int dx = -2; dx <= 2; ++dx)
+          for (int dy = -2; dy <= 2; ++dy) {
+            const std::pair<int, int> n{x + dx, y + dy};
+            const auto f = std::lower_bound(cells.begin(), cells.end(), n);
+            if (f == cells.end() || *f != n) continue;
+            const size_t k = static_cast<size_t>(f - cells.begin());
+            if (!seen[k]) seen[k] = true, stack.push_back(k);
+          }
       }
       largest = std::max(largest, size);
     }
