@@ -8,6 +8,16 @@ voxcap_add_test(NAME bvh_test SRCS bvh_test.cc DEPS voxcap_sim)
 voxcap_add_test(NAME studio_test SRCS studio_test.cc DEPS voxcap_sim opencv_imgcodecs)
 voxcap_add_executable(NAME voxcap-studio SRCS studio_main.cc DEPS voxcap_sim CLI11::CLI11 opencv_imgcodecs)
 voxcap_add_test(NAME dataset_test SRCS dataset_test.cc DEPS voxcap_sim)
+# voxcap-studio frames on the real recording: frames 0, 200 and 400 of four
+# views; a step of 0 is refused with a usage error.
+add_test(NAME studio_frames
+  COMMAND voxcap-studio frames ${PROJECT_SOURCE_DIR}/tests/data/uu-infomcv-4cam-1person/dataset.yaml
+          --every 200 --format png --out ${CMAKE_CURRENT_BINARY_DIR}/studio_frames)
+set_tests_properties(studio_frames PROPERTIES PASS_REGULAR_EXPRESSION "wrote 12 images of 4 views")
+add_test(NAME studio_frames_bad_step
+  COMMAND voxcap-studio frames ${PROJECT_SOURCE_DIR}/tests/data/uu-infomcv-4cam-1person/dataset.yaml
+          --every 0 --out ${CMAKE_CURRENT_BINARY_DIR}/studio_frames_bad)
+set_tests_properties(studio_frames_bad_step PROPERTIES WILL_FAIL TRUE)
 voxcap_add_executable(NAME voxcap-codebook SRCS codebook_main.cc DEPS voxcap_sim CLI11::CLI11)
 # The default codebook (docs/pose.md): the shipped CMU clips at 120 poses/s,
 # mirrored, near-duplicates within 20 mm merged, rendered as visual hulls at
