@@ -124,6 +124,18 @@ void BM_Feature(benchmark::State& state) {
   }
 }
 
+// A frame's head-top height (HeadTopZ: the slices' blobs from the top down).
+void BM_HeadTop(benchmark::State& state) {
+  const auto one = OneThread();
+  const Sequence& s = GetSequence("pose_walk.yaml");
+  const PoseOptions o;
+  size_t f = 0;
+  for (auto _ : state) {
+    const Frame& fr = s.frames[f++ % s.frames.size()];
+    benchmark::DoNotOptimize(HeadTopZ(fr.person, static_cast<float>(s.volume.voxel_size), fr.height, o));
+  }
+}
+
 void BM_Retrieval(benchmark::State& state) {
   const auto one = OneThread();
   const Sequence& s = GetSequence("pose_walk.yaml");
@@ -251,6 +263,7 @@ void BM_FourPeopleParallel(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond)->Iterations(400);
+BENCHMARK(BM_HeadTop)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_Retrieval)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_RetrievalExactScan)->Unit(benchmark::kMillisecond)->Iterations(20);
 BENCHMARK(BM_Decoding)->Unit(benchmark::kMillisecond)->Iterations(400);
