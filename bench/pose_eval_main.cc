@@ -50,6 +50,9 @@ int main(int argc, char** argv) {
   app.add_option("--head-area", o.pipeline.pose.head_area_m2,
                  "a frame's height is the head's, where a slice has a blob this large, m^2 (0: the hull's top)")
       ->capture_default_str();
+  app.add_option("--hold-unconfident", o.pipeline.pose.hold_unconfident,
+                 "report each joint its confidence's share of the way to the fit (0/1)")
+      ->capture_default_str();
   app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
   app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();

@@ -112,8 +112,9 @@ TEST(Checkpoint, ARestoredPipelineGoesOnExactlyAsTheOriginal) {
   }
 }
 
-// The pose state as the previous release wrote it ("VPE2": no previous
-// axis per person), made from this build's by leaving the axis out.
+// The pose state as an earlier release wrote it ("VPE2": no previous axis
+// and no previous report per person), made from this build's by leaving
+// them out.
 std::string AsPreviousLayout(const std::string& state) {
   ByteReader r(state);
   ByteWriter w;
@@ -133,10 +134,10 @@ std::string AsPreviousLayout(const std::string& state) {
     ok = ok && r.I64(&i);
     w.I64(i);
   };
-  auto u8 = [&] {
+  auto u8 = [&](bool keep = true) {
     uint8_t u = 0;
     ok = ok && r.U8(&u);
-    w.U8(u);
+    if (keep) w.U8(u);
     return u;
   };
   auto varint = [&] {
@@ -160,6 +161,8 @@ std::string AsPreviousLayout(const std::string& state) {
     for (uint64_t k = 0; k < 3 * joints; ++k) f32(true);
     f32(false);  // the previous axis: left out
     f32(false);
+    u8(false);  // the previous report: left out
+    for (uint64_t k = 0; k < 3 * joints; ++k) f32(false);
     i64();  // previous time, last frame
     i64();
     if (u8()) {  // the decoder's newest layer

@@ -97,6 +97,14 @@ float HeadTopZ(std::span<const Eigen::Vector3f> voxels, float voxel, float hull_
   return hull_top_z;
 }
 
+void HoldUnconfidentJoints(const JointPositions& reported, const Eigen::Vector3f& moved,
+                           PersonPose* r) {
+  for (int j = 0; j < kNumJoints; ++j) {
+    const Eigen::Vector3f base = reported[j] + moved;
+    r->joints[j] = base + std::clamp(r->confidence[j], 0.0f, 1.0f) * (r->joints[j] - base);
+  }
+}
+
 void HoldBackJoints(const JointPositions& previous, float dt, const PoseOptions& options,
                     PersonPose* r) {
   if (options.max_joint_speed_m_s <= 0) return;
@@ -128,7 +136,11 @@ struct PoseEstimator::Person {
   int bone_frames = 0;
   float trunk_scale = 1.0f;
   bool have_previous = false;
-  JointPositions previous{};
+  JointPositions previous{};  // the track: the previous fit
+  JointPositions reported{};  // the previous report (hold_unconfident)
+  JointPositions tracked{};
+  bool have_reported = false;
+  const JointPositions& reported_or_previous() const { return have_reported ? reported : previous; }
   Eigen::Vector2f previous_axis{0, 0};  // the voxels' axis at the previous pose
   int64_t previous_us = 0;
   int64_t last_frame = 0;
@@ -270,7 +282,10 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
         const float r_ref = 0.11f * use.height_m / 1.75f;
         const float err = rr.trunk_excess_m - options_.trunk_excess_voxels * voxel;
         p.trunk_scale = std::clamp(p.trunk_scale + options_.trunk_rate * err / r_ref, 0.8f, 1.5f);
-        if (recent) HoldBackJoints(p.previous, dt, options_, &r);
+        p.tracked = r.joints;  // the track keeps the fit
+        if (recent && options_.hold_unconfident && p.have_reported)
+          HoldUnconfidentJoints(p.reported, moved, &r);
+        if (recent) HoldBackJoints(p.reported_or_previous(), dt, options_, &r);
       }
     }
     const auto t5 = Clock::now();
@@ -278,7 +293,9 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     r.timings.retrieval_ms = Ms(t1, t2);
     r.timings.decoding_ms = Ms(t2, t3);
     r.timings.refinement_ms = Ms(t4, t5);
-    p.previous = r.joints;
+    p.reported = r.joints;
+    p.have_reported = true;
+    p.previous = p.status.ok() && options_.refine_enabled && options_.hold_unconfident ? p.tracked : r.joints;
     p.previous_axis = use.axis;
     p.previous_us = r.timestamp_us;
     p.have_previous = true;
@@ -295,7 +312,10 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
 
 namespace {
 
-constexpr uint32_t kPoseStateMagic = 0x33455056;  // "VPE3": bump when the layout changes
+constexpr uint32_t kPoseStateMagic = 0x34455056;  // "VPE4": bump when the layout changes
+// The layout before the previous report was kept (read: the report is
+// taken as the previous pose).
+constexpr uint32_t kPoseStateMagicV3 = 0x33455056;  // "VPE3"
 // The layout before the previous axis was kept (read: the axis is taken as
 // the previous pose's pelvis), so sessions checkpointed by the last release resume.
 constexpr uint32_t kPoseStateMagicV2 = 0x32455056;  // "VPE2"
@@ -321,6 +341,10 @@ std::string PoseEstimator::SaveState() const {
     }
     b.F32(p->previous_axis.x());
     b.F32(p->previous_axis.y());
+    b.U8(p->have_reported);
+    for (const Eigen::Vector3f& j : p->reported) {
+      for (int k = 0; k < 3; ++k) b.F32(j[k]);
+    }
     b.I64(p->previous_us);
     b.I64(p->last_frame);
     // The decoder's newest layer, with lag 0 only: with a lag, the frames it
@@ -339,8 +363,11 @@ Status PoseEstimator::RestoreState(std::string_view state) {
   ByteReader r(state);
   uint32_t magic = 0;
   uint64_t joints = 0, count = 0;
-  if (!r.U32(&magic) || (magic != kPoseStateMagic && magic != kPoseStateMagicV2)) return bad("unknown format");
-  const bool has_axis = magic == kPoseStateMagic;
+  if (!r.U32(&magic) ||
+      (magic != kPoseStateMagic && magic != kPoseStateMagicV3 && magic != kPoseStateMagicV2))
+    return bad("unknown format");
+  const bool has_axis = magic != kPoseStateMagicV2;
+  const bool has_report = magic == kPoseStateMagic;
   if (!r.Varint(&joints) || joints != kNumJoints) return bad("another joint set");
   if (!r.Varint(&count) || count > kMaxPeople || count > r.left()) return bad("person count");
   std::map<int, std::unique_ptr<Person>> people;
@@ -377,6 +404,19 @@ Status PoseEstimator::RestoreState(std::string_view state) {
     } else if (!r.F32(&p->previous_axis.x()) || !r.F32(&p->previous_axis.y()) ||
                !std::isfinite(p->previous_axis.x()) || !std::isfinite(p->previous_axis.y())) {
       return bad("previous axis");
+    }
+    if (has_report) {
+      uint8_t have_reported = 0;
+      if (!r.U8(&have_reported) || have_reported > 1) return bad("truncated");
+      p->have_reported = have_reported != 0;
+      for (Eigen::Vector3f& j : p->reported) {
+        for (int k = 0; k < 3; ++k) {
+          if (!r.F32(&j[k]) || !std::isfinite(j[k])) return bad("previous report");
+        }
+      }
+    } else {
+      p->have_reported = p->have_previous;
+      p->reported = p->previous;
     }
     if (!r.I64(&p->previous_us) || !r.I64(&p->last_frame)) return bad("truncated");
     uint8_t decoder = 0;

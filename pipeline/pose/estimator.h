@@ -58,6 +58,10 @@ struct PoseOptions {
   // 10.8 m/s) leaves the error as it was and caps the largest jump by
   // construction, so it hides jumps rather than mending them (docs/pose.md).
   float max_joint_speed_m_s = 0;
+  // Reported joints go their confidence's share of the way from their
+  // previous report (moved with the person) to the fit; the track keeps
+  // the fit.
+  bool hold_unconfident = true;
   Status Check() const;
 };
 
@@ -112,6 +116,12 @@ class PoseEstimator {
 // `height_m`, standing on the vertical axis `axis`.
 JointPositions PlaceEntry(const Codebook& cb, const PoseCandidate& c, float height_m,
                           const Eigen::Vector2f& axis, float floor_z_m);
+
+// hold_unconfident: each of r's joints goes its confidence's share of the
+// way from its previous report `reported`, moved by `moved` (the person's
+// move since), to the fit in r.
+void HoldUnconfidentJoints(const JointPositions& reported, const Eigen::Vector3f& moved,
+                           PersonPose* r);
 
 // What the estimator reports of a fit `r` a time `dt` after the report
 // `previous`: options.max_joint_speed_m_s applied to r's joints and

@@ -325,6 +325,20 @@ TEST(HoldBack, ASpeedLimitHoldsAJumpAndSaysSo) {
   }
 }
 
+TEST(HoldUnconfident, AJointTheVoxelsDoNotExplainMovesWithThePersonOnly) {
+  const JointPositions prev = Standing();
+  PersonPose r = FitOneMetreAway(prev, 1.0f);
+  r.confidence[kLWrist] = 0;     // not explained: keeps its place on the body
+  r.confidence[kRWrist] = 0.5f;  // half explained: half way
+  const Eigen::Vector3f walked(0.05f, 0, 0);
+  HoldUnconfidentJoints(prev, walked, &r);
+  EXPECT_TRUE(r.joints[kLWrist].isApprox(prev[kLWrist] + walked));
+  EXPECT_NEAR(r.joints[kRWrist].x() - prev[kRWrist].x(), 0.05f + 0.5f * 0.95f, 1e-6f);
+  EXPECT_NEAR(r.joints[kPelvis].x() - prev[kPelvis].x(), 1.0f, 1e-6f);  // explained: the fit
+  EXPECT_FLOAT_EQ(r.confidence[kLWrist], 0);  // and says how little it knows
+  EXPECT_FLOAT_EQ(r.confidence[kRWrist], 0.5f);
+}
+
 TEST(HoldBack, OptionsAreChecked) {
   PoseOptions o;
   o.max_joint_speed_m_s = -1;

@@ -65,12 +65,12 @@ struct RefineOptions {
   // one (each after limb recombination, each fit's prior holding to its
   // start), and the fit that explains the voxels better is kept, so the
   // skeleton can leave the codebook where the voxels say so (papers/001,
-  // 002). Up to twice the fitting time. Off by default: on the real
-  // uu-infomcv recording it lets a joint jump 0.36 m between two frames
-  // (0.23 m without; the steadiness target is 0.3 m, real_data_test), while
-  // on the generalization benchmark it cuts the 8-camera median from 67.7
-  // to 44.9 mm (docs/pose.md).
-  bool track_hypothesis = false;
+  // 002). Up to twice the fitting time. On by default: on the
+  // generalization benchmark it cuts the 8-camera mean error by about a
+  // sixth (docs/pose.md); alone it let a joint of the real uu-infomcv
+  // recording jump 0.36 m between two frames, which
+  // PoseOptions::hold_unconfident (on by default) holds to 0.24 m.
+  bool track_hypothesis = true;
   // The second fit is skipped when the first ended with every joint within
   // this many voxels of the prediction (0: always both).
   float same_basin_voxels = 2.0f;
