@@ -138,7 +138,7 @@ struct PoseEstimator::Person {
   bool have_previous = false;
   JointPositions previous{};  // the track: the previous fit
   JointPositions reported{};  // the previous report (hold_unconfident)
-  JointPositions tracked{};
+  JointPositions tracked{};   // this frame's fit, before the report holds any joint
   bool have_reported = false;
   const JointPositions& reported_or_previous() const { return have_reported ? reported : previous; }
   Eigen::Vector2f previous_axis{0, 0};  // the voxels' axis at the previous pose
@@ -295,7 +295,8 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     r.timings.refinement_ms = Ms(t4, t5);
     p.reported = r.joints;
     p.have_reported = true;
-    p.previous = p.status.ok() && options_.refine_enabled && options_.hold_unconfident ? p.tracked : r.joints;
+    const bool fitted = p.status.ok() && options_.refine_enabled;
+    p.previous = fitted && options_.hold_unconfident ? p.tracked : r.joints;
     p.previous_axis = use.axis;
     p.previous_us = r.timestamp_us;
     p.have_previous = true;
