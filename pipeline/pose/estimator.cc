@@ -138,9 +138,7 @@ struct PoseEstimator::Person {
   bool have_previous = false;
   JointPositions previous{};  // the track: the previous fit
   JointPositions reported{};  // the previous report (hold_unconfident)
-  JointPositions tracked{};   // this frame's fit, before the report holds any joint
   bool have_reported = false;
-  const JointPositions& reported_or_previous() const { return have_reported ? reported : previous; }
   Eigen::Vector2f previous_axis{0, 0};  // the voxels' axis at the previous pose
   int64_t previous_us = 0;
   int64_t last_frame = 0;
@@ -244,6 +242,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     r.heading_rad = decided.shift * (2 * std::numbers::pi_v<float> / kAngleBins);
     r.decoded = PlaceEntry(*cb_, decided, use.height_m, use.axis, options_.floor_z_m);
     r.joints = r.decoded;
+    JointPositions fit = r.joints;  // what the track keeps: the fit, before the report holds joints
     r.confidence.fill(0);
     const auto t4 = Clock::now();
     if (options_.refine_enabled) {
@@ -282,10 +281,10 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
         const float r_ref = 0.11f * use.height_m / 1.75f;
         const float err = rr.trunk_excess_m - options_.trunk_excess_voxels * voxel;
         p.trunk_scale = std::clamp(p.trunk_scale + options_.trunk_rate * err / r_ref, 0.8f, 1.5f);
-        p.tracked = r.joints;  // the track keeps the fit
+        fit = r.joints;
         if (recent && options_.hold_unconfident && p.have_reported)
           HoldUnconfidentJoints(p.reported, moved, &r);
-        if (recent) HoldBackJoints(p.reported_or_previous(), dt, options_, &r);
+        if (recent) HoldBackJoints(p.reported, dt, options_, &r);
       }
     }
     const auto t5 = Clock::now();
@@ -295,8 +294,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     r.timings.refinement_ms = Ms(t4, t5);
     p.reported = r.joints;
     p.have_reported = true;
-    const bool fitted = p.status.ok() && options_.refine_enabled;
-    p.previous = fitted && options_.hold_unconfident ? p.tracked : r.joints;
+    p.previous = options_.hold_unconfident ? fit : r.joints;
     p.previous_axis = use.axis;
     p.previous_us = r.timestamp_us;
     p.have_previous = true;
