@@ -1,5 +1,7 @@
 // voxcap-studio: renders scene files into datasets, imports per-camera OpenCV
 // calibrations as a rig, and summarises datasets. docs/studio.md has examples.
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 
@@ -88,9 +90,21 @@ int Info(const std::string& path) {
   return 0;
 }
 
+// A view's name as a file name part: the name when it is only letters,
+// digits, '-', '_' and '.' (not leading), else "view<index>" (a rig's names
+// may hold '/' or "..", which must not reach a path).
+std::string FileSafe(const std::string& name, int index) {
+  const bool safe = !name.empty() && name[0] != '.' &&
+                    std::all_of(name.begin(), name.end(), [](unsigned char ch) {
+                      return std::isalnum(ch) || ch == '-' || ch == '_' || ch == '.';
+                    });
+  return safe ? name : "view" + std::to_string(index);
+}
+
 // Writes every `every`-th frame of each view as DIR/fNNNNN_<view>.<format>
-// (frame numbers zero-padded to five digits), for tools outside voxcap that
-// read images (bench/real_reference runs a 2D pose detector on them).
+// (frame numbers zero-padded to five digits; <view> as FileSafe gives it),
+// for tools outside voxcap that read images (bench/real_reference runs a 2D
+// pose detector on them).
 int Frames(const std::string& path, const std::string& out, int every, int first, int last,
            const std::string& format) {
   if (every < 1) return Fail(InvalidArgumentError("--every must be at least 1"));
@@ -115,7 +129,7 @@ int Frames(const std::string& path, const std::string& out, int every, int first
     char stem[16];
     std::snprintf(stem, sizeof stem, "f%05d_", f);
     for (int c = 0; c < d.num_views(); ++c) {
-      const std::string file = out + "/" + stem + d.rig().cameras[c].name + "." + format;
+      const std::string file = out + "/" + stem + FileSafe(d.rig().cameras[c].name, c) + "." + format;
       if (!cv::imwrite(file, views[c])) return Fail(InternalError("cannot write " + file));
       ++written;
     }
