@@ -65,7 +65,6 @@ function readPpm(file) {
     while (i < b.length && !/\s/.test(String.fromCharCode(b[i]))) tok += String.fromCharCode(b[i++]);
     if (!tok || tok.startsWith('#')) fail(`${file}: not a plain binary PPM`);
     header.push(tok);
-    if (header.length > 4) break;
   }
   ++i;  // the single whitespace byte after maxval
   const [magic, w, h, maxval] = [header[0], Number(header[1]), Number(header[2]), Number(header[3])];
