@@ -19,6 +19,14 @@ add_test(NAME studio_frames_bad_step
           --every 0 --out ${CMAKE_CURRENT_BINARY_DIR}/studio_frames_bad)
 set_tests_properties(studio_frames_bad_step PROPERTIES WILL_FAIL TRUE)
 voxcap_add_executable(NAME voxcap-codebook SRCS codebook_main.cc DEPS voxcap_sim CLI11::CLI11)
+# Each --render value reaches the file (a solid build once came out hull).
+foreach(render solid hull)
+  add_test(NAME codebook_render_${render}
+    COMMAND ${CMAKE_COMMAND} -DTOOL=$<TARGET_FILE:voxcap-codebook> -DRENDER=${render}
+            -DCLIP=${PROJECT_SOURCE_DIR}/data/mocap/cmu/18_01.bvh
+            -DOUT=${CMAKE_CURRENT_BINARY_DIR}/codebook_render_${render}.vxcb
+            -P ${PROJECT_SOURCE_DIR}/cmake/codebook_render_check.cmake)
+endforeach()
 # The default codebook (docs/pose.md): the shipped CMU clips at 120 poses/s,
 # mirrored, near-duplicates within 20 mm merged, rendered as visual hulls at
 # 30 mm. Built with the project (about 20 s on 2 cores); the server and the

@@ -53,8 +53,12 @@ StatusOr<std::vector<std::string>> ExpandClips(const std::vector<std::string>& i
 
 int BuildCommand(const std::vector<std::string>& inputs, const std::vector<std::string>& exclude,
           const std::string& out, CodebookBuildOptions o, const std::string& render) {
+  // Both values set the option: the builder's default is hull, so "solid"
+  // must be said explicitly (until 2026-12-25 it was not, and every
+  // `--render solid` build was a hull one; docs/pose.md).
   if (render == "hull") o.render = CodebookRender::kHull;
-  else if (render != "solid") return Fail(InvalidArgumentError("--render: solid or hull"));
+  else if (render == "solid") o.render = CodebookRender::kSolid;
+  else return Fail(InvalidArgumentError("--render: solid or hull"));
   StatusOr<std::vector<std::string>> clips = ExpandClips(inputs, exclude);
   if (!clips.ok()) return Fail(clips.status());
   o.clips = *clips;
