@@ -17,11 +17,12 @@ add_test(NAME clothing_rooms_smoke
           --json ${CMAKE_CURRENT_BINARY_DIR}/clothing_rooms_smoke.json)
 set_tests_properties(clothing_rooms_smoke PROPERTIES TIMEOUT 300)
 # The skeleton generalization benchmark's tool on two clips of two families,
-# two folds, the 4-camera ring, 15 frames: it runs, misses are null, and no
+# two folds, the 4-camera ring, 15 frames, the small 8-clip pool (cheap to
+# build twice): it runs, misses are null, and no
 # fold's codebook holds the actor and motion it evaluates.
 add_test(NAME pose_generalization_smoke
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/pose_generalization.py --build ${PROJECT_BINARY_DIR}
-          --clips 131_01,bandai1_punch --rigs ring4 --takes "" --frames 15 --folds 2 --check
+          --clips 131_01,bandai1_punch --rigs ring4 --takes "" --frames 15 --folds 2 --pool small --check
           --json ${CMAKE_CURRENT_BINARY_DIR}/pose_generalization_smoke.json)
 set_tests_properties(pose_generalization_smoke PROPERTIES TIMEOUT 300)
 voxcap_add_executable(NAME segment_bench SRCS segment_bench.cc

@@ -26,10 +26,13 @@ JSON report. Nothing here is fitted: the clips, rigs and bodies are fixed
 lists chosen before any figure was read; the folds are by actor and motion
 group, assigned in sorted order.
 
-Codebook pools: `default` is the shipped default codebook's recipe (the CMU
-clips in data/mocap/cmu, rendered as hulls, 120 poses/s) minus each fold's
-groups; `all` adds every BVH under --extra-mocap (the development set, the
-CMU iClone re-exports and the Bandai dataset-1 clips in ../shared/data/mocap),
+Codebook pools: `default` is the shipped default codebook's clips (every CMU
+take the project ships: data/mocap/cmu and data/mocap/cmu-more.tar.xz, which
+the build unpacks into BUILD/mocap/cmu-more) minus each fold's groups; the
+default --render hull --fps 30 is the shipped recipe. `small` is the 8 clips
+of data/mocap/cmu alone (the default codebook before 2026-12-25). `all` adds
+to `default` every BVH under --extra-mocap (the development set, the CMU
+iClone re-exports and the Bandai dataset-1 clips in ../shared/data/mocap),
 again minus each fold's groups; `cmu` adds only the CMU takes among them
 (the ones whose terms allow a shipped default).
 """
@@ -215,11 +218,11 @@ def main():
     ap.add_argument("--kinds", default="", help="comma-separated motion kinds (default: all)")
     ap.add_argument("--takes", default=",".join(TAKES), help="multi-person takes ('' for none)")
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--pool", default="default", choices=["default", "cmu", "all"])
+    ap.add_argument("--pool", default="default", choices=["default", "small", "cmu", "all"])
     ap.add_argument("--extra-mocap", default=os.path.join(ROOT, "..", "shared", "data", "mocap"),
                     help="with --pool all: more BVH clips for the codebooks (searched recursively)")
     ap.add_argument("--render", default="hull", choices=["hull", "solid"], help="codebook entries (voxcap-codebook)")
-    ap.add_argument("--fps", type=int, default=120, help="codebook poses sampled per second of clip")
+    ap.add_argument("--fps", type=int, default=30, help="codebook poses sampled per second of clip")
     ap.add_argument("--json", default="pose_generalization.json")
     ap.add_argument("--pose-args", default="", help="more pose_eval options, space-separated (experiments)")
     ap.add_argument("--cache", default="", help="keep codebooks and pose-stage recordings here (see above)")
@@ -253,8 +256,13 @@ def main():
             sys.exit("%s: missing clip file %s" % (c, CLIPS[c][0]))
 
     # The codebook pool and its groups.
-    pool = sorted(os.path.join(ROOT, "data", "mocap", "cmu", f)
-                  for f in os.listdir(os.path.join(ROOT, "data", "mocap", "cmu")) if f.endswith(".bvh"))
+    shipped_dirs = [os.path.join(ROOT, "data", "mocap", "cmu")]
+    if args.pool != "small":
+        more = os.path.join(args.build, "mocap", "cmu-more")
+        if not os.path.isdir(more):
+            sys.exit("%s not found: build first (scripts/build.sh unpacks data/mocap/cmu-more.tar.xz)" % more)
+        shipped_dirs.append(more)
+    pool = sorted(os.path.join(d, f) for d in shipped_dirs for f in os.listdir(d) if f.endswith(".bvh"))
     if args.pool in ("cmu", "all"):
         if not os.path.isdir(args.extra_mocap):
             sys.exit("--pool all: %s is not a folder" % args.extra_mocap)

@@ -27,11 +27,23 @@ foreach(render solid hull)
             -DOUT=${CMAKE_CURRENT_BINARY_DIR}/codebook_render_${render}.vxcb
             -P ${PROJECT_SOURCE_DIR}/cmake/codebook_render_check.cmake)
 endforeach()
-# The default codebook (docs/pose.md): the shipped CMU clips at 120 poses/s,
-# mirrored, near-duplicates within 20 mm merged, rendered as visual hulls at
-# 30 mm. Built with the project (about 20 s on 2 cores); the server and the
+# The default codebook (docs/pose.md): every shipped CMU take (data/mocap/cmu
+# and the 54 packed in data/mocap/cmu-more.tar.xz) at 30 poses/s, mirrored,
+# near-duplicates within 20 mm merged, rendered as visual hulls at 30 mm.
+# Built with the project (about a minute on 2 cores); the server and the
 # demo load it from here.
 file(GLOB VOXCAP_DEFAULT_CLIPS ${PROJECT_SOURCE_DIR}/data/mocap/cmu/*.bvh)
+set(VOXCAP_MORE_CLIPS_DIR ${PROJECT_BINARY_DIR}/mocap/cmu-more)
+set(VOXCAP_MORE_CLIPS_STAMP ${PROJECT_BINARY_DIR}/mocap/cmu-more.stamp)
+add_custom_command(OUTPUT ${VOXCAP_MORE_CLIPS_STAMP}
+  COMMAND ${CMAKE_COMMAND} -DARCHIVE=${PROJECT_SOURCE_DIR}/data/mocap/cmu-more.tar.xz
+          -DSUMS=${PROJECT_SOURCE_DIR}/data/mocap/cmu-more.SHA256SUMS -DDEST=${VOXCAP_MORE_CLIPS_DIR}
+          -DSTAMP=${VOXCAP_MORE_CLIPS_STAMP} -P ${PROJECT_SOURCE_DIR}/cmake/unpack_clips.cmake
+  DEPENDS ${PROJECT_SOURCE_DIR}/data/mocap/cmu-more.tar.xz ${PROJECT_SOURCE_DIR}/data/mocap/cmu-more.SHA256SUMS
+          ${PROJECT_SOURCE_DIR}/cmake/unpack_clips.cmake
+  COMMENT "Unpacking the shipped CMU clips (data/mocap/cmu-more.tar.xz)"
+  VERBATIM)
+add_custom_target(more_clips DEPENDS ${VOXCAP_MORE_CLIPS_STAMP})
 set(VOXCAP_DEFAULT_CODEBOOK ${PROJECT_BINARY_DIR}/codebook/default.vxcb)
 # A sanitizer build may take the codebook a plain build made (the file does
 # not depend on instrumentation; under TSan building it takes most of an
@@ -54,9 +66,9 @@ else()
   add_custom_command(OUTPUT ${VOXCAP_DEFAULT_CODEBOOK}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/codebook
     COMMAND ${CMAKE_COMMAND} -E env TSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/tests/tsan.supp
-            $<TARGET_FILE:voxcap-codebook> build ${PROJECT_SOURCE_DIR}/data/mocap/cmu --fps 120 --render hull
-            -o ${VOXCAP_DEFAULT_CODEBOOK}
-    DEPENDS voxcap-codebook ${VOXCAP_DEFAULT_CLIPS}
+            $<TARGET_FILE:voxcap-codebook> build ${PROJECT_SOURCE_DIR}/data/mocap/cmu ${VOXCAP_MORE_CLIPS_DIR}
+            --fps 30 --render hull -o ${VOXCAP_DEFAULT_CODEBOOK}
+    DEPENDS voxcap-codebook ${VOXCAP_DEFAULT_CLIPS} ${VOXCAP_MORE_CLIPS_STAMP}
     COMMENT "Building the default pose codebook"
     VERBATIM)
 endif()

@@ -3,6 +3,9 @@ add_subdirectory(support)
 voxcap_add_test(NAME real_data_test SRCS real_data_test.cc
   DEPS voxcap_carve voxcap_segment voxcap_sim voxcap_pipeline voxcap_pose_score tinyxml2::tinyxml2
        opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json)
+target_compile_definitions(real_data_test PRIVATE
+  VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
+add_dependencies(real_data_test default_codebook)
 # Labeling accuracy through the whole front end on studio scenes.
 voxcap_add_test(NAME label_accuracy_test SRCS label_accuracy_test.cc
   DEPS voxcap_label_score voxcap_label voxcap_carve voxcap_segment voxcap_sim TBB::tbb)

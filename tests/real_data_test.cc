@@ -22,8 +22,8 @@
 #include "pipeline/carve/carver.h"
 #include "pipeline/geometry/triangulate.h"
 #include "pipeline/pipeline.h"
+#include "pipeline/pose/codebook.h"
 #include "pipeline/segment/segmenter.h"
-#include "sim/codebook_builder.h"
 #include "io/dataset.h"
 
 namespace voxcap {
@@ -287,15 +287,9 @@ const UuRun& RunUu() {
     Dataset& d = **ds;
     r->rig = d.rig();
     r->rig.volume = CommonVolume(r->rig, 0.03);
-    // No ground truth to hold out from: every clip of the project, the
-    // sitting one (CMU 01_08) included, since the person sits on a chair.
-    CodebookBuildOptions co;
-    for (const std::string dir : {"/data/mocap/cmu", "/tests/data/mocap"})
-      for (const auto& e : fs::directory_iterator(kSrc + dir))
-        if (e.path().extension() == ".bvh") co.clips.push_back(e.path().string());
-    std::sort(co.clips.begin(), co.clips.end());
-    co.sample_fps = 30;
-    StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(co, {});
+    // The shipped default codebook: the skeletons a user of this build gets
+    // on a recording nobody here staged (no ground truth to hold out from).
+    StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(VOXCAP_DEFAULT_CODEBOOK);
     EXPECT_TRUE(cb.ok()) << cb.status().ToString();
     if (!cb.ok()) return r;
     StatusOr<std::unique_ptr<CapturePipeline>> pipe =
@@ -466,10 +460,11 @@ TEST(RealData, UuInfomcvSkeletonMatchesTriangulatedKeypoints) {
   }
   EXPECT_GT(references, frames * 6);  // the reference holds at least half the joints
   EXPECT_LE(misses, references / 50);  // a pose for >= 98 % of the reference's joints
-  // Issue 15's target is a median of 80 mm; measured 473 mm at this commit
-  // (the codebook holds no chair-sitting pose; docs/pose.md). This bound
-  // only catches a further regression and is not the target.
-  EXPECT_LT(median, 0.55);
+  // Issue 15's target is a median of 80 mm; measured 170 mm with the
+  // 62-clip default codebook (473 mm with the 8-clip one, which held no
+  // sitting pose; docs/pose.md). This bound only catches a regression and
+  // is not the target.
+  EXPECT_LT(median, 0.22);
 }
 
 // The skeleton on the person in every view: points sampled along each bone
