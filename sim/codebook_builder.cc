@@ -191,18 +191,29 @@ StatusOr<std::unique_ptr<Codebook>> BuildCodebook(const CodebookBuildOptions& o,
   info.render = o.render;
   const double h0 = info.reference_height_m;
 
+  // The same clips give the same codebook whatever folders they sit in and
+  // in whatever order they are named: merging keeps the first of two close
+  // poses, and the index is built in entry order, so the order matters (two
+  // orders of one 62-clip set moved single clips' errors by up to 86 mm;
+  // docs/pose.md). Sorted by file name, then by path.
+  std::vector<std::string> paths = o.clips;
+  std::sort(paths.begin(), paths.end(), [](const std::string& a, const std::string& b) {
+    const std::string fa = std::filesystem::path(a).filename().string();
+    const std::string fb = std::filesystem::path(b).filename().string();
+    return fa != fb ? fa < fb : a < b;
+  });
   // 1. Sample every clip (clips load in parallel).
-  std::vector<MocapClip> clips(o.clips.size());
-  std::vector<Status> errors(o.clips.size());
-  tbb::parallel_for(size_t(0), o.clips.size(), [&](size_t i) {
-    StatusOr<MocapClip> c = LoadMocapClip(o.clips[i], {});
+  std::vector<MocapClip> clips(paths.size());
+  std::vector<Status> errors(paths.size());
+  tbb::parallel_for(size_t(0), paths.size(), [&](size_t i) {
+    StatusOr<MocapClip> c = LoadMocapClip(paths[i], {});
     if (c.ok()) clips[i] = std::move(*c);
     else errors[i] = c.status();
   });
   for (const Status& s : errors) VOXCAP_RETURN_IF_ERROR(s);
   std::vector<Sample> samples;
   for (size_t c = 0; c < clips.size(); ++c) {
-    info.clips.push_back(std::filesystem::path(o.clips[c]).filename().string());
+    info.clips.push_back(std::filesystem::path(paths[c]).filename().string());
     const int n = static_cast<int>(std::floor(clips[c].Duration() * o.sample_fps)) + 1;
     for (int mirrored = 0; mirrored < (o.mirror ? 2 : 1); ++mirrored)
       for (int f = 0; f < n; ++f) {

@@ -1,6 +1,8 @@
 // The codebook builder and the articulated refinement, against bodies of the
 // studio's body model whose joints are known exactly.
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <numbers>
 
 #include <gtest/gtest.h>
@@ -91,6 +93,30 @@ TEST(CodebookBuilder, RetrievesATurnedPoseOfItsClipWithItsHeading) {
   }
   EXPECT_GE(good, n - 1);
   EXPECT_FALSE(BuildCodebook({}, {}).ok());
+}
+
+// The same clips, named in another order and by another path, give the
+// same codebook (merging and the index depend on the order entries come in).
+TEST(CodebookBuilder, TheSameClipsInAnyOrderGiveTheSameCodebook) {
+  const std::string dir = std::string(VOXCAP_SOURCE_DIR) + "/data/mocap/cmu/";
+  auto build = [](std::vector<std::string> clips, const std::string& out) -> std::string {
+    CodebookBuildOptions o;
+    o.clips = std::move(clips);
+    o.sample_fps = 10;
+    o.render = CodebookRender::kSolid;
+    StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(o, {});
+    EXPECT_TRUE(cb.ok()) << cb.status().ToString();
+    if (!cb.ok()) return "";
+    EXPECT_TRUE((*cb)->Save(out).ok());
+    std::ifstream f(out, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  const std::string tmp = ::testing::TempDir();
+  const std::string a = build({dir + "18_01.bvh", dir + "002_01.bvh", dir + "131_03.bvh"}, tmp + "/order_a.vxcb");
+  const std::string b = build({dir + "131_03.bvh", dir + "../cmu/002_01.bvh", dir + "18_01.bvh"},
+                              tmp + "/order_b.vxcb");
+  ASSERT_GT(a.size(), 1000u);
+  EXPECT_TRUE(a == b) << "sizes " << a.size() << " and " << b.size();
 }
 
 class Refine : public ::testing::Test {
