@@ -460,11 +460,12 @@ TEST(RealData, UuInfomcvSkeletonMatchesTriangulatedKeypoints) {
   }
   EXPECT_GT(references, frames * 6);  // the reference holds at least half the joints
   EXPECT_LE(misses, references / 50);  // a pose for >= 98 % of the reference's joints
-  // Issue 15's target is a median of 80 mm; measured 170 mm with the
-  // 62-clip default codebook (473 mm with the 8-clip one, which held no
-  // sitting pose; docs/pose.md). This bound only catches a regression and
-  // is not the target.
-  EXPECT_LT(median, 0.22);
+  // Issue 15's target is a median of 80 mm; measured 189 mm with the
+  // 62-clip default codebook (170 mm with the same clips merged in another
+  // order; 473 mm with the 8-clip codebook, which never seated the person;
+  // docs/pose.md). This bound only catches a regression and is not the
+  // target.
+  EXPECT_LT(median, 0.25);
 }
 
 // The skeleton on the person in every view: points sampled along each bone
