@@ -19,6 +19,7 @@
 #include "bench/pose_score.h"
 #include "io/files.h"
 #include "pipeline/codec/codec.h"
+#include "pipeline/pose/distance_field.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 
@@ -186,6 +187,22 @@ void BM_Decoding(benchmark::State& state) {
   }
 }
 
+// The refinement's distance field of the person's voxels (BuildField: an
+// exact Euclidean transform over their box and a 9 cm margin).
+void BM_DistanceField(benchmark::State& state) {
+  const auto one = OneThread();
+  const Sequence& s = GetSequence("pose_walk.yaml");
+  DistanceField df;
+  size_t f = 0;
+  int64_t cells = 0;
+  for (auto _ : state) {
+    BuildField(s.frames[f++ % s.frames.size()].person, 0.03f, 0.09f, &df);
+    cells += static_cast<int64_t>(df.d.size());
+    benchmark::DoNotOptimize(df.d.data());
+  }
+  state.counters["cells"] = benchmark::Counter(static_cast<double>(cells) / static_cast<double>(state.iterations()));
+}
+
 void BM_Refinement(benchmark::State& state) {
   const auto one = OneThread();
   const Sequence& s = GetSequence("pose_walk.yaml");
@@ -267,6 +284,7 @@ BENCHMARK(BM_HeadTop)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_Retrieval)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_RetrievalExactScan)->Unit(benchmark::kMillisecond)->Iterations(20);
 BENCHMARK(BM_Decoding)->Unit(benchmark::kMillisecond)->Iterations(400);
+BENCHMARK(BM_DistanceField)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_Refinement)->Unit(benchmark::kMillisecond)->Iterations(200)->Arg(0)->Arg(1);
 BENCHMARK(BM_PersonTotal)->Unit(benchmark::kMillisecond)->Iterations(200)->Arg(0)->Arg(1);
 BENCHMARK(BM_FourPeopleParallel)->Unit(benchmark::kMillisecond)->Iterations(100)->Arg(0)->Arg(1);

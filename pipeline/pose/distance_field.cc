@@ -6,50 +6,51 @@ namespace voxcap {
 
 namespace {
 
-// Exact squared Euclidean distance transform, one axis at a time
-// (Felzenszwalb & Huttenlocher's lower envelope of parabolas).
-void Edt1d(const float* f, int n, int stride, float* out, std::vector<int>* v_buf,
-           std::vector<float>* z_buf, std::vector<float>* tmp) {
-  std::vector<int>& v = *v_buf;
-  std::vector<float>& z = *z_buf;
-  v.resize(n);
-  z.resize(n + 1);
-  tmp->resize(n);
+constexpr float kFar = 1e10f;  // "no occupied voxel on this line's earlier axes"
+
+// One axis of the exact squared Euclidean transform, for a block of lines at
+// once: `n` rows of `width` contiguous values, row r at base + r * stride,
+// become out[q][x] = min over p of in[p][x] + (q - p)^2. Written by hand
+// rather than as the textbook lower envelope of parabolas (Felzenszwalb &
+// Huttenlocher), which this replaced: that one walks each line alone with
+// data-dependent branches and a division per step, and cost about 1.1 ms of
+// a 46k-cell person field; this one runs along the rows' contiguous x
+// (vectorised min/add through Eigen), scans p outwards from q and stops once (q - p)^2
+// exceeds every value still to beat, and skips rows that hold nothing
+// within reach (a row is all far or all reachable after the earlier axes).
+// Exact: inputs are integers below 2^24.
+void MinPlusParabolaRows(float* base, int n, size_t stride, int width, std::vector<float>* buf,
+                         std::vector<uint8_t>* reach) {
+  buf->resize(size_t(n) * width);
+  reach->resize(n);
   bool any = false;
-  for (int q = 0; q < n; ++q) {
-    (*tmp)[q] = f[q * stride];
-    any |= (*tmp)[q] < 1e9f;
+  for (int r = 0; r < n; ++r) {
+    const float* row = base + r * stride;
+    std::copy(row, row + width, buf->data() + size_t(r) * width);
+    (*reach)[r] = row[0] < kFar;
+    any |= (*reach)[r] != 0;
   }
-  if (!any) return;  // nothing within reach on this line: it stays "far"
-  const float* g = tmp->data();
-  constexpr float kInf = 1e20f;
-  int k = 0;
-  v[0] = 0;
-  z[0] = -kInf;
-  z[1] = kInf;
-  for (int q = 1; q < n; ++q) {
-    float s;
-    while (true) {
-      s = ((g[q] + q * q) - (g[v[k]] + v[k] * v[k])) / (2.0f * (q - v[k]));
-      if (s <= z[k] && k > 0) --k;
-      else break;
-    }
-    if (s <= z[k]) {  // k == 0 and the new parabola dominates
-      v[0] = q;
-      z[0] = -kInf;
-      z[1] = kInf;
-      continue;
-    }
-    ++k;
-    v[k] = q;
-    z[k] = s;
-    z[k + 1] = kInf;
-  }
-  k = 0;
+  if (!any) return;  // nothing within reach on these lines: they stay "far"
+  const float* in = buf->data();
+  const uint8_t* ok = reach->data();
   for (int q = 0; q < n; ++q) {
-    while (z[k + 1] < q) ++k;
-    const float dq = static_cast<float>(q - v[k]);
-    out[q * stride] = dq * dq + g[v[k]];
+    float* o = base + q * stride;
+    const float* own = in + size_t(q) * width;
+    std::copy(own, own + width, o);
+    // Eigen's packet code, so the row operations are vectorised at -O2 too.
+    Eigen::Map<Eigen::ArrayXf> out(o, width);
+    auto bound = [&] { return out.maxCoeff(); };
+    float worst = ok[q] ? bound() : kFar;
+    for (int d = 1; (q - d >= 0 || q + d < n) && static_cast<float>(d) * d < worst; ++d) {
+      const float c = static_cast<float>(d) * d;
+      bool changed = false;
+      for (const int p : {q - d, q + d}) {
+        if (p < 0 || p >= n || !ok[p]) continue;
+        out = out.min(Eigen::Map<const Eigen::ArrayXf>(in + size_t(p) * width, width) + c);
+        changed = true;
+      }
+      if (changed) worst = bound();
+    }
   }
 }
 
@@ -74,7 +75,6 @@ void BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float marg
   df.nz = static_cast<int>(std::lround((hi.z() - lo.z()) / voxel)) + 1;
   const size_t n = size_t(df.nx) * df.ny * df.nz;
   df.occ.assign(n, 0);
-  constexpr float kFar = 1e10f;
   df.d.assign(n, kFar);
   for (const Eigen::Vector3f& p : voxels) {
     const Eigen::Vector3i g = ((p - lo) / voxel).array().round().cast<int>();
@@ -82,8 +82,8 @@ void BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float marg
     df.occ[i] = 1;
     df.d[i] = 0;
   }
-  std::vector<int> v;
-  std::vector<float> z, tmp;
+  static thread_local std::vector<float> buf;
+  static thread_local std::vector<uint8_t> reach;
   // First axis: the input is binary, so two scans give each point's distance
   // to the nearest occupied voxel on its row (no parabolas needed).
   for (int zz = 0; zz < df.nz; ++zz)
@@ -104,17 +104,14 @@ void BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float marg
         }
       }
     }
+  // Second axis (y), a z slice at a time; third (z), a y row at a time.
+  const size_t slice = size_t(df.nx) * df.ny;
   for (int zz = 0; zz < df.nz; ++zz)
-    for (int x = 0; x < df.nx; ++x) {
-      float* col = &df.d[size_t(zz) * df.ny * df.nx + x];
-      Edt1d(col, df.ny, df.nx, col, &v, &z, &tmp);
-    }
+    MinPlusParabolaRows(&df.d[zz * slice], df.ny, df.nx, df.nx, &buf, &reach);
   for (int y = 0; y < df.ny; ++y)
-    for (int x = 0; x < df.nx; ++x) {
-      float* col = &df.d[size_t(y) * df.nx + x];
-      Edt1d(col, df.nz, df.nx * df.ny, col, &v, &z, &tmp);
-    }
-  for (float& d : df.d) d = std::sqrt(d) * voxel;
+    MinPlusParabolaRows(&df.d[size_t(y) * df.nx], df.nz, slice, df.nx, &buf, &reach);
+  Eigen::Map<Eigen::ArrayXf> all(df.d.data(), static_cast<Eigen::Index>(df.d.size()));
+  all = all.sqrt() * voxel;  // vectorised (std::sqrt per value keeps errno handling)
 }
 
 }  // namespace voxcap

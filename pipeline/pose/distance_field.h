@@ -71,8 +71,6 @@ struct DistanceField {
 
 // Fills `df` (its buffers are reused: a fresh 0.3 MB allocation per call
 // would be an mmap and page faults every frame).
-// Fills `df` (its buffers are reused: a fresh 0.3 MB allocation per call
-// would be an mmap and page faults every frame).
 void BuildField(std::span<const Eigen::Vector3f> voxels, float voxel, float margin,
                 DistanceField* out);
 

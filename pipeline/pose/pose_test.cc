@@ -12,11 +12,43 @@
 
 #include "pipeline/pose/codebook.h"
 #include "pipeline/pose/decoder.h"
+#include "pipeline/pose/distance_field.h"
 #include "pipeline/pose/estimator.h"
 #include "pipeline/pose/feature.h"
 
 namespace voxcap {
 namespace {
+
+// The distance field against brute force: every grid point's distance to
+// the nearest voxel centre, for a dense blob, scattered voxels (most lines
+// of the box hold none) and a single voxel.
+TEST(DistanceField, MatchesBruteForce) {
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> cell(0, 19);
+  const float voxel = 0.03f;
+  std::vector<std::vector<Eigen::Vector3f>> sets(3);
+  for (int x = 4; x < 12; ++x)
+    for (int y = 6; y < 10; ++y)
+      for (int z = 0; z < 30; ++z)
+        if ((x + y + z) % 5) sets[0].push_back(voxel * Eigen::Vector3f(x, y, z));
+  for (int k = 0; k < 25; ++k) sets[1].push_back(voxel * Eigen::Vector3f(cell(rng), cell(rng), 2 * cell(rng)));
+  sets[2].push_back(Eigen::Vector3f(0.3f, -0.2f, 1.0f));
+  for (const auto& vox : sets) {
+    DistanceField df;
+    BuildField(vox, voxel, 0.09f, &df);
+    ASSERT_EQ(df.d.size(), size_t(df.nx) * df.ny * df.nz);
+    double worst = 0;
+    for (int z = 0; z < df.nz; ++z)
+      for (int y = 0; y < df.ny; ++y)
+        for (int x = 0; x < df.nx; ++x) {
+          const Eigen::Vector3f p = df.origin + voxel * Eigen::Vector3f(x, y, z);
+          float best = std::numeric_limits<float>::infinity();
+          for (const Eigen::Vector3f& v : vox) best = std::min(best, (p - v).norm());
+          worst = std::max(worst, double(std::abs(df.At(x, y, z) - best)));
+        }
+    EXPECT_LT(worst, 1e-5) << vox.size() << " voxels";
+  }
+}
 
 constexpr float kPi = std::numbers::pi_v<float>;
 
