@@ -157,6 +157,25 @@ T SegmentDistance(const T* A, const T* B, const double* v) {
   return sqrt(d2);
 }
 
+// SegmentDistance(A, B, v) < r without the square root: the inside tests
+// of limb recombination and Explained run it for every voxel and option.
+inline bool WithinSegment(const double* A, const double* B, const double* v, double r) {
+  double ab[3], av[3], ab2 = 1e-12, dot = 0;
+  for (int k = 0; k < 3; ++k) {
+    ab[k] = B[k] - A[k];
+    av[k] = v[k] - A[k];
+    ab2 += ab[k] * ab[k];
+    dot += ab[k] * av[k];
+  }
+  const double t = std::clamp(dot / ab2, 0.0, 1.0);
+  double d2 = 1e-12;
+  for (int k = 0; k < 3; ++k) {
+    const double e = av[k] - t * ab[k];
+    d2 += e * e;
+  }
+  return d2 < r * r;
+}
+
 // Forward kinematics of the joints in `mask` (ascending order has parents
 // first) from the parameter blocks: block 0 is the root, then one unit
 // direction per non-root joint of the mask, in joint order.
@@ -258,13 +277,26 @@ struct PriorCost {
   }
 };
 
-template <typename Cost>
-ceres::CostFunction* MakeCost(Cost* cost, uint32_t mask) {
-  auto* f = new ceres::DynamicAutoDiffCostFunction<Cost, 16>(cost, ceres::TAKE_OWNERSHIP);
+template <typename Cost, int kStride>
+ceres::CostFunction* MakeCostWithStride(Cost* cost, uint32_t mask) {
+  auto* f = new ceres::DynamicAutoDiffCostFunction<Cost, kStride>(cost, ceres::TAKE_OWNERSHIP);
   for (int j = 0; j < kNumJoints; ++j)
     if (mask >> j & 1) f->AddParameterBlock(3);
   f->SetNumResiduals(cost->NumResiduals());
   return f;
+}
+
+// The Jet width follows the cost's unknowns (3 per joint of the mask): an
+// arm's capsules depend on 18 (root, chest, neck, shoulder, elbow, wrist),
+// which a width of 16 evaluated twice over every voxel; a leg's on 12, for
+// which 16 carried a quarter of dead lanes. The derivatives are the same
+// (each lane is computed alone); only the number of passes changes.
+template <typename Cost>
+ceres::CostFunction* MakeCost(Cost* cost, uint32_t mask) {
+  const int unknowns = 3 * std::popcount(mask);
+  if (unknowns <= 12) return MakeCostWithStride<Cost, 12>(cost, mask);
+  if (unknowns <= 16) return MakeCostWithStride<Cost, 16>(cost, mask);
+  return MakeCostWithStride<Cost, 18>(cost, mask);  // the arms in one pass; the prior's 51 in three
 }
 
 std::vector<double*> Blocks(uint32_t mask, double* root, double (*dir)[3]) {
@@ -317,7 +349,7 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
     for (const Eigen::Vector3d& v : surface) {
       bool inside = false;
       for (const auto& t : trunk)
-        if (SegmentDistance(t.data(), t.data() + 3, v.data()) < t[6] + voxel) {
+        if (WithinSegment(t.data(), t.data() + 3, v.data(), t[6] + voxel)) {
           inside = true;
           break;
         }
@@ -364,8 +396,8 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
       for (size_t i = 0; i < free.size(); ++i) {
         const Eigen::Vector3d& v = free[i];
         if ((v - pr).squaredNorm() > reach * reach) continue;
-        if (SegmentDistance(pr.data(), pm.data(), v.data()) < r1 ||
-            SegmentDistance(pm.data(), tip.data(), v.data()) < r2)
+        if (WithinSegment(pr.data(), pm.data(), v.data(), r1) ||
+            WithinSegment(pm.data(), tip.data(), v.data(), r2))
           o.covered[i >> 6] |= 1ull << (i & 63);
       }
       double unsupported = 0;
@@ -449,7 +481,7 @@ double Explained(const DistanceField& df, const std::vector<Eigen::Vector3d>& su
   int covered = 0;
   for (const Eigen::Vector3d& v : surface) {
     for (const auto& sg : seg) {
-      if (SegmentDistance(sg.data(), sg.data() + 3, v.data()) < sg[6]) {
+      if (WithinSegment(sg.data(), sg.data() + 3, v.data(), sg[6])) {
         ++covered;
         break;
       }
