@@ -18,6 +18,10 @@ add_test(NAME studio_frames_bad_step
   COMMAND voxcap-studio frames ${PROJECT_SOURCE_DIR}/tests/data/uu-infomcv-4cam-1person/dataset.yaml
           --every 0 --out ${CMAKE_CURRENT_BINARY_DIR}/studio_frames_bad)
 set_tests_properties(studio_frames_bad_step PROPERTIES WILL_FAIL TRUE)
+add_test(NAME studio_frames_hostile_names
+  COMMAND ${CMAKE_COMMAND} -DTOOL=$<TARGET_FILE:voxcap-studio> -DSRC=${PROJECT_SOURCE_DIR}
+          -DWORK=${CMAKE_CURRENT_BINARY_DIR}/studio_frames_hostile
+          -P ${PROJECT_SOURCE_DIR}/cmake/frames_hostile_names_check.cmake)
 voxcap_add_executable(NAME voxcap-codebook SRCS codebook_main.cc DEPS voxcap_sim CLI11::CLI11)
 # Each --render value reaches the file (a solid build once came out hull).
 foreach(render solid hull)
