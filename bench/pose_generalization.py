@@ -223,6 +223,9 @@ def main():
                     help="with --pool all: more BVH clips for the codebooks (searched recursively)")
     ap.add_argument("--render", default="hull", choices=["hull", "solid"], help="codebook entries (voxcap-codebook)")
     ap.add_argument("--fps", type=int, default=30, help="codebook poses sampled per second of clip")
+    ap.add_argument("--codebook-seed", type=int, default=1,
+                    help="voxcap-codebook --seed (entries' sub-voxel placement): another seed measures how "
+                         "much the figures depend on which equally valid codebook was built")
     ap.add_argument("--json", default="pose_generalization.json")
     ap.add_argument("--pose-args", default="", help="more pose_eval options, space-separated (experiments)")
     ap.add_argument("--cache", default="", help="keep codebooks and pose-stage recordings here (see above)")
@@ -317,6 +320,8 @@ def main():
             inputs = [p for p in pool if group_of(p) not in held]
             cb = os.path.join(tmp, "fold%d.vxcb" % fold)
             build_args = inputs + ["--render", args.render, "--fps", str(args.fps)]
+            if args.codebook_seed != 1:  # the default keeps the cache keys of earlier runs
+                build_args += ["--seed", str(args.codebook_seed)]
             if args.cache:
                 key = hashlib.sha1("\n".join([builder_hash] + build_args).encode()).hexdigest()[:16]
                 cb = os.path.join(args.cache, "codebook-%s.vxcb" % key)
@@ -387,6 +392,7 @@ def main():
     summary = summarise(cells, rigs, takes)
     with open(args.json, "w") as f:
         json.dump({"frames": args.frames, "folds": args.folds, "pool": args.pool, "render": args.render,
+                   "codebook_seed": args.codebook_seed,
                    "fps": args.fps, "groups": fold_of, "codebook_clips": codebooks,
                    "seconds": round(time.time() - t_start),
                    "summary": summary, "cells": cells}, f, indent=1)

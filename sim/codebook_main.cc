@@ -204,6 +204,9 @@ int main(int argc, char** argv) {
                     "merge poses whose joints all lie within this distance (mm; 0 keeps all)")
       ->capture_default_str();
   build->add_flag("--no-mirror", no_mirror, "leave out the left-right mirrored poses");
+  build->add_option("--seed", o.seed, "seed of the entries' sub-voxel placement (another seed, another "
+                                      "equally valid codebook: how much results depend on it)")
+      ->capture_default_str();
   build->add_option("--render", render, "solid body voxels, or the visual hull of a virtual ring rig")
       ->capture_default_str();
 

@@ -99,9 +99,10 @@ TEST(CodebookBuilder, RetrievesATurnedPoseOfItsClipWithItsHeading) {
 // same codebook (merging and the index depend on the order entries come in).
 TEST(CodebookBuilder, TheSameClipsInAnyOrderGiveTheSameCodebook) {
   const std::string dir = std::string(VOXCAP_SOURCE_DIR) + "/data/mocap/cmu/";
-  auto build = [](std::vector<std::string> clips, const std::string& out) -> std::string {
+  auto build = [](std::vector<std::string> clips, const std::string& out, uint64_t seed = 1) -> std::string {
     CodebookBuildOptions o;
     o.clips = std::move(clips);
+    o.seed = seed;
     o.sample_fps = 10;
     o.render = CodebookRender::kSolid;
     StatusOr<std::unique_ptr<Codebook>> cb = BuildCodebook(o, {});
@@ -117,6 +118,10 @@ TEST(CodebookBuilder, TheSameClipsInAnyOrderGiveTheSameCodebook) {
                               tmp + "/order_b.vxcb");
   ASSERT_GT(a.size(), 1000u);
   EXPECT_TRUE(a == b) << "sizes " << a.size() << " and " << b.size();
+  // Another placement seed is another codebook (voxcap-codebook --seed).
+  const std::string c = build({dir + "18_01.bvh", dir + "002_01.bvh", dir + "131_03.bvh"}, tmp + "/seed_2.vxcb", 2);
+  EXPECT_EQ(a.size(), c.size());
+  EXPECT_FALSE(a == c);
 }
 
 class Refine : public ::testing::Test {
