@@ -5,6 +5,7 @@
 #include <limits>
 #include <bit>
 #include <memory>
+#include <type_traits>
 
 #include <ceres/ceres.h>
 
@@ -219,11 +220,53 @@ struct CapsuleCost {
     Endpoints(def, pos, pb->scale, A, B);
     const double rad = def.radius * pb->scale * (IsTrunk(def) ? pb->model->trunk_scale : 1.0);
     const double c = pb->o->robust_scale_m;
+    const double w = pb->o->coverage_weight;
     int i = 0;
-    for (const Eigen::Vector3d& v : voxels) {
-      T e = SegmentDistance(A, B, v.data()) - rad;
-      if (e < T(0)) e = T(0);
-      r[i++] = double(pb->o->coverage_weight) * Robust(e, c);
+    if constexpr (std::is_floating_point_v<T>) {
+      for (const Eigen::Vector3d& v : voxels) {
+        T e = SegmentDistance(A, B, v.data()) - rad;
+        if (e < T(0)) e = T(0);
+        r[i++] = w * Robust(e, c);
+      }
+    } else {
+      // With derivatives: each voxel's residual depends on the parameters
+      // only through the segment's ends, so it is computed in doubles with
+      // its gradient in A and B (6 numbers), and the Jet is that gradient
+      // applied to A's and B's derivative vectors. Autodiff of the whole
+      // distance per voxel cost about half of the refinement (every Jet
+      // operation carries up to 18 derivatives). The closest point
+      // P = A + t (B - A) is optimal in t, so d|v - P| / dA = -(v - P) / d
+      // (1 - t) and / dB = -(v - P) / d t, clamped t included.
+      double a[3], b[3], ab[3], ab2 = 1e-12;
+      for (int k = 0; k < 3; ++k) {
+        a[k] = A[k].a;
+        b[k] = B[k].a;
+        ab[k] = b[k] - a[k];
+        ab2 += ab[k] * ab[k];
+      }
+      for (const Eigen::Vector3d& v : voxels) {
+        double av[3], dot = 0;
+        for (int k = 0; k < 3; ++k) {
+          av[k] = v[k] - a[k];
+          dot += ab[k] * av[k];
+        }
+        const double t = std::clamp(dot / ab2, 0.0, 1.0);
+        double e[3], d2 = 1e-12;
+        for (int k = 0; k < 3; ++k) {
+          e[k] = av[k] - t * ab[k];
+          d2 += e[k] * e[k];
+        }
+        const double d = std::sqrt(d2);
+        const double excess = d - rad;
+        T out(0.0);
+        if (excess > 0) {
+          const double x = excess / c;
+          out.a = w * c * std::asinh(x);
+          const double g = w / std::sqrt(x * x + 1) / d;  // d out / d distance, over the distance
+          for (int k = 0; k < 3; ++k) out.v -= (g * e[k]) * ((1 - t) * A[k].v + t * B[k].v);
+        }
+        r[i++] = out;
+      }
     }
     for (int s = 0; s < kSupport; ++s) {
       const double t = (s + 0.5) / kSupport;
