@@ -158,24 +158,33 @@ T SegmentDistance(const T* A, const T* B, const double* v) {
   return sqrt(d2);
 }
 
-// SegmentDistance(A, B, v) < r without the square root: the inside tests
-// of limb recombination and Explained run it for every voxel and option.
-inline bool WithinSegment(const double* A, const double* B, const double* v, double r) {
-  double ab[3], av[3], ab2 = 1e-12, dot = 0;
-  for (int k = 0; k < 3; ++k) {
-    ab[k] = B[k] - A[k];
-    av[k] = v[k] - A[k];
-    ab2 += ab[k] * ab[k];
-    dot += ab[k] * av[k];
+// SegmentDistance(A, B, v) < r without the square root, the segment's part
+// done once: the inside tests of limb recombination and Explained run it
+// for every voxel and option.
+struct PreparedSegment {
+  double a[3], ab[3], ab2;
+  explicit PreparedSegment(const double* A, const double* B) : ab2(1e-12) {
+    for (int k = 0; k < 3; ++k) {
+      a[k] = A[k];
+      ab[k] = B[k] - A[k];
+      ab2 += ab[k] * ab[k];
+    }
   }
-  const double t = std::clamp(dot / ab2, 0.0, 1.0);
-  double d2 = 1e-12;
-  for (int k = 0; k < 3; ++k) {
-    const double e = av[k] - t * ab[k];
-    d2 += e * e;
+  bool Within(const double* v, double r) const {
+    double av[3], dot = 0;
+    for (int k = 0; k < 3; ++k) {
+      av[k] = v[k] - a[k];
+      dot += ab[k] * av[k];
+    }
+    const double t = std::clamp(dot / ab2, 0.0, 1.0);
+    double d2 = 1e-12;
+    for (int k = 0; k < 3; ++k) {
+      const double e = av[k] - t * ab[k];
+      d2 += e * e;
+    }
+    return d2 < r * r;
   }
-  return d2 < r * r;
-}
+};
 
 // Forward kinematics of the joints in `mask` (ascending order has parents
 // first) from the parameter blocks: block 0 is the root, then one unit
@@ -389,10 +398,12 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
       t[6] = c.radius * scale * (IsTrunk(c) ? model.trunk_scale : 1.0);
       trunk.push_back(t);
     }
+    std::vector<std::pair<PreparedSegment, double>> prepared;
+    for (const auto& t : trunk) prepared.emplace_back(PreparedSegment(t.data(), t.data() + 3), t[6] + voxel);
     for (const Eigen::Vector3d& v : surface) {
       bool inside = false;
-      for (const auto& t : trunk)
-        if (WithinSegment(t.data(), t.data() + 3, v.data(), t[6] + voxel)) {
+      for (const auto& [sg, r] : prepared)
+        if (sg.Within(v.data(), r)) {
           inside = true;
           break;
         }
@@ -420,7 +431,7 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
   const size_t words = (free.size() + 63) / 64;
   struct Option {
     Eigen::Vector3d d1, d2;
-    std::vector<uint64_t> covered;
+    std::array<uint64_t, 4> covered{};  // at most 256 free voxels (thinned above)
     double penalty = 0;  // support and temporal costs, in voxels
     bool current = false;
   };
@@ -430,17 +441,17 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
     const Limb& l = limbs[k];
     const Eigen::Vector3d pr = cur[l.root].cast<double>();
     auto add = [&](const Eigen::Vector3d& d1, const Eigen::Vector3d& d2, bool current) {
-      Option o{d1, d2, std::vector<uint64_t>(words, 0), 0, current};
+      Option o{d1, d2, {}, 0, current};
       const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
       const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
       const Eigen::Vector3d tip = pe + 0.13 * scale * d2;  // hand / foot
       const double r1 = l.r1 * scale + 1.5 * voxel, r2 = l.r2 * scale + 1.5 * voxel;
       const double reach = (tip - pr).norm() + r1;
+      const PreparedSegment upper(pr.data(), pm.data()), lower(pm.data(), tip.data());
       for (size_t i = 0; i < free.size(); ++i) {
         const Eigen::Vector3d& v = free[i];
         if ((v - pr).squaredNorm() > reach * reach) continue;
-        if (WithinSegment(pr.data(), pm.data(), v.data(), r1) ||
-            WithinSegment(pm.data(), tip.data(), v.data(), r2))
+        if (upper.Within(v.data(), r1) || lower.Within(v.data(), r2))
           o.covered[i >> 6] |= 1ull << (i & 63);
       }
       double unsupported = 0;
@@ -521,10 +532,12 @@ double Explained(const DistanceField& df, const std::vector<Eigen::Vector3d>& su
       unsupported += df.Sample(q) / voxel;
     }
   }
+  std::vector<std::pair<PreparedSegment, double>> prepared;
+  for (const auto& sg : seg) prepared.emplace_back(PreparedSegment(sg.data(), sg.data() + 3), sg[6]);
   int covered = 0;
   for (const Eigen::Vector3d& v : surface) {
-    for (const auto& sg : seg) {
-      if (WithinSegment(sg.data(), sg.data() + 3, v.data(), sg[6])) {
+    for (const auto& [sg, r] : prepared) {
+      if (sg.Within(v.data(), r)) {
         ++covered;
         break;
       }
