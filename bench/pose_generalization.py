@@ -39,6 +39,7 @@ again minus each fold's groups; `cmu` adds only the CMU takes among them
 import argparse
 import hashlib
 import json
+import math
 import os
 import re
 import statistics
@@ -414,6 +415,11 @@ def main():
                 problems.append("%s: its fold's codebook holds %s" % (c["run"], ", ".join(leaked)))
         if len(cells) != len(runs):
             problems.append("%d of %d runs reported" % (len(cells), len(runs)))
+        # A rig with a missed clip has no mean (and no worst): never one
+        # taken over the clips that were found.
+        for rig, s in summary.items():
+            if s["failed"] and (s.get("mean_mpjpe_mm") is not None or s.get("worst_mpjpe_mm") is not None):
+                problems.append("%s: %d clips without a pose, yet a mean or worst MPJPE" % (rig, len(s["failed"])))
         for p in problems:
             print(p, file=sys.stderr)
         if problems:
@@ -437,11 +443,20 @@ def summarise(cells, rigs, takes):
         s = {"clips": len(single), "failed": failed}
         if scored:
             mp = [c["mpjpe_mm"] for c in scored]
-            s["median_mpjpe_mm"] = statistics.median(mp)
+            # Medians over every clip, a miss counted as the worst (an
+            # infinite error, a PCK of 0): null when the middle is a miss.
+            def median_with_misses(values, worst):
+                m = statistics.median(list(values) + [worst] * len(failed))
+                return None if math.isinf(m) else m
+            s["median_mpjpe_mm"] = median_with_misses(mp, math.inf)
+            # Steadier than the median between equally valid codebooks
+            # (docs/pose.md); null when a clip has no pose, never a mean
+            # over the clips that happened to be found.
+            s["mean_mpjpe_mm"] = None if failed else statistics.mean(mp)
             s["worst_mpjpe_mm"] = None if failed else max(mp)
             s["worst_clip"] = failed[0] if failed else max(scored, key=lambda c: c["mpjpe_mm"])["run"]
-            s["median_wrist_mm"] = statistics.median(c["wrist_mm"] for c in scored)
-            s["median_pck100"] = statistics.median(c["pck100"] for c in scored)
+            s["median_wrist_mm"] = median_with_misses((c["wrist_mm"] for c in scored), math.inf)
+            s["median_pck100"] = median_with_misses((c["pck100"] for c in scored), 0.0)
             s["max_joint_jump_m"] = max(c["max_joint_jump_m"] or 0 for c in scored)
             s["clips_with_swaps"] = sum(1 for c in scored if c["swaps"])
             s["clips_under_98pct_poses"] = sum(1 for c in single
@@ -473,9 +488,10 @@ def print_tables(cells, rigs, summary):
                 fmt(c["wrist_mm"], "%.0f mm"), fmt(c["pck100"], "%.2f"), fmt(c["max_joint_jump_m"], "%.2f m"),
                 c["swaps"], fmt(c.get("poses_fraction_after_birth"), "%.2f")))
         s = summary[rig]
-        print("\nmedian MPJPE %s, worst %s (%s), wrists median %s, PCK@100 median %s, largest jump %s, "
+        print("\nmedian MPJPE %s, mean %s, worst %s (%s), wrists median %s, PCK@100 median %s, largest jump %s, "
               "clips with swaps %s, clips under 98 %% poses once born %s, no pose at all: %s" % (
-                  fmt(s.get("median_mpjpe_mm"), "%.1f mm"), fmt(s.get("worst_mpjpe_mm"), "%.1f mm"),
+                  fmt(s.get("median_mpjpe_mm"), "%.1f mm"), fmt(s.get("mean_mpjpe_mm"), "%.1f mm"),
+                  fmt(s.get("worst_mpjpe_mm"), "%.1f mm"),
                   s.get("worst_clip"), fmt(s.get("median_wrist_mm"), "%.0f mm"), fmt(s.get("median_pck100"), "%.2f"),
                   fmt(s.get("max_joint_jump_m"), "%.2f m"), s.get("clips_with_swaps"),
                   s.get("clips_under_98pct_poses"), ", ".join(s["failed"]) or "none"))
