@@ -170,19 +170,25 @@ struct PreparedSegment {
       ab2 += ab[k] * ab[k];
     }
   }
-  bool Within(const double* v, double r) const {
+  // The squared distance from v (plus 1e-12, as SegmentDistance), the
+  // closest point's position t along the segment and v's offset e from it.
+  double Closest(const double* v, double* t, double* e) const {
     double av[3], dot = 0;
     for (int k = 0; k < 3; ++k) {
       av[k] = v[k] - a[k];
       dot += ab[k] * av[k];
     }
-    const double t = std::clamp(dot / ab2, 0.0, 1.0);
+    *t = std::clamp(dot / ab2, 0.0, 1.0);
     double d2 = 1e-12;
     for (int k = 0; k < 3; ++k) {
-      const double e = av[k] - t * ab[k];
-      d2 += e * e;
+      e[k] = av[k] - *t * ab[k];
+      d2 += e[k] * e[k];
     }
-    return d2 < r * r;
+    return d2;
+  }
+  bool Within(const double* v, double r) const {
+    double t, e[3];
+    return Closest(v, &t, e) < r * r;
   }
 };
 
@@ -246,26 +252,11 @@ struct CapsuleCost {
       // operation carries up to 18 derivatives). The closest point
       // P = A + t (B - A) is optimal in t, so d|v - P| / dA = -(v - P) / d
       // (1 - t) and / dB = -(v - P) / d t, clamped t included.
-      double a[3], b[3], ab[3], ab2 = 1e-12;
-      for (int k = 0; k < 3; ++k) {
-        a[k] = A[k].a;
-        b[k] = B[k].a;
-        ab[k] = b[k] - a[k];
-        ab2 += ab[k] * ab[k];
-      }
+      const double a[3] = {A[0].a, A[1].a, A[2].a}, b[3] = {B[0].a, B[1].a, B[2].a};
+      const PreparedSegment seg(a, b);
       for (const Eigen::Vector3d& v : voxels) {
-        double av[3], dot = 0;
-        for (int k = 0; k < 3; ++k) {
-          av[k] = v[k] - a[k];
-          dot += ab[k] * av[k];
-        }
-        const double t = std::clamp(dot / ab2, 0.0, 1.0);
-        double e[3], d2 = 1e-12;
-        for (int k = 0; k < 3; ++k) {
-          e[k] = av[k] - t * ab[k];
-          d2 += e[k] * e[k];
-        }
-        const double d = std::sqrt(d2);
+        double t, e[3];
+        const double d = std::sqrt(seg.Closest(v.data(), &t, e));
         const double excess = d - rad;
         T out(0.0);
         if (excess > 0) {
