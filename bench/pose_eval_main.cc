@@ -53,6 +53,12 @@ int main(int argc, char** argv) {
   app.add_option("--hold-unconfident", o.pipeline.pose.hold_unconfident,
                  "report each joint its confidence's share of the way to the fit (0/1)")
       ->capture_default_str();
+  app.add_option("--body-frames", o.pipeline.pose.body_frames,
+                 "confident frames whose body fits make the person's bones (0: the codebook's proportions)")
+      ->capture_default_str();
+  app.add_option("--body-height", o.pipeline.pose.body_height,
+                 "the standing height from the fitted bones once known (0/1)")
+      ->capture_default_str();
   app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
   app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();

@@ -112,9 +112,51 @@ TEST(Checkpoint, ARestoredPipelineGoesOnExactlyAsTheOriginal) {
   }
 }
 
-// The pose state as an earlier release wrote it ("VPE2": no previous axis
-// and no previous report per person), made from this build's by leaving
-// them out.
+// With the body fit on (PoseOptions::body_frames), its samples and the
+// body they made are in the state: a restored pipeline goes on exactly as
+// the original, bone for bone.
+std::string AsPreviousLayout(const std::string& state);
+
+TEST(Checkpoint, TheBodyFitIsPartOfTheState) {
+  const Take& t = TwoPeople();
+  auto cb = DefaultCodebook();
+  ASSERT_TRUE(cb);
+  PipelineOptions o;
+  o.pose.body_frames = 90;
+  constexpr int kCut = 30;
+  auto original = CapturePipeline::Create(t.studio->rig(), o, cb);
+  ASSERT_TRUE(original.ok()) << original.status().ToString();
+  FrameOutput out;
+  for (int f = 0; f <= kCut; ++f) ASSERT_TRUE(Step(**original, t, f, &out).ok());
+  const std::string label = (*original)->LabelState(), pose = (*original)->PoseState();
+  auto restored = CapturePipeline::Create(t.studio->rig(), o, cb);
+  ASSERT_TRUE(restored.ok());
+  ASSERT_TRUE((*restored)->RestoreState(label, pose, 1).ok());
+  // A pipeline without the body's state (the VPE4 layout's reading) differs.
+  auto fresh = CapturePipeline::Create(t.studio->rig(), o, cb);
+  ASSERT_TRUE(fresh.ok());
+  ASSERT_TRUE((*fresh)->RestoreState(label, AsPreviousLayout(pose), 1).ok());
+  int poses = 0, differ = 0;
+  for (int f = kCut + 1; f < kCut + 10; ++f) {
+    FrameOutput a, b, c;
+    ASSERT_TRUE(Step(**original, t, f, &a).ok());
+    ASSERT_TRUE(Step(**restored, t, f, &b).ok());
+    ASSERT_TRUE(Step(**fresh, t, f, &c).ok());
+    ASSERT_EQ(a.poses.size(), b.poses.size());
+    for (size_t k = 0; k < a.poses.size(); ++k) {
+      for (int j = 0; j < kNumJoints; ++j) ASSERT_EQ(a.poses[k].joints[j], b.poses[k].joints[j]) << "frame " << f;
+      ASSERT_EQ(a.poses[k].height_m, b.poses[k].height_m);
+      ++poses;
+    }
+    for (size_t k = 0; k < std::min(a.poses.size(), c.poses.size()); ++k) differ += a.poses[k].height_m != c.poses[k].height_m;
+  }
+  EXPECT_GT(poses, 10);
+  EXPECT_GT(differ, 0) << "the body fit changed nothing: the test would not see a lost body";
+}
+
+// The pose state as an earlier release wrote it ("VPE2": no previous axis,
+// no previous report and no body fit per person), made from this build's
+// by leaving them out.
 std::string AsPreviousLayout(const std::string& state) {
   ByteReader r(state);
   ByteWriter w;
@@ -174,6 +216,11 @@ std::string AsPreviousLayout(const std::string& state) {
         f32(true);
       }
     }
+    if (u8(false))  // the body fit: left out
+      for (uint64_t k = 0; k < joints; ++k) f32(false);
+    uint64_t samples = 0;
+    ok = ok && r.Varint(&samples);
+    for (uint64_t k = 0; k < samples * joints; ++k) f32(false);
   }
   EXPECT_TRUE(ok && r.done());
   return w.Take();

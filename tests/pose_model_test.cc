@@ -233,6 +233,51 @@ TEST_F(Refine, ALostTrackDoesNotOverruleARightRetrieval) {
   EXPECT_LT(MeanErrorMm(out.joints, Joints(truth_)), 25);
 }
 
+// The body fit measures the person's bones: from a model whose legs are
+// 15 % short, arms 12 % long and spine 10 % short, one frame of the true
+// body's voxels brings the lengths most of the way back.
+TEST_F(Refine, TheBodyFitMeasuresTheBones) {
+  BodyModel wrong = model_;
+  for (int j : {kLKnee, kRKnee, kLAnkle, kRAnkle}) wrong.bone_m[j] *= 0.85f;
+  for (int j : {kLElbow, kRElbow, kLWrist, kRWrist}) wrong.bone_m[j] *= 1.12f;
+  for (int j : {kChest, kNeck}) wrong.bone_m[j] *= 0.9f;
+  // The true pose's directions on the wrong bones.
+  const JointPositions truth = Joints(truth_);
+  JointPositions init;
+  init[0] = truth[0];
+  for (int j = 1; j < kNumJoints; ++j)
+    init[j] = init[JointParent(j)] + wrong.bone_m[j] * (truth[j] - truth[JointParent(j)]).normalized();
+  auto bone_error_mm = [&](const std::array<float, kNumJoints>& b) {
+    double sum = 0;
+    for (int j = 1; j < kNumJoints; ++j) sum += std::abs(b[j] - model_.bone_m[j]);
+    return 1e3 * sum / (kNumJoints - 1);
+  };
+  RefineOptions o;
+  o.fit_body = true;
+  o.body_min_confidence = 0;
+  RefineResult out;
+  ASSERT_TRUE(PoseRefiner(o).Refine(voxels_, 0.03f, wrong, init, {}, nullptr, 0, &out).ok());
+  ASSERT_TRUE(out.body_fitted);
+  const double before = bone_error_mm(wrong.bone_m), after = bone_error_mm(out.body_bone_m);
+  std::printf("bone lengths: %.1f mm off -> %.1f mm off\n", before, after);
+  for (int j = 1; j < kNumJoints; ++j)
+    std::printf("  %s: true %.0f, model %.0f, fitted %.0f mm\n", std::string(JointName(j)).c_str(),
+                1e3 * model_.bone_m[j], 1e3 * wrong.bone_m[j], 1e3 * out.body_bone_m[j]);
+  EXPECT_LT(after, 0.5 * before);
+  // Left and right are one length.
+  EXPECT_FLOAT_EQ(out.body_bone_m[kLKnee] / wrong.bone_m[kLKnee], out.body_bone_m[kRKnee] / wrong.bone_m[kRKnee]);
+  // The fitted pose is the frame's pose, with the model's bones.
+  for (int j = 1; j < kNumJoints; ++j)
+    EXPECT_NEAR((out.joints[j] - out.joints[JointParent(j)]).norm(), wrong.bone_m[j], 1e-4);
+  // Without the option, or on a frame not every joint of which is confident, no body fit.
+  RefineResult plain;
+  ASSERT_TRUE(PoseRefiner({}).Refine(voxels_, 0.03f, wrong, init, {}, nullptr, 0, &plain).ok());
+  EXPECT_FALSE(plain.body_fitted);
+  o.body_min_confidence = 1.01f;
+  EXPECT_EQ(PoseRefiner(o).Refine(voxels_, 0.03f, wrong, init, {}, nullptr, 0, &plain).code(),
+            StatusCode::kInvalidArgument);
+}
+
 TEST_F(Refine, BadInputIsRefused) {
   PoseRefiner refiner({});
   RefineResult out;

@@ -23,6 +23,8 @@ Status PoseOptions::Check() const {
     return InvalidArgumentError("pose: head_area_m2 and head_crown_m must be finite and >= 0");
   if (!(max_joint_speed_m_s >= 0) || !std::isfinite(max_joint_speed_m_s))
     return InvalidArgumentError("pose: max_joint_speed_m_s must be finite and >= 0");
+  if (body_frames < 0 || body_min_frames < 1)
+    return InvalidArgumentError("pose: body_frames >= 0, body_min_frames >= 1");
   if (height_window < 1 || !(height_percentile > 0 && height_percentile <= 1) || min_voxels < 1)
     return InvalidArgumentError(
         "pose: height_window >= 1, 0 < height_percentile <= 1, min_voxels >= 1");
@@ -135,6 +137,12 @@ struct PoseEstimator::Person {
   std::array<double, kNumJoints> bone_sum{};
   int bone_frames = 0;
   float trunk_scale = 1.0f;
+  // The body fit (PoseOptions::body_frames): the fitted bone lengths of the
+  // person's confident frames (m; [0] holds the standing height they imply),
+  // and their per-bone median once body_min_frames are in.
+  std::vector<std::array<float, kNumJoints>> body_samples;
+  bool has_body = false;
+  std::array<float, kNumJoints> body{};  // [0]: standing height, m
   bool have_previous = false;
   JointPositions previous{};  // the track: the previous fit
   JointPositions reported{};  // the previous report (hold_unconfident)
@@ -149,6 +157,35 @@ struct PoseEstimator::Person {
   bool produced = false;
   PersonPose result;
   Status status;
+
+  // The codebook's proportions so far (bone / standing height).
+  float Fraction(int j) const {
+    return bone_frames > 0 ? static_cast<float>(bone_sum[j] / bone_frames) : 0.0f;
+  }
+  // A body sample's standing height: its legs, spine and head against the
+  // same chain of the codebook's proportions.
+  float ImpliedHeight(const std::array<float, kNumJoints>& bone_m) const {
+    const int chain[] = {kChest, kNeck, kHead, kHeadTop};
+    double body = 0.5 * (bone_m[kLKnee] + bone_m[kRKnee] + bone_m[kLAnkle] + bone_m[kRAnkle]);
+    double frac = 0.5 * (Fraction(kLKnee) + Fraction(kRKnee) + Fraction(kLAnkle) + Fraction(kRAnkle));
+    for (int j : chain) body += bone_m[j], frac += Fraction(j);
+    return frac > 0 ? static_cast<float>(body / frac) : 0.0f;
+  }
+  void AddBodySample(const std::array<float, kNumJoints>& bone_m, int min_frames) {
+    std::array<float, kNumJoints> s = bone_m;
+    s[0] = ImpliedHeight(bone_m);
+    if (!(s[0] > 0)) return;
+    body_samples.push_back(s);
+    if (static_cast<int>(body_samples.size()) < min_frames) return;
+    for (int j = 0; j < kNumJoints; ++j) {
+      std::vector<float> v;
+      for (const auto& b : body_samples) v.push_back(b[j]);
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      body[j] = v[v.size() / 2];
+    }
+    body[0] = std::clamp(body[0], 0.8f, 2.3f);
+    has_body = true;
+  }
 
   float StandingHeight(float pct) const {
     std::vector<float> h(heights.begin(), heights.end());
@@ -210,7 +247,8 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     const auto t0 = Clock::now();
     p.heights.push_back(HeadTopZ(p.voxels, voxel, static_cast<float>(p.frame_height), options_));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
-    const float height = p.StandingHeight(options_.height_percentile);
+    const float height = p.has_body && options_.body_height ? p.body[0]
+                                                            : p.StandingHeight(options_.height_percentile);
     CylinderFeature f;
     ComputeCylinderFeature(p.voxels, options_.floor_z_m, height, &f);
     const auto t1 = Clock::now();
@@ -253,7 +291,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       model.height_m = use.height_m;
       model.trunk_scale = p.trunk_scale;
       for (int j = 1; j < kNumJoints; ++j)
-        model.bone_m[j] = static_cast<float>(p.bone_sum[j] / p.bone_frames) * use.height_m;
+        model.bone_m[j] = p.has_body ? p.body[j] : p.Fraction(j) * use.height_m;
       RefineResult rr;
       const float dt = p.have_previous ? (use.timestamp_us - p.previous_us) * 1e-6f : 1.0f;
       // Alternatives for limb recombination: the frame's runners-up in the
@@ -269,7 +307,9 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       JointPositions predicted = p.previous;
       const Eigen::Vector3f moved(use.axis.x() - p.previous_axis.x(), use.axis.y() - p.previous_axis.y(), 0);
       for (Eigen::Vector3f& j : predicted) j += moved;
-      PoseRefiner refiner(options_.refine);
+      RefineOptions ro = options_.refine;
+      ro.fit_body = static_cast<int>(p.body_samples.size()) < options_.body_frames;
+      PoseRefiner refiner(ro);
       p.status = refiner.Refine(use.voxels, voxel, model, r.decoded, alts,
                                 recent ? &p.previous : nullptr, dt, &rr, recent ? &predicted : nullptr);
       if (p.status.ok()) {
@@ -281,6 +321,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
         const float r_ref = 0.11f * use.height_m / 1.75f;
         const float err = rr.trunk_excess_m - options_.trunk_excess_voxels * voxel;
         p.trunk_scale = std::clamp(p.trunk_scale + options_.trunk_rate * err / r_ref, 0.8f, 1.5f);
+        if (rr.body_fitted) p.AddBodySample(rr.body_bone_m, options_.body_min_frames);
         fit = r.joints;
         if (recent && options_.hold_unconfident && p.have_reported)
           HoldUnconfidentJoints(p.reported, moved, &r);
@@ -311,7 +352,9 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
 
 namespace {
 
-constexpr uint32_t kPoseStateMagic = 0x34455056;  // "VPE4": bump when the layout changes
+constexpr uint32_t kPoseStateMagic = 0x35455056;  // "VPE5": bump when the layout changes
+// The layout before the body fit (read: no body yet, the fit starts afresh).
+constexpr uint32_t kPoseStateMagicV4 = 0x34455056;  // "VPE4"
 // The layout before the previous report was kept (read: the report is
 // taken as the previous pose).
 constexpr uint32_t kPoseStateMagicV3 = 0x33455056;  // "VPE3"
@@ -319,6 +362,7 @@ constexpr uint32_t kPoseStateMagicV3 = 0x33455056;  // "VPE3"
 // the previous pose's pelvis), so sessions checkpointed by the last release resume.
 constexpr uint32_t kPoseStateMagicV2 = 0x32455056;  // "VPE2"
 constexpr uint64_t kMaxPeople = 0xffff;
+constexpr uint64_t kMaxBodySamples = 100000;
 
 }  // namespace
 
@@ -351,6 +395,13 @@ std::string PoseEstimator::SaveState() const {
     const bool decoder = options_.decode.lag == 0;
     b.U8(decoder);
     if (decoder) p->decoder.SaveNewest(&b);
+    // The body fit (from VPE5 on).
+    b.U8(p->has_body);
+    if (p->has_body)
+      for (float v : p->body) b.F32(v);
+    b.Varint(p->body_samples.size());
+    for (const auto& sample : p->body_samples)
+      for (float v : sample) b.F32(v);
   }
   return b.Take();
 }
@@ -362,11 +413,12 @@ Status PoseEstimator::RestoreState(std::string_view state) {
   ByteReader r(state);
   uint32_t magic = 0;
   uint64_t joints = 0, count = 0;
-  if (!r.U32(&magic) ||
-      (magic != kPoseStateMagic && magic != kPoseStateMagicV3 && magic != kPoseStateMagicV2))
+  if (!r.U32(&magic) || (magic != kPoseStateMagic && magic != kPoseStateMagicV4 &&
+                         magic != kPoseStateMagicV3 && magic != kPoseStateMagicV2))
     return bad("unknown format");
   const bool has_axis = magic != kPoseStateMagicV2;
-  const bool has_report = magic == kPoseStateMagic;
+  const bool has_report = magic == kPoseStateMagic || magic == kPoseStateMagicV4;
+  const bool has_body = magic == kPoseStateMagic;
   if (!r.Varint(&joints) || joints != kNumJoints) return bad("another joint set");
   if (!r.Varint(&count) || count > kMaxPeople || count > r.left()) return bad("person count");
   std::map<int, std::unique_ptr<Person>> people;
@@ -422,6 +474,25 @@ Status PoseEstimator::RestoreState(std::string_view state) {
     if (!r.U8(&decoder) || decoder > 1) return bad("truncated");
     if (decoder && !p->decoder.RestoreNewest(&r)) return bad("decoder");
     if (decoder && options_.decode.lag != 0) p->decoder.Reset();  // a lag now: start afresh
+    if (has_body) {
+      uint8_t known = 0;
+      if (!r.U8(&known) || known > 1) return bad("body");
+      p->has_body = known != 0;
+      auto body_value = [&](int j, float* v) {
+        // Lengths are positive; [0] is a height the estimator clamps.
+        return r.F32(v) && std::isfinite(*v) && *v > 0 && *v < 10 && (j != 0 || (*v >= 0.8f && *v <= 2.3f));
+      };
+      if (p->has_body)
+        for (int j = 0; j < kNumJoints; ++j)
+          if (!body_value(j, &p->body[j])) return bad("body");
+      uint64_t samples = 0;
+      if (!r.Varint(&samples) || samples > kMaxBodySamples || samples * 4 * kNumJoints > r.left())
+        return bad("body samples");
+      p->body_samples.resize(samples);
+      for (auto& sample : p->body_samples)
+        for (float& v : sample)
+          if (!r.F32(&v) || !std::isfinite(v) || !(v > 0) || v >= 10) return bad("body samples");
+    }
     people[static_cast<int>(id)] = std::move(p);
   }
   if (!r.done()) return bad("trailing bytes");

@@ -62,6 +62,25 @@ struct PoseOptions {
   // previous report (moved with the person) to the fit; the track keeps
   // the fit.
   bool hold_unconfident = true;
+  // The person's own body (issue 15 item 3): on each of the person's first
+  // body_frames frames whose joints are all confidently placed, the fit is
+  // followed by a body fit with the bone lengths free
+  // (RefineOptions::fit_body); once body_min_frames such frames are in, the
+  // person's bones are the per-bone median of the fitted lengths, and (with
+  // body_height) the standing height is the one those bones imply (legs,
+  // spine and head against the codebook's proportions) instead of the hull
+  // top's percentile, so someone seated from the start is not modelled
+  // short. Each fit starts from the current body, so the estimate keeps
+  // moving towards what the voxels show. Off by default (body_frames = 0:
+  // the codebook's proportions times the hull's standing height): on the
+  // generalization benchmark the fitted bones come out a median 7 % long
+  // (the carved hull is wider and longer than the body) and the error rises
+  // (ring8 mean 63.4 -> 68.8 mm), while on the real uu-infomcv recording,
+  // whose person is seated throughout, it helps (median 189 -> 169 mm from
+  // the triangulated keypoints); docs/pose.md "The person's body from the fits".
+  int body_frames = 0;
+  int body_min_frames = 5;
+  bool body_height = true;
   Status Check() const;
 };
 

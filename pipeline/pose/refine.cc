@@ -27,12 +27,22 @@ Status RefineOptions::Check() const {
   if (coverage_weight < 0 || support_weight < 0 || prior_weight < 0 || smooth_weight < 0 ||
       limit_weight < 0)
     return InvalidArgumentError("refine: weights must be non-negative");
+  if (!(body_min_factor > 0 && body_min_factor <= 1 && body_max_factor >= 1 &&
+        std::isfinite(body_max_factor)) ||
+      !(body_prior_weight >= 0) || !(body_pose_prior_weight >= 0) || !(body_split_weight >= 0) || body_iterations < 1 || !(body_min_confidence >= 0 && body_min_confidence <= 1))
+    return InvalidArgumentError(
+        "refine: 0 < body_min_factor <= 1 <= body_max_factor, body prior weights >= 0, "
+        "0 <= body_min_confidence <= 1");
   if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
     return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
 }
 
 namespace {
+
+double Value(double x) { return x; }
+template <typename J>
+double Value(const J& x) { return x.a; }
 
 // c * asinh(r / c): quadratic cost near 0, growing like log^2 for outliers
 // (ghost voxels of the hull, a neighbour's limb).
@@ -192,12 +202,19 @@ struct PreparedSegment {
   }
 };
 
+// The bone groups whose lengths the body fit estimates (RefineOptions::
+// fit_body): left and right share one length, so a limb hidden in one frame
+// is measured by its mirror. Index by joint; -1 for the root.
+constexpr int kBodyGroups = 8;
+constexpr std::array<int, kNumJoints> kBoneGroup = {-1, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7};
+
 // Forward kinematics of the joints in `mask` (ascending order has parents
 // first) from the parameter blocks: block 0 is the root, then one unit
-// direction per non-root joint of the mask, in joint order.
+// direction per non-root joint of the mask, in joint order. `scale` (the
+// body fit's length factors per group) may be null: the bones as they are.
 template <typename T>
 void Forward(uint32_t mask, const std::array<float, kNumJoints>& bone, T const* const* p,
-             T (*pos)[3]) {
+             const T* scale, T (*pos)[3]) {
   int slot = 1;
   for (int j = 0; j < kNumJoints; ++j) {
     if (!(mask >> j & 1)) continue;
@@ -206,7 +223,12 @@ void Forward(uint32_t mask, const std::array<float, kNumJoints>& bone, T const* 
       continue;
     }
     const int par = JointParent(j);
-    for (int k = 0; k < 3; ++k) pos[j][k] = pos[par][k] + double(bone[j]) * p[slot][k];
+    if (scale) {
+      const T len = double(bone[j]) * scale[kBoneGroup[j]];
+      for (int k = 0; k < 3; ++k) pos[j][k] = pos[par][k] + len * p[slot][k];
+    } else {
+      for (int k = 0; k < 3; ++k) pos[j][k] = pos[par][k] + double(bone[j]) * p[slot][k];
+    }
     ++slot;
   }
 }
@@ -216,6 +238,8 @@ struct Problem {
   const DistanceField* df;
   const RefineOptions* o;
   double scale;  // height / 1.75
+  bool lengths = false;  // the last parameter block holds kBodyGroups length factors
+  double prior_weight = 0;  // the pull to the fit's start (RefineOptions::prior_weight but in the body fit)
 };
 
 struct CapsuleCost {
@@ -225,12 +249,22 @@ struct CapsuleCost {
   std::vector<Eigen::Vector3d> voxels;  // assigned surface voxels
   static constexpr int kSupport = 3;
 
-  int NumResiduals() const { return static_cast<int>(voxels.size()) + kSupport; }
+  // The body fit also holds both ends inside the hull (the head: its top):
+  // coverage only ever asks for more bone, and a bone grown past the hull's
+  // end is what tells a length too long.
+  // And the capsule's girth at both ends: points around the axis, at
+  // kRingFraction of the radius, inside the hull too; otherwise a thick
+  // capsule (the trunk's) grows along the body for free, covering more.
+  static constexpr int kRing = 4;
+  static constexpr double kRingFraction = 0.7;
+  int NumResiduals() const {
+    return static_cast<int>(voxels.size()) + kSupport + (pb->lengths ? 2 + 2 * kRing : 0);
+  }
 
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
     T pos[kNumJoints][3];
-    Forward(mask, pb->model->bone_m, p, pos);
+    Forward(mask, pb->model->bone_m, p, pb->lengths ? p[std::popcount(mask)] : nullptr, pos);
     T A[3], B[3];
     Endpoints(def, pos, pb->scale, A, B);
     const double rad = def.radius * pb->scale * (IsTrunk(def) ? pb->model->trunk_scale : 1.0);
@@ -274,6 +308,25 @@ struct CapsuleCost {
       for (int k = 0; k < 3; ++k) q[k] = A[k] + t * (B[k] - A[k]);
       r[i++] = double(pb->o->support_weight) * Robust(pb->df->Sample(q), c);
     }
+    if (pb->lengths) {
+      const T* ends[2] = {A, def.kind == Kind::kHead ? pos[kHeadTop] : B};
+      for (const T* q : ends) r[i++] = double(pb->o->support_weight) * Robust(pb->df->Sample(q), c);
+      // The ring's directions from the current axis, held constant (the
+      // ring moves with the ends).
+      Eigen::Vector3d u(Value(B[0]) - Value(A[0]), Value(B[1]) - Value(A[1]), Value(B[2]) - Value(A[2]));
+      if (u.norm() < 1e-9) u = Eigen::Vector3d::UnitZ();
+      u.normalize();
+      Eigen::Vector3d e1 = u.cross(std::abs(u.z()) < 0.9 ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d::UnitX());
+      e1.normalize();
+      const Eigen::Vector3d e2 = u.cross(e1);
+      const Eigen::Vector3d dirs[kRing] = {e1, -e1, e2, -e2};
+      for (const T* end : {static_cast<const T*>(A), static_cast<const T*>(B)})
+        for (const Eigen::Vector3d& e : dirs) {
+          T q[3];
+          for (int k = 0; k < 3; ++k) q[k] = end[k] + kRingFraction * rad * e[k];
+          r[i++] = double(pb->o->support_weight) * Robust(pb->df->Sample(q), c);
+        }
+    }
     return true;
   }
 };
@@ -289,10 +342,10 @@ struct PriorCost {
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
     T pos[kNumJoints][3];
-    Forward((1u << kNumJoints) - 1, pb->model->bone_m, p, pos);
+    Forward((1u << kNumJoints) - 1, pb->model->bone_m, p, pb->lengths ? p[kNumJoints] : nullptr, pos);
     int i = 0;
     for (int j = 0; j < kNumJoints; ++j)
-      for (int k = 0; k < 3; ++k) r[i++] = double(pb->o->prior_weight) * (pos[j][k] - double(init[j][k]));
+      for (int k = 0; k < 3; ++k) r[i++] = pb->prior_weight * (pos[j][k] - double(init[j][k]));
     if (previous)
       for (int j = 0; j < kNumJoints; ++j)
         for (int k = 0; k < 3; ++k) r[i++] = smooth * (pos[j][k] - double((*previous)[j][k]));
@@ -320,33 +373,80 @@ struct PriorCost {
   }
 };
 
+// The body fit's weak pull of each length factor towards 1 (the model's
+// length), as a length in metres: the voxels decide, the prior only keeps
+// a group the frame does not show where it was.
+struct LengthPriorCost {
+  const Problem* pb;
+  // Groups 0, 1 (spine, head), 3, 4 (upper arm, forearm) and 6, 7 (thigh,
+  // shin): a hull shows a chain's length but not where its middle joint is
+  // (the neck inside the trunk's top, a straight limb's knee or elbow), so
+  // the split is held to the model's more firmly than the chain's length.
+  // Groups 2 and 5 (shoulder and hip width) end at joints inside the flesh,
+  // and are held as firmly.
+  static constexpr int kSplits[3][2] = {{0, 1}, {3, 4}, {6, 7}};
+  int NumResiduals() const { return kBodyGroups + 3 + 2; }
+  template <typename T>
+  bool operator()(T const* const* p, T* r) const {
+    auto length = [&](int g) {
+      int first = 1;
+      while (kBoneGroup[first] != g) ++first;
+      return double(pb->model->bone_m[first]);
+    };
+    for (int g = 0; g < kBodyGroups; ++g) r[g] = pb->o->body_prior_weight * length(g) * (p[0][g] - 1.0);
+    for (int s = 0; s < 3; ++s) {
+      const int a = kSplits[s][0], b = kSplits[s][1];
+      r[kBodyGroups + s] = pb->o->body_split_weight * 0.5 * (length(a) + length(b)) * (p[0][a] - p[0][b]);
+    }
+    r[kBodyGroups + 3] = pb->o->body_split_weight * length(2) * (p[0][2] - 1.0);
+    r[kBodyGroups + 4] = pb->o->body_split_weight * length(5) * (p[0][5] - 1.0);
+    return true;
+  }
+};
+
 template <typename Cost, int kStride>
-ceres::CostFunction* MakeCostWithStride(Cost* cost, uint32_t mask) {
+ceres::CostFunction* MakeCostWithStride(Cost* cost, uint32_t mask, bool lengths) {
   auto* f = new ceres::DynamicAutoDiffCostFunction<Cost, kStride>(cost, ceres::TAKE_OWNERSHIP);
   for (int j = 0; j < kNumJoints; ++j)
     if (mask >> j & 1) f->AddParameterBlock(3);
+  if (lengths) f->AddParameterBlock(kBodyGroups);
   f->SetNumResiduals(cost->NumResiduals());
   return f;
 }
 
-// The Jet width follows the cost's unknowns (3 per joint of the mask): an
-// arm's capsules depend on 18 (root, chest, neck, shoulder, elbow, wrist),
-// which a width of 16 evaluated twice over every voxel; a leg's on 12, for
-// which 16 carried a quarter of dead lanes. The derivatives are the same
-// (each lane is computed alone); only the number of passes changes.
+// The Jet width follows the cost's unknowns (3 per joint of the mask, and
+// the body fit's length factors): an arm's capsules depend on 18 (root,
+// chest, neck, shoulder, elbow, wrist), which a width of 16 evaluated twice
+// over every voxel; a leg's on 12, for which 16 carried a quarter of dead
+// lanes. The derivatives are the same (each lane is computed alone); only
+// the number of passes changes.
 template <typename Cost>
 ceres::CostFunction* MakeCost(Cost* cost, uint32_t mask) {
-  const int unknowns = 3 * std::popcount(mask);
-  if (unknowns <= 12) return MakeCostWithStride<Cost, 12>(cost, mask);
-  if (unknowns <= 16) return MakeCostWithStride<Cost, 16>(cost, mask);
-  return MakeCostWithStride<Cost, 18>(cost, mask);  // the arms in one pass; the prior's 51 in three
+  const bool lengths = cost->pb->lengths;
+  const int unknowns = 3 * std::popcount(mask) + (lengths ? kBodyGroups : 0);
+  if (unknowns <= 12) return MakeCostWithStride<Cost, 12>(cost, mask, lengths);
+  if (unknowns <= 16) return MakeCostWithStride<Cost, 16>(cost, mask, lengths);
+  if (unknowns <= 18) return MakeCostWithStride<Cost, 18>(cost, mask, lengths);
+  if (lengths) {  // the body fit only (a few seconds per person)
+    if (unknowns <= 20) return MakeCostWithStride<Cost, 20>(cost, mask, lengths);
+    return MakeCostWithStride<Cost, 26>(cost, mask, lengths);
+  }
+  return MakeCostWithStride<Cost, 18>(cost, mask, lengths);  // the arms in one pass; the prior's 51 in three
 }
 
-std::vector<double*> Blocks(uint32_t mask, double* root, double (*dir)[3]) {
+std::vector<double*> Blocks(uint32_t mask, double* root, double (*dir)[3], double* lengths) {
   std::vector<double*> b;
   for (int j = 0; j < kNumJoints; ++j)
     if (mask >> j & 1) b.push_back(j == 0 ? root : dir[j]);
+  if (lengths) b.push_back(lengths);
   return b;
+}
+
+// `m` with its bones scaled by the body fit's factors.
+BodyModel Scaled(const BodyModel& m, const double* lengths) {
+  BodyModel out = m;
+  for (int j = 1; j < kNumJoints; ++j) out.bone_m[j] = static_cast<float>(m.bone_m[j] * lengths[kBoneGroup[j]]);
+  return out;
 }
 
 void Positions(const BodyModel& m, const double* root, const double (*dir)[3],
@@ -620,12 +720,20 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       o_.smooth_weight * std::min(1.0, (1.0 / 30) / std::max(1e-3f, dt_s));
 
   out->iterations = 0;
-  // The ICP fit of (root, dir), its prior holding to `from`.
-  auto fit = [&](double* root, double (*dir)[3], const JointPositions& from) {
+  // The ICP fit of (root, dir), its prior holding to `from`; with `lengths`
+  // (the body fit), the bone groups' length factors too, and no smoothness
+  // (the previous frame's bones are the model's).
+  auto fit = [&](double* root, double (*dir)[3], const JointPositions& from, double* lengths) {
+    Problem q = pb;
+    q.lengths = lengths != nullptr;
+    // The body fit starts from the frame's fit: the voxels, not the pull to
+    // where the bones ended, decide where the longer or shorter bones go.
+    q.prior_weight = lengths ? o_.body_pose_prior_weight : o_.prior_weight;
+    const JointPositions* prev = lengths ? nullptr : previous;
     for (int round = 0; round < o_.icp_rounds; ++round) {
       // Assign every surface voxel to the capsule whose surface is nearest.
       JointPositions cur;
-      Positions(model, root, dir, &cur);
+      Positions(lengths ? Scaled(model, lengths) : model, root, dir, &cur);
       double pos[kNumJoints][3];
       for (int j = 0; j < kNumJoints; ++j)
         for (int k = 0; k < 3; ++k) pos[j][k] = cur[j][k];
@@ -649,16 +757,23 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       problem.AddParameterBlock(root, 3);
       for (int j = 1; j < kNumJoints; ++j) problem.AddParameterBlock(dir[j], 3, sphere);
       for (size_t c = 0; c < caps.size(); ++c) {
-        auto* cost = new CapsuleCost{&pb, caps[c], masks[c], std::move(assigned[c])};
-        problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir));
+        auto* cost = new CapsuleCost{&q, caps[c], masks[c], std::move(assigned[c])};
+        problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir, lengths));
       }
       const uint32_t all = (1u << kNumJoints) - 1;
-      auto* prior = new PriorCost{&pb, from, previous, smooth};
-      problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir));
+      auto* prior = new PriorCost{&q, from, prev, smooth};
+      problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir, lengths));
+      if (lengths) {
+        problem.AddResidualBlock(MakeCost(new LengthPriorCost{&q}, 0), nullptr, Blocks(0, root, dir, lengths));
+        for (int g = 0; g < kBodyGroups; ++g) {
+          problem.SetParameterLowerBound(lengths, g, o_.body_min_factor);
+          problem.SetParameterUpperBound(lengths, g, o_.body_max_factor);
+        }
+      }
 
       ceres::Solver::Options so;
       so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-      so.max_num_iterations = o_.iterations;
+      so.max_num_iterations = lengths ? o_.body_iterations : o_.iterations;
       so.function_tolerance = o_.function_tolerance;
       so.num_threads = 1;
       so.logging_type = ceres::SILENT;
@@ -671,7 +786,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       // Ceres owns the manifold through the problem (one instance, shared).
     }
   };
-  fit(root, dir, init);
+  fit(root, dir, init, nullptr);
   JointPositions pstart;
   if (second) {
     // A fit that ended where the prediction starts is in the prediction's
@@ -688,7 +803,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   if (second) {
     const int iterations = out->iterations;
     const double initial = out->initial_cost, final_cost = out->final_cost;
-    fit(proot, pdir, pstart);
+    fit(proot, pdir, pstart, nullptr);
     out->iterations += iterations;
     JointPositions a, b;
     Positions(model, root, dir, &a);
@@ -751,6 +866,22 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       const float x = disagreement[j] / o_.disagreement_scale_m;
       out->confidence[j] *= std::exp(-x * x);
     }
+  }
+
+  // The body fit (RefineOptions::fit_body): from the kept fit, the bone
+  // groups' lengths free, on a frame where every joint is confidently placed.
+  out->body_fitted = false;
+  if (o_.fit_body &&
+      *std::min_element(out->confidence.begin(), out->confidence.end()) >= o_.body_min_confidence) {
+    double lengths[kBodyGroups];
+    std::fill(lengths, lengths + kBodyGroups, 1.0);
+    const double initial = out->initial_cost, final_cost = out->final_cost;
+    const JointPositions from = out->joints;
+    fit(root, dir, from, lengths);
+    out->initial_cost = initial;
+    out->final_cost = final_cost;
+    out->body_bone_m = Scaled(model, lengths).bone_m;
+    out->body_fitted = true;
   }
   return OkStatus();
 }

@@ -77,6 +77,24 @@ struct RefineOptions {
   // Confidence falls with the distance d between the two fits' joint:
   // times exp(-(d / scale)^2); the scale is PCK's "wrong", 100 mm (0: off).
   float disagreement_scale_m = 0.1f;
+  // The body fit (papers/001, 002: the person's own skeleton): after the
+  // frame's fit, a second fit of the same pose with the bone lengths free
+  // (left and right sharing one length per bone; spine, head, shoulder and
+  // hip widths, upper arms, forearms, thighs, shins), each between
+  // body_min_factor and body_max_factor times the model's, held weakly to
+  // the model's (body_prior_weight, a residual in metres of bone length).
+  // Only on frames where every joint's confidence is at least
+  // body_min_confidence (a limb the hull does not show says nothing about
+  // its length). PoseEstimator turns it on for a person's first frames.
+  bool fit_body = false;
+  float body_min_confidence = 0.5f;
+  float body_prior_weight = 0.1f;
+  float body_pose_prior_weight = 0.0f;  // prior_weight in the body fit
+  // A straight limb shows its length, not where its knee or elbow is: the
+  // two bones' factors are held together this firmly (as a length in metres).
+  float body_split_weight = 4.0f;
+  int body_iterations = 12;
+  float body_min_factor = 0.7f, body_max_factor = 1.45f;
   Status Check() const;
 };
 
@@ -92,6 +110,10 @@ struct RefineResult {
   // Median distance of the surface voxels nearest the trunk beyond its
   // capsules (m): how much thicker the person's trunk looks than the model's.
   float trunk_excess_m = 0;
+  // RefineOptions::fit_body, on a frame confident enough: the fitted bone
+  // lengths ([0] unused).
+  bool body_fitted = false;
+  std::array<float, kNumJoints> body_bone_m{};
 };
 
 class PoseRefiner {
