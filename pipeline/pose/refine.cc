@@ -168,6 +168,38 @@ T SegmentDistance(const T* A, const T* B, const double* v) {
   return sqrt(d2);
 }
 
+// The surface voxels as three coordinate arrays, for the vectorised loops.
+struct SurfaceArrays {
+  Eigen::ArrayXd x, y, z;
+  explicit SurfaceArrays(const std::vector<Eigen::Vector3d>& v) : x(v.size()), y(v.size()), z(v.size()) {
+    for (size_t i = 0; i < v.size(); ++i) x[i] = v[i].x(), y[i] = v[i].y(), z[i] = v[i].z();
+  }
+};
+
+// Every surface voxel's nearest capsule surface: SegmentDistance(A, B, v) -
+// radius[c] over the segments `seg` (A then B), the lowest and the first
+// capsule reaching it, as the scalar loop over capsules would find them (the
+// same operations in the same order, vectorised over the voxels; the ICP
+// assignment runs it for 500 voxels x 20 capsules twice per fit).
+void NearestCapsules(const SurfaceArrays& s, const std::vector<std::array<double, 6>>& seg,
+                     const std::vector<double>& radius, Eigen::ArrayXi* arg, Eigen::ArrayXd* best) {
+  const Eigen::Index n = s.x.size();
+  arg->setZero(n);
+  best->setConstant(n, std::numeric_limits<double>::infinity());
+  for (size_t c = 0; c < seg.size(); ++c) {
+    const double* A = seg[c].data();
+    double ab[3], ab2 = 1e-12;
+    for (int k = 0; k < 3; ++k) ab[k] = A[3 + k] - A[k], ab2 += ab[k] * ab[k];
+    const Eigen::ArrayXd ax = s.x - A[0], ay = s.y - A[1], az = s.z - A[2];
+    const Eigen::ArrayXd t = (((ab[0] * ax + ab[1] * ay) + ab[2] * az) / ab2).max(0.0).min(1.0);
+    const Eigen::ArrayXd ex = ax - t * ab[0], ey = ay - t * ab[1], ez = az - t * ab[2];
+    const Eigen::ArrayXd e = (((ex * ex + 1e-12) + ey * ey) + ez * ez).sqrt() - radius[c];
+    const Eigen::Array<bool, Eigen::Dynamic, 1> lower = e < *best;
+    *best = lower.select(e, *best);
+    *arg = lower.select(Eigen::ArrayXi::Constant(n, static_cast<int>(c)), *arg);
+  }
+}
+
 // SegmentDistance(A, B, v) < r without the square root, the segment's part
 // done once: the inside tests of limb recombination and Explained run it
 // for every voxel and option.
@@ -528,23 +560,45 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
   };
   int replaced = 0;
   std::vector<std::vector<Option>> options(4);
+  std::vector<std::pair<size_t, double>> near;  // (free voxel, squared distance to the limb's root)
   for (int k = 0; k < 4; ++k) {
     const Limb& l = limbs[k];
     const Eigen::Vector3d pr = cur[l.root].cast<double>();
+    const double r1 = l.r1 * scale + 1.5 * voxel, r2 = l.r2 * scale + 1.5 * voxel;
+    // No option reaches further than the straight limb: the free voxels
+    // beyond are left out once per limb instead of once per option (each
+    // option's own reach test below is unchanged, so is the result).
+    const double longest = model.bone_m[l.mid] + model.bone_m[l.end] + 0.13 * scale + r1;
+    near.clear();
+    for (size_t i = 0; i < free.size(); ++i) {
+      const double d2 = (free[i] - pr).squaredNorm();
+      if (d2 <= longest * longest) near.emplace_back(i, d2);
+    }
+    Eigen::ArrayXd nx(near.size()), ny(near.size()), nz(near.size()), nd2(near.size());
+    for (size_t n = 0; n < near.size(); ++n) {
+      const Eigen::Vector3d& v = free[near[n].first];
+      nx[n] = v.x(), ny[n] = v.y(), nz[n] = v.z(), nd2[n] = near[n].second;
+    }
     auto add = [&](const Eigen::Vector3d& d1, const Eigen::Vector3d& d2, bool current) {
       Option o{d1, d2, {}, 0, current};
       const Eigen::Vector3d pm = pr + model.bone_m[l.mid] * d1;
       const Eigen::Vector3d pe = pm + model.bone_m[l.end] * d2;
       const Eigen::Vector3d tip = pe + 0.13 * scale * d2;  // hand / foot
-      const double r1 = l.r1 * scale + 1.5 * voxel, r2 = l.r2 * scale + 1.5 * voxel;
       const double reach = (tip - pr).norm() + r1;
       const PreparedSegment upper(pr.data(), pm.data()), lower(pm.data(), tip.data());
-      for (size_t i = 0; i < free.size(); ++i) {
-        const Eigen::Vector3d& v = free[i];
-        if ((v - pr).squaredNorm() > reach * reach) continue;
-        if (upper.Within(v.data(), r1) || lower.Within(v.data(), r2))
-          o.covered[i >> 6] |= 1ull << (i & 63);
-      }
+      // PreparedSegment::Within over all near voxels at once (the same
+      // operations in the same order, so the same answers; vectorised).
+      const auto within = [&](const PreparedSegment& sg, double r) {
+        const Eigen::ArrayXd ax = nx - sg.a[0], ay = ny - sg.a[1], az = nz - sg.a[2];
+        const Eigen::ArrayXd dot = sg.ab[0] * ax + sg.ab[1] * ay + sg.ab[2] * az;
+        const Eigen::ArrayXd t = (dot / sg.ab2).max(0.0).min(1.0);
+        const Eigen::ArrayXd ex = ax - t * sg.ab[0], ey = ay - t * sg.ab[1], ez = az - t * sg.ab[2];
+        return (((ex * ex + 1e-12) + ey * ey) + ez * ez < r * r).eval();
+      };
+      const Eigen::Array<bool, Eigen::Dynamic, 1> in =
+          (within(upper, r1) || within(lower, r2)) && nd2 <= reach * reach;
+      for (Eigen::Index n = 0; n < in.size(); ++n)
+        if (in[n]) o.covered[near[n].first >> 6] |= 1ull << (near[n].first & 63);
       double unsupported = 0;
       for (int s = 1; s <= 4; ++s) {
         const double t = s / 4.0;
@@ -716,6 +770,10 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   }
   std::vector<uint32_t> masks(caps.size());
   for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
+  const SurfaceArrays arrays(surface);
+  std::vector<double> radius(caps.size());
+  for (size_t c = 0; c < caps.size(); ++c)
+    radius[c] = caps[c].radius * pb.scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0);
   const double smooth =
       o_.smooth_weight * std::min(1.0, (1.0 / 30) / std::max(1e-3f, dt_s));
 
@@ -741,16 +799,10 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       for (size_t c = 0; c < caps.size(); ++c)
         Endpoints(caps[c], pos, pb.scale, seg[c].data(), seg[c].data() + 3);
       std::vector<std::vector<Eigen::Vector3d>> assigned(caps.size());
-      for (const Eigen::Vector3d& v : surface) {
-        double best = std::numeric_limits<double>::infinity();
-        size_t arg = 0;
-        for (size_t c = 0; c < caps.size(); ++c) {
-          const double e = SegmentDistance(seg[c].data(), seg[c].data() + 3, v.data()) -
-                           caps[c].radius * pb.scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0);
-          if (e < best) best = e, arg = c;
-        }
-        assigned[arg].push_back(v);
-      }
+      Eigen::ArrayXi arg;
+      Eigen::ArrayXd best;
+      NearestCapsules(arrays, seg, radius, &arg, &best);
+      for (size_t i = 0; i < surface.size(); ++i) assigned[static_cast<size_t>(arg[i])].push_back(surface[i]);
 
       ceres::Problem problem;
       auto* sphere = new ceres::SphereManifold<3>();
@@ -829,18 +881,14 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     for (int j = 0; j < kNumJoints; ++j)
       for (int k = 0; k < 3; ++k) pos[j][k] = out->joints[j][k];
     std::vector<float> excess;
-    for (const Eigen::Vector3d& v : surface) {
-      double best = std::numeric_limits<double>::infinity();
-      bool trunk = false;
-      for (const CapsuleDef& c : caps) {
-        double A[3], B[3];
-        Endpoints(c, pos, pb.scale, A, B);
-        const double e = SegmentDistance(A, B, v.data()) -
-                         c.radius * pb.scale * (IsTrunk(c) ? model.trunk_scale : 1.0);
-        if (e < best) best = e, trunk = IsTrunk(c);
-      }
-      if (trunk) excess.push_back(static_cast<float>(best));
-    }
+    std::vector<std::array<double, 6>> seg(caps.size());
+    for (size_t c = 0; c < caps.size(); ++c)
+      Endpoints(caps[c], pos, pb.scale, seg[c].data(), seg[c].data() + 3);
+    Eigen::ArrayXi arg;
+    Eigen::ArrayXd best;
+    NearestCapsules(arrays, seg, radius, &arg, &best);
+    for (Eigen::Index i = 0; i < arg.size(); ++i)
+      if (IsTrunk(caps[static_cast<size_t>(arg[i])])) excess.push_back(static_cast<float>(best[i]));
     out->trunk_excess_m = 0;
     if (!excess.empty()) {
       std::nth_element(excess.begin(), excess.begin() + excess.size() / 2, excess.end());
