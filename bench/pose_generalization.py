@@ -373,6 +373,8 @@ def main():
                         "max_joint_jump_m": rep.get("max_joint_jump_m"),
                         "max_joint_jump_at": rep.get("max_joint_jump_at"),
                         "truth_max_joint_jump_m": rep.get("truth_max_joint_jump_m"),
+                        # Over joints with confidence >= 0.5 in both frames.
+                        "max_confident_joint_jump_m": rep.get("max_confident_joint_jump_m"),
                         "swaps": (rep.get("left_right_swapped_arms") or 0) + (rep.get("left_right_swapped_legs") or 0),
                         "poses_fraction": rep.get("poses_fraction"),
                         "poses_fraction_after_birth": rep.get("poses_fraction_after_birth"),
@@ -458,6 +460,9 @@ def summarise(cells, rigs, takes):
             s["median_wrist_mm"] = median_with_misses((c["wrist_mm"] for c in scored), math.inf)
             s["median_pck100"] = median_with_misses((c["pck100"] for c in scored), 0.0)
             s["max_joint_jump_m"] = max(c["max_joint_jump_m"] or 0 for c in scored)
+            confident = [c.get("max_confident_joint_jump_m") for c in scored]
+            s["max_confident_joint_jump_m"] = (None if not confident or None in confident
+                                               else max(confident))
             s["clips_with_swaps"] = sum(1 for c in scored if c["swaps"])
             s["clips_under_98pct_poses"] = sum(1 for c in single
                                                if (c.get("poses_fraction_after_birth") or 0) < 0.98)
@@ -488,12 +493,14 @@ def print_tables(cells, rigs, summary):
                 fmt(c["wrist_mm"], "%.0f mm"), fmt(c["pck100"], "%.2f"), fmt(c["max_joint_jump_m"], "%.2f m"),
                 c["swaps"], fmt(c.get("poses_fraction_after_birth"), "%.2f")))
         s = summary[rig]
-        print("\nmedian MPJPE %s, mean %s, worst %s (%s), wrists median %s, PCK@100 median %s, largest jump %s, "
-              "clips with swaps %s, clips under 98 %% poses once born %s, no pose at all: %s" % (
+        print("\nmedian MPJPE %s, mean %s, worst %s (%s), wrists median %s, PCK@100 median %s, largest jump %s "
+              "(of confident joints %s), clips with swaps %s, clips under 98 %% poses once born %s, "
+              "no pose at all: %s" % (
                   fmt(s.get("median_mpjpe_mm"), "%.1f mm"), fmt(s.get("mean_mpjpe_mm"), "%.1f mm"),
                   fmt(s.get("worst_mpjpe_mm"), "%.1f mm"),
                   s.get("worst_clip"), fmt(s.get("median_wrist_mm"), "%.0f mm"), fmt(s.get("median_pck100"), "%.2f"),
-                  fmt(s.get("max_joint_jump_m"), "%.2f m"), s.get("clips_with_swaps"),
+                  fmt(s.get("max_joint_jump_m"), "%.2f m"), fmt(s.get("max_confident_joint_jump_m"), "%.2f m"),
+                  s.get("clips_with_swaps"),
                   s.get("clips_under_98pct_poses"), ", ".join(s["failed"]) or "none"))
 
 

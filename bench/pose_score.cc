@@ -76,6 +76,7 @@ nlohmann::json PoseScore::ToJson() const {
   j["codebook_only"] = decoded.ToJson();
   j["max_joint_jump_m"] = max_jump_m;
   j["truth_max_joint_jump_m"] = truth_max_jump_m;
+  j["max_confident_joint_jump_m"] = Figure(max_confident_jump_m);
   j["max_joint_jump_at"] = {{"joint", std::string(JointName(max_jump_joint))}, {"frame", max_jump_frame}};
   j["left_right_swapped_arms"] = arm_swaps;
   j["bone_length_ratio"] = Figure(bone_length_ratio);
@@ -165,17 +166,22 @@ void PoseScorer::AddFrame(const FrameTruth& truth, const std::vector<PersonPose>
                   s.size_ratio);
     }
     samples_.push_back(s);
-    auto& last = last_[p.track];
-    if (last.first == p.frame - 1)
+    auto [at, fresh] = last_.try_emplace(p.track);
+    Last& last = at->second;
+    if (!fresh && last.frame == p.frame - 1) {
+      ++consecutive_pairs_;
       for (int j = 0; j < kNumJoints; ++j) {
-        const double d = (p.joints[j] - last.second[j]).norm();
+        const double d = (p.joints[j] - last.joints[j]).norm();
         if (d > max_jump_m_) {
           max_jump_m_ = d;
           max_jump_joint_ = j;
           max_jump_frame_ = p.frame;
         }
+        if (p.confidence[j] >= 0.5f && last.confidence[j] >= 0.5f)
+          max_confident_jump_m_ = std::max(max_confident_jump_m_, d);
       }
-    last = {p.frame, p.joints};
+    }
+    last = {p.frame, p.joints, p.confidence};
     ms_[0].Add(p.timings.feature_ms);
     ms_[1].Add(p.timings.retrieval_ms);
     ms_[2].Add(p.timings.decoding_ms);
@@ -245,6 +251,7 @@ PoseScore PoseScorer::Finish() const {
     s.bone_length_ratio = ratios[ratios.size() / 2];
   }
   s.max_jump_m = max_jump_m_;
+  s.max_confident_jump_m = consecutive_pairs_ > 0 ? max_confident_jump_m_ : NAN;
   s.truth_max_jump_m = truth_max_jump_m_;
   s.max_jump_joint = max_jump_joint_;
   s.max_jump_frame = max_jump_frame_;

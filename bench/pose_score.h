@@ -51,6 +51,10 @@ struct PoseScore {
   double poses_fraction_after_birth = NAN;
   PoseErrors refined, decoded; // after refinement / codebook only
   double max_jump_m = 0;       // largest joint move between consecutive frames of a track
+  // The same over joints reported with confidence >= 0.5 in both frames
+  // (issue 15: a joint that cannot be placed is reported low-confidence
+  // rather than jumping); NaN (null) when no track has two consecutive poses.
+  double max_confident_jump_m = 0;
   double truth_max_jump_m = 0; // the true joints' largest move between consecutive frames
   int max_jump_joint = 0;
   int64_t max_jump_frame = 0;
@@ -90,7 +94,14 @@ class PoseScorer {
   };
   std::map<int64_t, std::vector<PersonTruth>> truth_;  // by frame
   std::vector<Sample> samples_;
-  std::map<int, std::pair<int64_t, JointPositions>> last_;  // per track
+  struct Last {
+    int64_t frame = 0;
+    JointPositions joints{};
+    std::array<float, kNumJoints> confidence{};
+  };
+  std::map<int, Last> last_;  // per track
+  int64_t consecutive_pairs_ = 0;  // poses of a track in consecutive frames
+  double max_confident_jump_m_ = 0;
   double max_jump_m_ = 0, truth_max_jump_m_ = 0;
   int max_jump_joint_ = 0;
   int64_t max_jump_frame_ = 0;

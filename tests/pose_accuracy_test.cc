@@ -105,6 +105,47 @@ TEST(PoseScorer, APersonNeverFoundIsAMissNotAPerfectScore) {
   EXPECT_DOUBLE_EQ(b.poses_fraction, 0.5);
 }
 
+// The largest joint move between consecutive frames of a track, over all
+// joints and over the joints confident (>= 0.5) in both frames; a track's
+// first pose is compared with nothing (it used to be compared with the
+// origin when the track began at frame 1); no consecutive poses: null.
+TEST(PoseScorer, JumpsAreMeasuredPerTrackAndConfidence) {
+  FrameTruth t;
+  PersonTruth person;
+  person.id = 1;
+  for (int j = 0; j < kNumJoints; ++j) person.points[j] = Eigen::Vector3d(3, 3, 0.05 * j);
+  t.people.push_back(person);
+  auto pose = [&](int64_t frame) {
+    PersonPose p;
+    p.track = 7;
+    p.frame = frame;
+    for (int j = 0; j < kNumJoints; ++j) p.joints[j] = p.decoded[j] = person.points[j].cast<float>();
+    p.confidence.fill(0.9f);
+    return p;
+  };
+  PoseScorer one;
+  t.frame = 1;
+  one.AddFrame(t, {pose(1)});
+  const PoseScore single = one.Finish();
+  EXPECT_EQ(single.max_jump_m, 0);
+  EXPECT_TRUE(std::isnan(single.max_confident_jump_m));
+  EXPECT_TRUE(single.ToJson()["max_confident_joint_jump_m"].is_null());
+
+  PoseScorer two;
+  t.frame = 1;
+  two.AddFrame(t, {pose(1)});
+  PersonPose next = pose(2);
+  next.joints[kLWrist].x() += 1.0f;  // unconfident: held
+  next.confidence[kLWrist] = 0.2f;
+  next.joints[kRKnee].x() += 0.4f;  // confident
+  t.frame = 2;
+  two.AddFrame(t, {next});
+  const PoseScore b = two.Finish();
+  EXPECT_NEAR(b.max_jump_m, 1.0, 1e-5);
+  EXPECT_EQ(b.max_jump_joint, kLWrist);
+  EXPECT_NEAR(b.max_confident_jump_m, 0.4, 1e-5);
+}
+
 TEST(PoseAccuracy, WalkEightCameras) {
   const PoseScore s = RunScene("pose_walk.yaml");
   EXPECT_LE(s.refined.mpjpe_mm, 40);
