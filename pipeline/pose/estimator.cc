@@ -247,8 +247,10 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     const auto t0 = Clock::now();
     p.heights.push_back(HeadTopZ(p.voxels, voxel, static_cast<float>(p.frame_height), options_));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
-    const float height = p.has_body && options_.body_height ? p.body[0]
-                                                            : p.StandingHeight(options_.height_percentile);
+    // A body restored from a checkpoint counts only while the body fit is on.
+    const bool body = p.has_body && options_.body_frames > 0;
+    const float height = body && options_.body_height ? p.body[0]
+                                                      : p.StandingHeight(options_.height_percentile);
     CylinderFeature f;
     ComputeCylinderFeature(p.voxels, options_.floor_z_m, height, &f);
     const auto t1 = Clock::now();
@@ -291,7 +293,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       model.height_m = use.height_m;
       model.trunk_scale = p.trunk_scale;
       for (int j = 1; j < kNumJoints; ++j)
-        model.bone_m[j] = p.has_body ? p.body[j] : p.Fraction(j) * use.height_m;
+        model.bone_m[j] = body ? p.body[j] : p.Fraction(j) * use.height_m;
       RefineResult rr;
       const float dt = p.have_previous ? (use.timestamp_us - p.previous_us) * 1e-6f : 1.0f;
       // Alternatives for limb recombination: the frame's runners-up in the
