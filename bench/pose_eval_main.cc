@@ -59,6 +59,11 @@ int main(int argc, char** argv) {
   app.add_option("--body-height", o.pipeline.pose.body_height,
                  "the standing height from the fitted bones once known (0/1)")
       ->capture_default_str();
+  app.add_option("--silhouette-weight", o.pipeline.pose.refine.silhouette_weight,
+                 "weight of each silhouette ray in the fit (0: off; replays of VPR1 recordings have no cameras)")
+      ->capture_default_str();
+  app.add_option("--silhouette-rays", o.pipeline.pose.refine.silhouette_rays, "silhouette rays per view")
+      ->capture_default_str();
   app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
   app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();

@@ -283,16 +283,26 @@ void DrawSkeleton(const Camera& camera, const JointPositions& joints, const cv::
 
 namespace {
 
-// A recording (bench only, not a user format): magic, the volume, then per
-// frame its index, time, true people (id, body points), tracks (id, height)
-// and tracked voxels (index deltas ascending, track id).
-constexpr uint32_t kRecordingMagic = 0x31525056;  // "VPR1": bump when the layout changes
+// A recording (bench only, not a user format): magic, the volume, the rig's
+// cameras (a rig document, YAML), then per frame its index, time, true
+// people (id, body points), tracks (id, height) and tracked voxels (index
+// deltas ascending, track id). VPR1, still read, has no cameras.
+constexpr uint32_t kRecordingMagicV1 = 0x31525056;  // "VPR1"
+constexpr uint32_t kRecordingMagic = 0x32525056;    // "VPR2": bump when the layout changes
+constexpr uint64_t kMaxRecordedRigBytes = 1 << 22;
 
-void RecordVolume(const Volume& v, ByteWriter* b) {
+Status RecordHeader(const Rig& rig, ByteWriter* b) {
+  const Volume& v = *rig.volume;
   b->U32(kRecordingMagic);
   for (int k = 0; k < 3; ++k) b->F64(v.min_corner[k]);
   b->F64(v.voxel_size);
   for (int k = 0; k < 3; ++k) b->Varint(static_cast<uint64_t>(v.dims[k]));
+  Rig cameras;
+  cameras.cameras = rig.cameras;
+  VOXCAP_ASSIGN_OR_RETURN(std::string text, SerializeRig(cameras, ".yaml"));
+  if (text.size() > kMaxRecordedRigBytes) return InvalidArgumentError("record: rig too large");
+  b->Bytes(text);
+  return OkStatus();
 }
 
 void RecordFrame(const FrameTruth& truth, const Hull& hull, const LabeledFrame& labels, ByteWriter* b) {
@@ -331,7 +341,7 @@ StatusOr<PoseRun> ReplayPoseScene(const std::string& path, std::shared_ptr<const
   ByteReader r(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
   auto bad = [&](const std::string& what) { return DataLossError(path + ": not a pose recording (" + what + ")"); };
   uint32_t magic = 0;
-  if (!r.U32(&magic) || magic != kRecordingMagic) return bad("magic");
+  if (!r.U32(&magic) || (magic != kRecordingMagic && magic != kRecordingMagicV1)) return bad("magic");
   Volume volume;
   for (int k = 0; k < 3; ++k)
     if (!r.F64(&volume.min_corner[k])) return bad("volume");
@@ -341,9 +351,18 @@ StatusOr<PoseRun> ReplayPoseScene(const std::string& path, std::shared_ptr<const
     if (!r.Varint(&d) || d < 1 || d > 4096) return bad("volume");
     volume.dims[k] = static_cast<int>(d);
   }
+  std::vector<Camera> cameras;
+  if (magic == kRecordingMagic) {
+    std::string text;
+    if (!r.Bytes(&text, kMaxRecordedRigBytes)) return bad("rig");
+    StatusOr<Rig> rig = ParseRig(text, ".yaml", path + " (rig)");
+    if (!rig.ok()) return bad(rig.status().message());
+    cameras = std::move(rig->cameras);
+  }
   const uint64_t voxels_max = static_cast<uint64_t>(volume.NumVoxels());
   VOXCAP_RETURN_IF_ERROR(o.pipeline.pose.Check());
   PoseEstimator est(codebook.get(), volume, o.pipeline.pose);
+  est.SetCameras(cameras);
   PoseScorer scorer;
   scorer.set_trace(o.trace);
   PoseRun run;
@@ -432,7 +451,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
   PoseScorer scorer;
   scorer.set_trace(o.trace);
   ByteWriter recording;
-  if (!o.record_path.empty()) RecordVolume(*studio->rig().volume, &recording);
+  if (!o.record_path.empty()) VOXCAP_RETURN_IF_ERROR(RecordHeader(studio->rig(), &recording));
   const int frames = o.max_frames > 0 ? std::min(o.max_frames, studio->num_frames())
                                       : studio->num_frames();
   std::vector<Status> errors(views);

@@ -48,8 +48,10 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   p->table_ = std::make_unique<ProjectionTable>(std::move(table));
   p->carver_ = std::make_unique<Carver>(p->table_.get(), options.carve);
   p->labeler_ = std::make_unique<VolumeLabeler>(*rig.volume, options.label);
-  if (p->codebook_)
+  if (p->codebook_) {
     p->poses_ = std::make_unique<PoseEstimator>(p->codebook_.get(), *rig.volume, options.pose);
+    p->poses_->SetCameras(rig.cameras);
+  }
   return p;
 }
 

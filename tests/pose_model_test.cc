@@ -10,6 +10,7 @@
 #include "pipeline/pose/estimator.h"
 #include "pipeline/pose/refine.h"
 #include "sim/codebook_builder.h"
+#include "sim/scene.h"
 
 namespace voxcap {
 namespace {
@@ -278,6 +279,48 @@ TEST_F(Refine, TheBodyFitMeasuresTheBones) {
             StatusCode::kInvalidArgument);
 }
 
+// The silhouettes against phantom volume: four cameras carve a hull with
+// wedges of volume no body part is in, which the coverage of the hull's
+// voxels pulls the limbs into; the rays through each view's outline only
+// ask that some part of the body lies along them. From the perturbed start
+// of RecoversJointsFromAPerturbedStart, and from another pose of the walk
+// with the true one among the alternatives (limb recombination).
+TEST_F(Refine, TheSilhouettesHoldAgainstPhantomVolume) {
+  RingSpec ring;  // the ring VoxelizeBodyHull carves with
+  ring.cameras = 4;
+  ring.radius_m = 4.2;
+  ring.target = {0, 0, 0.9};
+  const Rig rig = MakeRingRig(ring, 1);
+  const std::vector<Eigen::Vector3f> hull =
+      VoxelizeBodyHull(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f), 4);
+  ASSERT_GT(hull.size(), voxels_.size() * 11 / 10);  // phantom volume
+  JointPositions perturbed = Joints(truth_);
+  for (auto& j : perturbed) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
+  const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
+  perturbed[kLWrist] = perturbed[kLElbow] + r * (perturbed[kLWrist] - perturbed[kLElbow]);
+  perturbed[kRAnkle] = perturbed[kRKnee] + r * (perturbed[kRAnkle] - perturbed[kRKnee]);
+  RefineOptions with;
+  with.silhouette_weight = 1.0f;
+  const std::vector<JointPositions> alts = {Joints(other_), Joints(truth_)};
+  for (int k = 0; k < 2; ++k) {
+    const JointPositions init = k == 0 ? perturbed : Joints(other_);
+    const std::span<const JointPositions> offered(alts.data(), k == 0 ? 0 : alts.size());
+    RefineResult a, b, c;
+    ASSERT_TRUE(PoseRefiner({}).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &a).ok());
+    ASSERT_TRUE(PoseRefiner(with).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &b, nullptr, rig.cameras).ok());
+    // The option without cameras is the fit without silhouettes.
+    ASSERT_TRUE(PoseRefiner(with).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &c).ok());
+    const double e_without = MeanErrorMm(a.joints, Joints(truth_)), e_with = MeanErrorMm(b.joints, Joints(truth_));
+    std::printf("4-camera hull (%zu voxels, solid %zu), start %.1f mm: %.1f mm without silhouettes, %.1f mm with\n",
+                hull.size(), voxels_.size(), MeanErrorMm(init, Joints(truth_)), e_without, e_with);
+    for (int j = 0; j < kNumJoints; ++j)
+      std::printf("  %s %.0f -> %.0f mm\n", std::string(JointName(j)).c_str(),
+                  1e3 * (a.joints[j] - Joints(truth_)[j]).norm(), 1e3 * (b.joints[j] - Joints(truth_)[j]).norm());
+    EXPECT_LT(e_with, e_without);
+    EXPECT_EQ(MeanErrorMm(c.joints, a.joints), 0);
+  }
+}
+
 TEST_F(Refine, BadInputIsRefused) {
   PoseRefiner refiner({});
   RefineResult out;
@@ -289,6 +332,10 @@ TEST_F(Refine, BadInputIsRefused) {
   EXPECT_EQ(refiner.Refine(voxels_, 0.03f, zero, Joints(truth_), {}, nullptr, 0, &out).code(),
             StatusCode::kInvalidArgument);
   RefineOptions bad;
+  bad.silhouette_rays = 0;
+  EXPECT_EQ(PoseRefiner(bad).Refine(voxels_, 0.03f, model_, Joints(truth_), {}, nullptr, 0, &out).code(),
+            StatusCode::kInvalidArgument);
+  bad = {};
   bad.iterations = 0;
   EXPECT_EQ(PoseRefiner(bad).Refine(voxels_, 0.03f, model_, Joints(truth_), {}, nullptr, 0, &out).code(),
             StatusCode::kInvalidArgument);

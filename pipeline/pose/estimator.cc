@@ -313,7 +313,8 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       ro.fit_body = static_cast<int>(p.body_samples.size()) < options_.body_frames;
       PoseRefiner refiner(ro);
       p.status = refiner.Refine(use.voxels, voxel, model, r.decoded, alts,
-                                recent ? &p.previous : nullptr, dt, &rr, recent ? &predicted : nullptr);
+                                recent ? &p.previous : nullptr, dt, &rr, recent ? &predicted : nullptr,
+                                cameras_);
       if (p.status.ok()) {
         r.joints = rr.joints;
         r.confidence = rr.confidence;

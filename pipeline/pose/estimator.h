@@ -113,6 +113,9 @@ class PoseEstimator {
                   std::vector<PersonPose>* out);
 
   const PoseOptions& options() const { return options_; }
+  // The rig's cameras, for the fit's silhouette term
+  // (RefineOptions::silhouette_weight); none: no silhouette term.
+  void SetCameras(std::vector<Camera> cameras) { cameras_ = std::move(cameras); }
 
   // What each person's skeleton carries from frame to frame (standing-height
   // history, measured bone lengths, trunk thickness, the last pose, and with
@@ -128,6 +131,7 @@ class PoseEstimator {
   const Codebook* cb_;
   Volume volume_;
   PoseOptions options_;
+  std::vector<Camera> cameras_;
   std::map<int, std::unique_ptr<Person>> people_;
 };
 

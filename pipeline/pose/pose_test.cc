@@ -15,9 +15,76 @@
 #include "pipeline/pose/distance_field.h"
 #include "pipeline/pose/estimator.h"
 #include "pipeline/pose/feature.h"
+#include "pipeline/pose/silhouette.h"
 
 namespace voxcap {
 namespace {
+
+// The silhouette rays of a voxelized box seen by a camera 3 m away: every
+// ray grazes the box (passes within a voxel of its surface, never through
+// its middle), the outline is spread round the box, and a view that sees
+// nothing gives no ray.
+TEST(Silhouette, RaysGrazeTheOutline) {
+  const double voxel = 0.03;
+  const Eigen::Vector3d lo(-0.2, -0.15, 0.0), hi(0.2, 0.15, 1.2);
+  std::vector<Eigen::Vector3d> box;
+  for (double z = lo.z() + voxel / 2; z < hi.z(); z += voxel)
+    for (double y = lo.y() + voxel / 2; y < hi.y(); y += voxel)
+      for (double x = lo.x() + voxel / 2; x < hi.x(); x += voxel) box.emplace_back(x, y, z);
+  Camera cam;
+  cam.width = 640;
+  cam.height = 480;
+  cam.fx = cam.fy = 500;
+  cam.cx = 320;
+  cam.cy = 240;
+  cam.dist = {-0.2, 0.05, 0, 0, 0};
+  // At (3, 0, 0.6) looking along -x: camera x = world -y, y = world -z, z = world -x.
+  Eigen::Matrix3d r;
+  r << 0, -1, 0, 0, 0, -1, -1, 0, 0;
+  cam.cam_from_world.linear() = r;
+  cam.cam_from_world.translation() = -r * Eigen::Vector3d(3, 0, 0.6);
+  Camera away = cam;  // looking the other way
+  away.cam_from_world.linear() = -r;
+  away.cam_from_world.linear().row(1) = r.row(1);
+  away.cam_from_world.translation() = -away.cam_from_world.linear() * Eigen::Vector3d(3, 0, 0.6);
+  std::vector<SilhouetteRay> rays;
+  const std::vector<Camera> cams = {cam, away};
+  SilhouetteRays(box, voxel, cams, 40, &rays);
+  ASSERT_EQ(rays.size(), 40u);
+  int left = 0, right = 0, top = 0;
+  for (const SilhouetteRay& ray : rays) {
+    EXPECT_EQ(ray.view, 0);
+    EXPECT_NEAR(ray.direction.norm(), 1.0, 1e-9);
+    EXPECT_NEAR((ray.origin - Eigen::Vector3d(3, 0, 0.6)).norm(), 0, 1e-9);
+    // The ray's closest approach to the box's vertical mid-plane x = 0 (its
+    // outline is the front face's edge, nearer: x = 0.2).
+    const double t = (0.2 - ray.origin.x()) / ray.direction.x();
+    const Eigen::Vector3d at = ray.origin + t * ray.direction;
+    const double outside = std::max({std::abs(at.y()) - 0.15, at.z() - 1.2, -at.z()});
+    // Grazing: not more than a voxel outside the face's edge nor inside it.
+    EXPECT_LT(std::abs(outside), 1.2 * voxel) << at.transpose();
+    left += at.y() < -0.1;
+    right += at.y() > 0.1;
+    top += at.z() > 1.15;
+  }
+  EXPECT_GT(left, 5);
+  EXPECT_GT(right, 5);
+  EXPECT_GT(top, 1);
+  // The segment distance: a ray along the box's top edge line.
+  SilhouetteRay ray{{0, -5, 1}, {0, 1, 0}, 0};
+  const double A[3] = {0, 0, 0}, B[3] = {0, 0, 2};
+  double s, e[3];
+  EXPECT_NEAR(RaySegmentDistance(ray, A, B, &s, e), 0, 1e-5);
+  EXPECT_NEAR(s, 0.5, 1e-9);
+  const double C[3] = {1, 3, 3}, D[3] = {2, -1, 4};  // beyond the ray's height: the end C is nearest
+  EXPECT_NEAR(RaySegmentDistance(ray, C, D, &s, e), std::sqrt(1.0 + 4.0), 1e-6);
+  EXPECT_NEAR(s, 0.0, 1e-9);
+  // Nothing to see, or nothing asked for: no rays.
+  SilhouetteRays({}, voxel, cams, 40, &rays);
+  EXPECT_TRUE(rays.empty());
+  SilhouetteRays(box, voxel, cams, 0, &rays);
+  EXPECT_TRUE(rays.empty());
+}
 
 // The distance field against brute force: every grid point's distance to
 // the nearest voxel centre, for a dense blob, scattered voxels (most lines

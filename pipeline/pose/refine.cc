@@ -10,6 +10,7 @@
 #include <ceres/ceres.h>
 
 #include "pipeline/pose/distance_field.h"
+#include "pipeline/pose/silhouette.h"
 
 namespace voxcap {
 
@@ -33,6 +34,8 @@ Status RefineOptions::Check() const {
     return InvalidArgumentError(
         "refine: 0 < body_min_factor <= 1 <= body_max_factor, body prior weights >= 0, "
         "0 <= body_min_confidence <= 1");
+  if (!(silhouette_weight >= 0) || silhouette_rays < 1 || silhouette_rays > 4096)
+    return InvalidArgumentError("refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096");
   if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
     return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
@@ -279,6 +282,7 @@ struct CapsuleCost {
   CapsuleDef def;
   uint32_t mask;
   std::vector<Eigen::Vector3d> voxels;  // assigned surface voxels
+  std::vector<SilhouetteRay> rays;      // assigned silhouette rays
   static constexpr int kSupport = 3;
 
   // The body fit also holds both ends inside the hull (the head: its top):
@@ -290,7 +294,7 @@ struct CapsuleCost {
   static constexpr int kRing = 4;
   static constexpr double kRingFraction = 0.7;
   int NumResiduals() const {
-    return static_cast<int>(voxels.size()) + kSupport + (pb->lengths ? 2 + 2 * kRing : 0);
+    return static_cast<int>(voxels.size() + rays.size()) + kSupport + (pb->lengths ? 2 + 2 * kRing : 0);
   }
 
   template <typename T>
@@ -308,6 +312,12 @@ struct CapsuleCost {
         T e = SegmentDistance(A, B, v.data()) - rad;
         if (e < T(0)) e = T(0);
         r[i++] = w * Robust(e, c);
+      }
+      for (const SilhouetteRay& ray : rays) {
+        double sa, e[3];
+        const double a[3] = {A[0], A[1], A[2]}, b[3] = {B[0], B[1], B[2]};
+        const double excess = RaySegmentDistance(ray, a, b, &sa, e) - rad;
+        r[i++] = double(pb->o->silhouette_weight) * Robust(std::max(excess, 0.0), c);
       }
     } else {
       // With derivatives: each voxel's residual depends on the parameters
@@ -330,6 +340,23 @@ struct CapsuleCost {
           out.a = w * c * std::asinh(x);
           const double g = w / std::sqrt(x * x + 1) / d;  // d out / d distance, over the distance
           for (int k = 0; k < 3; ++k) out.v -= (g * e[k]) * ((1 - t) * A[k].v + t * B[k].v);
+        }
+        r[i++] = out;
+      }
+      // A ray's distance from the segment, likewise: the closest points are
+      // optimal on both, so d / dA = e / d (1 - s), d / dB = e / d s, with e
+      // from the ray to the segment's point.
+      const double ws = pb->o->silhouette_weight;
+      for (const SilhouetteRay& ray : rays) {
+        double sa, e[3];
+        const double d = RaySegmentDistance(ray, a, b, &sa, e);
+        const double excess = d - rad;
+        T out(0.0);
+        if (excess > 0) {
+          const double x = excess / c;
+          out.a = ws * c * std::asinh(x);
+          const double g = ws / std::sqrt(x * x + 1) / d;
+          for (int k = 0; k < 3; ++k) out.v += (g * e[k]) * ((1 - sa) * A[k].v + sa * B[k].v);
         }
         r[i++] = out;
       }
@@ -708,7 +735,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
                            const BodyModel& model, const JointPositions& init,
                            std::span<const JointPositions> alternatives,
                            const JointPositions* previous, float dt_s, RefineResult* out,
-                           const JointPositions* predicted) const {
+                           const JointPositions* predicted, std::span<const Camera> cameras) const {
   VOXCAP_RETURN_IF_ERROR(o_.Check());
   if (voxels.empty()) return InvalidArgumentError("refine: no voxels");
   if (!(voxel_size_m > 0)) return InvalidArgumentError("refine: voxel size must be positive");
@@ -718,8 +745,10 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   BuildField(voxels, voxel_size_m, 0.09f, &field);
   const DistanceField& df = field;
 
-  // Surface voxels (an empty 6-neighbour), evenly subsampled.
+  // Surface voxels (an empty 6-neighbour), evenly subsampled; the
+  // silhouette rays from all of them.
   std::vector<Eigen::Vector3d> surface;
+  std::vector<SilhouetteRay> rays;
   {
     const int nx = df.nx, ny = df.ny;
     const size_t sx = 1, sy = nx, sz = size_t(nx) * ny;
@@ -732,6 +761,8 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
                 z = static_cast<int>(i / sz);
       surface.push_back((df.origin + voxel_size_m * Eigen::Vector3f(x, y, z)).cast<double>());
     }
+    if (o_.silhouette_weight > 0 && !cameras.empty())
+      SilhouetteRays(surface, voxel_size_m, cameras, o_.silhouette_rays, &rays);
     if (static_cast<int>(surface.size()) > o_.max_voxels) {
       std::vector<Eigen::Vector3d> sub;
       sub.reserve(o_.max_voxels);
@@ -803,13 +834,26 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       Eigen::ArrayXd best;
       NearestCapsules(arrays, seg, radius, &arg, &best);
       for (size_t i = 0; i < surface.size(); ++i) assigned[static_cast<size_t>(arg[i])].push_back(surface[i]);
+      // And every silhouette ray to the capsule it passes nearest (beyond
+      // the capsule's surface).
+      std::vector<std::vector<SilhouetteRay>> ray_assigned(caps.size());
+      for (const SilhouetteRay& ray : rays) {
+        size_t pick = 0;
+        double nearest = std::numeric_limits<double>::infinity();
+        for (size_t c = 0; c < caps.size(); ++c) {
+          double sa, e[3];
+          const double d = RaySegmentDistance(ray, seg[c].data(), seg[c].data() + 3, &sa, e) - radius[c];
+          if (d < nearest) nearest = d, pick = c;
+        }
+        ray_assigned[pick].push_back(ray);
+      }
 
       ceres::Problem problem;
       auto* sphere = new ceres::SphereManifold<3>();
       problem.AddParameterBlock(root, 3);
       for (int j = 1; j < kNumJoints; ++j) problem.AddParameterBlock(dir[j], 3, sphere);
       for (size_t c = 0; c < caps.size(); ++c) {
-        auto* cost = new CapsuleCost{&q, caps[c], masks[c], std::move(assigned[c])};
+        auto* cost = new CapsuleCost{&q, caps[c], masks[c], std::move(assigned[c]), std::move(ray_assigned[c])};
         problem.AddResidualBlock(MakeCost(cost, masks[c]), nullptr, Blocks(masks[c], root, dir, lengths));
       }
       const uint32_t all = (1u << kNumJoints) - 1;

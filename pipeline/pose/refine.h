@@ -11,6 +11,10 @@
 //    to capsules, re-assigned between rounds);
 //  - support: points along every bone must lie inside the hull (trilinear
 //    distance field of the person's voxels);
+//  - silhouette (with the rig's cameras, RefineOptions::silhouette_weight):
+//    every ray through the outline of the person's projection in a view
+//    must pass through some capsule (pipeline/pose/silhouette.h; ICP like
+//    the coverage);
 //  - prior: joints stay near the fit's start (weak);
 //  - smoothness: joints stay near the previous frame's refined pose;
 //  - joint limits: knees do not hyperextend.
@@ -27,6 +31,7 @@
 #include <Eigen/Core>
 
 #include "core/joints.h"
+#include "pipeline/geometry/camera.h"
 #include "core/status.h"
 
 namespace voxcap {
@@ -95,6 +100,12 @@ struct RefineOptions {
   float body_split_weight = 4.0f;
   int body_iterations = 12;
   float body_min_factor = 0.7f, body_max_factor = 1.45f;
+  // The silhouettes (papers/001, 002), when Refine is given the cameras:
+  // silhouette_rays rays per view through the outline of the person's
+  // voxels' projection, each a coverage residual (the ray's distance from
+  // its nearest capsule beyond the capsule's surface) of this weight; 0: off.
+  float silhouette_weight = 0.0f;
+  int silhouette_rays = 48;
   Status Check() const;
 };
 
@@ -124,11 +135,13 @@ class PoseRefiner {
   // fitting, each limb of `init` is replaced by the alternative's limb that
   // best explains the voxels the trunk leaves unexplained (limb
   // recombination; a global step the local fit cannot take). `previous` may
-  // be null; `dt_s` is the time since it.
+  // be null; `dt_s` is the time since it. `cameras`: the rig's, for the
+  // silhouette residuals (none: no silhouette term).
   Status Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                 const BodyModel& model, const JointPositions& init,
                 std::span<const JointPositions> alternatives, const JointPositions* previous,
-                float dt_s, RefineResult* out, const JointPositions* predicted = nullptr) const;
+                float dt_s, RefineResult* out, const JointPositions* predicted = nullptr,
+                std::span<const Camera> cameras = {}) const;
 
  private:
   RefineOptions o_;
