@@ -62,7 +62,13 @@ int main(int argc, char** argv) {
   app.add_option("--silhouette-weight", o.pipeline.pose.refine.silhouette_weight,
                  "weight of each silhouette ray in the fit (0: off; replays of VPR1 recordings have no cameras)")
       ->capture_default_str();
+  app.add_option("--coverage-weight", o.pipeline.pose.refine.coverage_weight,
+                 "weight of each surface voxel's coverage in the fit")
+      ->capture_default_str();
   app.add_option("--silhouette-rays", o.pipeline.pose.refine.silhouette_rays, "silhouette rays per view")
+      ->capture_default_str();
+  app.add_option("--silhouette-slack", o.pipeline.pose.refine.silhouette_slack_voxels,
+                 "a ray this many voxels beyond the body still counts as covered")
       ->capture_default_str();
   app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();

@@ -207,6 +207,10 @@ int main(int argc, char** argv) {
   build->add_option("--seed", o.seed, "seed of the entries' sub-voxel placement (another seed, another "
                                       "equally valid codebook: how much results depend on it)")
       ->capture_default_str();
+  bool parallel_index = false;
+  build->add_flag("--parallel-index", parallel_index,
+                  "insert the index's entries on all threads: about twice as fast on two cores, but "
+                  "every build gets another graph (other retrievals, other skeletons)");
   build->add_option("--render", render, "solid body voxels, or the visual hull of a virtual ring rig")
       ->capture_default_str();
 
@@ -229,6 +233,7 @@ int main(int argc, char** argv) {
     o.dedup_m = dedup_mm * 1e-3;
     o.voxel_size_m = static_cast<float>(voxel_mm * 1e-3);
     o.mirror = !no_mirror;
+    o.index.deterministic = !parallel_index;
     return BuildCommand(inputs, exclude, out, o, render);
   }
   if (*bones) return BonesCommand(bone_inputs, markdown);

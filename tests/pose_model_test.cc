@@ -97,7 +97,9 @@ TEST(CodebookBuilder, RetrievesATurnedPoseOfItsClipWithItsHeading) {
 }
 
 // The same clips, named in another order and by another path, give the
-// same codebook (merging and the index depend on the order entries come in).
+// same codebook and the same index graph, byte for byte (merging and the
+// index depend on the order entries come in; parallel index inserts would
+// give another graph every build).
 TEST(CodebookBuilder, TheSameClipsInAnyOrderGiveTheSameCodebook) {
   const std::string dir = std::string(VOXCAP_SOURCE_DIR) + "/data/mocap/cmu/";
   auto build = [](std::vector<std::string> clips, const std::string& out, uint64_t seed = 1) -> std::string {
@@ -110,8 +112,10 @@ TEST(CodebookBuilder, TheSameClipsInAnyOrderGiveTheSameCodebook) {
     EXPECT_TRUE(cb.ok()) << cb.status().ToString();
     if (!cb.ok()) return "";
     EXPECT_TRUE((*cb)->Save(out).ok());
-    std::ifstream f(out, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(f), {});
+    std::ifstream f(out, std::ios::binary), g(out + ".hnsw", std::ios::binary);
+    std::string index(std::istreambuf_iterator<char>(g), {});
+    EXPECT_GT(index.size(), 1000u);
+    return std::string(std::istreambuf_iterator<char>(f), {}) + index;
   };
   const std::string tmp = ::testing::TempDir();
   const std::string a = build({dir + "18_01.bvh", dir + "002_01.bvh", dir + "131_03.bvh"}, tmp + "/order_a.vxcb");

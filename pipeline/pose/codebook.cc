@@ -152,21 +152,28 @@ Status Codebook::BuildIndex(const IndexOptions& options, const Progress& progres
     if (options.threads > 0)
       limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                     options.threads);
-    // The first point alone, so the graph has an entry point before the
+    // The first point alone, so the graph has an entry point before any
     // parallel inserts (hnswlib supports concurrent addPoint after that).
     index->ann->Add(invariant_.data(), 0);
     std::atomic<int64_t> done{1};
     std::mutex progress_mu;
     constexpr int kChunk = 1024;
-    tbb::parallel_for(tbb::blocked_range<int>(1, n, kChunk), [&](const tbb::blocked_range<int>& r) {
-      for (int i = r.begin(); i != r.end(); ++i)
+    if (options.deterministic) {
+      for (int i = 1; i < n; ++i) {
         index->ann->Add(invariant_.data() + size_t(i) * kInvariantDims, i);
-      const int64_t d = done.fetch_add(r.size()) + r.size();
-      if (progress) {
-        std::lock_guard lock(progress_mu);
-        progress(d, n);
+        if (progress && (i % kChunk == 0 || i + 1 == n)) progress(i + 1, n);
       }
-    });
+    } else {
+      tbb::parallel_for(tbb::blocked_range<int>(1, n, kChunk), [&](const tbb::blocked_range<int>& r) {
+        for (int i = r.begin(); i != r.end(); ++i)
+          index->ann->Add(invariant_.data() + size_t(i) * kInvariantDims, i);
+        const int64_t d = done.fetch_add(r.size()) + r.size();
+        if (progress) {
+          std::lock_guard lock(progress_mu);
+          progress(d, n);
+        }
+      });
+    }
   } catch (const std::exception& e) {
     return ResourceExhaustedError(std::string("codebook: building the index failed: ") + e.what());
   }

@@ -63,7 +63,14 @@ struct IndexOptions {
   int m = 16;
   int ef_construction = 100;
   int ef_search = 128;  // search breadth (hnswlib uses max(ef_search, ann_k))
-  int threads = 0;      // 0 = all cores
+  int threads = 0;      // 0 = all cores (parallel inserts only)
+  // Insert the entries in entry order on one thread, so a codebook always
+  // gets the same graph (the same retrievals, the same skeletons). Parallel
+  // inserts race for the graph's links and give another graph every build:
+  // two builds of the same 23,645-entry codebook moved single cells of the
+  // skeleton benchmark by up to 25 mm and a rig's mean by up to 2.6 mm
+  // (docs/pose.md). About twice the index time on two cores.
+  bool deterministic = true;
 };
 
 class Codebook {

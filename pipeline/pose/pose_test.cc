@@ -296,6 +296,26 @@ TEST_F(CodebookFile, RoundTrip) {
   EXPECT_EQ(h2[0].entry, 42);
 }
 
+// The index graph is the same every build (IndexOptions::deterministic).
+// With deterministic = false the two graphs of this test differed (checked
+// once on two cores, not asserted: a race need not show on a busy machine).
+TEST_F(CodebookFile, TheIndexIsTheSameEveryBuild) {
+  auto index_bytes = [&](bool deterministic) {
+    auto cb = RandomCodebook(6000, nullptr);
+    IndexOptions o;
+    o.deterministic = deterministic;
+    EXPECT_TRUE(cb->Finalize(o).ok());
+    EXPECT_TRUE(cb->Save(path_).ok());
+    std::ifstream f(path_ + ".hnsw", std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  const std::string a = index_bytes(true), b = index_bytes(true);
+  ASSERT_GT(a.size(), 6000u);
+  EXPECT_TRUE(a == b);
+  // Parallel inserts are still an option, and a working index.
+  EXPECT_EQ(index_bytes(false).size(), a.size());
+}
+
 TEST_F(CodebookFile, DamagedFilesAreRefusedWithTheReason) {
   auto cb = RandomCodebook(200, nullptr);
   ASSERT_TRUE(cb->Finalize({}).ok());

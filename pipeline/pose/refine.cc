@@ -34,8 +34,10 @@ Status RefineOptions::Check() const {
     return InvalidArgumentError(
         "refine: 0 < body_min_factor <= 1 <= body_max_factor, body prior weights >= 0, "
         "0 <= body_min_confidence <= 1");
-  if (!(silhouette_weight >= 0) || silhouette_rays < 1 || silhouette_rays > 4096)
-    return InvalidArgumentError("refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096");
+  if (!(silhouette_weight >= 0) || silhouette_rays < 1 || silhouette_rays > 4096 ||
+      !(silhouette_slack_voxels >= 0 && silhouette_slack_voxels <= 10))
+    return InvalidArgumentError(
+        "refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096, 0 <= silhouette_slack_voxels <= 10");
   if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
     return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
@@ -203,6 +205,44 @@ void NearestCapsules(const SurfaceArrays& s, const std::vector<std::array<double
   }
 }
 
+// The silhouette rays as coordinate arrays (origins, directions).
+struct RayArrays {
+  Eigen::ArrayXd ox, oy, oz, dx, dy, dz;
+  explicit RayArrays(const std::vector<SilhouetteRay>& r)
+      : ox(r.size()), oy(r.size()), oz(r.size()), dx(r.size()), dy(r.size()), dz(r.size()) {
+    for (size_t i = 0; i < r.size(); ++i) {
+      ox[i] = r[i].origin.x(), oy[i] = r[i].origin.y(), oz[i] = r[i].origin.z();
+      dx[i] = r[i].direction.x(), dy[i] = r[i].direction.y(), dz[i] = r[i].direction.z();
+    }
+  }
+};
+
+// Every ray's nearest capsule surface: RaySegmentDistance - radius[c], the
+// lowest and the first capsule reaching it, vectorised over the rays (the
+// ICP assignment of 8 views x 48 rays to 20 capsules per round).
+void NearestCapsulesToRays(const RayArrays& r, const std::vector<std::array<double, 6>>& seg,
+                           const std::vector<double>& radius, Eigen::ArrayXi* arg, Eigen::ArrayXd* best) {
+  const Eigen::Index n = r.ox.size();
+  arg->setZero(n);
+  best->setConstant(n, std::numeric_limits<double>::infinity());
+  for (size_t c = 0; c < seg.size(); ++c) {
+    const double* A = seg[c].data();
+    const double ab[3] = {A[3] - A[0], A[4] - A[1], A[5] - A[2]};
+    Eigen::ArrayXd w0x = A[0] - r.ox, w0y = A[1] - r.oy, w0z = A[2] - r.oz;
+    const Eigen::ArrayXd a0 = w0x * r.dx + w0y * r.dy + w0z * r.dz;
+    const Eigen::ArrayXd a1 = ab[0] * r.dx + ab[1] * r.dy + ab[2] * r.dz;
+    w0x -= a0 * r.dx, w0y -= a0 * r.dy, w0z -= a0 * r.dz;
+    const Eigen::ArrayXd w1x = ab[0] - a1 * r.dx, w1y = ab[1] - a1 * r.dy, w1z = ab[2] - a1 * r.dz;
+    const Eigen::ArrayXd w11 = w1x * w1x + w1y * w1y + w1z * w1z + 1e-12;
+    const Eigen::ArrayXd s = (-(w0x * w1x + w0y * w1y + w0z * w1z) / w11).max(0.0).min(1.0);
+    const Eigen::ArrayXd ex = w0x + s * w1x, ey = w0y + s * w1y, ez = w0z + s * w1z;
+    const Eigen::ArrayXd e = (ex * ex + ey * ey + ez * ez + 1e-12).sqrt() - radius[c];
+    const Eigen::Array<bool, Eigen::Dynamic, 1> lower = e < *best;
+    *best = lower.select(e, *best);
+    *arg = lower.select(Eigen::ArrayXi::Constant(n, static_cast<int>(c)), *arg);
+  }
+}
+
 // SegmentDistance(A, B, v) < r without the square root, the segment's part
 // done once: the inside tests of limb recombination and Explained run it
 // for every voxel and option.
@@ -275,6 +315,7 @@ struct Problem {
   double scale;  // height / 1.75
   bool lengths = false;  // the last parameter block holds kBodyGroups length factors
   double prior_weight = 0;  // the pull to the fit's start (RefineOptions::prior_weight but in the body fit)
+  double ray_slack = 0;     // RefineOptions::silhouette_slack_voxels, in metres
 };
 
 struct CapsuleCost {
@@ -316,7 +357,7 @@ struct CapsuleCost {
       for (const SilhouetteRay& ray : rays) {
         double sa, e[3];
         const double a[3] = {A[0], A[1], A[2]}, b[3] = {B[0], B[1], B[2]};
-        const double excess = RaySegmentDistance(ray, a, b, &sa, e) - rad;
+        const double excess = RaySegmentDistance(ray, a, b, &sa, e) - rad - pb->ray_slack;
         r[i++] = double(pb->o->silhouette_weight) * Robust(std::max(excess, 0.0), c);
       }
     } else {
@@ -350,7 +391,7 @@ struct CapsuleCost {
       for (const SilhouetteRay& ray : rays) {
         double sa, e[3];
         const double d = RaySegmentDistance(ray, a, b, &sa, e);
-        const double excess = d - rad;
+        const double excess = d - rad - pb->ray_slack;
         T out(0.0);
         if (excess > 0) {
           const double x = excess / c;
@@ -773,6 +814,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   }
 
   Problem pb{&model, &df, &o_, model.height_m / 1.75};
+  pb.ray_slack = o_.silhouette_slack_voxels * voxel_size_m;
   double root[3];
   double dir[kNumJoints][3] = {};
   StartFrom(init, root, dir);
@@ -802,6 +844,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   std::vector<uint32_t> masks(caps.size());
   for (size_t c = 0; c < caps.size(); ++c) masks[c] = NeededJoints(caps[c]);
   const SurfaceArrays arrays(surface);
+  const RayArrays ray_arrays(rays);
   std::vector<double> radius(caps.size());
   for (size_t c = 0; c < caps.size(); ++c)
     radius[c] = caps[c].radius * pb.scale * (IsTrunk(caps[c]) ? model.trunk_scale : 1.0);
@@ -837,15 +880,9 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       // And every silhouette ray to the capsule it passes nearest (beyond
       // the capsule's surface).
       std::vector<std::vector<SilhouetteRay>> ray_assigned(caps.size());
-      for (const SilhouetteRay& ray : rays) {
-        size_t pick = 0;
-        double nearest = std::numeric_limits<double>::infinity();
-        for (size_t c = 0; c < caps.size(); ++c) {
-          double sa, e[3];
-          const double d = RaySegmentDistance(ray, seg[c].data(), seg[c].data() + 3, &sa, e) - radius[c];
-          if (d < nearest) nearest = d, pick = c;
-        }
-        ray_assigned[pick].push_back(ray);
+      if (!rays.empty()) {
+        NearestCapsulesToRays(ray_arrays, seg, radius, &arg, &best);
+        for (size_t i = 0; i < rays.size(); ++i) ray_assigned[static_cast<size_t>(arg[i])].push_back(rays[i]);
       }
 
       ceres::Problem problem;

@@ -106,6 +106,9 @@ struct RefineOptions {
   // its nearest capsule beyond the capsule's surface) of this weight; 0: off.
   float silhouette_weight = 0.0f;
   int silhouette_rays = 48;
+  // A ray counts as covered this many voxels beyond a capsule's surface:
+  // the outline of a voxel projection is known to about half a voxel.
+  float silhouette_slack_voxels = 0.5f;
   Status Check() const;
 };
 
