@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <map>
+#include <set>
 
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
@@ -20,6 +21,7 @@
 #include "io/files.h"
 #include "pipeline/codec/codec.h"
 #include "pipeline/pose/distance_field.h"
+#include "pipeline/pose/silhouette.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 
@@ -56,6 +58,7 @@ struct Frame {
 
 struct Sequence {
   Volume volume;
+  std::vector<Camera> cameras;
   std::vector<Frame> frames;
 };
 
@@ -84,6 +87,7 @@ const Sequence& GetSequence(const std::string& scene_file) {
     }
   if (!(*pipe)->SetBackground(bgs).ok()) std::abort();
   s.volume = (*studio)->volume();
+  s.cameras = (*studio)->rig().cameras;
   for (int f = 0; f < (*studio)->num_frames(); ++f) {
     const FrameTruth truth = (*studio)->Truth(f);
     std::vector<cv::Mat> images;
@@ -203,6 +207,46 @@ void BM_DistanceField(benchmark::State& state) {
   state.counters["cells"] = benchmark::Counter(static_cast<double>(cells) / static_cast<double>(state.iterations()));
 }
 
+// The silhouette rays of the person's surface voxels in the 8 views.
+void BM_SilhouetteRays(benchmark::State& state) {
+  const auto one = OneThread();
+  const Sequence& s = GetSequence("pose_walk.yaml");
+  std::vector<std::vector<Eigen::Vector3d>> surfaces;
+  for (const Frame& fr : s.frames) {
+    std::set<std::array<int, 3>> occupied;
+    auto key = [](const Eigen::Vector3f& p) {
+      const Eigen::Vector3i g = (p / 0.03f).array().round().cast<int>();
+      return std::array<int, 3>{g.x(), g.y(), g.z()};
+    };
+    for (const Eigen::Vector3f& p : fr.person) occupied.insert(key(p));
+    std::vector<Eigen::Vector3d> surface;
+    for (const Eigen::Vector3f& p : fr.person) {
+      const std::array<int, 3> g = key(p);
+      int inside = 0;
+      for (int a = 0; a < 3; ++a)
+        for (int d : {-1, 1}) {
+          std::array<int, 3> q = g;
+          q[a] += d;
+          inside += occupied.count(q) > 0;
+        }
+      if (inside < 6) surface.push_back(p.cast<double>());
+    }
+    surfaces.push_back(std::move(surface));
+  }
+  size_t f = 0;
+  int64_t rays = 0, voxels = 0;
+  std::vector<SilhouetteRay> out;
+  for (auto _ : state) {
+    const std::vector<Eigen::Vector3d>& surface = surfaces[f++ % surfaces.size()];
+    SilhouetteRays(surface, 0.03, s.cameras, 48, &out);
+    rays += static_cast<int64_t>(out.size());
+    voxels += static_cast<int64_t>(surface.size());
+  }
+  const double n = static_cast<double>(state.iterations());
+  state.counters["rays"] = benchmark::Counter(static_cast<double>(rays) / n);
+  state.counters["surface_voxels"] = benchmark::Counter(static_cast<double>(voxels) / n);
+}
+
 void BM_Refinement(benchmark::State& state) {
   const auto one = OneThread();
   const Sequence& s = GetSequence("pose_walk.yaml");
@@ -231,20 +275,26 @@ void BM_Refinement(benchmark::State& state) {
     in.model = BodyModel::FromJoints(in.init, fr.height);
     inputs.push_back(std::move(in));
   }
-  // Arg: the track hypothesis (a second fit from the previous pose) off / on.
+  // Args: the track hypothesis (a second fit from the previous pose) off /
+  // on, the silhouette term off / on.
   RefineOptions ro;
   ro.track_hypothesis = state.range(0) != 0;
+  ro.silhouette_weight = state.range(1) != 0 ? 1.0f : 0.0f;
   PoseRefiner refiner(ro);
   size_t f = 0;
+  int64_t iterations = 0;
   JointPositions prev = inputs[0].init;
   for (auto _ : state) {
     const size_t k = f++ % inputs.size();
     RefineResult r;
     if (!refiner.Refine(s.frames[k].person, 0.03f, inputs[k].model, inputs[k].init, inputs[k].alts,
-                        k ? &prev : nullptr, 1.0f / 30, &r, k ? &prev : nullptr).ok())
+                        k ? &prev : nullptr, 1.0f / 30, &r, k ? &prev : nullptr, s.cameras).ok())
       std::abort();
     prev = r.joints;
+    iterations += r.iterations;
   }
+  state.counters["lm_iterations"] =
+      benchmark::Counter(static_cast<double>(iterations) / static_cast<double>(state.iterations()));
 }
 
 // The whole per-person estimate (feature + retrieval + decoding + refinement).
@@ -253,8 +303,10 @@ void EstimateFrames(benchmark::State& state, const std::string& scene, bool para
   const Sequence& s = GetSequence(scene);
   auto cb = GetCodebook();
   PoseOptions po;
-  po.refine.track_hypothesis = state.range(0) != 0;  // Arg: off / on
+  po.refine.track_hypothesis = state.range(0) != 0;  // Args: off / on
+  po.refine.silhouette_weight = state.range(1) != 0 ? 1.0f : 0.0f;
   auto est = std::make_unique<PoseEstimator>(cb.get(), s.volume, po);
+  est->SetCameras(s.cameras);
   size_t f = 0;
   int64_t people = 0;
   std::vector<PersonPose> out;
@@ -263,6 +315,7 @@ void EstimateFrames(benchmark::State& state, const std::string& scene, bool para
     if (k == 0) {
       state.PauseTiming();
       est = std::make_unique<PoseEstimator>(cb.get(), s.volume, po);
+      est->SetCameras(s.cameras);
       state.ResumeTiming();
     }
     out.clear();
@@ -285,9 +338,10 @@ BENCHMARK(BM_Retrieval)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_RetrievalExactScan)->Unit(benchmark::kMillisecond)->Iterations(20);
 BENCHMARK(BM_Decoding)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_DistanceField)->Unit(benchmark::kMillisecond)->Iterations(400);
-BENCHMARK(BM_Refinement)->Unit(benchmark::kMillisecond)->Iterations(200)->Arg(0)->Arg(1);
-BENCHMARK(BM_PersonTotal)->Unit(benchmark::kMillisecond)->Iterations(200)->Arg(0)->Arg(1);
-BENCHMARK(BM_FourPeopleParallel)->Unit(benchmark::kMillisecond)->Iterations(100)->Arg(0)->Arg(1);
+BENCHMARK(BM_SilhouetteRays)->Unit(benchmark::kMillisecond)->Iterations(400);
+BENCHMARK(BM_Refinement)->Unit(benchmark::kMillisecond)->Iterations(200)->ArgsProduct({{0, 1}, {0, 1}});
+BENCHMARK(BM_PersonTotal)->Unit(benchmark::kMillisecond)->Iterations(200)->ArgsProduct({{0, 1}, {0, 1}});
+BENCHMARK(BM_FourPeopleParallel)->Unit(benchmark::kMillisecond)->Iterations(100)->ArgsProduct({{0, 1}, {0, 1}});
 
 }  // namespace
 }  // namespace voxcap

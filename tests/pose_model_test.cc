@@ -303,14 +303,15 @@ TEST_F(Refine, TheSilhouettesHoldAgainstPhantomVolume) {
   const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
   perturbed[kLWrist] = perturbed[kLElbow] + r * (perturbed[kLWrist] - perturbed[kLElbow]);
   perturbed[kRAnkle] = perturbed[kRKnee] + r * (perturbed[kRAnkle] - perturbed[kRKnee]);
-  RefineOptions with;
+  RefineOptions with, without;
   with.silhouette_weight = 1.0f;
+  without.silhouette_weight = 0.0f;
   const std::vector<JointPositions> alts = {Joints(other_), Joints(truth_)};
   for (int k = 0; k < 2; ++k) {
     const JointPositions init = k == 0 ? perturbed : Joints(other_);
     const std::span<const JointPositions> offered(alts.data(), k == 0 ? 0 : alts.size());
     RefineResult a, b, c;
-    ASSERT_TRUE(PoseRefiner({}).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &a).ok());
+    ASSERT_TRUE(PoseRefiner(without).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &a, nullptr, rig.cameras).ok());
     ASSERT_TRUE(PoseRefiner(with).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &b, nullptr, rig.cameras).ok());
     // The option without cameras is the fit without silhouettes.
     ASSERT_TRUE(PoseRefiner(with).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &c).ok());

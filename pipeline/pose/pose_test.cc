@@ -313,7 +313,16 @@ TEST_F(CodebookFile, TheIndexIsTheSameEveryBuild) {
   ASSERT_GT(a.size(), 6000u);
   EXPECT_TRUE(a == b);
   // Parallel inserts are still an option, and a working index.
-  EXPECT_EQ(index_bytes(false).size(), a.size());
+  auto cb = RandomCodebook(6000, nullptr);
+  IndexOptions o;
+  o.deterministic = false;
+  ASSERT_TRUE(cb->Finalize(o).ok());
+  float q[kFeatureDims];
+  for (int i = 0; i < kFeatureDims; ++i) q[i] = cb->Feature(4242)[i] / 255.0f;
+  std::vector<PoseCandidate> hits;
+  cb->Query(q, {}, &hits);
+  ASSERT_FALSE(hits.empty());
+  EXPECT_EQ(hits[0].entry, 4242);
 }
 
 TEST_F(CodebookFile, DamagedFilesAreRefusedWithTheReason) {

@@ -35,9 +35,11 @@ Status RefineOptions::Check() const {
         "refine: 0 < body_min_factor <= 1 <= body_max_factor, body prior weights >= 0, "
         "0 <= body_min_confidence <= 1");
   if (!(silhouette_weight >= 0) || silhouette_rays < 1 || silhouette_rays > 4096 ||
+      silhouette_max_rays < 1 || silhouette_max_rays > 65536 ||
       !(silhouette_slack_voxels >= 0 && silhouette_slack_voxels <= 10))
     return InvalidArgumentError(
-        "refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096, 0 <= silhouette_slack_voxels <= 10");
+        "refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096, 1 <= silhouette_max_rays <= 65536, "
+        "0 <= silhouette_slack_voxels <= 10");
   if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
     return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
@@ -802,8 +804,11 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
                 z = static_cast<int>(i / sz);
       surface.push_back((df.origin + voxel_size_m * Eigen::Vector3f(x, y, z)).cast<double>());
     }
-    if (o_.silhouette_weight > 0 && !cameras.empty())
-      SilhouetteRays(surface, voxel_size_m, cameras, o_.silhouette_rays, &rays);
+    if (o_.silhouette_weight > 0 && !cameras.empty()) {
+      const int per_view = std::max(
+          1, std::min(o_.silhouette_rays, o_.silhouette_max_rays / static_cast<int>(cameras.size())));
+      SilhouetteRays(surface, voxel_size_m, cameras, per_view, &rays);
+    }
     if (static_cast<int>(surface.size()) > o_.max_voxels) {
       std::vector<Eigen::Vector3d> sub;
       sub.reserve(o_.max_voxels);

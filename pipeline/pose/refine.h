@@ -101,11 +101,23 @@ struct RefineOptions {
   int body_iterations = 12;
   float body_min_factor = 0.7f, body_max_factor = 1.45f;
   // The silhouettes (papers/001, 002), when Refine is given the cameras:
-  // silhouette_rays rays per view through the outline of the person's
-  // voxels' projection, each a coverage residual (the ray's distance from
-  // its nearest capsule beyond the capsule's surface) of this weight; 0: off.
+  // silhouette_rays rays per view (at most silhouette_max_rays in all, so a
+  // rig of many cameras does not multiply the fit's cost) through the
+  // outline of the person's voxels' projection, each a coverage residual
+  // (the ray's distance from its nearest capsule beyond the capsule's
+  // surface) of this weight; 0: off. Off by default: on the generalization
+  // benchmark weight 1 lowers the mean error on three of its four rigs
+  // (ring8 63.9 -> 63.2, ring4 82.2 -> 79.5 mm; ceiling8 62.6 -> 64.2) and
+  // the wrists' median on all four (ring8 72 -> 57 mm), but on the real
+  // uu-infomcv recording, whose hull holds the chair, it lets a wrist jump
+  // 0.46 m between frames (0.18 m without) and leaves the distance to the
+  // triangulated keypoints as it was (189 -> 190 mm); and it costs about
+  // 1.9 ms per person (pose_bench PersonTotal 6.4 -> 8.3 ms). docs/pose.md
+  // "The silhouettes in the fit". Weight 1 and 48 rays were chosen on the
+  // unit test and the ring6_hd rig, before the other rigs were run.
   float silhouette_weight = 0.0f;
   int silhouette_rays = 48;
+  int silhouette_max_rays = 384;
   // A ray counts as covered this many voxels beyond a capsule's surface:
   // the outline of a voxel projection is known to about half a voxel.
   float silhouette_slack_voxels = 0.5f;
