@@ -62,6 +62,9 @@ int main(int argc, char** argv) {
   app.add_option("--silhouette-weight", o.pipeline.pose.refine.silhouette_weight,
                  "weight of each silhouette ray in the fit (0: off; replays of VPR1 recordings have no cameras)")
       ->capture_default_str();
+  app.add_option("--prior-weight", o.pipeline.pose.refine.prior_weight,
+                 "weight of the pull to each fit's start")
+      ->capture_default_str();
   app.add_option("--coverage-weight", o.pipeline.pose.refine.coverage_weight,
                  "weight of each surface voxel's coverage in the fit")
       ->capture_default_str();
