@@ -68,7 +68,7 @@ struct IndexOptions {
   // gets the same graph (the same retrievals, the same skeletons). Parallel
   // inserts race for the graph's links and give another graph every build:
   // two builds of the same 23,645-entry codebook moved single cells of the
-  // skeleton benchmark by up to 25 mm and a rig's mean by up to 2.6 mm
+  // skeleton benchmark by up to 44.7 mm and a rig's mean by up to 2.6 mm
   // (docs/pose.md). About twice the index time on two cores.
   bool deterministic = true;
 };

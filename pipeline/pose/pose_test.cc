@@ -79,6 +79,29 @@ TEST(Silhouette, RaysGrazeTheOutline) {
   const double C[3] = {1, 3, 3}, D[3] = {2, -1, 4};  // beyond the ray's height: the end C is nearest
   EXPECT_NEAR(RaySegmentDistance(ray, C, D, &s, e), std::sqrt(1.0 + 4.0), 1e-6);
   EXPECT_NEAR(s, 0.0, 1e-9);
+  // The fit's derivatives of the distance (refine.cc): d / dA = e / d (1 - s),
+  // d / dB = e / d s, against central differences, for random rays and
+  // segments (the clamped ends included).
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int trial = 0; trial < 200; ++trial) {
+    SilhouetteRay r{{u(rng), u(rng), u(rng)}, Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized(), 0};
+    double P[6];
+    for (double& x : P) x = 2 * u(rng);
+    double s0, e0[3];
+    const double d0 = RaySegmentDistance(r, P, P + 3, &s0, e0);
+    if (d0 < 1e-3) continue;
+    for (int k = 0; k < 6; ++k) {
+      double Q[6], R[6], sq, eq[3];
+      std::copy(P, P + 6, Q);
+      std::copy(P, P + 6, R);
+      Q[k] += 1e-6;
+      R[k] -= 1e-6;
+      const double numeric = (RaySegmentDistance(r, Q, Q + 3, &sq, eq) - RaySegmentDistance(r, R, R + 3, &sq, eq)) / 2e-6;
+      const double analytic = e0[k % 3] / d0 * (k < 3 ? 1 - s0 : s0);
+      EXPECT_NEAR(numeric, analytic, 1e-4) << "trial " << trial << " coordinate " << k;
+    }
+  }
   // Nothing to see, or nothing asked for: no rays.
   SilhouetteRays({}, voxel, cams, 40, &rays);
   EXPECT_TRUE(rays.empty());
