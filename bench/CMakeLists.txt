@@ -46,3 +46,5 @@ voxcap_add_executable(NAME server_bench SRCS server_bench.cc
   DEPS voxcap_client voxcap_test_recording voxcap_codec CLI11::CLI11 nlohmann_json::nlohmann_json Boost::headers)
 target_compile_definitions(server_bench PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>")
 add_dependencies(server_bench voxcap-server default_codebook)
+voxcap_add_executable(NAME keypoints_bench SRCS keypoints_bench.cc
+  DEPS voxcap_keypoints benchmark::benchmark)

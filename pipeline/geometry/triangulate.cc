@@ -3,7 +3,7 @@
 #include <cmath>
 #include <limits>
 
-#include <Eigen/SVD>
+#include <Eigen/Eigenvalues>
 
 namespace voxcap {
 namespace {
@@ -12,16 +12,23 @@ namespace {
 // x * P3 - P1 and y * P3 - P2 of its normalised projection P = [R | t].
 std::optional<Eigen::Vector3d> Dlt(const std::vector<Camera>& cams, const std::vector<ViewPixel>& seen,
                                    const std::vector<int>& use) {
-  Eigen::MatrixXd a(2 * use.size(), 4);
+  // The least-squares null vector of the stacked 2n x 4 system, as the
+  // eigenvector of its 4 x 4 normal matrix with the smallest eigenvalue: a
+  // fixed-size solve instead of a dynamic SVD, which took two thirds of the
+  // keypoint path's time (bench/keypoints_bench). Normalised coordinates
+  // keep the squared condition number harmless (tests: 1e-6 m).
+  Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
   for (size_t k = 0; k < use.size(); ++k) {
     const ViewPixel& v = seen[use[k]];
     const Camera& c = cams[v.camera];
     const Eigen::Vector2d n = c.Undistort(c.PixelToNormalized(v.pixel));
     const Eigen::Matrix<double, 3, 4> p = c.cam_from_world.matrix().topRows<3>();
-    a.row(2 * k) = v.weight * (n.x() * p.row(2) - p.row(0));
-    a.row(2 * k + 1) = v.weight * (n.y() * p.row(2) - p.row(1));
+    const Eigen::RowVector4d r0 = v.weight * (n.x() * p.row(2) - p.row(0));
+    const Eigen::RowVector4d r1 = v.weight * (n.y() * p.row(2) - p.row(1));
+    ata += r0.transpose() * r0 + r1.transpose() * r1;
   }
-  const Eigen::Vector4d h = Eigen::JacobiSVD<Eigen::MatrixXd>(a, Eigen::ComputeFullV).matrixV().col(3);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(ata);
+  const Eigen::Vector4d h = eig.eigenvectors().col(0);  // eigenvalues ascending
   if (!(std::abs(h.w()) > 1e-12)) return std::nullopt;  // a point at infinity
   return Eigen::Vector3d(h.head<3>() / h.w());
 }

@@ -5,34 +5,12 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline/geometry/test_ring.h"
+
 namespace voxcap {
 namespace {
 
-// `n` cameras on a 4 m circle 2.5 m up, looking at (0, 0, 1), with strong
-// barrel distortion.
-std::vector<Camera> Ring(int n) {
-  std::vector<Camera> cams;
-  for (int i = 0; i < n; ++i) {
-    Camera c;
-    c.width = 1280;
-    c.height = 720;
-    c.fx = c.fy = 900;
-    c.cx = 640;
-    c.cy = 360;
-    c.dist = {-0.28, 0.09, 0, 0, 0};
-    const double a = 2 * M_PI * i / n;
-    const Eigen::Vector3d centre(4 * std::cos(a), 4 * std::sin(a), 2.5);
-    const Eigen::Vector3d z = (Eigen::Vector3d(0, 0, 1) - centre).normalized();
-    const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-    const Eigen::Vector3d y = z.cross(x);
-    Eigen::Matrix3d r;
-    r << x.transpose(), y.transpose(), z.transpose();
-    c.cam_from_world.linear() = r;
-    c.cam_from_world.translation() = -r * centre;
-    cams.push_back(c);
-  }
-  return cams;
-}
+std::vector<Camera> Ring(int n) { return TestRing(n); }
 
 std::vector<ViewPixel> Seen(const std::vector<Camera>& cams, const Eigen::Vector3d& p) {
   std::vector<ViewPixel> seen;
