@@ -54,6 +54,24 @@ std::optional<TriangulatedPoint> Triangulate(const std::vector<Camera>& cameras,
     used[v.camera] = true;
   }
   if (n < std::max(2, options.min_views)) return std::nullopt;
+  // When every view agrees with the point of all of them, no subset can
+  // have more agreeing views: that point is the answer without the
+  // consensus (the common case for a keypoint seen right in every view;
+  // the consensus is n^2 / 2 more solves).
+  {
+    std::vector<int> all(static_cast<size_t>(n));
+    for (int k = 0; k < n; ++k) all[static_cast<size_t>(k)] = k;
+    if (const std::optional<Eigen::Vector3d> p = Dlt(cameras, seen, all)) {
+      double sq = 0;
+      bool ok = true;
+      for (int k = 0; k < n && ok; ++k) {
+        const double e = Reprojection(cameras, seen[k], *p);
+        ok = e <= options.max_reprojection_px;
+        sq += e * e;
+      }
+      if (ok) return TriangulatedPoint{*p, std::move(all), std::sqrt(sq / n)};
+    }
+  }
   // Every pair proposes a point; the proposal with the most agreeing views
   // (then the smallest error) is refitted on them.
   std::optional<TriangulatedPoint> best;

@@ -40,8 +40,9 @@ struct TriangulatedPoint {
 
 // Nullopt when fewer than min_views views agree on a point in front of all of
 // them, or the input is malformed (a camera index out of range, a camera
-// seen twice, a weight that is not positive, a pixel that is not finite). Cost: O(n^3) in the views (every
-// pair proposes), fine for the tens of cameras of a rig.
+// seen twice, a weight that is not positive, a pixel that is not finite). Cost: one solve when every
+// view agrees with the point of all of them; otherwise O(n^3) in the views
+// (every pair proposes), fine for the tens of cameras of a rig.
 std::optional<TriangulatedPoint> Triangulate(const std::vector<Camera>& cameras,
                                              const std::vector<ViewPixel>& seen,
                                              const TriangulationOptions& options);
