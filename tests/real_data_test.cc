@@ -292,8 +292,14 @@ const UuRun& RunUu() {
     StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(VOXCAP_DEFAULT_CODEBOOK);
     EXPECT_TRUE(cb.ok()) << cb.status().ToString();
     if (!cb.ok()) return r;
+    // VOXCAP_REAL_DATA_SILHOUETTE_WEIGHT=w measures the fit's silhouette
+    // term (off by default) on this recording (docs/pose.md, "The
+    // silhouettes in the fit"); unset, the shipped options.
+    PipelineOptions options;
+    if (const char* w = std::getenv("VOXCAP_REAL_DATA_SILHOUETTE_WEIGHT"))
+      options.pose.refine.silhouette_weight = std::strtof(w, nullptr);
     StatusOr<std::unique_ptr<CapturePipeline>> pipe =
-        CapturePipeline::Create(r->rig, {}, std::shared_ptr<const Codebook>(std::move(*cb)));
+        CapturePipeline::Create(r->rig, options, std::shared_ptr<const Codebook>(std::move(*cb)));
     EXPECT_TRUE(pipe.ok()) << pipe.status().ToString();
     if (!pipe.ok()) return r;
     std::vector<std::vector<cv::Mat>> backgrounds;

@@ -1,4 +1,4 @@
-// Tests only: `n` cameras on a 4 m circle 2.5 m up, looking at (0, 0, 1),
+// Tests only. TestRing: `n` cameras on a 4 m circle 2.5 m up, looking at (0, 0, 1),
 // 1280x720 with strong barrel distortion (k1 = -0.28).
 #pragma once
 
@@ -10,16 +10,23 @@
 
 namespace voxcap {
 
+// A camera of `width` x `height` pixels, focal length `f` pixels, the
+// principal point in the middle, radial distortion k1 k2; at the origin.
+inline Camera TestCamera(int width, int height, double f, double k1, double k2) {
+  Camera c;
+  c.width = width;
+  c.height = height;
+  c.fx = c.fy = f;
+  c.cx = width / 2.0;
+  c.cy = height / 2.0;
+  c.dist = {k1, k2, 0, 0, 0};
+  return c;
+}
+
 inline std::vector<Camera> TestRing(int n) {
   std::vector<Camera> cams;
   for (int i = 0; i < n; ++i) {
-    Camera c;
-    c.width = 1280;
-    c.height = 720;
-    c.fx = c.fy = 900;
-    c.cx = 640;
-    c.cy = 360;
-    c.dist = {-0.28, 0.09, 0, 0, 0};
+    Camera c = TestCamera(1280, 720, 900, -0.28, 0.09);
     const double a = 2 * std::numbers::pi * i / n;
     const Eigen::Vector3d centre(4 * std::cos(a), 4 * std::sin(a), 2.5);
     const Eigen::Vector3d z = (Eigen::Vector3d(0, 0, 1) - centre).normalized();

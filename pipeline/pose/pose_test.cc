@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline/geometry/test_ring.h"
 #include "pipeline/pose/codebook.h"
 #include "pipeline/pose/decoder.h"
 #include "pipeline/pose/distance_field.h"
@@ -31,13 +32,7 @@ TEST(Silhouette, RaysGrazeTheOutline) {
   for (double z = lo.z() + voxel / 2; z < hi.z(); z += voxel)
     for (double y = lo.y() + voxel / 2; y < hi.y(); y += voxel)
       for (double x = lo.x() + voxel / 2; x < hi.x(); x += voxel) box.emplace_back(x, y, z);
-  Camera cam;
-  cam.width = 640;
-  cam.height = 480;
-  cam.fx = cam.fy = 500;
-  cam.cx = 320;
-  cam.cy = 240;
-  cam.dist = {-0.2, 0.05, 0, 0, 0};
+  Camera cam = TestCamera(640, 480, 500, -0.2, 0.05);
   // At (3, 0, 0.6) looking along -x: camera x = world -y, y = world -z, z = world -x.
   Eigen::Matrix3d r;
   r << 0, -1, 0, 0, 0, -1, -1, 0, 0;
