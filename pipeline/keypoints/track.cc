@@ -1,0 +1,148 @@
+#include "pipeline/keypoints/track.h"
+
+#include <algorithm>
+#include <tuple>
+
+#include "pipeline/label/kalman.h"
+
+namespace voxcap {
+
+struct KeypointTracker::Entry {
+  int id = 0;           // 0: a candidate
+  int consecutive = 0;  // frames in a row with a person
+  int missing = 0;      // frames in a row without
+  int64_t first_frame = 0, last_frame = 0;
+  KalmanCv kf;
+  bool seen = false;  // this frame
+  int person = -1;    // this frame's person
+};
+
+KeypointTracker::KeypointTracker(const LabelOptions& label, const AssemblyOptions& assembly)
+    : label_(label), assembly_(assembly) {}
+KeypointTracker::~KeypointTracker() = default;
+
+Status KeypointTracker::Track(const std::vector<KeypointPerson>& people, int64_t frame, int64_t timestamp_us,
+                              LabeledFrame* labels, std::vector<int>* ids) {
+  VOXCAP_RETURN_IF_ERROR(label_.Check());
+  VOXCAP_RETURN_IF_ERROR(assembly_.Check());
+  labels->frame = frame;
+  labels->voxel_track.clear();
+  labels->tracks.clear();
+  labels->events.clear();
+  labels->candidates = 0;
+  ids->assign(people.size(), 0);
+  const double dt = have_prev_ ? std::max(0.0, static_cast<double>(timestamp_us - prev_time_us_) * 1e-6) : 0.0;
+  have_prev_ = true;
+  prev_time_us_ = timestamp_us;
+  for (auto& t : tracks_) {
+    if (dt > 0) t->kf.Predict(dt, label_.accel_sigma);
+    t->seen = false;
+    t->person = -1;
+  }
+  std::vector<Eigen::Vector2d> floor(people.size());
+  std::vector<uint8_t> placed(people.size(), 0);
+  for (size_t i = 0; i < people.size(); ++i) placed[i] = FloorPosition(people[i], &floor[i]);
+
+  // Confirmed tracks choose first, then candidates; nearest pairs first.
+  std::vector<std::tuple<int, double, size_t, size_t>> pairs;  // (candidate?, d2, track, person)
+  for (size_t t = 0; t < tracks_.size(); ++t)
+    for (size_t i = 0; i < people.size(); ++i) {
+      if (!placed[i]) continue;
+      const double d2 = tracks_[t]->kf.Distance2(floor[i], label_.position_sigma_m);
+      if (d2 <= label_.gate_chi2) pairs.emplace_back(tracks_[t]->id == 0, d2, t, i);
+    }
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<uint8_t> taken(people.size(), 0);
+  for (const auto& [cand, d2, t, i] : pairs) {
+    Entry& tr = *tracks_[t];
+    if (tr.seen || taken[i]) continue;
+    tr.seen = true;
+    tr.person = static_cast<int>(i);
+    taken[i] = 1;
+  }
+  for (size_t i = 0; i < people.size(); ++i) {
+    if (taken[i] || !placed[i]) continue;
+    auto t = std::make_unique<Entry>();
+    t->kf.Init(floor[i], label_.position_sigma_m);
+    t->first_frame = frame;
+    t->seen = true;
+    t->person = static_cast<int>(i);
+    t->consecutive = 0;  // counted below with the others
+    tracks_.push_back(std::move(t));
+  }
+  // Births, misses, deaths.
+  std::vector<std::unique_ptr<Entry>> kept;
+  for (auto& t : tracks_) {
+    if (t->seen) {
+      if (t->consecutive > 0 || t->missing > 0) t->kf.Update(floor[static_cast<size_t>(t->person)], label_.position_sigma_m);
+      ++t->consecutive;
+      t->missing = 0;
+      t->last_frame = frame;
+      if (t->id == 0 && t->consecutive >= label_.birth_frames) {
+        t->id = next_id_++;
+        labels->events.push_back({LabelEvent::kEnter, frame, t->id, 0});
+      }
+      if (t->id != 0) (*ids)[static_cast<size_t>(t->person)] = t->id;
+      else ++labels->candidates;
+      kept.push_back(std::move(t));
+      continue;
+    }
+    t->consecutive = 0;
+    ++t->missing;
+    if (t->id == 0) continue;  // a candidate must be seen in a row
+    if (t->missing > label_.max_missing_frames) {
+      labels->events.push_back({LabelEvent::kLeave, t->last_frame, t->id, 0});
+      continue;
+    }
+    kept.push_back(std::move(t));
+  }
+  tracks_ = std::move(kept);
+
+  for (const auto& t : tracks_) {
+    if (!t->seen || t->id == 0) continue;
+    const KeypointPerson& p = people[static_cast<size_t>(t->person)];
+    TrackState s;
+    s.id = t->id;
+    s.floor = t->kf.s.head<2>();
+    s.velocity = t->kf.s.tail<2>();
+    s.first_frame = t->first_frame;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int n = 0;
+    s.box_min = Eigen::Vector3d::Constant(1e300);
+    s.box_max = Eigen::Vector3d::Constant(-1e300);
+    for (int k = 0; k < kCocoKeypoints; ++k) {
+      if (p.confidence[k] <= 0) continue;
+      sum += p.joints[k];
+      ++n;
+      s.box_min = s.box_min.cwiseMin(p.joints[k]);
+      s.box_max = s.box_max.cwiseMax(p.joints[k]);
+    }
+    s.centroid = sum / std::max(1, n);
+    s.height_m = std::max(0.0, s.box_max.z());
+    labels->tracks.push_back(s);
+  }
+  std::sort(labels->tracks.begin(), labels->tracks.end(),
+            [](const TrackState& a, const TrackState& b) { return a.id < b.id; });
+
+  // Contacts between the tracks seen this frame.
+  std::vector<std::pair<int, int>> now;
+  for (size_t a = 0; a < tracks_.size(); ++a)
+    for (size_t b = 0; b < tracks_.size(); ++b) {
+      const Entry& x = *tracks_[a];
+      const Entry& y = *tracks_[b];
+      if (!x.seen || !y.seen || x.id == 0 || y.id == 0 || x.id >= y.id) continue;
+      if (Interpenetration(people[static_cast<size_t>(x.person)], people[static_cast<size_t>(y.person)], assembly_) > 0)
+        now.emplace_back(x.id, y.id);
+    }
+  std::sort(now.begin(), now.end());
+  for (const auto& c : now)
+    if (!std::binary_search(contacts_.begin(), contacts_.end(), c))
+      labels->events.push_back({LabelEvent::kContactStart, frame, c.first, c.second});
+  for (const auto& c : contacts_)
+    if (!std::binary_search(now.begin(), now.end(), c))
+      labels->events.push_back({LabelEvent::kContactEnd, frame, c.first, c.second});
+  contacts_ = std::move(now);
+  return OkStatus();
+}
+
+}  // namespace voxcap
