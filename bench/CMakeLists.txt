@@ -48,3 +48,8 @@ target_compile_definitions(server_bench PRIVATE VOXCAP_SERVER_BINARY="$<TARGET_F
 add_dependencies(server_bench voxcap-server default_codebook)
 voxcap_add_executable(NAME keypoints_bench SRCS keypoints_bench.cc
   DEPS voxcap_keypoints benchmark::benchmark)
+# The keypoint path on studio scenes with synthetic detections (issue 16).
+voxcap_add_library(NAME voxcap_keypoint_score SRCS keypoint_score.cc
+  DEPS voxcap_pose_score voxcap_pipeline voxcap_sim nlohmann_json::nlohmann_json)
+voxcap_add_executable(NAME keypoint_eval SRCS keypoint_eval_main.cc
+  DEPS voxcap_keypoint_score CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -10,6 +11,9 @@
 #include "core/stats.h"
 
 namespace voxcap {
+
+// A figure, or null when there is none (NaN: nothing was scored).
+inline nlohmann::json Figure(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
 class Samples {
  public:

@@ -47,11 +47,6 @@ PoseErrors Summarise(const std::vector<std::array<float, kNumJoints>>& errs) {
 
 }  // namespace
 
-namespace {
-// A figure, or null when there is none (NaN: nothing was scored).
-nlohmann::json Figure(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
-}  // namespace
-
 nlohmann::json PoseErrors::ToJson() const {
   nlohmann::json j;
   j["mpjpe_mm"] = Figure(mpjpe_mm);

@@ -7,6 +7,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include "pipeline/keypoints/skeleton.h"
 #include "pipeline/segment/morphology.h"
 
 namespace voxcap {
@@ -35,6 +36,7 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   if (rig.cameras.empty()) return InvalidArgumentError("pipeline: the rig has no cameras");
   VOXCAP_RETURN_IF_ERROR(options.label.Check());
   VOXCAP_RETURN_IF_ERROR(options.guide.Check());
+  VOXCAP_RETURN_IF_ERROR(options.keypoints.Check());
   if (codebook) VOXCAP_RETURN_IF_ERROR(options.pose.Check());
   std::unique_ptr<CapturePipeline> p(new CapturePipeline());
   p->rig_ = rig;
@@ -48,6 +50,7 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   p->table_ = std::make_unique<ProjectionTable>(std::move(table));
   p->carver_ = std::make_unique<Carver>(p->table_.get(), options.carve);
   p->labeler_ = std::make_unique<VolumeLabeler>(*rig.volume, options.label);
+  p->keypoint_tracker_ = std::make_unique<KeypointTracker>(options.label, options.keypoints.assembly);
   if (p->codebook_) {
     p->poses_ = std::make_unique<PoseEstimator>(p->codebook_.get(), *rig.volume, options.pose);
     p->poses_->SetCameras(rig.cameras);
@@ -348,6 +351,46 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
   // make the next frame's guided carving visit the whole volume.
   constexpr size_t kMaxUntracked = size_t{1} << 16;  // ~25 people at 30 mm
   if (previous_.untracked.size() > kMaxUntracked) previous_.untracked.clear();
+}
+
+Status KeypointOptions::Check() const {
+  VOXCAP_RETURN_IF_ERROR(association.Check());
+  return assembly.Check();
+}
+
+Status CapturePipeline::ProcessKeypoints(const std::vector<std::vector<Detection2D>>& detections,
+                                         int64_t frame, int64_t timestamp_us, FrameOutput* out) {
+  const auto t0 = std::chrono::steady_clock::now();
+  *out = FrameOutput{};
+  out->frame = frame;
+  out->timestamp_us = timestamp_us;
+  out->labels.frame = frame;
+  std::vector<JointCandidate> candidates;
+  VOXCAP_RETURN_IF_ERROR(
+      TriangulateJointCandidates(rig_.cameras, detections, options_.keypoints.association, &candidates));
+  VOXCAP_RETURN_IF_ERROR(AssemblePeople(rig_.cameras, detections, candidates, options_.keypoints.association,
+                                        options_.keypoints.assembly, &out->keypoint_people));
+  VOXCAP_RETURN_IF_ERROR(
+      keypoint_tracker_->Track(out->keypoint_people, frame, timestamp_us, &out->labels, &out->keypoint_tracks));
+  for (size_t i = 0; i < out->keypoint_people.size(); ++i) {
+    const int id = out->keypoint_tracks[i];
+    if (id == 0) continue;
+    PersonPose pose;
+    pose.track = id;
+    pose.frame = frame;
+    pose.timestamp_us = timestamp_us;
+    if (!VoxcapFromKeypoints(out->keypoint_people[i], &pose.joints, &pose.confidence)) continue;
+    pose.decoded = pose.joints;
+    // Facing: perpendicular to the hips (else the shoulders), forward of left-to-right.
+    const JointPositions& j = pose.joints;
+    Eigen::Vector3f side = j[kLHip] - j[kRHip];
+    if (pose.confidence[kLHip] <= 0 || pose.confidence[kRHip] <= 0) side = j[kLShoulder] - j[kRShoulder];
+    pose.heading_rad = std::atan2(-side.x(), side.y());  // forward = side x up = (y, -x)
+    pose.height_m = std::max(0.0f, j[kHeadTop].z());
+    out->poses.push_back(pose);
+  }
+  out->timings.keypoints_ms = Ms(t0, std::chrono::steady_clock::now());
+  return OkStatus();
 }
 
 Status CapturePipeline::EstimatePoses(FrameOutput* out) {

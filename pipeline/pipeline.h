@@ -20,6 +20,9 @@
 
 #include "pipeline/carve/carver.h"
 #include "pipeline/geometry/rig.h"
+#include "pipeline/keypoints/assemble.h"
+#include "pipeline/keypoints/associate.h"
+#include "pipeline/keypoints/track.h"
 #include "pipeline/label/labeler.h"
 #include "pipeline/pose/codebook.h"
 #include "pipeline/pose/estimator.h"
@@ -61,17 +64,26 @@ struct GuideOptions {
   Status Check() const;
 };
 
+// The keypoint path (docs/keypoints.md): 2D detections in, people out.
+struct KeypointOptions {
+  AssociationOptions association;
+  AssemblyOptions assembly;
+  Status Check() const;
+};
+
 struct PipelineOptions {
   SegmentOptions segment;
   CarveOptions carve;
   LabelOptions label;
   PoseOptions pose;
   GuideOptions guide;
+  KeypointOptions keypoints;
 };
 
 struct StageTimings {
   double segment_ms = 0;  // all views, in parallel (0 when the client sent masks)
   double carve_ms = 0, label_ms = 0, pose_ms = 0;
+  double keypoints_ms = 0;  // the keypoint path: association, triangulation, assembly, tracks
 };
 
 // How well one view's segmentation went (docs/segmentation.md, "Saying
@@ -98,6 +110,11 @@ struct FrameOutput {
   LabeledFrame labels;  // its events include kSegmentationLost
   std::vector<ViewQuality> views;  // per camera, in rig order
   std::vector<PersonPose> poses;  // poses that became final with this frame
+  // The keypoint path's people of this frame (ProcessKeypoints), COCO
+  // keypoints in 3D; `keypoint_tracks[i]` is person i's track id, 0 while
+  // it is a candidate.
+  std::vector<KeypointPerson> keypoint_people;
+  std::vector<int> keypoint_tracks;
   StageTimings timings;
 };
 
@@ -144,9 +161,20 @@ class CapturePipeline {
   Status CarveAndLabel(const std::vector<BitMask>& masks, int64_t frame, int64_t timestamp_us,
                        FrameOutput* out, const std::vector<double>* ambiguous = nullptr,
                        const std::vector<BitMask>* undecided = nullptr);
+  // The keypoint path instead of stages 1-3 (docs/keypoints.md): one frame
+  // set's 2D detections, `detections[v]` camera v's (any number of people,
+  // unassociated, COCO's 17 keypoints in the view's distorted pixels), to
+  // people with tracks, events and voxcap skeletons in `out` (no hull; every
+  // person of the frame gets its pose, lag 0). Needs neither background nor
+  // codebook. INVALID_ARGUMENT for malformed detections (naming the view,
+  // detection and keypoint); the session's tracks are then unchanged.
+  Status ProcessKeypoints(const std::vector<std::vector<Detection2D>>& detections, int64_t frame,
+                          int64_t timestamp_us, FrameOutput* out);
   // Stage 3: the skeleton of every person in `out` (nothing without a codebook).
   Status EstimatePoses(FrameOutput* out);
   bool has_codebook() const { return codebook_ != nullptr; }
+  // The id the keypoint path's next new person gets.
+  int keypoint_next_id() const { return keypoint_tracker_->next_id(); }
   // Whether guided carving runs (asked for, and the rig has enough cameras).
   bool guided() const { return options_.guide.enabled; }
 
@@ -181,6 +209,7 @@ class CapturePipeline {
   std::vector<ColourDistortionSegmenter*> segmenter_ptrs_;  // the same, for SegmentViewsSparse
   std::unique_ptr<VolumeLabeler> labeler_;
   std::unique_ptr<PoseEstimator> poses_;
+  std::unique_ptr<KeypointTracker> keypoint_tracker_;
   // The previous frame's people, for the predicted silhouettes of the
   // quality figures: their voxels (volume index, index into `tracks`) and
   // tracks (floor velocities).

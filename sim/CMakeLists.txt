@@ -1,6 +1,6 @@
 voxcap_add_library(NAME voxcap_sim
-  SRCS bvh.cc mocap.cc body.cc scene.cc studio.cc studio_dataset.cc codebook_builder.cc
-  DEPS voxcap_geometry voxcap_pose voxcap_codec voxcap_io opencv_core TBB::tbb
+  SRCS bvh.cc mocap.cc body.cc scene.cc studio.cc studio_dataset.cc codebook_builder.cc detector.cc
+  DEPS voxcap_geometry voxcap_pose voxcap_keypoints voxcap_codec voxcap_io opencv_core TBB::tbb
   PRIVATE_DEPS yaml-cpp nlohmann_json::nlohmann_json PkgConfig::TURBOJPEG opencv_imgcodecs opencv_videoio
     opencv_imgproc)
 target_compile_definitions(voxcap_sim PRIVATE VOXCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -3,34 +3,47 @@
 #include <cmath>
 #include <limits>
 
-#include <Eigen/Eigenvalues>
+#include <Eigen/Cholesky>
 
 namespace voxcap {
 namespace {
 
-// Weighted DLT over the views in `use`: each view adds the two rows
-// x * P3 - P1 and y * P3 - P2 of its normalised projection P = [R | t].
-std::optional<Eigen::Vector3d> Dlt(const std::vector<Camera>& cams, const std::vector<ViewPixel>& seen,
-                                   const std::vector<int>& use) {
-  // The least-squares null vector of the stacked 2n x 4 system, as the
-  // eigenvector of its 4 x 4 normal matrix with the smallest eigenvalue: a
-  // fixed-size solve instead of a dynamic SVD, which took two thirds of the
-  // keypoint path's time (bench/keypoints_bench). Normalised coordinates
-  // keep the squared condition number harmless (tests: 1e-6 m).
+// A view's two DLT rows, x * P3 - P1 and y * P3 - P2 of its normalised
+// projection P = [R | t] at its undistorted normalised coordinates, times
+// its weight: computed once per Triangulate call (the undistortion is
+// iterative), summed by Dlt for each subset of views.
+struct DltRows {
+  Eigen::RowVector4d r0, r1;
+};
+
+DltRows Rows(const Camera& c, const ViewPixel& v) {
+  const Eigen::Vector2d n = c.Undistort(c.PixelToNormalized(v.pixel));
+  const Eigen::Matrix<double, 3, 4> p = c.cam_from_world.matrix().topRows<3>();
+  return {v.weight * (n.x() * p.row(2) - p.row(0)), v.weight * (n.y() * p.row(2) - p.row(1))};
+}
+
+// Weighted linear triangulation over the views in `use`: the point X that
+// minimises the sum of squared rows . (X, 1), from the 3 x 3 normal
+// equations (a fixed-size Cholesky solve; the homogeneous form's 4 x 4
+// eigen-solve was two thirds of the keypoint path's time, and a dynamic
+// SVD before it five times more). Nullopt when the rays are (nearly)
+// parallel: the system has no single point.
+std::optional<Eigen::Vector3d> Dlt(const std::vector<DltRows>& rows, const std::vector<int>& use) {
   Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
-  for (size_t k = 0; k < use.size(); ++k) {
-    const ViewPixel& v = seen[use[k]];
-    const Camera& c = cams[v.camera];
-    const Eigen::Vector2d n = c.Undistort(c.PixelToNormalized(v.pixel));
-    const Eigen::Matrix<double, 3, 4> p = c.cam_from_world.matrix().topRows<3>();
-    const Eigen::RowVector4d r0 = v.weight * (n.x() * p.row(2) - p.row(0));
-    const Eigen::RowVector4d r1 = v.weight * (n.y() * p.row(2) - p.row(1));
-    ata += r0.transpose() * r0 + r1.transpose() * r1;
+  for (int k : use) {
+    const DltRows& r = rows[static_cast<size_t>(k)];
+    ata.noalias() += r.r0.transpose() * r.r0 + r.r1.transpose() * r.r1;
   }
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(ata);
-  const Eigen::Vector4d h = eig.eigenvectors().col(0);  // eigenvalues ascending
-  if (!(std::abs(h.w()) > 1e-12)) return std::nullopt;  // a point at infinity
-  return Eigen::Vector3d(h.head<3>() / h.w());
+  const Eigen::Matrix3d a = ata.topLeftCorner<3, 3>();
+  const Eigen::LLT<Eigen::Matrix3d> llt(a);
+  if (llt.info() != Eigen::Success) return std::nullopt;
+  // Rays within ~0.1 degree of each other leave a smallest pivot this small
+  // against the largest: the point is not pinned along them.
+  const Eigen::Vector3d d = llt.matrixL().toDenseMatrix().diagonal();
+  if (!(d.minCoeff() > 1e-5 * d.maxCoeff())) return std::nullopt;
+  const Eigen::Vector3d x = llt.solve(-ata.topRightCorner<3, 1>());
+  if (!x.allFinite()) return std::nullopt;
+  return x;
 }
 
 // Pixel distance of `seen[i]` from the projection of p; infinity behind the camera.
@@ -54,6 +67,8 @@ std::optional<TriangulatedPoint> Triangulate(const std::vector<Camera>& cameras,
     used[v.camera] = true;
   }
   if (n < std::max(2, options.min_views)) return std::nullopt;
+  std::vector<DltRows> rows(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) rows[static_cast<size_t>(k)] = Rows(cameras[seen[k].camera], seen[k]);
   // When every view agrees with the point of all of them, no subset can
   // have more agreeing views: that point is the answer without the
   // consensus (the common case for a keypoint seen right in every view;
@@ -61,7 +76,7 @@ std::optional<TriangulatedPoint> Triangulate(const std::vector<Camera>& cameras,
   {
     std::vector<int> all(static_cast<size_t>(n));
     for (int k = 0; k < n; ++k) all[static_cast<size_t>(k)] = k;
-    if (const std::optional<Eigen::Vector3d> p = Dlt(cameras, seen, all)) {
+    if (const std::optional<Eigen::Vector3d> p = Dlt(rows, all)) {
       double sq = 0;
       bool ok = true;
       for (int k = 0; k < n && ok; ++k) {
@@ -77,13 +92,13 @@ std::optional<TriangulatedPoint> Triangulate(const std::vector<Camera>& cameras,
   std::optional<TriangulatedPoint> best;
   for (int i = 0; i < n; ++i)
     for (int j = i + 1; j < n; ++j) {
-      const std::optional<Eigen::Vector3d> p = Dlt(cameras, seen, {i, j});
+      const std::optional<Eigen::Vector3d> p = Dlt(rows, {i, j});
       if (!p) continue;
       std::vector<int> agree;
       for (int k = 0; k < n; ++k)
         if (Reprojection(cameras, seen[k], *p) <= options.max_reprojection_px) agree.push_back(k);
       if (static_cast<int>(agree.size()) < std::max(2, options.min_views)) continue;
-      const std::optional<Eigen::Vector3d> refit = Dlt(cameras, seen, agree);
+      const std::optional<Eigen::Vector3d> refit = Dlt(rows, agree);
       if (!refit) continue;
       TriangulatedPoint t;
       t.point = *refit;

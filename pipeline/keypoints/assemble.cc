@@ -10,11 +10,6 @@
 
 namespace voxcap {
 
-int CocoMirror(int k) {
-  if (k <= kCocoNose || k >= kCocoKeypoints) return k;
-  return (k % 2 == 1) ? k + 1 : k - 1;  // left keypoints are odd, right ones even
-}
-
 Status AssemblyOptions::Check() const {
   if (!(min_link > 0) || !(min_symmetry_ratio >= 0 && min_symmetry_ratio <= 1) || !(min_limb_m >= 0) ||
       !(max_limb_m > min_limb_m) || min_body_joints < 1 || min_body_joints > 12 || min_views < 2 ||
@@ -171,9 +166,11 @@ class Assembler {
       int ba = -1, bb = -1;
       for (size_t i = 0; i < N; ++i) {
         if (members[i].empty()) continue;
-        for (size_t j = i + 1; j < N; ++j)
-          if (!members[j].empty() && (mask[i] & mask[j]) == 0 && cl[i * N + j] >= best)
-            best = cl[i * N + j], ba = static_cast<int>(i), bb = static_cast<int>(j);
+        for (size_t j = i + 1; j < N; ++j) {
+          if (members[j].empty() || (mask[i] & mask[j]) != 0) continue;
+          const double mean = cl[i * N + j] / static_cast<double>(members[i].size() * members[j].size());
+          if (mean >= best) best = mean, ba = static_cast<int>(i), bb = static_cast<int>(j);
+        }
       }
       if (ba < 0) break;
       const auto a = static_cast<size_t>(ba), b = static_cast<size_t>(bb);
@@ -194,11 +191,11 @@ class Assembler {
     return out;
   }
 
-  // Summed link inside a cluster.
-  double Cohesion(const std::vector<int>& c) const {
+  // The link of detection `id` to the detections of a cluster (itself left out).
+  double LinkTo(int id, const std::vector<int>& c) const {
     double s = 0;
-    for (size_t i = 0; i < c.size(); ++i)
-      for (size_t j = i + 1; j < c.size(); ++j) s += link_[static_cast<size_t>(c[i]) * static_cast<size_t>(n_) + static_cast<size_t>(c[j])];
+    for (int m : c)
+      if (m != id) s += link_[static_cast<size_t>(id) * static_cast<size_t>(n_) + static_cast<size_t>(m)];
     return s;
   }
 
@@ -410,6 +407,7 @@ Status AssemblePeople(const std::vector<Camera>& cameras, const std::vector<std:
   std::vector<KeypointPerson> people(clusters.size());
   for (size_t c = 0; c < clusters.size(); ++c) people[c] = as.Triangulated(clusters[c]);
 
+
   // The contact check (papers/003's post-assembly, with the terms a sparse
   // rig needs): two close people whose detections in one view could be
   // either's (the swapped assignment keeps most of the link) take the
@@ -417,7 +415,6 @@ Status AssemblePeople(const std::vector<Camera>& cameras, const std::vector<std:
   for (size_t x = 0; x < clusters.size(); ++x)
     for (size_t y = x + 1; y < clusters.size(); ++y) {
       if (!as.Keep(people[x]) || !as.Keep(people[y]) || !as.Close(people[x], people[y])) continue;
-      const double kept = as.Cohesion(clusters[x]) + as.Cohesion(clusters[y]);
       auto cost = [&](const KeypointPerson& a, const KeypointPerson& b) {
         return as.Interpenetration(a, b) + SymmetryDeficit(a, options) + SymmetryDeficit(b, options);
       };
@@ -429,9 +426,15 @@ Status AssemblePeople(const std::vector<Camera>& cameras, const std::vector<std:
         };
         const int ix = in_view(clusters[x]), iy = in_view(clusters[y]);
         if (ix < 0 || iy < 0) continue;
+        // The two detections' links to the rest of their own person and to
+        // the rest of the other: with the swap keeping less than 0.7 of
+        // them, the evidence is clear.
+        const int dx = clusters[x][static_cast<size_t>(ix)], dy = clusters[y][static_cast<size_t>(iy)];
+        const double own = as.LinkTo(dx, clusters[x]) + as.LinkTo(dy, clusters[y]);
+        const double swapped = as.LinkTo(dx, clusters[y]) + as.LinkTo(dy, clusters[x]);
+        if (swapped < 0.7 * own) continue;
         std::vector<int> sx = clusters[x], sy = clusters[y];
         std::swap(sx[static_cast<size_t>(ix)], sy[static_cast<size_t>(iy)]);
-        if (as.Cohesion(sx) + as.Cohesion(sy) < 0.7 * kept) continue;  // the evidence is clear
         std::sort(sx.begin(), sx.end());
         std::sort(sy.begin(), sy.end());
         KeypointPerson px = as.Triangulated(sx), py = as.Triangulated(sy);

@@ -34,29 +34,6 @@
 
 namespace voxcap {
 
-// COCO keypoint indices.
-enum CocoKeypoint : int {
-  kCocoNose = 0,
-  kCocoLEye,
-  kCocoREye,
-  kCocoLEar,
-  kCocoREar,
-  kCocoLShoulder,
-  kCocoRShoulder,
-  kCocoLElbow,
-  kCocoRElbow,
-  kCocoLWrist,
-  kCocoRWrist,
-  kCocoLHip,
-  kCocoRHip,
-  kCocoLKnee,
-  kCocoRKnee,
-  kCocoLAnkle,
-  kCocoRAnkle,
-};
-// The mirror keypoint (left <-> right; the nose is its own).
-int CocoMirror(int keypoint);
-
 struct AssemblyOptions {
   // Two detections are linked by the summed confidences of the candidates
   // they share; clusters merge while their link is at least this (about

@@ -10,6 +10,11 @@
 
 namespace voxcap {
 
+int CocoMirror(int k) {
+  if (k <= kCocoNose || k >= kCocoKeypoints) return k;
+  return (k % 2 == 1) ? k + 1 : k - 1;  // left keypoints are odd, right ones even
+}
+
 Status AssociationOptions::Check() const {
   if (!(min_confidence >= 0 && min_confidence <= 1) || !(max_reprojection_px > 0) || min_views < 2)
     return InvalidArgumentError(

@@ -24,13 +24,35 @@
 
 namespace voxcap {
 
-// COCO's keypoints, in its order (nose, eyes, ears, shoulders, elbows,
-// wrists, hips, knees, ankles; left before right).
-constexpr int kCocoKeypoints = 17;
 // Most detections one view may carry (a person is one detection), and most
 // views: a keypoint type's points pair up in a table of their count squared.
 constexpr int kMaxDetectionsPerView = 64;
 constexpr int kMaxKeypointViews = 32;
+
+// COCO's keypoints, in its order (nose, eyes, ears, shoulders, elbows,
+// wrists, hips, knees, ankles; left before right).
+enum CocoKeypoint : int {
+  kCocoNose = 0,
+  kCocoLEye,
+  kCocoREye,
+  kCocoLEar,
+  kCocoREar,
+  kCocoLShoulder,
+  kCocoRShoulder,
+  kCocoLElbow,
+  kCocoRElbow,
+  kCocoLWrist,
+  kCocoRWrist,
+  kCocoLHip,
+  kCocoRHip,
+  kCocoLKnee,
+  kCocoRKnee,
+  kCocoLAnkle,
+  kCocoRAnkle,
+  kCocoKeypoints
+};
+// The mirror keypoint (left <-> right; the nose is its own).
+int CocoMirror(int keypoint);
 
 struct Keypoint2D {
   double x = 0, y = 0;     // pixels of the view's (distorted) image
