@@ -20,7 +20,11 @@ int main(int argc, char** argv) {
   std::string cameras_list = "0", json_path, faults_name = "default";
   int frames = 0;
   uint64_t seed = 1;
-  bool trace = false;
+  bool trace = false, no_filter = false;
+  double accel = JointFilterOptions{}.accel_sigma, meas = JointFilterOptions{}.measurement_sigma_m;
+  app.add_flag("--no-filter", no_filter, "without the joints' Kalman filter (JointFilterOptions::enabled)");
+  app.add_option("--filter-accel", accel, "the joint filter's acceleration noise, m/s^2");
+  app.add_option("--filter-measurement", meas, "the joint filter's measurement noise for two views, m");
   app.add_option("--scene", scenes, "scene files (YAML), one or more")->required();
   app.add_option("--cameras", cameras_list, "comma-separated ring sizes to run (0: the scene's rig)");
   app.add_option("--faults", faults_name, "detector faults: default (docs/keypoints.md) or none")
@@ -55,6 +59,9 @@ int main(int argc, char** argv) {
       o.faults.seed = seed;
       o.max_frames = frames;
       o.trace = trace;
+      o.pipeline.keypoints.filter.enabled = !no_filter;
+      o.pipeline.keypoints.filter.accel_sigma = accel;
+      o.pipeline.keypoints.filter.measurement_sigma_m = meas;
       StatusOr<KeypointRun> run = RunKeypointScene(scene, o);
       if (!run.ok()) {
         std::fprintf(stderr, "keypoint_eval: %s: %s\n", scene.c_str(), run.status().message().c_str());

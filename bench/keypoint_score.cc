@@ -67,11 +67,19 @@ StatusOr<KeypointRun> RunKeypointScene(const std::string& scene_path, const Keyp
       for (float c : p.confidence) joints += 1, unplaced += c <= 0;
 
     // Who each found person is: the owner of all its detections, or -1.
+    // True people inside the capture volume's floor (the path tracks no one
+    // outside it, as the voxel path cannot).
+    std::set<int> inside;
+    const Eigen::Vector3d lo = studio->volume().min_corner, hi = studio->volume().MaxCorner();
+    for (const PersonTruth& t : truth.people) {
+      const Eigen::Vector3d& at = t.points[kPelvis];
+      if (at.x() >= lo.x() && at.y() >= lo.y() && at.x() <= hi.x() && at.y() <= hi.y()) inside.insert(t.id);
+    }
     std::map<int, int> views_of;  // true id -> views with a detection of theirs
     for (const auto& owners : det.owner) {
       std::set<int> in_view(owners.begin(), owners.end());
       for (int id : in_view)
-        if (id > 0) ++views_of[id];
+        if (id > 0 && inside.count(id)) ++views_of[id];
     }
     std::map<int, int> found;  // true id -> found people that are theirs alone
     bool extra = false;
@@ -81,7 +89,7 @@ StatusOr<KeypointRun> RunKeypointScene(const std::string& scene_path, const Keyp
         const int id = det.owner[static_cast<size_t>(s.view)][static_cast<size_t>(s.detection)];
         who = (who == -2 || who == id) ? id : -1;
       }
-      if (who <= 0) {
+      if (who <= 0 || !inside.count(who)) {
         extra = true;
         continue;
       }

@@ -6,9 +6,11 @@
 //
 // Skeletons are scored by PoseScorer (the voxcap joints, as the voxel path
 // is; a joint the path could not place counts with its fallback position,
-// never as 0 mm, and the share of such joints is reported). Assembly: a
-// frame is assembled right when every true person that two views or more
-// detected is found exactly once, by a person holding only that person's
+// never as 0 mm, and the share of such joints is reported; a true person
+// with no pose, inside the volume or not, is a miss, as for the voxel
+// path). Assembly: a frame is assembled right when every true person
+// inside the capture volume's floor that two views or more detected is
+// found exactly once, by a person holding only that person's
 // detections (a merged detection counts as its front person's), and nobody
 // else is found; contact frames are those with two true people whose limb
 // capsules touch. Identities: each true person's track id over the frames,

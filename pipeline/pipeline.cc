@@ -50,7 +50,8 @@ StatusOr<std::unique_ptr<CapturePipeline>> CapturePipeline::Create(
   p->table_ = std::make_unique<ProjectionTable>(std::move(table));
   p->carver_ = std::make_unique<Carver>(p->table_.get(), options.carve);
   p->labeler_ = std::make_unique<VolumeLabeler>(*rig.volume, options.label);
-  p->keypoint_tracker_ = std::make_unique<KeypointTracker>(options.label, options.keypoints.assembly);
+  p->keypoint_tracker_ = std::make_unique<KeypointTracker>(options.label, options.keypoints.assembly, options.keypoints.track);
+  p->joint_filter_ = std::make_unique<JointFilter>(options.keypoints.filter);
   if (p->codebook_) {
     p->poses_ = std::make_unique<PoseEstimator>(p->codebook_.get(), *rig.volume, options.pose);
     p->poses_->SetCameras(rig.cameras);
@@ -355,7 +356,9 @@ void CapturePipeline::Quality(const std::vector<BitMask>& masks, const std::vect
 
 Status KeypointOptions::Check() const {
   VOXCAP_RETURN_IF_ERROR(association.Check());
-  return assembly.Check();
+  VOXCAP_RETURN_IF_ERROR(assembly.Check());
+  VOXCAP_RETURN_IF_ERROR(track.Check());
+  return filter.Check();
 }
 
 Status CapturePipeline::ProcessKeypoints(const std::vector<std::vector<Detection2D>>& detections,
@@ -370,11 +373,22 @@ Status CapturePipeline::ProcessKeypoints(const std::vector<std::vector<Detection
       TriangulateJointCandidates(rig_.cameras, detections, options_.keypoints.association, &candidates));
   VOXCAP_RETURN_IF_ERROR(AssemblePeople(rig_.cameras, detections, candidates, options_.keypoints.association,
                                         options_.keypoints.assembly, &out->keypoint_people));
+  // The capture volume bounds the keypoint path as it bounds the hull: a
+  // person standing outside its floor (seen by the cameras' edges, at
+  // grazing angles) is nobody the session tracks.
+  const Eigen::Vector3d lo = rig_.volume->min_corner, hi = rig_.volume->MaxCorner();
+  std::erase_if(out->keypoint_people, [&](const KeypointPerson& p) {
+    Eigen::Vector2d at;
+    return !FloorPosition(p, &at) || at.x() < lo.x() || at.y() < lo.y() || at.x() > hi.x() || at.y() > hi.y();
+  });
   VOXCAP_RETURN_IF_ERROR(
       keypoint_tracker_->Track(out->keypoint_people, frame, timestamp_us, &out->labels, &out->keypoint_tracks));
+  for (const LabelEvent& e : out->labels.events)
+    if (e.kind == LabelEvent::kLeave) joint_filter_->Forget(e.track);
   for (size_t i = 0; i < out->keypoint_people.size(); ++i) {
     const int id = out->keypoint_tracks[i];
     if (id == 0) continue;
+    joint_filter_->Filter(id, timestamp_us, &out->keypoint_people[i]);
     PersonPose pose;
     pose.track = id;
     pose.frame = frame;

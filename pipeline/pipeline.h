@@ -22,6 +22,7 @@
 #include "pipeline/geometry/rig.h"
 #include "pipeline/keypoints/assemble.h"
 #include "pipeline/keypoints/associate.h"
+#include "pipeline/keypoints/smooth.h"
 #include "pipeline/keypoints/track.h"
 #include "pipeline/label/labeler.h"
 #include "pipeline/pose/codebook.h"
@@ -68,6 +69,8 @@ struct GuideOptions {
 struct KeypointOptions {
   AssociationOptions association;
   AssemblyOptions assembly;
+  JointFilterOptions filter;
+  KeypointTrackOptions track;
   Status Check() const;
 };
 
@@ -210,6 +213,7 @@ class CapturePipeline {
   std::unique_ptr<VolumeLabeler> labeler_;
   std::unique_ptr<PoseEstimator> poses_;
   std::unique_ptr<KeypointTracker> keypoint_tracker_;
+  std::unique_ptr<JointFilter> joint_filter_;
   // The previous frame's people, for the predicted silhouettes of the
   // quality figures: their voxels (volume index, index into `tracks`) and
   // tracks (floor velocities).

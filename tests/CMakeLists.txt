@@ -18,6 +18,9 @@ add_dependencies(checkpoint_test default_codebook)
 voxcap_add_test(NAME pose_model_test SRCS pose_model_test.cc DEPS voxcap_pose voxcap_sim)
 # Skeleton accuracy through the whole pipeline on studio scenes.
 voxcap_add_test(NAME pose_accuracy_test SRCS pose_accuracy_test.cc DEPS voxcap_pose_score voxcap_sim)
+# The keypoint path on studio scenes with the synthetic detector's faults.
+voxcap_add_test(NAME keypoint_accuracy_test SRCS keypoint_accuracy_test.cc DEPS voxcap_keypoint_score)
+target_compile_definitions(keypoint_accuracy_test PRIVATE VOXCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The service end to end: the real server binary, gRPC, a real SQLite file.
 voxcap_add_test(NAME server_test SRCS server_test.cc
   DEPS voxcap_client voxcap_test_recording voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs

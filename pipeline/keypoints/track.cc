@@ -17,14 +17,21 @@ struct KeypointTracker::Entry {
   int person = -1;    // this frame's person
 };
 
-KeypointTracker::KeypointTracker(const LabelOptions& label, const AssemblyOptions& assembly)
-    : label_(label), assembly_(assembly) {}
+Status KeypointTrackOptions::Check() const {
+  if (!(reacquire_m >= 0)) return InvalidArgumentError("keypoints: reacquire_m must be >= 0");
+  return OkStatus();
+}
+
+KeypointTracker::KeypointTracker(const LabelOptions& label, const AssemblyOptions& assembly,
+                                 const KeypointTrackOptions& track)
+    : label_(label), assembly_(assembly), track_(track) {}
 KeypointTracker::~KeypointTracker() = default;
 
 Status KeypointTracker::Track(const std::vector<KeypointPerson>& people, int64_t frame, int64_t timestamp_us,
                               LabeledFrame* labels, std::vector<int>* ids) {
   VOXCAP_RETURN_IF_ERROR(label_.Check());
   VOXCAP_RETURN_IF_ERROR(assembly_.Check());
+  VOXCAP_RETURN_IF_ERROR(track_.Check());
   labels->frame = frame;
   labels->voxel_track.clear();
   labels->tracks.clear();
@@ -54,6 +61,24 @@ Status KeypointTracker::Track(const std::vector<KeypointPerson>& people, int64_t
   std::sort(pairs.begin(), pairs.end());
   std::vector<uint8_t> taken(people.size(), 0);
   for (const auto& [cand, d2, t, i] : pairs) {
+    Entry& tr = *tracks_[t];
+    if (tr.seen || taken[i]) continue;
+    tr.seen = true;
+    tr.person = static_cast<int>(i);
+    taken[i] = 1;
+  }
+  // Confirmed tracks that found nobody take the people near their prediction.
+  std::vector<std::tuple<double, size_t, size_t>> near;  // (distance, track, person)
+  for (size_t t = 0; t < tracks_.size(); ++t) {
+    if (tracks_[t]->seen || tracks_[t]->id == 0) continue;
+    for (size_t i = 0; i < people.size(); ++i) {
+      if (taken[i] || !placed[i]) continue;
+      const double d = (floor[i] - tracks_[t]->kf.s.head<2>()).norm();
+      if (d <= track_.reacquire_m) near.emplace_back(d, t, i);
+    }
+  }
+  std::sort(near.begin(), near.end());
+  for (const auto& [d, t, i] : near) {
     Entry& tr = *tracks_[t];
     if (tr.seen || taken[i]) continue;
     tr.seen = true;

@@ -6,7 +6,8 @@
 // position; each assembled person (its pelvis, else its shoulders, on the
 // floor) goes to the track whose prediction it is nearest to in
 // Mahalanobis distance, inside the gate, closest pairs first; a person no
-// track takes starts a candidate, which becomes a track (an id, never
+// track takes goes to a confirmed track near it that found nobody
+// (KeypointTrackOptions::reacquire_m), else starts a candidate, which becomes a track (an id, never
 // reused in the session) after `birth_frames` frames in a row; a track
 // unseen for more than `max_missing_frames` ends. Events: enter, leave, and
 // contact start / end when two tracks' limb capsules touch (papers/003's
@@ -28,11 +29,23 @@
 
 namespace voxcap {
 
+struct KeypointTrackOptions {
+  // A person no track's gate holds, within this distance (m, on the floor)
+  // of the prediction of a confirmed track that found nobody this frame,
+  // is that track's (nearest first) rather than a new candidate: two people
+  // are not half a metre apart without both being seen, and a few frames of
+  // a badly triangulated hip put a person beyond a gate sized for a hull's
+  // centroid.
+  double reacquire_m = 0.5;
+  Status Check() const;
+};
+
 class KeypointTracker {
  public:
   // Uses LabelOptions' birth_frames, max_missing_frames, gate_chi2,
   // accel_sigma and position_sigma_m.
-  KeypointTracker(const LabelOptions& label, const AssemblyOptions& assembly);
+  KeypointTracker(const LabelOptions& label, const AssemblyOptions& assembly,
+                  const KeypointTrackOptions& track = {});
   ~KeypointTracker();
   // Frames in order. `labels` gets the tracks seen this frame (voxels 0,
   // centroid and box from the joints, height from the highest joint) and
@@ -48,6 +61,7 @@ class KeypointTracker {
   struct Entry;  // a track or candidate
   LabelOptions label_;
   AssemblyOptions assembly_;
+  KeypointTrackOptions track_;
   std::vector<std::unique_ptr<Entry>> tracks_;  // candidates too (id 0)
   int next_id_ = 1;
   bool have_prev_ = false;
