@@ -2,7 +2,8 @@
 voxcap_add_library(NAME voxcap_label_score SRCS label_score.cc
   DEPS voxcap_label voxcap_sim nlohmann_json::nlohmann_json)
 voxcap_add_executable(NAME voxcap-eval SRCS eval_main.cc
-  DEPS voxcap_sim voxcap_segment voxcap_carve voxcap_label voxcap_label_score voxcap_pose_score CLI11::CLI11
+  DEPS voxcap_sim voxcap_segment voxcap_carve voxcap_label voxcap_label_score voxcap_pose_score voxcap_keypoint_score
+       CLI11::CLI11
        nlohmann_json::nlohmann_json opencv_imgcodecs)
 voxcap_add_executable(NAME studio_bench SRCS studio_bench.cc DEPS voxcap_sim benchmark::benchmark)
 # The evaluation harness is itself tested: a short scene must give a sane report.

@@ -17,6 +17,7 @@
 #include <tbb/task_arena.h>
 
 #include "bench/eval_report.h"
+#include "bench/keypoint_score.h"
 #include "bench/label_score.h"
 #include "bench/pose_score.h"
 #include "pipeline/carve/carver.h"
@@ -642,6 +643,13 @@ int main(int argc, char** argv) {
   StatusOr<nlohmann::json> pose = e.PoseReport(scene_path, codebook_path, frames);
   if (!pose.ok()) return Fail(pose.status());
   report["pose"] = *pose;
+  // The keypoint path on the same scene and rig, from the studio detector's
+  // keypoints with its default faults (docs/keypoints.md).
+  KeypointRunOptions ko;
+  ko.max_frames = n;
+  StatusOr<KeypointRun> keypoints = RunKeypointScene(scene_path, ko);
+  if (!keypoints.ok()) return Fail(keypoints.status().WithPrefix("keypoints"));
+  report["keypoints"] = keypoints->ToJson();
   report["timings"] = e.Timings();
 
   std::ofstream out(report_path);

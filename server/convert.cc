@@ -281,3 +281,44 @@ void FromPresence(const PresenceInterval& p, pb::Presence* out) {
 }
 
 }  // namespace voxcap
+
+namespace voxcap {
+
+Status DetectionsFromProto(const pb::FrameSet& fs, const std::vector<Camera>& cams,
+                           std::vector<std::vector<Detection2D>>* out) {
+  out->assign(cams.size(), {});
+  if (fs.views_size() != static_cast<int>(cams.size()))
+    return InvalidArgumentError("frame set has " + std::to_string(fs.views_size()) + " views, the rig has " +
+                                std::to_string(cams.size()) + " cameras");
+  for (int v = 0; v < fs.views_size(); ++v) {
+    const auto& dets = fs.views(v).detections();
+    const std::string where = "view " + std::to_string(v) + " (" + cams[static_cast<size_t>(v)].name + ")";
+    if (dets.size() > kMaxDetectionsPerView)
+      return InvalidArgumentError(where + " holds " + std::to_string(dets.size()) + " detections (at most " +
+                                  std::to_string(kMaxDetectionsPerView) + ")");
+    const double w = cams[static_cast<size_t>(v)].width, h = cams[static_cast<size_t>(v)].height;
+    std::vector<Detection2D>& list = (*out)[static_cast<size_t>(v)];
+    list.resize(static_cast<size_t>(dets.size()));
+    for (int d = 0; d < dets.size(); ++d) {
+      const auto& k = dets[d].keypoints();
+      const std::string at = where + " detection " + std::to_string(d);
+      if (k.size() != 3 * kCocoKeypoints)
+        return InvalidArgumentError(at + " holds " + std::to_string(k.size()) + " numbers, not " +
+                                    std::to_string(3 * kCocoKeypoints) + " (x y confidence for each of COCO's " +
+                                    std::to_string(kCocoKeypoints) + " keypoints)");
+      for (int i = 0; i < kCocoKeypoints; ++i) {
+        const float x = k[3 * i], y = k[3 * i + 1], c = k[3 * i + 2];
+        const std::string kp = at + " keypoint " + std::to_string(i);
+        if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(c))
+          return InvalidArgumentError(kp + ": a number is not finite");
+        if (!(c >= 0 && c <= 1)) return InvalidArgumentError(kp + ": the confidence is outside [0, 1]");
+        if (c > 0 && (x < -w || x > 2 * w || y < -h || y > 2 * h))
+          return InvalidArgumentError(kp + " lies more than an image size outside the view");
+        list[static_cast<size_t>(d)][static_cast<size_t>(i)] = {x, y, c};
+      }
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace voxcap

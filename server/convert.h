@@ -41,6 +41,14 @@ Status DecodeViews(const std::vector<ViewPayload>& payloads, const std::vector<C
 // A client mask of the given size (width/height must match, bits must be complete).
 Status MaskFromProto(const pb::Mask& mask, int width, int height, BitMask* out);
 
+// A keypoint frame set's detections (pb::Detection), per camera. INVALID_ARGUMENT
+// naming the view, detection and keypoint for a detection that is not 51
+// numbers, more than kMaxDetectionsPerView detections in a view, a number
+// that is not finite, a confidence outside [0, 1], or a point more than one
+// image size beyond the view's border.
+Status DetectionsFromProto(const pb::FrameSet& fs, const std::vector<Camera>& cams,
+                           std::vector<std::vector<Detection2D>>* out);
+
 // The result of one frame set. `poses` may hold fewer people than the labels.
 void FillResult(const FrameOutput& out, pb::FrameResult* result);
 // What the store keeps of a frame's output: every person with a skeleton this

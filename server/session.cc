@@ -90,6 +90,8 @@ struct LiveSession::Job {
   std::vector<double> ambiguous;  // per view, from stage 1 (empty when the client sent masks)
   std::vector<BitMask> undecided;  // per view, from stage 1 when guided carving is on
   FrameOutput out;
+  bool keypoints = false;  // a keypoint frame set: detections instead of images
+  std::vector<std::vector<Detection2D>> detections;
   double decode_ms = 0, segment_ms = 0;
   // A checkpoint goes with this frame's result: each stage's state right
   // after this frame, taken on the stage's own thread.
@@ -295,6 +297,39 @@ void LiveSession::Stage1(Job& j) {
         "must not go back");
     return;
   }
+  int with_data = 0, with_detections = 0;
+  for (const pb::View& v : fs.views()) {
+    with_data += v.data_case() != pb::View::DATA_NOT_SET;
+    with_detections += v.detections_size() > 0;
+  }
+  if (with_data > 0 && with_detections > 0) {
+    j.status = Status(StatusCode::kUnimplemented,
+                      "frame set carries detections beside images: the hybrid mode is not built yet; send "
+                      "detections alone (the keypoint path) or images alone");
+    return;
+  }
+  const Mode mode = with_data == 0 ? Mode::kKeypoints : Mode::kImages;
+  if (mode_ != Mode::kUnknown && mode != mode_) {
+    j.status = InvalidArgumentError(
+        "session " + std::to_string(id_) + " takes " +
+        (mode_ == Mode::kImages ? "images (or masks)" : "keypoints (detections, no image data)") +
+        "; this frame set carries " + (mode == Mode::kImages ? "images" : "no image data") +
+        ": a session's frame sets are all of one kind");
+    return;
+  }
+  if (mode == Mode::kKeypoints) {
+    j.status = DetectionsFromProto(fs, cams, &j.detections);
+    if (!j.status.ok()) return;
+    j.keypoints = true;
+    // A frame set with no detections at all (nobody seen, or a client's
+    // empty views) does not yet make a session a keypoint session.
+    if (with_detections > 0) mode_ = mode;
+    j.input.clear_views();
+    last_frame_ = fs.frame();
+    last_timestamp_us_ = fs.timestamp_us();
+    last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
+    return;
+  }
   int masks = 0;
   for (const pb::View& v : fs.views()) masks += v.has_mask();
   if (masks != 0 && masks != nc) {
@@ -312,6 +347,7 @@ void LiveSession::Stage1(Job& j) {
       }
     }
     j.input.clear_views();
+    mode_ = mode;
     last_frame_ = fs.frame();
     last_timestamp_us_ = fs.timestamp_us();
     last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
@@ -338,6 +374,7 @@ void LiveSession::Stage1(Job& j) {
     return;
   }
   j.input.clear_views();
+  mode_ = mode;
   last_frame_ = fs.frame();
   last_timestamp_us_ = fs.timestamp_us();
   last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
@@ -345,6 +382,13 @@ void LiveSession::Stage1(Job& j) {
 }
 
 void LiveSession::Stage2(Job& j) {
+  if (j.keypoints) {
+    // The keypoint path's tracks are not in checkpoints yet: a resumed
+    // keypoint session starts its tracks afresh (new ids).
+    j.status = pipeline_->ProcessKeypoints(j.detections, j.input.frame(), j.input.timestamp_us(), &j.out);
+    j.detections.clear();
+    return;
+  }
   j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out,
                                       j.ambiguous.empty() ? nullptr : &j.ambiguous, &j.undecided);
   j.masks.clear();
@@ -364,6 +408,7 @@ void LiveSession::Stage2(Job& j) {
 }
 
 void LiveSession::Stage3(Job& j) {
+  if (j.keypoints) return;  // the keypoint path made its skeletons in stage 2
   j.status = pipeline_->EstimatePoses(&j.out);
   if (j.status.ok() && j.checkpoint) j.pose_state = pipeline_->PoseState();
 }

@@ -178,7 +178,10 @@ class LiveSession {
   Store* store_ = nullptr;
   Metrics* metrics_ = nullptr;
   std::unique_ptr<Graph> graph_;
-  // Stage 1's own state: the last frame set accepted.
+  // Stage 1's own state: the kind of frame sets the session takes (set by
+  // its first accepted one), the last frame set accepted.
+  enum class Mode { kUnknown, kImages, kKeypoints };
+  Mode mode_ = Mode::kUnknown;
   int64_t last_frame_ = -1;
   int64_t last_timestamp_us_ = INT64_MIN;
   std::atomic<int64_t> last_frame_seen_{-1};  // last_frame_, for other threads

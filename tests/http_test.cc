@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/joints.h"
+#include "sim/detector.h"
 #include "tests/support/studio_recording.h"
 #include "tests/server_process.h"
 
@@ -266,6 +267,56 @@ TEST_F(HttpTest, UploadsWaitingForResultsHoldNoWorker) {
   EXPECT_GT(results, 0);
   Reply s = Call(port_, http::verb::get, "/v1/sessions/" + id);
   EXPECT_EQ(s.Json()["frames_processed"].get<std::string>(), std::to_string(kUploads));
+}
+
+// Keypoint frame sets as a client writes them in JSON: detections only, no
+// image; skeletons back, hostile numbers refused with 400 and the reason.
+TEST_F(HttpTest, KeypointFrameSetsInJson) {
+  const StudioRecording& rec = Recording();
+  Reply created = Call(port_, http::verb::post, "/v1/sessions", ToJson(rec.SessionRequest("keypoints")));
+  ASSERT_EQ(created.status, 200) << created.body;
+  const std::string id = created.Json()["id"].get<std::string>();
+  const SyntheticDetector detector(rec.studio->rig(), {});
+  auto body = [&](int f) {
+    nlohmann::json fs = {{"frame", f}, {"timestamp_us", rec.timestamps[static_cast<size_t>(f)]}, {"views", nlohmann::json::array()}};
+    for (const auto& view : detector.Detect(rec.truth[static_cast<size_t>(f)]).views) {
+      nlohmann::json dets = nlohmann::json::array();
+      for (const Detection2D& d : view) {
+        nlohmann::json k = nlohmann::json::array();
+        for (const Keypoint2D& p : d) k.push_back(p.x), k.push_back(p.y), k.push_back(p.confidence);
+        dets.push_back({{"keypoints", k}});
+      }
+      fs["views"].push_back({{"detections", dets}});
+    }
+    return fs;
+  };
+  int people = 0;
+  for (int f = 0; f < 8; ++f) {
+    Reply r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", body(f).dump());
+    ASSERT_EQ(r.status, 200) << r.body;
+    people = static_cast<int>(r.Json().value("people", nlohmann::json::array()).size());
+  }
+  EXPECT_EQ(people, 2);
+  nlohmann::json nan = body(8);
+  for (auto& v : nan["views"])
+    if (!v["detections"].empty()) {
+      v["detections"][0]["keypoints"][0] = "NaN";  // protobuf's JSON takes it as a float
+      break;
+    }
+  Reply r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", nan.dump());
+  EXPECT_EQ(r.status, 400) << r.body;
+  EXPECT_NE(r.body.find("not finite"), std::string::npos) << r.body;
+  nlohmann::json conf = body(9);
+  for (auto& v : conf["views"])
+    if (!v["detections"].empty()) {
+      v["detections"][0]["keypoints"][2] = 7;
+      break;
+    }
+  r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", conf.dump());
+  EXPECT_EQ(r.status, 400) << r.body;
+  EXPECT_NE(r.body.find("confidence is outside [0, 1]"), std::string::npos) << r.body;
+  r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", body(10).dump());
+  EXPECT_EQ(r.status, 200) << r.body;
 }
 
 TEST_F(HttpTest, BadRequestsGetTheRightStatus) {

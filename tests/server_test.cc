@@ -24,6 +24,7 @@
 #include "pipeline/pipeline.h"
 #include "core/joints.h"
 #include "io/dataset.h"
+#include "sim/detector.h"
 #include "sim/studio_dataset.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
@@ -565,6 +566,147 @@ TEST(Server, MasksAndPngViewsAreAccepted) {
   ASSERT_EQ(results.size(), 4u);
   for (const auto& r : results) ASSERT_FALSE(r.has_error()) << r.error().message();
   EXPECT_EQ(results.back().people_size(), 2);
+}
+
+// ---------------------------------------------------------------- the keypoint path
+
+// A frame set of detections only: the studio detector's for frame `f`, with its faults.
+pb::FrameSet KeypointFrameSet(const Recording& rec, const SyntheticDetector& detector, int f) {
+  const KeypointFrame d = detector.Detect(rec.truth[static_cast<size_t>(f)]);
+  pb::FrameSet fs;
+  fs.set_frame(f);
+  fs.set_timestamp_us(rec.timestamps[static_cast<size_t>(f)]);
+  for (const auto& view : d.views) {
+    pb::View* v = fs.add_views();
+    for (const Detection2D& det : view) {
+      pb::Detection* out = v->add_detections();
+      for (const Keypoint2D& k : det) {
+        out->add_keypoints(static_cast<float>(k.x));
+        out->add_keypoints(static_cast<float>(k.y));
+        out->add_keypoints(k.confidence);
+      }
+    }
+  }
+  return fs;
+}
+
+// Keypoints in over gRPC, skeletons out, stored; no background, no image.
+TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto c = Connect(server);
+  ASSERT_TRUE(c);
+  const int64_t id = NewSession(*c, rec, /*background=*/false);
+  const SyntheticDetector detector(rec.studio->rig(), {});
+  constexpr int kKeypointFrames = 60;
+  std::vector<pb::FrameSet> sets;
+  for (int f = 0; f < kKeypointFrames; ++f) sets.push_back(KeypointFrameSet(rec, detector, f));
+  size_t next = 0;
+  std::vector<pb::FrameResult> results;
+  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
+        if (next >= sets.size()) return false;
+        *fs = sets[next++];
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_EQ(results.size(), sets.size());
+  std::set<int> ids;
+  double sum = 0;
+  int scored = 0;
+  for (const pb::FrameResult& r : results) {
+    ASSERT_FALSE(r.has_error()) << r.error().message();
+    for (const pb::Person& p : r.people()) {
+      ids.insert(p.id());
+      ASSERT_EQ(p.joints_size(), 3 * kNumJoints);
+      double best = 1e9;
+      for (const PersonTruth& t : rec.truth[static_cast<size_t>(r.frame())].people) {
+        double e = 0;
+        for (int j = 0; j < kNumJoints; ++j)
+          e += (t.points[j].cast<float>() - Eigen::Vector3f(p.joints(3 * j), p.joints(3 * j + 1), p.joints(3 * j + 2))).norm();
+        best = std::min(best, e / kNumJoints);
+      }
+      sum += best;
+      ++scored;
+    }
+  }
+  EXPECT_EQ(ids, (std::set<int>{1, 2})) << "two people, one id each";
+  EXPECT_GE(scored, 2 * (kKeypointFrames - 3));  // born after three frames
+  EXPECT_LT(sum / scored, 0.04) << "8 views: the skeletons within a few cm of the truth";
+  // Stored like any session's.
+  auto tracks = c->Tracks(id);
+  ASSERT_TRUE(tracks.ok());
+  EXPECT_EQ(tracks->size(), 2u);
+  auto poses = c->Poses(id, 1);
+  ASSERT_TRUE(poses.ok()) << poses.status().ToString();
+  EXPECT_GE(poses->size(), static_cast<size_t>(kKeypointFrames - 3));
+
+  // Hostile detections, each refused with the reason; the session goes on.
+  std::vector<pb::FrameSet> bad;
+  int f = kKeypointFrames;
+  auto with = [&](const std::function<void(pb::FrameSet&)>& spoil) {
+    pb::FrameSet fs = KeypointFrameSet(rec, detector, f);
+    spoil(fs);
+    bad.push_back(fs);
+    ++f;
+  };
+  auto first = [](pb::FrameSet& fs) -> pb::Detection& {
+    for (pb::View& v : *fs.mutable_views())
+      if (v.detections_size() > 0) return *v.mutable_detections(0);
+    std::abort();
+  };
+  with([&](pb::FrameSet& fs) { first(fs).mutable_keypoints()->RemoveLast(); });
+  with([&](pb::FrameSet& fs) { first(fs).set_keypoints(4, std::nanf("")); });
+  with([&](pb::FrameSet& fs) { first(fs).set_keypoints(5, 1.5f); });
+  with([&](pb::FrameSet& fs) { first(fs).set_keypoints(3, 1e9f), first(fs).set_keypoints(5, 0.9f); });
+  with([&](pb::FrameSet& fs) {
+    pb::Detection d = first(fs);
+    for (int i = 0; i < 65; ++i) *fs.mutable_views(0)->add_detections() = d;
+  });
+  with([&](pb::FrameSet& fs) { fs.mutable_views(1)->set_jpeg(rec.frames[0][1]); });  // hybrid
+  with([&](pb::FrameSet& fs) { fs = rec.FrameSet(0), fs.set_frame(f), fs.set_timestamp_us(rec.timestamps[static_cast<size_t>(f)]); });  // images
+  with([](pb::FrameSet&) {});  // good again
+  next = 0;
+  results.clear();
+  st = c->Stream(id, [&](pb::FrameSet* fs) {
+        if (next >= bad.size()) return false;
+        *fs = bad[next++];
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  ASSERT_EQ(results.size(), bad.size());
+  auto expect_error = [&](size_t i, int code, const std::string& words) {
+    ASSERT_TRUE(results[i].has_error()) << "result " << i;
+    EXPECT_EQ(results[i].error().code(), code) << results[i].error().message();
+    EXPECT_NE(results[i].error().message().find(words), std::string::npos) << results[i].error().message();
+  };
+  expect_error(0, 3, "holds 50 numbers, not 51");
+  expect_error(1, 3, "keypoint 1: a number is not finite");
+  expect_error(2, 3, "keypoint 1: the confidence is outside [0, 1]");
+  expect_error(3, 3, "keypoint 1 lies more than an image size outside the view");
+  expect_error(4, 3, "detections (at most 64)");
+  expect_error(5, 12, "hybrid mode is not built yet");
+  expect_error(6, 3, "takes keypoints (detections, no image data); this frame set carries images");
+  EXPECT_FALSE(results[7].has_error()) << results[7].error().message();
+  EXPECT_EQ(results[7].people_size(), 2);
+  // And an image session refuses keypoints.
+  const int64_t images = NewSession(*c, rec);
+  pb::FrameSet keypoints = KeypointFrameSet(rec, detector, 1);
+  next = 0;
+  results.clear();
+  st = c->Stream(images, [&](pb::FrameSet* fs) {
+        if (next >= 2) return false;
+        *fs = next++ == 0 ? rec.FrameSet(0) : keypoints;
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  ASSERT_TRUE(st.ok());
+  ASSERT_EQ(results.size(), 2u);
+  EXPECT_FALSE(results[0].has_error());
+  expect_error(1, 3, "takes images (or masks); this frame set carries no image data");
 }
 
 // One session flooded with bad and good frame sets at full speed, another

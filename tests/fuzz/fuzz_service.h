@@ -2,7 +2,8 @@
 // a real SQLite file in a temporary folder, the session manager, the HTTP
 // front end (listening on a free loopback port, but driven through
 // HttpServer::Respond), and one session on the small rig with a background,
-// so that routes and frame sets reach real data.
+// so that routes and frame sets reach real data; a second session on the
+// same rig for keypoint frame sets (a session takes one kind or the other).
 #pragma once
 
 #include <unistd.h>
@@ -25,8 +26,8 @@ struct FuzzService {
   std::unique_ptr<SqliteStore> store;
   std::unique_ptr<SessionManager> sessions;
   std::unique_ptr<HttpServer> http;
-  std::shared_ptr<LiveSession> live;
-  int64_t session_id = 0;
+  std::shared_ptr<LiveSession> live, keypoint_live;
+  int64_t session_id = 0, keypoint_session_id = 0;
 
   static FuzzService& Get() {
     static FuzzService* s = [] {
@@ -60,6 +61,11 @@ struct FuzzService {
       bg.set_session_id(f->session_id);
       for (int c = 0; c < 2; ++c) bg.add_views()->set_jpeg(SmallJpeg());
       if (!f->live->SetBackground({bg, bg}).ok()) std::abort();
+      r.set_name("fuzz keypoints");
+      created = f->sessions->Create(r);
+      if (!created.ok()) std::abort();
+      f->keypoint_session_id = created->id();
+      f->keypoint_live = *f->sessions->Live(f->keypoint_session_id);
       HttpOptions ho;
       ho.address = "127.0.0.1:0";
       ho.web_root = (f->dir / "web").string();

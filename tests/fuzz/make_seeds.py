@@ -173,6 +173,13 @@ def frameset_seeds(build):
         v.raw.width, v.raw.height, v.raw.format = 64, 48, pb.PIXEL_GRAY8
         v.raw.data = bytes(64 * 48)
     put("frameset_fuzz", "raw_gray", f.SerializeToString())
+    # A keypoint frame set: one person's 17 keypoints (x y confidence) in each view.
+    f = pb.FrameSet(session_id=1, frame=4, timestamp_us=133332)
+    for _ in range(2):
+        d = f.views.add().detections.add()
+        for k in range(17):
+            d.keypoints.extend([20.0 + k, 10.0 + 2 * k, 0.9])
+    put("frameset_fuzz", "keypoints", f.SerializeToString())
 
 
 def websocket_seeds():
