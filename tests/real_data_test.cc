@@ -10,6 +10,7 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <set>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -472,6 +473,90 @@ TEST(RealData, UuInfomcvSkeletonMatchesTriangulatedKeypoints) {
   // docs/pose.md). This bound only catches a regression and is not the
   // target.
   EXPECT_LT(median, 0.25);
+}
+
+// The keypoint path (issue 16) on the same recording, from MoveNet's 2D
+// keypoints of every 5th frame (tests/data/uu-infomcv-4cam-1person/
+// movenet_keypoints.json, one person per image): the person is found and
+// tracked, its skeleton reprojects onto the detections, and it is set
+// beside the voxel path's skeleton (their agreement is reported: the
+// voxel path is the one known to be off here, docs/pose.md). The hybrid
+// mode is not built yet.
+TEST(RealData, UuInfomcvKeypointPathBesideTheVoxelPath) {
+  const UuRun& run = RunUu();
+  ASSERT_GT(run.frames, 0);
+  std::ifstream in(kSrc + "/tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json");
+  ASSERT_TRUE(in.good());
+  const nlohmann::json ref = nlohmann::json::parse(in);
+  const size_t nv = run.rig.cameras.size();
+  std::map<int, std::vector<std::vector<Detection2D>>> frames;  // frame -> per view detections
+  for (const nlohmann::json& im : ref.at("images")) {
+    const std::string file = im.at("file");
+    const int f = std::stoi(file.substr(1, 5));
+    int view = -1;
+    for (size_t c = 0; c < nv; ++c)
+      if (file.find("_" + run.rig.cameras[c].name + ".") != std::string::npos) view = static_cast<int>(c);
+    ASSERT_GE(view, 0) << file;
+    auto& slot = frames[f];
+    slot.resize(nv);
+    Detection2D d;
+    for (int i = 0; i < kCocoKeypoints; ++i)
+      d[static_cast<size_t>(i)] = {im["keypoints"][i][0].get<double>(), im["keypoints"][i][1].get<double>(),
+                                   im["keypoints"][i][2].get<float>()};
+    slot[static_cast<size_t>(view)].push_back(d);
+  }
+  auto pipe = CapturePipeline::Create(run.rig, {}, nullptr);
+  ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
+  // Reprojection of a skeleton's limb joints (COCO 5..16 = voxcap 5..16)
+  // onto the detections it is compared with, over keypoints scored >= 0.3.
+  auto reproject = [&](const JointPositions& j, const std::vector<std::vector<Detection2D>>& views,
+                       std::vector<double>* px) {
+    for (size_t c = 0; c < nv; ++c)
+      for (const Detection2D& d : views[c])
+        for (int k = kLShoulder; k <= kRAnkle; ++k) {
+          if (d[static_cast<size_t>(k)].confidence < 0.3f) continue;
+          Eigen::Vector2d p;
+          if (!run.rig.cameras[c].Project(j[k].cast<double>(), &p)) continue;
+          px->push_back((p - Eigen::Vector2d(d[static_cast<size_t>(k)].x, d[static_cast<size_t>(k)].y)).norm());
+        }
+  };
+  std::vector<double> kp_px, voxel_px, apart, apart_all;
+  int posed = 0, both = 0;
+  std::set<int> ids;
+  for (const auto& [f, views] : frames) {
+    FrameOutput out;
+    ASSERT_TRUE((*pipe)->ProcessKeypoints(views, f, int64_t{f} * 40000, &out).ok());
+    for (const PersonPose& p : out.poses) ids.insert(p.track);
+    if (out.poses.size() != 1) continue;
+    ++posed;
+    const PersonPose& kp = out.poses[0];
+    reproject(kp.joints, views, &kp_px);
+    auto it = run.poses.find(f);
+    if (it == run.poses.end() || it->second.size() != 1) continue;
+    ++both;
+    reproject(it->second[0].joints, views, &voxel_px);
+    for (int j = 0; j < kNumJoints; ++j) {
+      const double d = (kp.joints[j] - it->second[0].joints[j]).norm();
+      apart_all.push_back(d);
+      if (j >= kLShoulder) apart.push_back(d);
+    }
+  }
+  auto median = [](std::vector<double> v) {
+    if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  const double within = apart.empty() ? 0.0 : static_cast<double>(std::count_if(apart.begin(), apart.end(), [](double d) { return d <= 0.1; })) / static_cast<double>(apart.size());
+  std::printf("uu-infomcv keypoint path: a pose in %d of %zu reference frames, %zu ids; limb joints reproject "
+              "onto MoveNet's keypoints at a median %.1f px (the voxel path's %.1f px, %d frames with both); "
+              "the two skeletons' limb joints a median %.0f mm apart (all joints %.0f mm), %.2f within 100 mm\n",
+              posed, frames.size(), ids.size(), median(kp_px), median(voxel_px), both, 1e3 * median(apart),
+              1e3 * median(apart_all), within);
+  EXPECT_GE(posed, static_cast<int>(frames.size()) * 9 / 10 - 3);  // all but the first 3 (birth)
+  EXPECT_EQ(ids.size(), 1u) << "one person, one id";
+  // Triangulated from these detections: a few pixels, as the detector agrees with itself (4.3 px).
+  EXPECT_LT(median(kp_px), 8);
+  EXPECT_GT(median(voxel_px), median(kp_px)) << "the keypoints' own path fits them better";
 }
 
 // The skeleton on the person in every view: points sampled along each bone
