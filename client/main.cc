@@ -103,10 +103,64 @@ StatusOr<pb::ExportFormat> ParseFormat(const std::string& f) {
 }
 
 struct UploadArgs {
-  std::string source, name, pace = "capture", volume;
+  std::string source, name, pace = "capture", volume, keypoints;
   int64_t session = 0;
   int frames = -1, queue_depth = 0;
   bool close = false, drop_oldest = false, quiet = false;
+};
+
+// Keypoint frame sets, one JSON FrameSet per line (docs/api.md, "Keypoint
+// frame sets"; what a 2D detector client writes). Blank lines are skipped;
+// a line that is not a FrameSet is an error naming the line.
+class KeypointLines {
+ public:
+  static StatusOr<std::unique_ptr<KeypointLines>> Open(const std::string& path) {
+    auto k = std::unique_ptr<KeypointLines>(new KeypointLines);
+    k->in_.open(path);
+    if (!k->in_) return NotFoundError("--keypoints " + path + ": cannot be read");
+    k->path_ = path;
+    // The frame sets to send, for the progress line: the non-blank lines.
+    for (std::string line; std::getline(k->in_, line);)
+      k->count_ += line.find_first_not_of(" \t\r") != std::string::npos;
+    k->in_.clear();
+    k->in_.seekg(0);
+    return k;
+  }
+  int count() const { return count_; }
+  // False at the end or on an error (then status() says which).
+  bool Next(pb::FrameSet* fs) {
+    // A line longer than the largest message a server takes by default is
+    // refused before it is parsed.
+    constexpr size_t kMaxLine = size_t{64} << 20;
+    std::string line;
+    while (std::getline(in_, line)) {
+      ++line_no_;
+      if (line.size() > kMaxLine) {
+        status_ = InvalidArgumentError(Where() + ": longer than 64 MiB");
+        return false;
+      }
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      fs->Clear();
+      google::protobuf::util::JsonParseOptions o;
+      const auto st = google::protobuf::util::JsonStringToMessage(line, fs, o);
+      if (!st.ok()) {
+        status_ = InvalidArgumentError(Where() + ": not a FrameSet in JSON (" + std::string(st.message()) + ")");
+        return false;
+      }
+      return true;
+    }
+    return false;
+  }
+  const Status& status() const { return status_; }
+
+ private:
+  KeypointLines() = default;
+  std::string Where() const { return path_ + " line " + std::to_string(line_no_); }
+  std::ifstream in_;
+  std::string path_;
+  int64_t line_no_ = 0;
+  int count_ = 0;
+  Status status_;
 };
 
 int Upload(VoxcapClient& c, const UploadArgs& a) {
@@ -116,6 +170,12 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
   StatusOr<std::unique_ptr<Dataset>> ds = Dataset::Open(a.source);
   if (!ds.ok()) return Fail(ds.status());
   Dataset& d = **ds;
+  std::unique_ptr<KeypointLines> keypoints;
+  if (!a.keypoints.empty()) {
+    StatusOr<std::unique_ptr<KeypointLines>> k = KeypointLines::Open(a.keypoints);
+    if (!k.ok()) return Fail(k.status());
+    keypoints = std::move(*k);
+  }
   int64_t session = a.session;
   // An existing session goes on where it stopped: resumed if the server was
   // restarted, frames up to its last one skipped, its background kept.
@@ -146,14 +206,15 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
     std::cout << "session " << session << " (" << s->name() << ", " << s->cameras_size()
               << " cameras)" << std::endl;
   }
-  if (need_background && d.num_background_frames() > 0) {
+  if (need_background && d.num_background_frames() > 0 && !keypoints) {
     StatusOr<std::vector<pb::FrameSet>> bg = DatasetBackground(d, 100);
     if (!bg.ok()) return Fail(bg.status());
     StatusOr<pb::BackgroundSummary> b = c.UploadBackground(session, *bg);
     if (!b.ok()) return Fail(b.status());
     std::cout << "background: " << b->frames() << " frame sets" << std::endl;
   }
-  const int total = a.frames > 0 ? std::min(a.frames, d.num_frames()) : d.num_frames();
+  const int available = keypoints ? keypoints->count() : d.num_frames();
+  const int total = a.frames > 0 ? std::min(a.frames, available) : available;
   int next = 0;
   Status read_error;
   const bool tty = isatty(fileno(stderr));
@@ -167,7 +228,15 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
   StatusOr<StreamStats> st = c.Stream(
       session,
       [&](pb::FrameSet* fs) {
-        while (next < total) {
+        while (keypoints && next < total) {  // the file's frame sets instead of the dataset's images
+          if (!keypoints->Next(fs)) {
+            read_error = keypoints->status();
+            return false;
+          }
+          ++next;
+          if (fs->frame() > after) return true;
+        }
+        while (!keypoints && next < total) {
           read_error = DatasetFrameSet(d, next++, fs);
           if (!read_error.ok()) return false;
           if (fs->frame() > after) return true;
@@ -192,7 +261,7 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
       },
       so);
   if (!a.quiet && tty) std::fprintf(stderr, "\n");
-  if (!read_error.ok()) return Fail(read_error.WithPrefix(a.source));
+  if (!read_error.ok()) return Fail(keypoints ? read_error : read_error.WithPrefix(a.source));
   if (!st.ok()) return Fail(st.status());
   std::printf("uploaded %lld frame sets: %lld results, %lld errors, %lld dropped, %.1f fps, latency p50 %.1f ms p99 %.1f ms\n",
               static_cast<long long>(st->sent), static_cast<long long>(st->results),  // NOLINT
@@ -259,6 +328,10 @@ int main(int argc, char** argv) {
   upload->add_option("--volume", ua.volume,
                      "created session's volume x,y,z,voxel,nx,ny,nz (overrides the rig's), or auto[:voxel]");
   upload->add_flag("--quiet", ua.quiet, "no progress line");
+  upload->add_option("--keypoints", ua.keypoints,
+                     "send the 2D detections of this file instead of the dataset's images: one JSON FrameSet per "
+                     "line, views with detections only (docs/api.md); the dataset gives the rig, no background "
+                     "is sent");
 
   CLI::App* tracks = app.add_subcommand("tracks", "the people of a session");
   tracks->add_option("id", id)->required();

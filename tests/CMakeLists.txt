@@ -24,6 +24,7 @@ target_compile_definitions(keypoint_accuracy_test PRIVATE VOXCAP_SOURCE_DIR="${P
 # The service end to end: the real server binary, gRPC, a real SQLite file.
 voxcap_add_test(NAME server_test SRCS server_test.cc
   DEPS voxcap_client voxcap_test_recording voxcap_pipeline voxcap_codec voxcap_sim SQLite::SQLite3 TBB::tbb opencv_imgcodecs
+       nlohmann_json::nlohmann_json
        opencv_imgproc)
 target_compile_definitions(server_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"

@@ -14,6 +14,7 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
@@ -955,6 +956,70 @@ TEST(Server, TheClientUploadsARealVideoRecording) {
 
 // The server killed with SIGKILL mid-stream: after a restart every frame
 // whose result reached the client is in the database, and the file is sound.
+// `voxcap upload --keypoints`: MoveNet's keypoints of the real recording
+// (every 5th frame) as the JSON lines a detector client writes, streamed
+// by the CLI into a keypoint session with the recording's rig.
+TEST(Server, TheClientUploadsKeypointLines) {
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db"}).ok());
+  const std::string data = std::string(VOXCAP_SOURCE_DIR) + "/tests/data/uu-infomcv-4cam-1person";
+  std::ifstream in(data + "/movenet_keypoints.json");
+  ASSERT_TRUE(in.good());
+  const nlohmann::json ref = nlohmann::json::parse(in);
+  std::map<int, std::map<int, nlohmann::json>> by_frame;  // frame -> camera number -> keypoints
+  for (const nlohmann::json& im : ref.at("images")) {
+    const std::string file = im.at("file");  // fNNNNN_camK.ppm
+    nlohmann::json k = nlohmann::json::array();
+    for (const auto& p : im.at("keypoints")) k.push_back(p[0]), k.push_back(p[1]), k.push_back(p[2]);
+    by_frame[std::stoi(file.substr(1, 5))][file[file.find("_cam") + 4] - '1'] = k;
+  }
+  const std::string lines = dir / "keypoints.jsonl";
+  {
+    std::ofstream out(lines);
+    for (const auto& [f, cams] : by_frame) {
+      nlohmann::json fs = {{"frame", f}, {"timestamp_us", int64_t{f} * 40000}, {"views", nlohmann::json::array()}};
+      for (int c = 0; c < 4; ++c) {
+        nlohmann::json v = {{"detections", nlohmann::json::array()}};
+        if (cams.count(c)) v["detections"].push_back({{"keypoints", cams.at(c)}});
+        fs["views"].push_back(v);
+      }
+      out << fs.dump() << "\n";
+    }
+  }
+  auto run = [&](const std::string& file) {
+    const std::string cmd = std::string(VOXCAP_CLIENT_BINARY) + " --server " + server.address() + " upload " + data +
+                            " --volume auto --keypoints " + file + " --pace max --close --quiet 2>&1";
+    FILE* p = popen(cmd.c_str(), "r");
+    std::string out;
+    char buf[512];
+    while (p && fgets(buf, sizeof buf, p)) out += buf;
+    const int st = p ? pclose(p) : -1;
+    return std::make_pair(WEXITSTATUS(st), out);
+  };
+  const auto [code, out] = run(lines);
+  ASSERT_EQ(code, 0) << out;
+  const std::string sent = "uploaded " + std::to_string(by_frame.size()) + " frame sets: " +
+                           std::to_string(by_frame.size()) + " results, 0 errors";
+  EXPECT_NE(out.find(sent), std::string::npos) << out;
+  EXPECT_EQ(out.find("background"), std::string::npos) << "no background for keypoints: " << out;
+  auto c = Connect(server);
+  auto tracks = c->Tracks(1);
+  ASSERT_TRUE(tracks.ok()) << tracks.status().ToString();
+  ASSERT_EQ(tracks->size(), 1u) << out;
+  EXPECT_GE((*tracks)[0].frames(), static_cast<int64_t>(by_frame.size()) - 3);
+  // A line that is not a frame set stops the upload with its line number.
+  const std::string broken = dir / "broken.jsonl";
+  {
+    std::ofstream out2(broken);
+    out2 << R"({"frame": 1, "timestamp_us": 40000, "views": [{}, {}, {}, {}]})" << "\n\n"
+         << R"({"frame": 2, "views": [{"detections": [{"keypoints": "many"}]}]})" << "\n";
+  }
+  const auto [code2, out2] = run(broken);
+  EXPECT_NE(code2, 0) << out2;
+  EXPECT_NE(out2.find("broken.jsonl line 3: not a FrameSet in JSON"), std::string::npos) << out2;
+}
+
 TEST(Server, AfterSigkillEveryAnsweredFrameIsStored) {
   const Recording& rec = Studio200();
   TempDir dir;
