@@ -8,6 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/web-setup.sh
+scripts/detector-setup.sh
 # The codebook is data (it does not depend on instrumentation): sanitizer
 # builds copy a plain build's when there is one instead of building it slowly.
 prebuilt=()

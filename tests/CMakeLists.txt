@@ -29,8 +29,9 @@ voxcap_add_test(NAME server_test SRCS server_test.cc
 target_compile_definitions(server_test PRIVATE
   VOXCAP_SERVER_BINARY="$<TARGET_FILE:voxcap-server>"
   VOXCAP_CLIENT_BINARY="$<TARGET_FILE:voxcap>"
+  VOXCAP_STUDIO_BINARY="$<TARGET_FILE:voxcap-studio>"
   VOXCAP_DEFAULT_CODEBOOK="${PROJECT_BINARY_DIR}/codebook/default.vxcb")
-add_dependencies(server_test voxcap-server voxcap default_codebook)
+add_dependencies(server_test voxcap-server voxcap voxcap-studio default_codebook)
 set_tests_properties(server_test PROPERTIES LABELS server TIMEOUT 900)
 if(VOXCAP_SANITIZE OR VOXCAP_TSAN)
   set_tests_properties(server_test PROPERTIES TIMEOUT 3600)  # every frame is several times slower
