@@ -29,15 +29,7 @@ nlohmann::json KeypointRun::ToJson() const {
 
 StatusOr<KeypointRun> RunKeypointScene(const std::string& scene_path, const KeypointRunOptions& o) {
   VOXCAP_ASSIGN_OR_RETURN(SceneSpec scene, LoadScene(scene_path));
-  if (o.cameras > 0) {
-    if (!scene.ring) return InvalidArgumentError(scene_path + ": camera count needs a ring rig");
-    RingSpec ring = *scene.ring;
-    ring.cameras = o.cameras;
-    Rig rig = MakeRingRig(ring, scene.seed);
-    rig.volume = scene.rig.volume;
-    scene.rig = rig;
-    scene.ring = ring;
-  }
+  if (o.cameras > 0) VOXCAP_RETURN_IF_ERROR(UseRingOf(o.cameras, &scene));
   VOXCAP_ASSIGN_OR_RETURN(std::unique_ptr<Studio> studio, Studio::Create(scene));
   VOXCAP_ASSIGN_OR_RETURN(std::unique_ptr<CapturePipeline> pipe,
                           CapturePipeline::Create(studio->rig(), o.pipeline, nullptr));

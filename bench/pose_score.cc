@@ -413,15 +413,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
                                const PoseRunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   VOXCAP_ASSIGN_OR_RETURN(SceneSpec scene, LoadScene(scene_path));
-  if (o.cameras > 0) {
-    if (!scene.ring) return InvalidArgumentError(scene_path + ": camera count needs a ring rig");
-    RingSpec ring = *scene.ring;
-    ring.cameras = o.cameras;
-    Rig rig = MakeRingRig(ring, scene.seed);
-    rig.volume = scene.rig.volume;
-    scene.rig = rig;
-    scene.ring = ring;
-  }
+  if (o.cameras > 0) VOXCAP_RETURN_IF_ERROR(UseRingOf(o.cameras, &scene));
   if (o.voxel_size_m > 0) {
     Volume v = *scene.rig.volume;
     const Eigen::Vector3d extent = v.voxel_size * v.dims.cast<double>();

@@ -169,6 +169,17 @@ std::string DataDir() {
   return std::string(VOXCAP_SOURCE_DIR) + "/data";
 }
 
+Status UseRingOf(int cameras, SceneSpec* scene) {
+  if (!scene->ring) return InvalidArgumentError(scene->path + ": camera count needs a ring rig");
+  RingSpec ring = *scene->ring;
+  ring.cameras = cameras;
+  Rig rig = MakeRingRig(ring, scene->seed);
+  rig.volume = scene->rig.volume;
+  scene->rig = rig;
+  scene->ring = ring;
+  return OkStatus();
+}
+
 Rig MakeRingRig(const RingSpec& ring, uint64_t seed) {
   Rig rig;
   std::mt19937_64 rng(seed);

@@ -115,6 +115,10 @@ StatusOr<SceneSpec> ParseScene(const std::string& yaml_text, const std::string& 
 
 // N cameras on a circle looking at the target (the studio's default rig).
 Rig MakeRingRig(const RingSpec& ring, uint64_t seed);
+// The scene's ring with `cameras` cameras instead (the same spec and seed,
+// the scene's volume kept). INVALID_ARGUMENT when the scene's rig is not a
+// ring.
+Status UseRingOf(int cameras, SceneSpec* scene);
 
 std::string DataDir();
 

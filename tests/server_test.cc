@@ -73,6 +73,20 @@ StatusOr<StreamStats> StreamRange(VoxcapClient& c, int64_t id, const Recording& 
       options);
 }
 
+// Streams `sets` into session `id` in one stream; the results in order.
+StatusOr<std::vector<pb::FrameResult>> StreamSets(VoxcapClient& c, int64_t id, const std::vector<pb::FrameSet>& sets) {
+  size_t next = 0;
+  std::vector<pb::FrameResult> results;
+  auto st = c.Stream(id, [&](pb::FrameSet* fs) {
+        if (next >= sets.size()) return false;
+        *fs = sets[next++];
+        return true;
+      },
+      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
+  if (!st.ok()) return st.status();
+  return results;
+}
+
 class TempDir {
  public:
   TempDir() {
@@ -403,15 +417,9 @@ TEST(Server, BadInputGetsTheRightCodeAndTheSessionGoesOn) {
   pb::FrameSet backwards = rec.FrameSet(30);  // frame index goes back
   sets.push_back(backwards);
   for (int f = 45; f < 50; ++f) sets.push_back(rec.FrameSet(f));  // good again
-  size_t next = 0;
-  std::vector<pb::FrameResult> results;
-  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
-        if (next >= sets.size()) return false;
-        *fs = sets[next++];
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
-  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  auto streamed = StreamSets(*c, id, sets);
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  std::vector<pb::FrameResult> results = std::move(*streamed);
   ASSERT_EQ(results.size(), sets.size());
   auto expect_error = [&](size_t i, const std::string& words) {
     ASSERT_TRUE(results[i].has_error()) << "result " << i;
@@ -604,15 +612,9 @@ TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
   constexpr int kKeypointFrames = 60;
   std::vector<pb::FrameSet> sets;
   for (int f = 0; f < kKeypointFrames; ++f) sets.push_back(KeypointFrameSet(rec, detector, f));
-  size_t next = 0;
-  std::vector<pb::FrameResult> results;
-  auto st = c->Stream(id, [&](pb::FrameSet* fs) {
-        if (next >= sets.size()) return false;
-        *fs = sets[next++];
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
-  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  auto streamed = StreamSets(*c, id, sets);
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  std::vector<pb::FrameResult> results = std::move(*streamed);
   ASSERT_EQ(results.size(), sets.size());
   std::set<int> ids;
   double sum = 0;
@@ -669,15 +671,9 @@ TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
   with([&](pb::FrameSet& fs) { fs.mutable_views(1)->set_jpeg(rec.frames[0][1]); });  // hybrid
   with([&](pb::FrameSet& fs) { fs = rec.FrameSet(0), fs.set_frame(f), fs.set_timestamp_us(rec.timestamps[static_cast<size_t>(f)]); });  // images
   with([](pb::FrameSet&) {});  // good again
-  next = 0;
-  results.clear();
-  st = c->Stream(id, [&](pb::FrameSet* fs) {
-        if (next >= bad.size()) return false;
-        *fs = bad[next++];
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
-  ASSERT_TRUE(st.ok()) << st.status().ToString();
+  streamed = StreamSets(*c, id, bad);
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  results = std::move(*streamed);
   ASSERT_EQ(results.size(), bad.size());
   auto expect_error = [&](size_t i, int code, const std::string& words) {
     ASSERT_TRUE(results[i].has_error()) << "result " << i;
@@ -695,16 +691,9 @@ TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
   EXPECT_EQ(results[7].people_size(), 2);
   // And an image session refuses keypoints.
   const int64_t images = NewSession(*c, rec);
-  pb::FrameSet keypoints = KeypointFrameSet(rec, detector, 1);
-  next = 0;
-  results.clear();
-  st = c->Stream(images, [&](pb::FrameSet* fs) {
-        if (next >= 2) return false;
-        *fs = next++ == 0 ? rec.FrameSet(0) : keypoints;
-        return true;
-      },
-      [&](const pb::FrameResult& r, double) { results.push_back(r); }, {});
-  ASSERT_TRUE(st.ok());
+  streamed = StreamSets(*c, images, {rec.FrameSet(0), KeypointFrameSet(rec, detector, 1)});
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  results = std::move(*streamed);
   ASSERT_EQ(results.size(), 2u);
   EXPECT_FALSE(results[0].has_error());
   expect_error(1, 3, "takes images (or masks); this frame set carries no image data");
