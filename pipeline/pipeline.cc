@@ -7,6 +7,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include "core/bytes.h"
 #include "pipeline/keypoints/skeleton.h"
 #include "pipeline/segment/morphology.h"
 
@@ -364,6 +365,7 @@ Status KeypointOptions::Check() const {
 Status CapturePipeline::ProcessKeypoints(const std::vector<std::vector<Detection2D>>& detections,
                                          int64_t frame, int64_t timestamp_us, FrameOutput* out) {
   const auto t0 = std::chrono::steady_clock::now();
+  keypoints_used_ = true;
   *out = FrameOutput{};
   out->frame = frame;
   out->timestamp_us = timestamp_us;
@@ -416,8 +418,38 @@ Status CapturePipeline::EstimatePoses(FrameOutput* out) {
   return OkStatus();
 }
 
+namespace {
+constexpr char kKeypointStateMagic[] = "VKPS1";  // the keypoint path's checkpoint: tracker, then filter
+}  // namespace
+
+std::string CapturePipeline::LabelState() const {
+  if (!keypoints_used_) return labeler_->SaveState();
+  ByteWriter b;
+  for (const char* c = kKeypointStateMagic; *c; ++c) b.U8(static_cast<uint8_t>(*c));
+  b.Bytes(keypoint_tracker_->SaveState());
+  b.Bytes(joint_filter_->SaveState());
+  return b.Take();
+}
+
 Status CapturePipeline::RestoreState(std::string_view label_state, std::string_view pose_state,
                                      int next_track_id) {
+  const std::string_view magic(kKeypointStateMagic);
+  if (label_state.substr(0, magic.size()) == magic) {
+    // A keypoint session's: both parts checked before either is replaced.
+    ByteReader r(label_state.substr(magic.size()));
+    std::string tracker, filter;
+    if (!r.Bytes(&tracker, label_state.size()) || !r.Bytes(&filter, label_state.size()) || !r.done())
+      return DataLossError("keypoint state: truncated (not a checkpoint this build wrote)");
+    KeypointTracker t(options_.label, options_.keypoints.assembly, options_.keypoints.track);
+    JointFilter j(options_.keypoints.filter);
+    VOXCAP_RETURN_IF_ERROR(t.RestoreState(tracker));
+    VOXCAP_RETURN_IF_ERROR(j.RestoreState(filter));
+    VOXCAP_RETURN_IF_ERROR(keypoint_tracker_->RestoreState(tracker));
+    VOXCAP_RETURN_IF_ERROR(joint_filter_->RestoreState(filter));
+    keypoint_tracker_->ReserveIds(next_track_id);
+    keypoints_used_ = true;
+    return OkStatus();
+  }
   // Without a codebook (skeletons off now) the pose state has no use.
   if (!poses_) pose_state = {};
   // Both are checked before either is replaced.
@@ -426,6 +458,7 @@ Status CapturePipeline::RestoreState(std::string_view label_state, std::string_v
   if (!pose_state.empty()) VOXCAP_RETURN_IF_ERROR(poses_->RestoreState(pose_state));
   if (!label_state.empty()) VOXCAP_RETURN_IF_ERROR(labeler_->RestoreState(label_state));
   labeler_->ReserveIds(next_track_id);
+  keypoint_tracker_->ReserveIds(next_track_id);
   previous_ = {};  // no predicted silhouettes for the first frame after a resume
   return OkStatus();
 }

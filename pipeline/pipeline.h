@@ -188,7 +188,10 @@ class CapturePipeline {
   // background model is not in them: it is rebuilt from the stored
   // empty-room frames (SetBackground), and its slow adaptation to the room
   // starts again from there.
-  std::string LabelState() const { return labeler_->SaveState(); }
+  // A pipeline that has run keypoint frame sets gives the keypoint path's
+  // state instead (its tracks and joint filters; RestoreState tells the two
+  // apart).
+  std::string LabelState() const;
   std::string PoseState() const { return poses_ ? poses_->SaveState() : std::string(); }
   // Puts the two back (either may be empty: that stage starts afresh; the
   // pose state is ignored without a codebook), and new people get ids from
@@ -214,6 +217,7 @@ class CapturePipeline {
   std::unique_ptr<PoseEstimator> poses_;
   std::unique_ptr<KeypointTracker> keypoint_tracker_;
   std::unique_ptr<JointFilter> joint_filter_;
+  bool keypoints_used_ = false;  // ProcessKeypoints has run: LabelState() is the keypoint path's
   // The previous frame's people, for the predicted silhouettes of the
   // quality figures: their voxels (volume index, index into `tracks`) and
   // tracks (floor velocities).

@@ -383,16 +383,14 @@ void LiveSession::Stage1(Job& j) {
 
 void LiveSession::Stage2(Job& j) {
   if (j.keypoints) {
-    // The keypoint path's tracks are not in checkpoints yet: a resumed
-    // keypoint session starts its tracks afresh (new ids).
     j.status = pipeline_->ProcessKeypoints(j.detections, j.input.frame(), j.input.timestamp_us(), &j.out);
     j.detections.clear();
-    return;
+  } else {
+    j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out,
+                                        j.ambiguous.empty() ? nullptr : &j.ambiguous, &j.undecided);
+    j.masks.clear();
+    j.undecided.clear();
   }
-  j.status = pipeline_->CarveAndLabel(j.masks, j.input.frame(), j.input.timestamp_us(), &j.out,
-                                      j.ambiguous.empty() ? nullptr : &j.ambiguous, &j.undecided);
-  j.masks.clear();
-  j.undecided.clear();
   if (!j.status.ok()) return;
   // Someone entered or left: the ids a resumed session must know changed.
   bool people_changed = false;

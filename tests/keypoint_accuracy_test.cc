@@ -12,6 +12,8 @@
 #include <gtest/gtest.h>
 
 #include "bench/keypoint_score.h"
+#include "sim/scene.h"
+#include "sim/studio.h"
 
 namespace voxcap {
 namespace {
@@ -68,6 +70,50 @@ TEST(KeypointAccuracy, ThreeDancersWithDetectorFaults) {
   EXPECT_GE(static_cast<double>(r.assembled_frames) / static_cast<double>(r.assembly_frames), 0.98);
   EXPECT_EQ(r.id_switches, 0);
   EXPECT_EQ(r.tracks, 3);
+}
+
+// A keypoint session's checkpoint (its tracks and joint filters): a
+// pipeline restored from it mid-scene goes on exactly as the one that
+// never stopped, ids and joints alike; broken bytes are refused.
+TEST(KeypointAccuracy, ACheckpointGoesOnExactly) {
+  StatusOr<SceneSpec> scene = LoadScene(Scene("label_cross_two.yaml"));
+  ASSERT_TRUE(scene.ok());
+  StatusOr<std::unique_ptr<Studio>> studio = Studio::Create(*scene);
+  ASSERT_TRUE(studio.ok());
+  const SyntheticDetector detector((*studio)->rig(), {});
+  auto a = CapturePipeline::Create((*studio)->rig(), {}, nullptr);
+  auto b = CapturePipeline::Create((*studio)->rig(), {}, nullptr);
+  ASSERT_TRUE(a.ok() && b.ok());
+  std::string state;
+  int checked = 0;
+  for (int f = 0; f < 60; ++f) {
+    const FrameTruth truth = (*studio)->Truth(f);
+    const KeypointFrame d = detector.Detect(truth);
+    FrameOutput oa, ob;
+    ASSERT_TRUE((*a)->ProcessKeypoints(d.views, f, truth.timestamp_us, &oa).ok());
+    if (f == 30) {
+      state = (*a)->LabelState();
+      // Broken bytes: refused, and b is left as it was (fresh).
+      for (size_t cut : {size_t{3}, state.size() / 2, state.size() - 1})
+        EXPECT_EQ((*b)->RestoreState(state.substr(0, cut), {}, 1).code(), StatusCode::kDataLoss) << cut;
+      std::string flipped = state;
+      flipped[flipped.size() / 3] ^= 0x5a;
+      const Status st = (*b)->RestoreState(flipped, {}, 1);
+      EXPECT_TRUE(st.ok() || st.code() == StatusCode::kDataLoss) << st.ToString();
+      ASSERT_TRUE((*b)->RestoreState(state, {}, 1).ok());
+      continue;
+    }
+    if (f < 30) continue;
+    ASSERT_TRUE((*b)->ProcessKeypoints(d.views, f, truth.timestamp_us, &ob).ok());
+    ASSERT_EQ(oa.poses.size(), ob.poses.size()) << f;
+    for (size_t i = 0; i < oa.poses.size(); ++i) {
+      EXPECT_EQ(oa.poses[i].track, ob.poses[i].track) << f;
+      for (int j = 0; j < kNumJoints; ++j) EXPECT_EQ(oa.poses[i].joints[j], ob.poses[i].joints[j]) << f << " " << j;
+      ++checked;
+    }
+    EXPECT_EQ(oa.labels.events.size(), ob.labels.events.size()) << f;
+  }
+  EXPECT_GE(checked, 2 * 29);
 }
 
 }  // namespace

@@ -1193,6 +1193,54 @@ TEST(Server, AnInterruptedSessionResumesWithItsIdsBackgroundAndSkeletons) {
   EXPECT_EQ(CodeOf(c->ResumeSession(id).status()), grpc::StatusCode::FAILED_PRECONDITION);
 }
 
+// A keypoint session killed mid-stream resumes from its checkpoint with
+// the same people: nobody is born again.
+TEST(Server, AnInterruptedKeypointSessionResumesWithItsIds) {
+  const Recording& rec = Studio200();
+  const SyntheticDetector detector(rec.studio->rig(), {});
+  TempDir dir;
+  std::vector<pb::FrameResult> before;
+  int64_t id = 0;
+  {
+    ServerProcess server;
+    ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--checkpoint-frames", "10"}).ok());
+    auto c = Connect(server);
+    id = NewSession(*c, rec, /*background=*/false);
+    int f = 0;
+    auto st = c->Stream(
+        id, [&](pb::FrameSet* fs) {
+          if (f >= 120) return false;
+          *fs = KeypointFrameSet(rec, detector, f++);
+          return true;
+        },
+        [&](const pb::FrameResult& r, double) {
+          before.push_back(r);
+          if (before.size() == 55) server.Kill(SIGKILL);
+        },
+        {});
+    ASSERT_FALSE(st.ok());
+  }
+  ServerProcess restarted;
+  ASSERT_TRUE(restarted.Start({"--db", dir / "voxcap.db"}).ok());
+  auto c = Connect(restarted);
+  auto resumed = c->ResumeSession(id);
+  ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
+  std::vector<pb::FrameSet> sets;
+  for (int f = static_cast<int>(resumed->last_frame()) + 1; f < 120; ++f) sets.push_back(KeypointFrameSet(rec, detector, f));
+  auto after = StreamSets(*c, id, sets);
+  ASSERT_TRUE(after.ok()) << after.status().ToString();
+  std::set<int> ids;
+  for (const pb::FrameResult& r : *after) {
+    EXPECT_FALSE(r.has_error()) << r.error().message();
+    EXPECT_EQ(r.people_size(), 2) << "frame " << r.frame() << ": the tracks go on, no birth delay";
+    for (const pb::Person& p : r.people()) ids.insert(p.id());
+  }
+  EXPECT_EQ(ids, (std::set<int>{1, 2})) << "the same two ids after the resume";
+  auto tracks = c->Tracks(id);
+  ASSERT_TRUE(tracks.ok());
+  EXPECT_EQ(tracks->size(), 2u) << "nobody was born again";
+}
+
 TEST(Server, TwentySigkillsMidStreamAndTheSessionGoesOnWithItsIds) {
   // 20 times: the server is killed (SIGKILL) while a client streams the
   // two-person take; each time every answered frame is in the file, the file

@@ -258,7 +258,9 @@ TEST(KeypointTracks, IdsHoldWhenPeoplePass) {
       auto [it, fresh] = id_of.emplace(who, ids[i]);
       switches += !fresh && it->second != ids[i];
     }
-    if (f >= 2) EXPECT_EQ(labels.tracks.size(), 3u) << f;
+    if (f >= 2) {
+      EXPECT_EQ(labels.tracks.size(), 3u) << f;
+    }
   }
   EXPECT_EQ(id_of.size(), 3u);
   EXPECT_EQ(switches, 0);

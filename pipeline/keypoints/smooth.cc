@@ -1,6 +1,9 @@
 #include "pipeline/keypoints/smooth.h"
 
+#include <climits>
 #include <cmath>
+
+#include "core/bytes.h"
 
 namespace voxcap {
 
@@ -79,6 +82,71 @@ void JointFilter::Filter(int track, int64_t timestamp_us, KeypointPerson* person
     person->confidence[k] = j.confidence;
     person->views[k] = 0;
   }
+}
+
+// ---------------------------------------------------------------- checkpoints
+namespace {
+constexpr uint32_t kFilterMagic = 0x31464b56;   // "VKF1"
+constexpr uint64_t kMaxTracks = 0xffff;
+
+Status Bad(const char* what, const std::string& part) {
+  return DataLossError("keypoint " + std::string(what) + " state: " + part +
+                       " (not a checkpoint this build wrote)");
+}
+bool Finite(double v) { return std::isfinite(v); }
+}  // namespace
+
+
+std::string JointFilter::SaveState() const {
+  ByteWriter b;
+  b.U32(kFilterMagic);
+  b.Varint(tracks_.size());
+  for (const auto& [id, t] : tracks_) {
+    b.Varint(static_cast<uint64_t>(id));
+    b.I64(t.timestamp_us);
+    for (const Joint& j : t.joints) {
+      b.U8(j.live);
+      for (int k = 0; k < 3; ++k) b.F64(j.x[k]), b.F64(j.v[k]);
+      for (int k = 0; k < 4; ++k) b.F64(j.p.data()[k]);
+      b.Varint(static_cast<uint64_t>(j.coasted));
+      b.Varint(static_cast<uint64_t>(j.rejected));
+      b.F32(j.confidence);
+    }
+  }
+  return b.Take();
+}
+
+Status JointFilter::RestoreState(std::string_view state) {
+  ByteReader r(state);
+  uint32_t magic = 0;
+  uint64_t n = 0;
+  if (!r.U32(&magic) || magic != kFilterMagic) return Bad("filter", "unknown format");
+  if (!r.Varint(&n) || n > kMaxTracks) return Bad("filter", "track count");
+  std::map<int, Track> tracks;
+  for (uint64_t i = 0; i < n; ++i) {
+    uint64_t id = 0;
+    if (!r.Varint(&id) || id < 1 || id > INT32_MAX || tracks.count(static_cast<int>(id))) return Bad("filter", "track id");
+    Track& t = tracks[static_cast<int>(id)];
+    if (!r.I64(&t.timestamp_us)) return Bad("filter", "truncated");
+    for (Joint& j : t.joints) {
+      uint8_t live = 0;
+      uint64_t coasted = 0, rejected = 0;
+      if (!r.U8(&live) || live > 1) return Bad("filter", "joint");
+      j.live = live;
+      for (int k = 0; k < 3; ++k)
+        if (!r.F64(&j.x[k]) || !r.F64(&j.v[k]) || !Finite(j.x[k]) || !Finite(j.v[k])) return Bad("filter", "joint");
+      for (int k = 0; k < 4; ++k)
+        if (!r.F64(&j.p.data()[k]) || !Finite(j.p.data()[k])) return Bad("filter", "joint");
+      if (!r.Varint(&coasted) || coasted > 1000 || !r.Varint(&rejected) || rejected > 1000 || !r.F32(&j.confidence) ||
+          !(j.confidence >= 0 && j.confidence <= 1))
+        return Bad("filter", "joint");
+      j.coasted = static_cast<int>(coasted);
+      j.rejected = static_cast<int>(rejected);
+    }
+  }
+  if (!r.done()) return Bad("filter", "trailing bytes");
+  tracks_ = std::move(tracks);
+  return OkStatus();
 }
 
 }  // namespace voxcap

@@ -25,6 +25,8 @@
 
 #include <cstdint>
 #include <map>
+#include <string>
+#include <string_view>
 
 #include "core/status.h"
 #include "pipeline/keypoints/assemble.h"
@@ -49,6 +51,11 @@ class JointFilter {
   void Filter(int track, int64_t timestamp_us, KeypointPerson* person);
   void Forget(int track) { tracks_.erase(track); }
   size_t tracks() const { return tracks_.size(); }
+  // Every track's filters, for a session checkpoint; RestoreState puts
+  // them back (DATA_LOSS for bytes this build did not write; the filter is
+  // then unchanged).
+  std::string SaveState() const;
+  Status RestoreState(std::string_view state);
 
  private:
   struct Joint {

@@ -1,8 +1,12 @@
 #include "pipeline/keypoints/track.h"
 
 #include <algorithm>
+#include <climits>
+#include <cmath>
+#include <set>
 #include <tuple>
 
+#include "core/bytes.h"
 #include "pipeline/label/kalman.h"
 
 namespace voxcap {
@@ -167,6 +171,81 @@ Status KeypointTracker::Track(const std::vector<KeypointPerson>& people, int64_t
     if (!std::binary_search(now.begin(), now.end(), c))
       labels->events.push_back({LabelEvent::kContactEnd, frame, c.first, c.second});
   contacts_ = std::move(now);
+  return OkStatus();
+}
+
+// ---------------------------------------------------------------- checkpoints
+
+namespace {
+constexpr uint32_t kTrackerMagic = 0x31544b56;  // "VKT1": bump when the layout changes
+Status BadTracker(const std::string& part) {
+  return DataLossError("keypoint tracker state: " + part + " (not a checkpoint this build wrote)");
+}
+}  // namespace
+
+std::string KeypointTracker::SaveState() const {
+  ByteWriter b;
+  b.U32(kTrackerMagic);
+  b.Varint(static_cast<uint64_t>(next_id_));
+  b.U8(have_prev_);
+  b.I64(prev_time_us_);
+  b.Varint(tracks_.size());
+  for (const auto& t : tracks_) {
+    b.Varint(static_cast<uint64_t>(t->id));
+    b.Varint(static_cast<uint64_t>(t->consecutive));
+    b.Varint(static_cast<uint64_t>(t->missing));
+    b.I64(t->first_frame);
+    b.I64(t->last_frame);
+    for (int k = 0; k < 4; ++k) b.F64(t->kf.s[k]);
+    for (int k = 0; k < 16; ++k) b.F64(t->kf.p.data()[k]);
+  }
+  b.Varint(contacts_.size());
+  for (const auto& [a, c] : contacts_) b.Varint(static_cast<uint64_t>(a)), b.Varint(static_cast<uint64_t>(c));
+  return b.Take();
+}
+
+Status KeypointTracker::RestoreState(std::string_view state) {
+  ByteReader r(state);
+  uint32_t magic = 0;
+  uint64_t next_id = 0, n = 0;
+  uint8_t have_prev = 0;
+  int64_t prev_time = 0;
+  if (!r.U32(&magic) || magic != kTrackerMagic) return BadTracker("unknown format");
+  if (!r.Varint(&next_id) || next_id < 1 || next_id > INT32_MAX) return BadTracker("next id");
+  if (!r.U8(&have_prev) || have_prev > 1 || !r.I64(&prev_time)) return BadTracker("truncated");
+  if (!r.Varint(&n) || n > 0xffff) return BadTracker("track count");
+  std::vector<std::unique_ptr<Entry>> tracks;
+  std::set<uint64_t> ids;
+  for (uint64_t i = 0; i < n; ++i) {
+    auto t = std::make_unique<Entry>();
+    uint64_t id = 0, consecutive = 0, missing = 0;
+    if (!r.Varint(&id) || id >= next_id || (id != 0 && !ids.insert(id).second)) return BadTracker("track id");
+    if (!r.Varint(&consecutive) || consecutive > INT32_MAX || !r.Varint(&missing) || missing > INT32_MAX)
+      return BadTracker("track counters");
+    t->id = static_cast<int>(id);
+    t->consecutive = static_cast<int>(consecutive);
+    t->missing = static_cast<int>(missing);
+    if (!r.I64(&t->first_frame) || !r.I64(&t->last_frame)) return BadTracker("truncated");
+    for (int k = 0; k < 4; ++k)
+      if (!r.F64(&t->kf.s[k]) || !std::isfinite(t->kf.s[k])) return BadTracker("track filter");
+    for (int k = 0; k < 16; ++k)
+      if (!r.F64(&t->kf.p.data()[k]) || !std::isfinite(t->kf.p.data()[k])) return BadTracker("track filter");
+    tracks.push_back(std::move(t));
+  }
+  uint64_t nc = 0;
+  if (!r.Varint(&nc) || nc > 0xffff) return BadTracker("contact count");
+  std::vector<std::pair<int, int>> contacts;
+  for (uint64_t i = 0; i < nc; ++i) {
+    uint64_t a = 0, c = 0;
+    if (!r.Varint(&a) || !r.Varint(&c) || a < 1 || a >= c || c >= next_id) return BadTracker("contact");
+    contacts.emplace_back(static_cast<int>(a), static_cast<int>(c));
+  }
+  if (!std::is_sorted(contacts.begin(), contacts.end()) || !r.done()) return BadTracker("contacts");
+  tracks_ = std::move(tracks);
+  contacts_ = std::move(contacts);
+  next_id_ = std::max(next_id_, static_cast<int>(next_id));
+  have_prev_ = have_prev != 0;
+  prev_time_us_ = prev_time;
   return OkStatus();
 }
 

@@ -21,6 +21,8 @@
 #include <cstdint>
 #include <algorithm>
 #include <memory>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/status.h"
@@ -55,6 +57,11 @@ class KeypointTracker {
                LabeledFrame* labels, std::vector<int>* ids);
   // New people get ids from `next` on.
   void ReserveIds(int next) { next_id_ = std::max(next_id_, next); }
+  // The tracks, their filters and open contacts, for a session checkpoint;
+  // RestoreState puts them back (DATA_LOSS for bytes this build did not
+  // write; the tracker is then unchanged).
+  std::string SaveState() const;
+  Status RestoreState(std::string_view state);
   int next_id() const { return next_id_; }
 
  private:
