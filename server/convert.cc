@@ -290,6 +290,11 @@ Status DetectionsFromProto(const pb::FrameSet& fs, const std::vector<Camera>& ca
   if (fs.views_size() != static_cast<int>(cams.size()))
     return InvalidArgumentError("frame set has " + std::to_string(fs.views_size()) + " views, the rig has " +
                                 std::to_string(cams.size()) + " cameras");
+  int total = 0;
+  for (const pb::View& v : fs.views()) total += v.detections_size();
+  if (total > kMaxDetectionsPerFrame)
+    return InvalidArgumentError("frame set holds " + std::to_string(total) + " detections (at most " +
+                                std::to_string(kMaxDetectionsPerFrame) + " in all views together)");
   for (int v = 0; v < fs.views_size(); ++v) {
     const auto& dets = fs.views(v).detections();
     const std::string where = "view " + std::to_string(v) + " (" + cams[static_cast<size_t>(v)].name + ")";

@@ -398,15 +398,20 @@ Status AssemblePeople(const std::vector<Camera>& cameras, const std::vector<std:
     return InvalidArgumentError("keypoints: " + std::to_string(views.size()) + " views of detections for " +
                                 std::to_string(cameras.size()) + " cameras (at most " +
                                 std::to_string(kMaxKeypointViews) + ")");
-  for (size_t v = 0; v < views.size(); ++v)
+  size_t total = 0;
+  for (size_t v = 0; v < views.size(); ++v) {
+    total += views[v].size();
     if (views[v].size() > static_cast<size_t>(kMaxDetectionsPerView))
       return InvalidArgumentError("keypoints: view " + std::to_string(v) + " holds too many detections");
+  }
+  if (total > static_cast<size_t>(kMaxDetectionsPerFrame))
+    return InvalidArgumentError("keypoints: " + std::to_string(total) + " detections in the frame set (at most " +
+                                std::to_string(kMaxDetectionsPerFrame) + ")");
   Assembler as(cameras, views, association, options);
   VOXCAP_RETURN_IF_ERROR(as.Link(candidates));
   std::vector<std::vector<int>> clusters = as.Cluster();
   std::vector<KeypointPerson> people(clusters.size());
   for (size_t c = 0; c < clusters.size(); ++c) people[c] = as.Triangulated(clusters[c]);
-
 
   // The contact check (papers/003's post-assembly, with the terms a sparse
   // rig needs): two close people whose detections in one view could be

@@ -50,6 +50,11 @@ Status TriangulateJointCandidates(const std::vector<Camera>& cameras,
   if (views.size() > static_cast<size_t>(kMaxKeypointViews))
     return InvalidArgumentError("keypoints: " + std::to_string(views.size()) + " views (at most " +
                                 std::to_string(kMaxKeypointViews) + ")");
+  size_t total = 0;
+  for (const auto& v : views) total += v.size();
+  if (total > static_cast<size_t>(kMaxDetectionsPerFrame))
+    return InvalidArgumentError("keypoints: " + std::to_string(total) + " detections in the frame set (at most " +
+                                std::to_string(kMaxDetectionsPerFrame) + " in all views together)");
   for (size_t v = 0; v < views.size(); ++v) {
     if (views[v].size() > static_cast<size_t>(kMaxDetectionsPerView))
       return InvalidArgumentError("keypoints: view " + std::to_string(v) + " holds " +
@@ -112,11 +117,19 @@ Status TriangulateJointCandidates(const std::vector<Camera>& cameras,
     // joint instead of one per pair of the views that saw it.
     const size_t np = points.size();
     std::vector<uint8_t> paired(np * np, 0);
+    // A point seeds at most this many proposals: one per person it could
+    // be, with room for epipolar coincidences; a hostile frame set of the
+    // same person copied hundreds of times would otherwise triangulate
+    // every pair (256 copies: 2 s, with the cap a few hundredths).
+    constexpr int kMaxSeedsPerPoint = 8;
+    std::vector<int> seeds(np, 0);
     for (size_t a = 0; a < np; ++a)
       for (size_t b = a + 1; b < np; ++b) {
-        if (paired[a * np + b] || points[a].view == points[b].view ||
-            epipolar_px(points[a], points[b]) > epipolar_limit)
+        if (paired[a * np + b] || points[a].view == points[b].view || seeds[a] >= kMaxSeedsPerPoint ||
+            seeds[b] >= kMaxSeedsPerPoint || epipolar_px(points[a], points[b]) > epipolar_limit)
           continue;
+        ++seeds[a];
+        ++seeds[b];
         const std::vector<ViewPixel> two = {{points[a].view, points[a].px, points[a].confidence},
                                             {points[b].view, points[b].px, points[b].confidence}};
         const std::optional<TriangulatedPoint> seed = Triangulate(cameras, two, pair);

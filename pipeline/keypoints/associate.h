@@ -28,6 +28,12 @@ namespace voxcap {
 // views: a keypoint type's points pair up in a table of their count squared.
 constexpr int kMaxDetectionsPerView = 64;
 constexpr int kMaxKeypointViews = 32;
+// And most in one frame set, all views together: the assembly clusters
+// them in O(n^3) and the candidates pair each type's points in O(n^2), so
+// a hostile frame set of 32 views x 64 detections would take minutes
+// (256, e.g. 8 views of 32 people, takes well under a second even when
+// every detection is the same).
+constexpr int kMaxDetectionsPerFrame = 256;
 
 // COCO's keypoints, in its order (nose, eyes, ears, shoulders, elbows,
 // wrists, hips, knees, ankles; left before right).
@@ -82,7 +88,8 @@ struct JointCandidate {
 // `views[v]` holds camera v's detections. INVALID_ARGUMENT (naming the view,
 // detection and keypoint) when the views do not match the cameras, there
 // are more than kMaxKeypointViews, a view
-// holds more than kMaxDetectionsPerView detections, a coordinate is not
+// holds more than kMaxDetectionsPerView detections, all views together more
+// than kMaxDetectionsPerFrame, a coordinate is not
 // finite, or a confidence is outside [0, 1]; `out` is then empty. Points
 // outside their image are left out, not refused (a detector may place a
 // joint just beyond the border). Candidates come type by type, ascending.

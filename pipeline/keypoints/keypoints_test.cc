@@ -5,12 +5,15 @@
 #include "pipeline/keypoints/associate.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cstdio>
 #include <map>
 #include <random>
 
 #include <gtest/gtest.h>
 
 #include "pipeline/geometry/test_ring.h"
+#include "pipeline/keypoints/assemble.h"
 #include "pipeline/keypoints/test_people.h"
 
 namespace voxcap {
@@ -133,6 +136,24 @@ TEST(JointCandidates, HostileInputIsRefusedWithTheReason) {
   views = s.views;
   views[0].resize(kMaxDetectionsPerView + 1);
   bad(views, "view 0 holds 65 detections");
+  // 257 in all views together: refused; 256 copies of one person (the
+  // worst case for pairing: every pair agrees) take well under a second.
+  const std::vector<Camera> eight = TestRing(8);
+  const Scene one = Detect(eight, {Standing({0, 0}, 0)}, 0.0, 0.0, false, 2);
+  std::vector<std::vector<Detection2D>> many(8);
+  for (size_t v = 0; v < 8; ++v) many[v].assign(32, one.views[v][0]);
+  many[7].push_back(one.views[7][0]);
+  c.push_back({});
+  EXPECT_EQ(TriangulateJointCandidates(eight, many, {}, &c).code(), StatusCode::kInvalidArgument);
+  EXPECT_TRUE(c.empty());
+  many[7].pop_back();
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(TriangulateJointCandidates(eight, many, {}, &c).ok());
+  std::vector<KeypointPerson> people;
+  ASSERT_TRUE(AssemblePeople(eight, many, c, {}, {}, &people).ok());
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf("256 identical detections in 8 views: %zu candidates, %zu people, %.2f s\n", c.size(), people.size(), secs);
+  EXPECT_GE(people.size(), 1u);
   AssociationOptions o;
   o.min_views = 1;
   EXPECT_EQ(TriangulateJointCandidates(cams, s.views, o, &c).code(), StatusCode::kInvalidArgument);
