@@ -237,10 +237,6 @@ class Assembler {
     return p;
   }
 
-  double Interpenetration(const KeypointPerson& a, const KeypointPerson& b) const {
-    return voxcap::Interpenetration(a, b, o_);
-  }
-
   // Whether a person is close enough to another for the contact check.
   bool Close(const KeypointPerson& a, const KeypointPerson& b) const {
     Eigen::Vector3d x, y;
@@ -421,7 +417,7 @@ Status AssemblePeople(const std::vector<Camera>& cameras, const std::vector<std:
     for (size_t y = x + 1; y < clusters.size(); ++y) {
       if (!as.Keep(people[x]) || !as.Keep(people[y]) || !as.Close(people[x], people[y])) continue;
       auto cost = [&](const KeypointPerson& a, const KeypointPerson& b) {
-        return as.Interpenetration(a, b) + SymmetryDeficit(a, options) + SymmetryDeficit(b, options);
+        return Interpenetration(a, b, options) + SymmetryDeficit(a, options) + SymmetryDeficit(b, options);
       };
       for (int v = 0; v < static_cast<int>(views.size()); ++v) {
         auto in_view = [&](const std::vector<int>& c) {

@@ -50,7 +50,6 @@ class JointFilter {
   // or coasted where not measured: views 0, confidence lowered).
   void Filter(int track, int64_t timestamp_us, KeypointPerson* person);
   void Forget(int track) { tracks_.erase(track); }
-  size_t tracks() const { return tracks_.size(); }
   // Every track's filters, for a session checkpoint; RestoreState puts
   // them back (DATA_LOSS for bytes this build did not write; the filter is
   // then unchanged).
