@@ -115,13 +115,17 @@ Status CapturePipeline::SetBackground(const std::vector<std::vector<cv::Mat>>& f
 }
 
 Status CapturePipeline::Process(const std::vector<cv::Mat>& images, int64_t frame,
-                                int64_t timestamp_us, FrameOutput* out) {
+                                int64_t timestamp_us, FrameOutput* out,
+                                const std::vector<std::vector<Detection2D>>* detections) {
+  if (detections) VOXCAP_RETURN_IF_ERROR(CheckDetections(rig_.cameras, *detections));
   std::vector<BitMask> masks, undecided;
   std::vector<double> ambiguous;
   double segment_ms = 0;
   VOXCAP_RETURN_IF_ERROR(Segment(images, &masks, &segment_ms, &ambiguous, &undecided));
   VOXCAP_RETURN_IF_ERROR(CarveAndLabel(masks, frame, timestamp_us, out, &ambiguous, &undecided));
   out->timings.segment_ms = segment_ms;
+  if (detections) out->detections = *detections;
+  else out->detections.clear();
   return EstimatePoses(out);
 }
 
@@ -413,7 +417,8 @@ Status CapturePipeline::EstimatePoses(FrameOutput* out) {
   out->poses.clear();
   if (!poses_) return OkStatus();
   const auto t0 = std::chrono::steady_clock::now();
-  VOXCAP_RETURN_IF_ERROR(poses_->Estimate(out->hull, out->labels, out->timestamp_us, &out->poses));
+  VOXCAP_RETURN_IF_ERROR(poses_->Estimate(out->hull, out->labels, out->timestamp_us, &out->poses,
+                                          out->detections.empty() ? nullptr : &out->detections));
   out->timings.pose_ms = Ms(t0, std::chrono::steady_clock::now());
   return OkStatus();
 }

@@ -118,6 +118,10 @@ struct FrameOutput {
   // it is a candidate.
   std::vector<KeypointPerson> keypoint_people;
   std::vector<int> keypoint_tracks;
+  // Hybrid mode's input (docs/keypoints.md "Hybrid"): the frame set's 2D
+  // detections per camera, beside its images, set by the caller before
+  // EstimatePoses (Process sets it from its argument); empty: voxels alone.
+  std::vector<std::vector<Detection2D>> detections;
   StageTimings timings;
 };
 
@@ -141,8 +145,10 @@ class CapturePipeline {
   Status SetBackground(const std::vector<std::vector<cv::Mat>>& frames_per_view);
   bool has_background() const { return !segmenters_.empty(); }
   // One synchronised frame set (BGR, one per camera, in rig order).
+  // `detections` (hybrid mode): the views' 2D detections too, which join
+  // the skeletons' fits (null: voxels alone).
   Status Process(const std::vector<cv::Mat>& images, int64_t frame, int64_t timestamp_us,
-                 FrameOutput* out);
+                 FrameOutput* out, const std::vector<std::vector<Detection2D>>* detections = nullptr);
 
   // The stages of Process(), for a caller that overlaps them across frames.
   // Each stage must see the frames in order; different stages may run at
@@ -173,7 +179,9 @@ class CapturePipeline {
   // detection and keypoint); the session's tracks are then unchanged.
   Status ProcessKeypoints(const std::vector<std::vector<Detection2D>>& detections, int64_t frame,
                           int64_t timestamp_us, FrameOutput* out);
-  // Stage 3: the skeleton of every person in `out` (nothing without a codebook).
+  // Stage 3: the skeleton of every person in `out` (nothing without a
+  // codebook), with out->detections' keypoints when there are any (hybrid
+  // mode: INVALID_ARGUMENT for malformed ones, the pose stage unchanged).
   Status EstimatePoses(FrameOutput* out);
   bool has_codebook() const { return codebook_ != nullptr; }
   // The id the keypoint path's next new person gets.

@@ -302,12 +302,6 @@ void LiveSession::Stage1(Job& j) {
     with_data += v.data_case() != pb::View::DATA_NOT_SET;
     with_detections += v.detections_size() > 0;
   }
-  if (with_data > 0 && with_detections > 0) {
-    j.status = Status(StatusCode::kUnimplemented,
-                      "frame set carries detections beside images: the hybrid mode is not built yet; send "
-                      "detections alone (the keypoint path) or images alone");
-    return;
-  }
   const Mode mode = with_data == 0 ? Mode::kKeypoints : Mode::kImages;
   if (mode_ != Mode::kUnknown && mode != mode_) {
     j.status = InvalidArgumentError(
@@ -329,6 +323,12 @@ void LiveSession::Stage1(Job& j) {
     last_timestamp_us_ = fs.timestamp_us();
     last_frame_seen_.store(last_frame_, std::memory_order_relaxed);
     return;
+  }
+  // Hybrid mode: detections beside the images (or masks) join the
+  // skeletons' fits; checked before anything is decoded.
+  if (with_detections > 0) {
+    j.status = DetectionsFromProto(fs, cams, &j.detections);
+    if (!j.status.ok()) return;
   }
   int masks = 0;
   for (const pb::View& v : fs.views()) masks += v.has_mask();
@@ -390,6 +390,8 @@ void LiveSession::Stage2(Job& j) {
                                         j.ambiguous.empty() ? nullptr : &j.ambiguous, &j.undecided);
     j.masks.clear();
     j.undecided.clear();
+    j.out.detections = std::move(j.detections);  // hybrid mode: for stage 3's fits
+    j.detections.clear();
   }
   if (!j.status.ok()) return;
   // Someone entered or left: the ids a resumed session must know changed.

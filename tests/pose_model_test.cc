@@ -7,7 +7,11 @@
 
 #include <gtest/gtest.h>
 
+#include <numeric>
+#include <random>
+
 #include "pipeline/pose/estimator.h"
+#include "pipeline/pose/keypoint_rays.h"
 #include "pipeline/pose/refine.h"
 #include "sim/codebook_builder.h"
 #include "sim/scene.h"
@@ -324,6 +328,158 @@ TEST_F(Refine, TheSilhouettesHoldAgainstPhantomVolume) {
     EXPECT_LT(e_with, e_without);
     EXPECT_EQ(MeanErrorMm(c.joints, a.joints), 0);
   }
+}
+
+// What a detector reports of `p` in every camera of `rig`: the true
+// joints (shoulders to ankles, the head's ears either side of the head
+// joint) with `noise_px` of pixel noise, confidence 0.9.
+std::vector<std::vector<Detection2D>> Detect(const Rig& rig, const std::vector<BodyPoints>& people, double noise_px,
+                                             std::mt19937* rng) {
+  std::normal_distribution<double> noise(0, noise_px);
+  std::vector<std::vector<Detection2D>> views(rig.cameras.size());
+  for (size_t v = 0; v < rig.cameras.size(); ++v)
+    for (const BodyPoints& p : people) {
+      Detection2D d{};
+      const Eigen::Vector3d side = (p[kLHip] - p[kRHip]).normalized();
+      auto put = [&](int k, const Eigen::Vector3d& x) {
+        Eigen::Vector2d px;
+        if (!rig.cameras[v].Project(x, &px)) return;
+        d[k] = {px.x() + noise(*rng), px.y() + noise(*rng), 0.9f};
+      };
+      for (int k = kCocoLShoulder; k < kCocoKeypoints; ++k) put(k, p[k]);
+      put(kCocoLEar, p[kHead] + 0.075 * side);
+      put(kCocoREar, p[kHead] - 0.075 * side);
+      views[v].push_back(d);
+    }
+  return views;
+}
+
+// Hybrid mode: the detectors' keypoints as rays in the fit. On the
+// 4-camera hull of TheSilhouettesHoldAgainstPhantomVolume, from the same
+// two starts, the keypoints (3 px of noise) place the joints nearer the
+// truth than the voxels alone; a view whose detection is another pose's
+// (a wrong association) is outweighed by the three right ones (Huber).
+TEST_F(Refine, KeypointRaysPlaceTheJointsThePhantomVolumeHides) {
+  RingSpec ring;
+  ring.cameras = 4;
+  ring.radius_m = 4.2;
+  ring.target = {0, 0, 0.9};
+  const Rig rig = MakeRingRig(ring, 1);
+  const std::vector<Eigen::Vector3f> hull =
+      VoxelizeBodyHull(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f), 4);
+  std::mt19937 rng(7);
+  const auto detections = Detect(rig, {truth_}, 3.0, &rng);
+  const std::vector<int> every_view(rig.cameras.size(), 0);
+  std::vector<JointRay> rays, wrong;
+  KeypointRays(rig.cameras, detections, every_view, {}, &rays);
+  ASSERT_EQ(rays.size(), 4u * 13);
+  // View 2's detection replaced by another pose's.
+  auto mixed = detections;
+  mixed[2] = Detect(rig, {other_}, 3.0, &rng)[2];
+  KeypointRays(rig.cameras, mixed, every_view, {}, &wrong);
+  JointPositions perturbed = Joints(truth_);
+  for (auto& j : perturbed) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
+  const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
+  perturbed[kLWrist] = perturbed[kLElbow] + r * (perturbed[kLWrist] - perturbed[kLElbow]);
+  perturbed[kRAnkle] = perturbed[kRKnee] + r * (perturbed[kRAnkle] - perturbed[kRKnee]);
+  const std::vector<JointPositions> alts = {Joints(other_)};
+  for (int k = 0; k < 2; ++k) {
+    const JointPositions init = k == 0 ? perturbed : Joints(other_);
+    const std::span<const JointPositions> offered(alts.data(), k == 0 ? 0 : alts.size());
+    RefineResult a, b, c, off;
+    PoseRefiner refiner({});
+    ASSERT_TRUE(refiner.Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &a, nullptr, rig.cameras).ok());
+    ASSERT_TRUE(refiner.Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &b, nullptr, rig.cameras, rays).ok());
+    ASSERT_TRUE(refiner.Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &c, nullptr, rig.cameras, wrong).ok());
+    RefineOptions no_weight;
+    no_weight.keypoint_weight = 0;
+    ASSERT_TRUE(PoseRefiner(no_weight).Refine(hull, 0.03f, model_, init, offered, nullptr, 0, &off, nullptr,
+                                              rig.cameras, rays).ok());
+    const double e_voxels = MeanErrorMm(a.joints, Joints(truth_)), e_keypoints = MeanErrorMm(b.joints, Joints(truth_)),
+                 e_wrong = MeanErrorMm(c.joints, Joints(truth_));
+    std::printf("4-camera hull, start %.1f mm: voxels alone %.1f mm, with keypoints %.1f mm, one view wrong %.1f mm\n",
+                MeanErrorMm(init, Joints(truth_)), e_voxels, e_keypoints, e_wrong);
+    EXPECT_LT(e_keypoints, 0.75 * e_voxels);
+    EXPECT_LT(e_keypoints, 30);
+    EXPECT_LT(e_wrong, e_voxels);
+    EXPECT_EQ(MeanErrorMm(off.joints, a.joints), 0);  // weight 0: the rays are ignored
+  }
+  // Rays that are not rays are refused.
+  std::vector<JointRay> bad = rays;
+  bad[0].direction *= 2;
+  RefineResult out;
+  EXPECT_EQ(PoseRefiner({}).Refine(hull, 0.03f, model_, perturbed, {}, nullptr, 0, &out, nullptr, rig.cameras, bad).code(),
+            StatusCode::kInvalidArgument);
+  bad = rays;
+  bad[3].joint = kNumJoints;
+  EXPECT_EQ(PoseRefiner({}).Refine(hull, 0.03f, model_, perturbed, {}, nullptr, 0, &out, nullptr, rig.cameras, bad).code(),
+            StatusCode::kInvalidArgument);
+}
+
+// Detections go to the person of the labeled volume they fall on: three
+// people (two of them side by side, 0.6 m apart), each view's detections
+// shuffled, a false detection beside them and one person missed in a view.
+TEST(Hybrid, DetectionsGoToThePeopleTheyFallOn) {
+  StatusOr<MocapClip> clip = LoadMocapClip(kClip, {});
+  ASSERT_TRUE(clip.ok());
+  const std::vector<BodyPoints> people = {Placed(*clip, 2.0, 0.3, {-0.3, 0.2}), Placed(*clip, 4.0, 2.0, {0.3, 0.2}),
+                                          Placed(*clip, 6.0, -1.0, {0.5, -1.2})};
+  std::vector<std::vector<Eigen::Vector3f>> voxels;
+  for (const BodyPoints& p : people) voxels.push_back(VoxelizeBody(BuildBody(p, {}), 0.03f, Eigen::Vector3f::Zero()));
+  const std::vector<std::span<const Eigen::Vector3f>> spans(voxels.begin(), voxels.end());
+  RingSpec ring;
+  ring.cameras = 6;
+  ring.radius_m = 4.0;
+  ring.target = {0, 0, 0.9};
+  const Rig rig = MakeRingRig(ring, 1);
+  std::mt19937 rng(3);
+  auto detections = Detect(rig, people, 2.0, &rng);
+  // Owner of every detection, then shuffled; view 1 misses person 2, view
+  // 4 has a false person (a copy of person 0 moved 150 px aside).
+  std::vector<std::vector<int>> owner(rig.cameras.size());
+  for (size_t v = 0; v < detections.size(); ++v) {
+    owner[v] = {0, 1, 2};
+    if (v == 1) detections[v].pop_back(), owner[v].pop_back();
+    if (v == 4) {
+      Detection2D f = detections[v][0];
+      for (Keypoint2D& k : f) k.x += 150;
+      detections[v].push_back(f);
+      owner[v].push_back(-1);
+    }
+    std::vector<size_t> order(detections[v].size());
+    std::iota(order.begin(), order.end(), 0);
+    std::shuffle(order.begin(), order.end(), rng);
+    std::vector<Detection2D> d;
+    std::vector<int> o;
+    for (size_t i : order) d.push_back(detections[v][i]), o.push_back(owner[v][i]);
+    detections[v] = d;
+    owner[v] = o;
+  }
+  std::vector<std::vector<int>> assigned;
+  ASSERT_TRUE(AssignDetections(rig.cameras, spans, 0.03f, detections, {}, &assigned).ok());
+  ASSERT_EQ(assigned.size(), 3u);
+  int right = 0, total = 0;
+  for (int p = 0; p < 3; ++p)
+    for (size_t v = 0; v < rig.cameras.size(); ++v) {
+      if (v == 1 && p == 2) {
+        EXPECT_EQ(assigned[p][v], -1);  // not detected in this view: nobody else's detection
+        continue;
+      }
+      ++total;
+      right += assigned[p][v] >= 0 && owner[v][static_cast<size_t>(assigned[p][v])] == p;
+    }
+  // Side by side, one of the two may hide most of the other in one view.
+  EXPECT_GE(right, total - 1);
+  for (size_t v = 0; v < rig.cameras.size(); ++v)
+    for (int p = 0; p < 3; ++p) {
+      if (assigned[p][v] >= 0) EXPECT_NE(owner[v][static_cast<size_t>(assigned[p][v])], -1);  // never the false one
+    }
+  std::printf("%d of %d (person, view) pairs got their own detection\n", right, total);
+  // Hostile detections are refused, naming the keypoint.
+  detections[0][0][3].confidence = 2;
+  const Status s = AssignDetections(rig.cameras, spans, 0.03f, detections, {}, &assigned);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("keypoint 3"), std::string::npos) << s.message();
 }
 
 TEST_F(Refine, BadInputIsRefused) {

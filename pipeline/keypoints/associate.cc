@@ -39,11 +39,7 @@ struct Proposal {
 
 }  // namespace
 
-Status TriangulateJointCandidates(const std::vector<Camera>& cameras,
-                                  const std::vector<std::vector<Detection2D>>& views,
-                                  const AssociationOptions& o, std::vector<JointCandidate>* out) {
-  out->clear();
-  VOXCAP_RETURN_IF_ERROR(o.Check());
+Status CheckDetections(const std::vector<Camera>& cameras, const std::vector<std::vector<Detection2D>>& views) {
   if (views.size() != cameras.size())
     return InvalidArgumentError("keypoints: " + std::to_string(views.size()) + " views of detections for " +
                                 std::to_string(cameras.size()) + " cameras");
@@ -69,6 +65,15 @@ Status TriangulateJointCandidates(const std::vector<Camera>& cameras,
                                       ": coordinates must be finite and the confidence in [0, 1]");
       }
   }
+  return OkStatus();
+}
+
+Status TriangulateJointCandidates(const std::vector<Camera>& cameras,
+                                  const std::vector<std::vector<Detection2D>>& views,
+                                  const AssociationOptions& o, std::vector<JointCandidate>* out) {
+  out->clear();
+  VOXCAP_RETURN_IF_ERROR(o.Check());
+  VOXCAP_RETURN_IF_ERROR(CheckDetections(cameras, views));
   TriangulationOptions pair;
   pair.max_reprojection_px = o.max_reprojection_px;
   pair.min_views = 2;

@@ -85,6 +85,14 @@ struct JointCandidate {
   float confidence = 0;              // mean of the sources' confidences
 };
 
+// `views[v]` holds camera v's detections: INVALID_ARGUMENT (naming the view,
+// detection and keypoint) when the views do not match the cameras, there
+// are more than kMaxKeypointViews, a view holds more than
+// kMaxDetectionsPerView detections, all views together more than
+// kMaxDetectionsPerFrame, a coordinate is not finite, or a confidence is
+// outside [0, 1].
+Status CheckDetections(const std::vector<Camera>& cameras, const std::vector<std::vector<Detection2D>>& views);
+
 // `views[v]` holds camera v's detections. INVALID_ARGUMENT (naming the view,
 // detection and keypoint) when the views do not match the cameras, there
 // are more than kMaxKeypointViews, a view

@@ -1,6 +1,6 @@
 voxcap_add_library(NAME voxcap_pose
-  SRCS feature.cc ann.cc codebook.cc decoder.cc distance_field.cc silhouette.cc refine.cc estimator.cc
-  DEPS voxcap_core voxcap_geometry voxcap_label Eigen3::Eigen TBB::tbb
+  SRCS feature.cc ann.cc codebook.cc decoder.cc distance_field.cc silhouette.cc refine.cc keypoint_rays.cc estimator.cc
+  DEPS voxcap_core voxcap_geometry voxcap_label voxcap_keypoints Eigen3::Eigen TBB::tbb
   PRIVATE_DEPS Ceres::ceres)
 target_compile_options(voxcap_pose PRIVATE -O3)
 voxcap_add_test(NAME pose_test SRCS pose_test.cc DEPS voxcap_pose)

@@ -17,6 +17,7 @@ namespace voxcap {
 Status PoseOptions::Check() const {
   VOXCAP_RETURN_IF_ERROR(decode.Check());
   VOXCAP_RETURN_IF_ERROR(refine.Check());
+  VOXCAP_RETURN_IF_ERROR(hybrid.Check());
   if (query.k < 1 || query.ann_k < 1) return InvalidArgumentError("pose: query k >= 1");
   if (!(head_area_m2 >= 0) || !std::isfinite(head_area_m2) || !(head_crown_m >= 0) ||
       !std::isfinite(head_crown_m))
@@ -128,6 +129,8 @@ struct PoseEstimator::Person {
     Eigen::Vector2f axis{0, 0};
     float height_m = 0;
     PoseTimings timings;
+    std::vector<JointRay> rays;  // hybrid mode: the frame's keypoint rays of the person
+    int views_with_keypoints = 0;
   };
   PoseDecoder decoder;
   std::deque<float> heights;
@@ -202,8 +205,13 @@ PoseEstimator::PoseEstimator(const Codebook* codebook, const Volume& volume,
 PoseEstimator::~PoseEstimator() = default;
 
 Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
-                               int64_t timestamp_us, std::vector<PersonPose>* out) {
+                               int64_t timestamp_us, std::vector<PersonPose>* out,
+                               const std::vector<std::vector<Detection2D>>* detections) {
   VOXCAP_RETURN_IF_ERROR(options_.Check());
+  if (detections != nullptr) {
+    if (cameras_.empty()) return FailedPreconditionError("pose: keypoints need the rig's cameras");
+    VOXCAP_RETURN_IF_ERROR(CheckDetections(cameras_, *detections));
+  }
   if (cb_ == nullptr || !cb_->finalized()) return FailedPreconditionError("pose: no codebook");
   if (labels.voxel_track.size() != hull.voxels.size())
     return InvalidArgumentError("pose: labels do not belong to this hull (" +
@@ -241,6 +249,13 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       ids.push_back(id);
     }
   const float voxel = static_cast<float>(volume_.voxel_size);
+  // Hybrid mode: each detection to the person it falls on.
+  std::vector<std::vector<int>> assigned;
+  if (detections != nullptr) {
+    std::vector<std::span<const Eigen::Vector3f>> voxels;
+    for (Person* p : work) voxels.emplace_back(p->voxels);
+    VOXCAP_RETURN_IF_ERROR(AssignDetections(cameras_, voxels, voxel, *detections, options_.hybrid, &assigned));
+  }
   tbb::parallel_for(0, static_cast<int>(work.size()), [&](int w) {
     Person& p = *work[w];
     using Clock = std::chrono::steady_clock;
@@ -264,6 +279,10 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     pend.voxels = std::move(p.voxels);
     pend.axis = f.axis;
     pend.height_m = height;
+    if (!assigned.empty()) {
+      KeypointRays(cameras_, *detections, assigned[w], options_.hybrid, &pend.rays);
+      for (int d : assigned[w]) pend.views_with_keypoints += d >= 0;
+    }
     p.pending.push_back(std::move(pend));
     PoseCandidate decided;
     const bool ready = p.decoder.Decided(&decided);
@@ -279,6 +298,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     r.entry = decided.entry;
     r.bc = decided.bc;
     r.height_m = use.height_m;
+    r.keypoint_views = use.views_with_keypoints;
     r.heading_rad = decided.shift * (2 * std::numbers::pi_v<float> / kAngleBins);
     r.decoded = PlaceEntry(*cb_, decided, use.height_m, use.axis, options_.floor_z_m);
     r.joints = r.decoded;
@@ -314,7 +334,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       PoseRefiner refiner(ro);
       p.status = refiner.Refine(use.voxels, voxel, model, r.decoded, alts,
                                 recent ? &p.previous : nullptr, dt, &rr, recent ? &predicted : nullptr,
-                                cameras_);
+                                cameras_, use.rays);
       if (p.status.ok()) {
         r.joints = rr.joints;
         r.confidence = rr.confidence;

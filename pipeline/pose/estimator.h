@@ -26,6 +26,7 @@
 #include "pipeline/label/labeler.h"
 #include "pipeline/pose/codebook.h"
 #include "pipeline/pose/decoder.h"
+#include "pipeline/pose/keypoint_rays.h"
 #include "pipeline/pose/refine.h"
 
 namespace voxcap {
@@ -34,6 +35,7 @@ struct PoseOptions {
   QueryOptions query;
   DecodeOptions decode;
   RefineOptions refine;
+  HybridOptions hybrid;  // detections to people, in hybrid mode
   bool refine_enabled = true;
   float floor_z_m = 0;            // the floor's height in world coordinates
   int height_window = 150;        // frames of per-frame heights the standing height is taken from
@@ -99,6 +101,7 @@ struct PersonPose {
   float bc = 0;                                // its Bhattacharyya coefficient
   float heading_rad = 0;                       // facing, counter-clockwise from +x
   float height_m = 0;                          // standing height used
+  int keypoint_views = 0;                      // hybrid mode: views whose detection was the person's
   PoseTimings timings;
 };
 
@@ -109,8 +112,13 @@ class PoseEstimator {
 
   // Frames in order, with the labeler's output for the same hull. Appends one
   // pose per person whose pose became final (lag 0: every person of this frame).
+  // `detections` (hybrid mode; needs SetCameras): the frame set's 2D
+  // detections per camera, which go to the people they fall on
+  // (AssignDetections) and join their fits as keypoint rays; INVALID_ARGUMENT
+  // for detections CheckDetections refuses (nothing of the frame is used then).
   Status Estimate(const Hull& hull, const LabeledFrame& labels, int64_t timestamp_us,
-                  std::vector<PersonPose>* out);
+                  std::vector<PersonPose>* out,
+                  const std::vector<std::vector<Detection2D>>* detections = nullptr);
 
   const PoseOptions& options() const { return options_; }
   // The rig's cameras, for the fit's silhouette term

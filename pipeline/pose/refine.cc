@@ -7,6 +7,7 @@
 #include <memory>
 #include <type_traits>
 
+#include <Eigen/Dense>
 #include <ceres/ceres.h>
 
 #include "pipeline/pose/distance_field.h"
@@ -40,6 +41,9 @@ Status RefineOptions::Check() const {
     return InvalidArgumentError(
         "refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096, 1 <= silhouette_max_rays <= 65536, "
         "0 <= silhouette_slack_voxels <= 10");
+  if (!(keypoint_weight >= 0) || !std::isfinite(keypoint_weight) || !(keypoint_scale_m > 0) ||
+      !std::isfinite(keypoint_scale_m) || !(keypoint_cap_m > 0) || !std::isfinite(keypoint_cap_m))
+    return InvalidArgumentError("refine: keypoint_weight >= 0, keypoint_scale_m > 0, keypoint_cap_m > 0 (finite)");
   if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
     return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
@@ -475,6 +479,34 @@ struct PriorCost {
   }
 };
 
+// Hybrid mode: a keypoint ray's joint on the ray. The residual is the
+// joint's offset from the ray, perpendicular to it (m); the loss (Huber,
+// scaled by weight and confidence) is added with the block.
+struct KeypointCost {
+  const Problem* pb;
+  uint32_t mask;  // the joint and its ancestors
+  int joint;
+  Eigen::Vector3d origin, direction;
+  int NumResiduals() const { return 3; }
+  template <typename T>
+  bool operator()(T const* const* p, T* r) const {
+    T pos[kNumJoints][3];
+    Forward(mask, pb->model->bone_m, p, pb->lengths ? p[std::popcount(mask)] : nullptr, pos);
+    T v[3];
+    for (int k = 0; k < 3; ++k) v[k] = pos[joint][k] - origin[k];
+    const T along = v[0] * direction[0] + v[1] * direction[1] + v[2] * direction[2];
+    for (int k = 0; k < 3; ++k) r[k] = v[k] - along * direction[k];
+    return true;
+  }
+};
+
+// A point's distance from a ray (behind the camera: from its centre).
+double RayDistance(const JointRay& ray, const Eigen::Vector3d& x) {
+  const Eigen::Vector3d v = x - ray.origin;
+  const double along = std::max(0.0, v.dot(ray.direction));
+  return (v - along * ray.direction).norm();
+}
+
 // The body fit's weak pull of each length factor towards 1 (the model's
 // length), as a length in metres: the voxels decide, the prior only keeps
 // a group the frame does not show where it was.
@@ -726,8 +758,11 @@ int RecombineLimbs(const DistanceField& df, const std::vector<Eigen::Vector3d>& 
 // 1.5 voxels of some capsule, less the support penalty of its bones (the
 // distance of points along them outside the hull), as limb recombination
 // weighs them.
+// With keypoint rays, less each ray's distance from its joint in voxels
+// (capped), times its confidence and RefineOptions::keypoint_weight.
 double Explained(const DistanceField& df, const std::vector<Eigen::Vector3d>& surface, const BodyModel& model,
-                 double scale, float support_voxels, const double* root, const double (*dir)[3]) {
+                 double scale, float support_voxels, const double* root, const double (*dir)[3],
+                 std::span<const JointRay> keypoints = {}, const RefineOptions* o = nullptr) {
   JointPositions cur;
   Positions(model, root, dir, &cur);
   double pos[kNumJoints][3];
@@ -758,7 +793,11 @@ double Explained(const DistanceField& df, const std::vector<Eigen::Vector3d>& su
       }
     }
   }
-  return covered - support_voxels * unsupported;
+  double off = 0;
+  if (o != nullptr && o->keypoint_weight > 0)
+    for (const JointRay& ray : keypoints)
+      off += ray.confidence * std::min(RayDistance(ray, cur[ray.joint].cast<double>()), double(o->keypoint_cap_m));
+  return covered - support_voxels * unsupported - (o ? o->keypoint_weight : 0.0) * off / voxel;
 }
 
 // The fit's unknowns for a start pose: root position, unit bone directions.
@@ -772,14 +811,68 @@ void StartFrom(const JointPositions& start, double* root, double (*dir)[3]) {
   }
 }
 
+// Hybrid mode's start: `from` with every joint seen by at least two rays
+// moved to the rays' confidence-weighted least-squares point (bones kept
+// at the model's lengths: each joint goes along the direction from its
+// placed parent towards its point). False when no joint was seen twice.
+bool KeypointStart(const BodyModel& model, const JointPositions& from, std::span<const JointRay> keypoints,
+                   JointPositions* out) {
+  std::array<Eigen::Matrix3d, kNumJoints> a;
+  std::array<Eigen::Vector3d, kNumJoints> b;
+  std::array<int, kNumJoints> views{};
+  for (int j = 0; j < kNumJoints; ++j) a[j].setZero(), b[j].setZero();
+  for (const JointRay& r : keypoints) {
+    if (!(r.confidence > 0)) continue;
+    const Eigen::Matrix3d m = r.confidence * (Eigen::Matrix3d::Identity() - r.direction * r.direction.transpose());
+    a[r.joint] += m;
+    b[r.joint] += m * r.origin;
+    ++views[r.joint];
+  }
+  std::array<bool, kNumJoints> seen{};
+  std::array<Eigen::Vector3d, kNumJoints> point;
+  bool any = false;
+  for (int j = 0; j < kNumJoints; ++j) {
+    if (views[j] < 2) continue;
+    Eigen::LDLT<Eigen::Matrix3d> ldlt(a[j]);
+    // Rays nearly parallel (two views from one side) fix no point.
+    if (ldlt.info() != Eigen::Success || a[j].determinant() < 1e-6 * std::pow(a[j].trace(), 3)) continue;
+    point[j] = ldlt.solve(b[j]);
+    seen[j] = point[j].allFinite();
+    any |= seen[j];
+  }
+  if (!any) return false;
+  JointPositions pos = from;
+  // The root between the hips when both are seen (the model's pelvis is
+  // their midpoint's neighbour; the offset is kept from `from`).
+  if (seen[kLHip] && seen[kRHip]) {
+    const Eigen::Vector3f mid = (0.5 * (point[kLHip] + point[kRHip])).cast<float>();
+    pos[kPelvis] = mid + (from[kPelvis] - 0.5f * (from[kLHip] + from[kRHip]));
+  }
+  for (int j = 1; j < kNumJoints; ++j) {
+    const int par = JointParent(j);
+    Eigen::Vector3f d = from[j] - from[par];
+    if (seen[j]) d = point[j].cast<float>() - pos[par];
+    if (d.norm() < 1e-6f) d = Eigen::Vector3f::UnitZ();
+    pos[j] = pos[par] + model.bone_m[j] * d.normalized();
+  }
+  *out = pos;
+  return true;
+}
+
 }  // namespace
 
 Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                            const BodyModel& model, const JointPositions& init,
                            std::span<const JointPositions> alternatives,
                            const JointPositions* previous, float dt_s, RefineResult* out,
-                           const JointPositions* predicted, std::span<const Camera> cameras) const {
+                           const JointPositions* predicted, std::span<const Camera> cameras,
+                           std::span<const JointRay> keypoints) const {
   VOXCAP_RETURN_IF_ERROR(o_.Check());
+  for (const JointRay& ray : keypoints)
+    if (ray.joint < 0 || ray.joint >= kNumJoints || !ray.origin.allFinite() || !ray.direction.allFinite() ||
+        std::abs(ray.direction.norm() - 1) > 1e-6 || !(ray.confidence >= 0 && ray.confidence <= 1))
+      return InvalidArgumentError("refine: a keypoint ray needs a joint, a finite origin, a unit direction "
+                                  "and a confidence in [0, 1]");
   if (voxels.empty()) return InvalidArgumentError("refine: no voxels");
   if (!(voxel_size_m > 0)) return InvalidArgumentError("refine: voxel size must be positive");
   for (int j = 1; j < kNumJoints; ++j)
@@ -822,7 +915,20 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   pb.ray_slack = o_.silhouette_slack_voxels * voxel_size_m;
   double root[3];
   double dir[kNumJoints][3] = {};
-  StartFrom(init, root, dir);
+  // Hybrid mode: the start the keypoints make, where it explains the voxels
+  // and the keypoints better than the decoded pose (a motion the codebook
+  // does not hold decodes to a pose whose fit stays in the wrong basin).
+  JointPositions keypoint_start;
+  const JointPositions* start = &init;
+  if (o_.keypoint_weight > 0 && KeypointStart(model, init, keypoints, &keypoint_start)) {
+    double kroot[3], kdir[kNumJoints][3] = {};
+    StartFrom(keypoint_start, kroot, kdir);
+    StartFrom(init, root, dir);
+    if (Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, kroot, kdir, keypoints, &o_) >
+        Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, root, dir, keypoints, &o_))
+      start = &keypoint_start;
+  }
+  StartFrom(*start, root, dir);
   const std::vector<CapsuleDef>& caps = Capsules();
   out->limbs_replaced = 0;
   out->started_from_prediction = false;
@@ -901,6 +1007,17 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       const uint32_t all = (1u << kNumJoints) - 1;
       auto* prior = new PriorCost{&q, from, prev, smooth};
       problem.AddResidualBlock(MakeCost(prior, all), nullptr, Blocks(all, root, dir, lengths));
+      if (o_.keypoint_weight > 0)
+        for (const JointRay& ray : keypoints) {
+          if (!(ray.confidence > 0)) continue;
+          uint32_t mask = 0;
+          for (int j = ray.joint; j >= 0; j = JointParent(j)) mask |= 1u << j;
+          auto* loss = new ceres::ScaledLoss(new ceres::HuberLoss(o_.keypoint_scale_m),
+                                             double(o_.keypoint_weight) * o_.keypoint_weight * ray.confidence,
+                                             ceres::TAKE_OWNERSHIP);
+          problem.AddResidualBlock(MakeCost(new KeypointCost{&q, mask, ray.joint, ray.origin, ray.direction}, mask),
+                                   loss, Blocks(mask, root, dir, lengths));
+        }
       if (lengths) {
         problem.AddResidualBlock(MakeCost(new LengthPriorCost{&q}, 0), nullptr, Blocks(0, root, dir, lengths));
         for (int g = 0; g < kBodyGroups; ++g) {
@@ -924,7 +1041,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       // Ceres owns the manifold through the problem (one instance, shared).
     }
   };
-  fit(root, dir, init, nullptr);
+  fit(root, dir, *start, nullptr);
   JointPositions pstart;
   if (second) {
     // A fit that ended where the prediction starts is in the prediction's
@@ -949,8 +1066,8 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
     for (int j = 0; j < kNumJoints; ++j) disagreement[j] = (a[j] - b[j]).norm();
     // The fit that explains the voxels better (data terms only: the
     // smoothness term would favour the prediction by construction).
-    if (Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, proot, pdir) >
-        Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, root, dir)) {
+    if (Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, proot, pdir, keypoints, &o_) >
+        Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, root, dir, keypoints, &o_)) {
       std::copy(proot, proot + 3, root);
       std::copy(&pdir[0][0], &pdir[0][0] + 3 * kNumJoints, &dir[0][0]);
       out->limbs_replaced = preplaced;

@@ -15,6 +15,10 @@
 //    every ray through the outline of the person's projection in a view
 //    must pass through some capsule (pipeline/pose/silhouette.h; ICP like
 //    the coverage);
+//  - keypoints (hybrid mode, RefineOptions::keypoint_weight): every 2D
+//    keypoint of the person a detector found in a view is a ray from the
+//    camera; its joint must lie on it (the joint's distance from the ray,
+//    Huber-robust, weighted by the keypoint's confidence);
 //  - prior: joints stay near the fit's start (weak);
 //  - smoothness: joints stay near the previous frame's refined pose;
 //  - joint limits: knees do not hyperextend.
@@ -37,6 +41,17 @@
 namespace voxcap {
 
 using JointPositions = std::array<Eigen::Vector3f, kNumJoints>;
+
+// A 2D keypoint of the person in one view, as the ray from the camera
+// centre through its (undistorted) pixel: hybrid mode's residuals
+// (pipeline/pose/keypoint_rays.h).
+struct JointRay {
+  int joint = 0;  // voxcap joint
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();     // camera centre, world
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ(); // unit
+  float confidence = 0;                                 // the detector's, 0..1
+  int view = 0;
+};
 
 // The person's skeleton: bone lengths (joint to parent) and standing height.
 struct BodyModel {
@@ -121,6 +136,18 @@ struct RefineOptions {
   // A ray counts as covered this many voxels beyond a capsule's surface:
   // the outline of a voxel projection is known to about half a voxel.
   float silhouette_slack_voxels = 0.5f;
+  // Hybrid mode (Refine given keypoint rays): each ray's joint-to-ray
+  // distance (m) is a residual, Huber-robust beyond keypoint_scale_m,
+  // weighted by keypoint_weight^2 times the keypoint's confidence (0: the
+  // rays are ignored). And the choice between the two fits' results
+  // (track_hypothesis) counts each ray's distance, in voxels, capped at
+  // keypoint_cap_m, times keypoint_weight and the confidence, against the
+  // voxels a fit explains. A ray's joint lies within a few centimetres of
+  // it when the detector is right (3 px at 4 m is about 2 cm); the scale
+  // is where a keypoint stops being believed linearly.
+  float keypoint_weight = 2.0f;
+  float keypoint_scale_m = 0.05f;
+  float keypoint_cap_m = 0.3f;
   Status Check() const;
 };
 
@@ -151,12 +178,14 @@ class PoseRefiner {
   // best explains the voxels the trunk leaves unexplained (limb
   // recombination; a global step the local fit cannot take). `previous` may
   // be null; `dt_s` is the time since it. `cameras`: the rig's, for the
-  // silhouette residuals (none: no silhouette term).
+  // silhouette residuals (none: no silhouette term). `keypoints`: the
+  // person's keypoint rays (hybrid mode; none: voxels alone).
   Status Refine(std::span<const Eigen::Vector3f> voxels, float voxel_size_m,
                 const BodyModel& model, const JointPositions& init,
                 std::span<const JointPositions> alternatives, const JointPositions* previous,
                 float dt_s, RefineResult* out, const JointPositions* predicted = nullptr,
-                std::span<const Camera> cameras = {}) const;
+                std::span<const Camera> cameras = {},
+                std::span<const JointRay> keypoints = {}) const;
 
  private:
   RefineOptions o_;

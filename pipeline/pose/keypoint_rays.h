@@ -1,0 +1,54 @@
+// Hybrid mode's association (issue 16 item 3): which person of the labeled
+// volume each 2D detection of a view belongs to, and the keypoint rays the
+// person's articulated fit then adds (RefineOptions::keypoint_weight).
+//
+// The labeled volume decides (papers/003's semantic term, with the hull's
+// identities instead of a CNN's): per view, every person's voxels are
+// splatted into a coarse depth buffer (cells of HybridOptions::cell_px; each
+// voxel covers the cells its projected width reaches, the nearest person
+// wins a cell), and each detection votes, with its confident keypoints'
+// confidences, for the people whose cells its keypoints fall on. Pairs are
+// taken best share first, one detection per person and view and one person
+// per detection, and a detection whose share for the person is below
+// min_share belongs to nobody (a false detection, or one the hull missed).
+//
+//   std::vector<std::vector<int>> assigned;  // [person][view]: detection or -1
+//   AssignDetections(cameras, people, voxel, detections, {}, &assigned);
+//   KeypointRays(cameras, detections, assigned[p], {}, &rays);
+#pragma once
+
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/status.h"
+#include "pipeline/geometry/camera.h"
+#include "pipeline/keypoints/associate.h"
+#include "pipeline/pose/refine.h"
+
+namespace voxcap {
+
+struct HybridOptions {
+  float min_confidence = 0.3f;  // weaker keypoints neither vote nor become rays (as the keypoint path)
+  float min_share = 0.5f;       // of a detection's confident keypoints' confidence on the person
+  int cell_px = 4;              // depth-buffer cell, pixels
+  int max_voxels = 4000;        // per person and view splatted (evenly subsampled beyond)
+  Status Check() const;
+};
+
+// `people[p]`: person p's voxel centres (world, m). `detections[v]`: camera
+// v's. Out: assigned[p][v], the detection of view v that is person p's, or
+// -1. INVALID_ARGUMENT for detections CheckDetections refuses.
+Status AssignDetections(const std::vector<Camera>& cameras, const std::vector<std::span<const Eigen::Vector3f>>& people,
+                        float voxel_size_m, const std::vector<std::vector<Detection2D>>& detections,
+                        const HybridOptions& options, std::vector<std::vector<int>>* assigned);
+
+// The rays of one person's detections (`assigned[v]` per view, -1: none):
+// shoulders to ankles onto the voxcap joints of the same name, the ears'
+// midpoint (both ears confident) onto the head; confidences below
+// min_confidence and points outside the image are left out.
+void KeypointRays(const std::vector<Camera>& cameras, const std::vector<std::vector<Detection2D>>& detections,
+                  const std::vector<int>& assigned, const HybridOptions& options, std::vector<JointRay>* rays);
+
+}  // namespace voxcap
