@@ -73,6 +73,16 @@ int main(int argc, char** argv) {
   app.add_option("--silhouette-slack", o.pipeline.pose.refine.silhouette_slack_voxels,
                  "a ray this many voxels beyond the body still counts as covered")
       ->capture_default_str();
+  app.add_flag("--hybrid", o.hybrid,
+               "the studio detector's 2D detections beside the images join the fits (replays: VPR3 recordings)");
+  app.add_option("--keypoint-weight", o.pipeline.pose.refine.keypoint_weight,
+                 "hybrid mode: weight of each keypoint ray in the fit")
+      ->capture_default_str();
+  app.add_option("--keypoint-scale", o.pipeline.pose.refine.keypoint_scale_m,
+                 "hybrid mode: a ray's distance (m) beyond which the Huber loss grows linearly")
+      ->capture_default_str();
+  app.add_option("--detector-seed", o.faults.seed, "hybrid mode: the studio detector's fault seed")
+      ->capture_default_str();
   app.add_flag("--trace", o.trace, "print every pose's error");
   app.add_option("--max-voxels", o.pipeline.pose.refine.max_voxels, "surface voxels in the fit")->capture_default_str();
   app.add_option("--iterations", o.pipeline.pose.refine.iterations, "LM iterations per round")->capture_default_str();

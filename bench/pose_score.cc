@@ -280,10 +280,13 @@ namespace {
 
 // A recording (bench only, not a user format): magic, the volume, the rig's
 // cameras (a rig document, YAML), then per frame its index, time, true
-// people (id, body points), tracks (id, height) and tracked voxels (index
-// deltas ascending, track id). VPR1, still read, has no cameras.
+// people (id, body points), tracks (id, height), tracked voxels (index
+// deltas ascending, track id) and the studio detector's detections (per
+// view: count, then 17 x (x, y, confidence)). VPR1, still read, has no
+// cameras; VPR2 no detections.
 constexpr uint32_t kRecordingMagicV1 = 0x31525056;  // "VPR1"
-constexpr uint32_t kRecordingMagic = 0x32525056;    // "VPR2": bump when the layout changes
+constexpr uint32_t kRecordingMagicV2 = 0x32525056;  // "VPR2"
+constexpr uint32_t kRecordingMagic = 0x33525056;    // "VPR3": bump when the layout changes
 constexpr uint64_t kMaxRecordedRigBytes = 1 << 22;
 
 Status RecordHeader(const Rig& rig, ByteWriter* b) {
@@ -300,7 +303,8 @@ Status RecordHeader(const Rig& rig, ByteWriter* b) {
   return OkStatus();
 }
 
-void RecordFrame(const FrameTruth& truth, const Hull& hull, const LabeledFrame& labels, ByteWriter* b) {
+void RecordFrame(const FrameTruth& truth, const Hull& hull, const LabeledFrame& labels,
+                 const std::vector<std::vector<Detection2D>>& detections, ByteWriter* b) {
   b->I64(labels.frame);
   b->I64(truth.timestamp_us);
   b->Varint(truth.people.size());
@@ -324,6 +328,15 @@ void RecordFrame(const FrameTruth& truth, const Hull& hull, const LabeledFrame& 
     b->Varint(static_cast<uint64_t>(labels.voxel_track[i]));
     last = hull.voxels[i];
   }
+  for (const std::vector<Detection2D>& view : detections) {
+    b->Varint(view.size());
+    for (const Detection2D& d : view)
+      for (const Keypoint2D& k : d) {
+        b->F32(static_cast<float>(k.x));
+        b->F32(static_cast<float>(k.y));
+        b->F32(k.confidence);
+      }
+  }
 }
 
 }  // namespace
@@ -336,7 +349,10 @@ StatusOr<PoseRun> ReplayPoseScene(const std::string& path, std::shared_ptr<const
   ByteReader r(std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
   auto bad = [&](const std::string& what) { return DataLossError(path + ": not a pose recording (" + what + ")"); };
   uint32_t magic = 0;
-  if (!r.U32(&magic) || (magic != kRecordingMagic && magic != kRecordingMagicV1)) return bad("magic");
+  if (!r.U32(&magic) || (magic != kRecordingMagic && magic != kRecordingMagicV2 && magic != kRecordingMagicV1))
+    return bad("magic");
+  if (o.hybrid && magic != kRecordingMagic)
+    return FailedPreconditionError(path + ": an older recording without detections: record it again for --hybrid");
   Volume volume;
   for (int k = 0; k < 3; ++k)
     if (!r.F64(&volume.min_corner[k])) return bad("volume");
@@ -347,7 +363,7 @@ StatusOr<PoseRun> ReplayPoseScene(const std::string& path, std::shared_ptr<const
     volume.dims[k] = static_cast<int>(d);
   }
   std::vector<Camera> cameras;
-  if (magic == kRecordingMagic) {
+  if (magic != kRecordingMagicV1) {
     std::string text;
     if (!r.Bytes(&text, kMaxRecordedRigBytes)) return bad("rig");
     StatusOr<Rig> rig = ParseRig(text, ".yaml", path + " (rig)");
@@ -397,8 +413,20 @@ StatusOr<PoseRun> ReplayPoseScene(const std::string& path, std::shared_ptr<const
       hull.voxels.push_back(static_cast<uint32_t>(at));
       labels.voxel_track.push_back(static_cast<int32_t>(id));
     }
+    std::vector<std::vector<Detection2D>> detections(magic == kRecordingMagic ? cameras.size() : 0);
+    for (std::vector<Detection2D>& view : detections) {
+      if (!r.Varint(&n) || n > static_cast<uint64_t>(kMaxDetectionsPerView)) return bad("detections");
+      view.resize(n);
+      for (Detection2D& d : view)
+        for (Keypoint2D& k : d) {
+          float x = 0, y = 0;
+          if (!r.F32(&x) || !r.F32(&y) || !r.F32(&k.confidence)) return bad("detections");
+          k.x = x;
+          k.y = y;
+        }
+    }
     std::vector<PersonPose> poses;
-    VOXCAP_RETURN_IF_ERROR(est.Estimate(hull, labels, truth.timestamp_us, &poses));
+    VOXCAP_RETURN_IF_ERROR(est.Estimate(hull, labels, truth.timestamp_us, &poses, o.hybrid ? &detections : nullptr));
     scorer.AddFrame(truth, poses);
     ++run.frames;
   }
@@ -441,6 +469,7 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
   if (!o.record_path.empty()) VOXCAP_RETURN_IF_ERROR(RecordHeader(studio->rig(), &recording));
   const int frames = o.max_frames > 0 ? std::min(o.max_frames, studio->num_frames())
                                       : studio->num_frames();
+  const SyntheticDetector detector(studio->rig(), o.faults);
   std::vector<Status> errors(views);
   PoseRun quality;  // its quality figures, filled frame by frame
   for (int f = 0; f < frames; ++f) {
@@ -455,9 +484,11 @@ StatusOr<PoseRun> RunPoseScene(const std::string& scene_path,
     });
     for (const Status& s : errors) VOXCAP_RETURN_IF_ERROR(s);
     FrameOutput out;
-    VOXCAP_RETURN_IF_ERROR(pipe->Process(images, f, truth.timestamp_us, &out));
+    KeypointFrame detected;
+    if (o.hybrid || !o.record_path.empty()) detected = detector.Detect(truth);
+    VOXCAP_RETURN_IF_ERROR(pipe->Process(images, f, truth.timestamp_us, &out, o.hybrid ? &detected.views : nullptr));
     scorer.AddFrame(truth, out.poses);
-    if (!o.record_path.empty()) RecordFrame(truth, out.hull, out.labels, &recording);
+    if (!o.record_path.empty()) RecordFrame(truth, out.hull, out.labels, detected.views, &recording);
     for (const ViewQuality& q : out.views) {
       if (std::isfinite(q.predicted_empty_fraction)) quality.predicted_empty.push_back(q.predicted_empty_fraction);
       if (std::isfinite(q.ambiguous_fraction)) quality.ambiguous.push_back(q.ambiguous_fraction);

@@ -23,6 +23,7 @@
 #include "bench/eval_report.h"
 #include "pipeline/pipeline.h"
 #include "pipeline/pose/estimator.h"
+#include "sim/detector.h"
 #include "sim/studio.h"
 
 namespace voxcap {
@@ -127,9 +128,14 @@ struct PoseRunOptions {
   int max_frames = 0;         // 0: all
   PipelineOptions pipeline;
   // Non-empty: the pose stage's input of every frame (each tracked person's
-  // voxels, the tracks' heights, the true joints) is written here, for
-  // ReplayPoseScene.
+  // voxels, the tracks' heights, the true joints, the studio detector's
+  // detections) is written here, for ReplayPoseScene.
   std::string record_path;
+  // Hybrid mode: the studio's synthetic detector (sim/detector.h, with
+  // `faults`) gives every frame set's 2D detections beside its images, and
+  // they join the skeletons' fits.
+  bool hybrid = false;
+  DetectorFaults faults;
 };
 
 struct PoseRun {

@@ -472,7 +472,9 @@ TEST(Hybrid, DetectionsGoToThePeopleTheyFallOn) {
   EXPECT_GE(right, total - 1);
   for (size_t v = 0; v < rig.cameras.size(); ++v)
     for (int p = 0; p < 3; ++p) {
-      if (assigned[p][v] >= 0) EXPECT_NE(owner[v][static_cast<size_t>(assigned[p][v])], -1);  // never the false one
+      if (assigned[p][v] >= 0) {
+        EXPECT_NE(owner[v][static_cast<size_t>(assigned[p][v])], -1);  // never the false one
+      }
     }
   std::printf("%d of %d (person, view) pairs got their own detection\n", right, total);
   // Hostile detections are refused, naming the keypoint.

@@ -685,7 +685,7 @@ TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
   expect_error(2, 3, "keypoint 1: the confidence is outside [0, 1]");
   expect_error(3, 3, "keypoint 1 lies more than an image size outside the view");
   expect_error(4, 3, "detections (at most 64)");
-  expect_error(5, 12, "hybrid mode is not built yet");
+  expect_error(5, 3, "takes keypoints (detections, no image data); this frame set carries images");
   expect_error(6, 3, "takes keypoints (detections, no image data); this frame set carries images");
   EXPECT_FALSE(results[7].has_error()) << results[7].error().message();
   EXPECT_EQ(results[7].people_size(), 2);
@@ -697,6 +697,121 @@ TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
   ASSERT_EQ(results.size(), 2u);
   EXPECT_FALSE(results[0].has_error());
   expect_error(1, 3, "takes images (or masks); this frame set carries no image data");
+}
+
+// Hybrid mode: images with the detector's keypoints beside them. The
+// server's skeletons are the in-process pipeline's given the same
+// detections, nearer the truth than the images' alone, and stored; a
+// malformed detection beside images is refused with its reason and the
+// session goes on.
+TEST(Server, AHybridSessionFitsTheSkeletonsToTheDetections) {
+  const Recording& rec = Studio200();
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  auto c = Connect(server);
+  ASSERT_TRUE(c);
+  const int64_t id = NewSession(*c, rec);
+  const SyntheticDetector detector(rec.studio->rig(), {});
+  constexpr int kHybridFrames = 40;
+  std::vector<pb::FrameSet> sets;
+  for (int f = 0; f < kHybridFrames; ++f) {
+    pb::FrameSet fs = rec.FrameSet(f);
+    const pb::FrameSet k = KeypointFrameSet(rec, detector, f);
+    for (int v = 0; v < fs.views_size(); ++v) *fs.mutable_views(v)->mutable_detections() = k.views(v).detections();
+    sets.push_back(fs);
+  }
+  auto streamed = StreamSets(*c, id, sets);
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  const std::vector<pb::FrameResult> results = std::move(*streamed);
+  ASSERT_EQ(results.size(), sets.size());
+
+  auto cb = Codebook::Load(CodebookPath());
+  ASSERT_TRUE(cb.ok());
+  std::shared_ptr<const Codebook> codebook(std::move(*cb));
+  auto hybrid = CapturePipeline::Create(rec.studio->rig(), {}, codebook);
+  auto voxels = CapturePipeline::Create(rec.studio->rig(), {}, codebook);
+  ASSERT_TRUE(hybrid.ok() && voxels.ok());
+  const int views = rec.studio->num_views();
+  std::vector<std::vector<cv::Mat>> bg(views);
+  for (const auto& frame : rec.background)
+    for (int v = 0; v < views; ++v)
+      bg[v].push_back(*DecodeJpeg(reinterpret_cast<const uint8_t*>(frame[v].data()), frame[v].size()));
+  ASSERT_TRUE((*hybrid)->SetBackground(bg).ok());
+  ASSERT_TRUE((*voxels)->SetBackground(bg).ok());
+  auto error = [&](int f, const JointPositions& j) {
+    double best = 1e9;
+    for (const PersonTruth& t : rec.truth[static_cast<size_t>(f)].people) {
+      double e = 0;
+      for (int k = 0; k < kNumJoints; ++k) e += (t.points[k].cast<float>() - j[k]).norm();
+      best = std::min(best, e / double(kNumJoints));
+    }
+    return best;
+  };
+  double with_sum = 0, without_sum = 0;
+  int compared = 0, differ = 0;
+  for (int f = 0; f < kHybridFrames; ++f) {
+    std::vector<cv::Mat> images(views);
+    for (int v = 0; v < views; ++v)
+      images[v] = *DecodeJpeg(reinterpret_cast<const uint8_t*>(rec.frames[f][v].data()), rec.frames[f][v].size());
+    KeypointFrame d = detector.Detect(rec.truth[static_cast<size_t>(f)]);
+    for (auto& view : d.views)  // as the wire carries them
+      for (Detection2D& det : view)
+        for (Keypoint2D& k : det) k.x = static_cast<float>(k.x), k.y = static_cast<float>(k.y);
+    FrameOutput a, b;
+    ASSERT_TRUE((*hybrid)->Process(images, f, rec.timestamps[f], &a, &d.views).ok());
+    ASSERT_TRUE((*voxels)->Process(images, f, rec.timestamps[f], &b).ok());
+    const pb::FrameResult& r = results[static_cast<size_t>(f)];
+    ASSERT_FALSE(r.has_error()) << r.error().message();
+    ASSERT_EQ(a.poses.size(), b.poses.size());
+    for (const PersonPose& pose : a.poses) {
+      const pb::Person* got = nullptr;
+      for (const pb::Person& p : r.people())
+        if (p.id() == pose.track) got = &p;
+      ASSERT_NE(got, nullptr) << "frame " << f << " track " << pose.track;
+      ASSERT_EQ(got->joints_size(), 3 * kNumJoints);
+      for (int k = 0; k < 3 * kNumJoints; ++k) ASSERT_NEAR(got->joints(k), pose.joints[k / 3][k % 3], 1e-5);
+      EXPECT_GE(pose.keypoint_views, 4) << "8 views: most see the person";
+    }
+    for (size_t i = 0; i < a.poses.size(); ++i) {
+      with_sum += error(f, a.poses[i].joints);
+      without_sum += error(f, b.poses[i].joints);
+      ASSERT_EQ(a.poses[i].track, b.poses[i].track);
+      double moved = 0;
+      for (int k = 0; k < kNumJoints; ++k) moved += (a.poses[i].joints[k] - b.poses[i].joints[k]).norm();
+      differ += moved / double(kNumJoints) > 1e-4;
+      ++compared;
+    }
+  }
+  ASSERT_GT(compared, 2 * (kHybridFrames - 10));
+  std::printf("hybrid %.1f mm, images alone %.1f mm, over %d skeletons (%d differ)\n", 1e3 * with_sum / compared,
+              1e3 * without_sum / compared, compared, differ);
+  EXPECT_GT(differ, compared / 2) << "the detections change the fits";
+  EXPECT_LT(with_sum, without_sum);
+  auto poses = c->Poses(id, results.back().people(0).id());
+  ASSERT_TRUE(poses.ok()) << poses.status().ToString();
+  EXPECT_GE(poses->size(), static_cast<size_t>(kHybridFrames - 10));
+
+  // A malformed detection beside images: refused, naming it; the session goes on.
+  std::vector<pb::FrameSet> bad;
+  for (int f = kHybridFrames; f < kHybridFrames + 3; ++f) bad.push_back(rec.FrameSet(f));
+  for (const pb::View& v : sets[0].views())
+    if (v.detections_size() > 0) *bad[0].mutable_views(0)->add_detections() = v.detections(0);
+  bad[0].mutable_views(0)->mutable_detections(0)->set_keypoints(2, std::nanf(""));
+  *bad[1].mutable_views(1)->add_detections() = sets[0].views(0).detections(0);
+  bad[1].mutable_views(1)->mutable_detections(0)->mutable_keypoints()->RemoveLast();
+  streamed = StreamSets(*c, id, bad);
+  ASSERT_TRUE(streamed.ok()) << streamed.status().ToString();
+  ASSERT_EQ(streamed->size(), 3u);
+  ASSERT_TRUE((*streamed)[0].has_error());
+  EXPECT_EQ((*streamed)[0].error().code(), 3);
+  EXPECT_NE((*streamed)[0].error().message().find("keypoint 0: a number is not finite"), std::string::npos)
+      << (*streamed)[0].error().message();
+  ASSERT_TRUE((*streamed)[1].has_error());
+  EXPECT_NE((*streamed)[1].error().message().find("holds 50 numbers, not 51"), std::string::npos)
+      << (*streamed)[1].error().message();
+  EXPECT_FALSE((*streamed)[2].has_error()) << (*streamed)[2].error().message();
+  EXPECT_EQ((*streamed)[2].people_size(), 2);
 }
 
 // One session flooded with bad and good frame sets at full speed, another
