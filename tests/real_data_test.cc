@@ -278,8 +278,38 @@ struct UuRun {
 // Frames the keypoint reference holds: every 5th (scripts/real_reference.sh).
 bool InReference(int f) { return f % 5 == 0; }
 
-const UuRun& RunUu() {
-  static const UuRun* run = [] {
+// MoveNet's detections of the reference frames
+// (tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json, one person
+// per image), per frame and view of `rig`.
+std::map<int, std::vector<std::vector<Detection2D>>> ReferenceDetections(const Rig& rig) {
+  std::map<int, std::vector<std::vector<Detection2D>>> frames;
+  std::ifstream in(kSrc + "/tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json");
+  EXPECT_TRUE(in.good());
+  if (!in.good()) return frames;
+  const nlohmann::json ref = nlohmann::json::parse(in);
+  const size_t nv = rig.cameras.size();
+  for (const nlohmann::json& im : ref.at("images")) {
+    const std::string file = im.at("file");
+    const int f = std::stoi(file.substr(1, 5));
+    int view = -1;
+    for (size_t c = 0; c < nv; ++c)
+      if (file.find("_" + rig.cameras[c].name + ".") != std::string::npos) view = static_cast<int>(c);
+    EXPECT_GE(view, 0) << file;
+    if (view < 0) continue;
+    auto& slot = frames[f];
+    slot.resize(nv);
+    Detection2D d;
+    for (int i = 0; i < kCocoKeypoints; ++i)
+      d[static_cast<size_t>(i)] = {im["keypoints"][i][0].get<double>(), im["keypoints"][i][1].get<double>(),
+                                   im["keypoints"][i][2].get<float>()};
+    slot[static_cast<size_t>(view)].push_back(d);
+  }
+  return frames;
+}
+
+// `hybrid`: MoveNet's detections beside the images of the frames that have them.
+UuRun* MakeUuRun(bool hybrid) {
+  {
     auto* r = new UuRun;
     StatusOr<std::unique_ptr<Dataset>> ds =
         Dataset::Open(kSrc + "/tests/data/uu-infomcv-4cam-1person/dataset.yaml");
@@ -306,13 +336,16 @@ const UuRun& RunUu() {
     std::vector<std::vector<cv::Mat>> backgrounds;
     EXPECT_TRUE(ReadBackgrounds(d, &backgrounds).ok());
     EXPECT_TRUE((*pipe)->SetBackground(backgrounds).ok());
+    const auto detections = hybrid ? ReferenceDetections(r->rig) : std::map<int, std::vector<std::vector<Detection2D>>>{};
     std::vector<cv::Mat> views;
     for (int f = 0; f < d.num_frames(); ++f) {
       const Status read = d.ReadFrame(f, &views);
       EXPECT_TRUE(read.ok()) << read.ToString();
       if (!read.ok()) break;
       FrameOutput out;
-      const Status s = (*pipe)->Process(views, f, static_cast<int64_t>(f * 1e6 / d.fps()), &out);
+      const auto seen = detections.find(f);
+      const Status s = (*pipe)->Process(views, f, static_cast<int64_t>(f * 1e6 / d.fps()), &out,
+                                        seen != detections.end() ? &seen->second : nullptr);
       EXPECT_TRUE(s.ok()) << s.ToString();
       if (!s.ok()) break;
       ++r->frames;
@@ -321,7 +354,7 @@ const UuRun& RunUu() {
       if (InReference(f)) r->hulls[f] = out.hull;
       if (OutDir() && f == 300)
         for (const cv::Mat& v : views) r->views300.push_back(v.clone());
-      if (OutDir() && (f == 150 || f == 300)) {
+      if (OutDir() && !hybrid && (f == 150 || f == 300)) {
         for (int c = 0; c < d.num_views(); ++c) {
           cv::Mat vis = views[c].clone();
           for (const PersonPose& p : out.poses)
@@ -332,7 +365,15 @@ const UuRun& RunUu() {
       }
     }
     return r;
-  }();
+  }
+}
+
+const UuRun& RunUu() {
+  static const UuRun* run = MakeUuRun(false);
+  return *run;
+}
+const UuRun& RunUuHybrid() {
+  static const UuRun* run = MakeUuRun(true);
   return *run;
 }
 
@@ -480,31 +521,13 @@ TEST(RealData, UuInfomcvSkeletonMatchesTriangulatedKeypoints) {
 // movenet_keypoints.json, one person per image): the person is found and
 // tracked, its skeleton reprojects onto the detections, and it is set
 // beside the voxel path's skeleton (their agreement is reported: the
-// voxel path is the one known to be off here, docs/pose.md). The hybrid
-// mode is not built yet.
+// voxel path is the one known to be off here, docs/pose.md).
 TEST(RealData, UuInfomcvKeypointPathBesideTheVoxelPath) {
   const UuRun& run = RunUu();
   ASSERT_GT(run.frames, 0);
-  std::ifstream in(kSrc + "/tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json");
-  ASSERT_TRUE(in.good());
-  const nlohmann::json ref = nlohmann::json::parse(in);
   const size_t nv = run.rig.cameras.size();
-  std::map<int, std::vector<std::vector<Detection2D>>> frames;  // frame -> per view detections
-  for (const nlohmann::json& im : ref.at("images")) {
-    const std::string file = im.at("file");
-    const int f = std::stoi(file.substr(1, 5));
-    int view = -1;
-    for (size_t c = 0; c < nv; ++c)
-      if (file.find("_" + run.rig.cameras[c].name + ".") != std::string::npos) view = static_cast<int>(c);
-    ASSERT_GE(view, 0) << file;
-    auto& slot = frames[f];
-    slot.resize(nv);
-    Detection2D d;
-    for (int i = 0; i < kCocoKeypoints; ++i)
-      d[static_cast<size_t>(i)] = {im["keypoints"][i][0].get<double>(), im["keypoints"][i][1].get<double>(),
-                                   im["keypoints"][i][2].get<float>()};
-    slot[static_cast<size_t>(view)].push_back(d);
-  }
+  const auto frames = ReferenceDetections(run.rig);
+  ASSERT_FALSE(frames.empty());
   auto pipe = CapturePipeline::Create(run.rig, {}, nullptr);
   ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
   // Reprojection of a skeleton's limb joints (COCO 5..16 = voxcap 5..16)
@@ -557,6 +580,92 @@ TEST(RealData, UuInfomcvKeypointPathBesideTheVoxelPath) {
   // Triangulated from these detections: a few pixels, as the detector agrees with itself (4.3 px).
   EXPECT_LT(median(kp_px), 8);
   EXPECT_GT(median(voxel_px), median(kp_px)) << "the keypoints' own path fits them better";
+}
+
+// Hybrid mode (issue 16 item 3) on the same recording: the images as
+// always, and on the reference frames (every 5th) MoveNet's detections
+// beside them. The hybrid skeleton against the keypoint path's (issue 16's
+// target: a median of at most 60 mm, 80 % within 100 mm) and against the
+// voxel path's, its limbs' reprojection onto the detections, and its
+// steadiness (the keypoints arrive on every 5th frame only).
+TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
+  const UuRun& voxels = RunUu();
+  const UuRun& run = RunUuHybrid();
+  ASSERT_GT(run.frames, 0);
+  const size_t nv = run.rig.cameras.size();
+  const auto frames = ReferenceDetections(run.rig);
+  ASSERT_FALSE(frames.empty());
+  auto pipe = CapturePipeline::Create(run.rig, {}, nullptr);
+  ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
+  auto only = [](const UuRun& r, int64_t f) -> const PersonPose* {
+    auto it = r.poses.find(f);
+    return it != r.poses.end() && it->second.size() == 1 ? &it->second[0] : nullptr;
+  };
+  auto reproject = [&](const JointPositions& j, const std::vector<std::vector<Detection2D>>& views,
+                       std::vector<double>* px) {
+    for (size_t c = 0; c < nv; ++c)
+      for (const Detection2D& d : views[c])
+        for (int k = kLShoulder; k <= kRAnkle; ++k) {
+          if (d[static_cast<size_t>(k)].confidence < 0.3f) continue;
+          Eigen::Vector2d p;
+          if (!run.rig.cameras[c].Project(j[k].cast<double>(), &p)) continue;
+          px->push_back((p - Eigen::Vector2d(d[static_cast<size_t>(k)].x, d[static_cast<size_t>(k)].y)).norm());
+        }
+  };
+  std::vector<double> to_keypoints, voxel_to_keypoints, to_voxels, hybrid_px, voxel_px;
+  int compared = 0, missing = 0;
+  for (const auto& [f, views] : frames) {
+    FrameOutput out;
+    ASSERT_TRUE((*pipe)->ProcessKeypoints(views, f, static_cast<int64_t>(f * 1e6 / 25), &out).ok());
+    if (out.poses.size() != 1) continue;  // the keypoint path's first frames (birth)
+    const PersonPose& kp = out.poses[0];
+    const PersonPose* h = only(run, f);
+    const PersonPose* v = only(voxels, f);
+    if (!h) {  // a miss counts against the target: never skipped
+      ++missing;
+      for (int j = kLShoulder; j <= kRAnkle; ++j) to_keypoints.push_back(std::numeric_limits<double>::infinity());
+      continue;
+    }
+    ++compared;
+    reproject(h->joints, views, &hybrid_px);
+    if (v) reproject(v->joints, views, &voxel_px);
+    for (int j = kLShoulder; j <= kRAnkle; ++j) {
+      to_keypoints.push_back((h->joints[j] - kp.joints[j]).norm());
+      if (v) voxel_to_keypoints.push_back((v->joints[j] - kp.joints[j]).norm());
+      if (v) to_voxels.push_back((h->joints[j] - v->joints[j]).norm());
+    }
+  }
+  auto median = [](std::vector<double> x) {
+    if (x.empty()) return std::numeric_limits<double>::quiet_NaN();
+    std::sort(x.begin(), x.end());
+    return x[x.size() / 2];
+  };
+  auto within = [](const std::vector<double>& x) {
+    return x.empty() ? 0.0 : static_cast<double>(std::count_if(x.begin(), x.end(), [](double d) { return d <= 0.1; })) /
+                                 static_cast<double>(x.size());
+  };
+  double max_jump = 0;
+  int jump_frame = -1, jump_joint = -1;
+  for (const auto& [f, ps] : run.poses) {
+    auto prev = run.poses.find(f - 1);
+    if (prev == run.poses.end() || ps.size() != 1 || prev->second.size() != 1) continue;
+    for (int j = 0; j < kNumJoints; ++j) {
+      const double m = (ps[0].joints[j] - prev->second[0].joints[j]).norm();
+      if (m > max_jump) max_jump = m, jump_frame = static_cast<int>(f), jump_joint = j;
+    }
+  }
+  std::printf("uu-infomcv hybrid (MoveNet on every 5th frame): limb joints vs the keypoint path a median %.0f mm, "
+              "%.2f within 100 mm (voxel path %.0f mm, %.2f), %d frames compared, %d without a hybrid pose; "
+              "hybrid vs voxel path %.0f mm; reprojection onto MoveNet %.1f px (voxel path %.1f px); largest joint "
+              "move between frames %.3f m (%s, frame %d)\n",
+              1e3 * median(to_keypoints), within(to_keypoints), 1e3 * median(voxel_to_keypoints),
+              within(voxel_to_keypoints), compared, missing, 1e3 * median(to_voxels), median(hybrid_px),
+              median(voxel_px), max_jump, jump_joint >= 0 ? std::string(JointName(jump_joint)).c_str() : "-",
+              jump_frame);
+  EXPECT_GE(compared, static_cast<int>(frames.size()) * 9 / 10 - 3);
+  EXPECT_LT(median(to_keypoints), 0.75 * median(voxel_to_keypoints)) << "the keypoints move the fit towards them";
+  EXPECT_LT(median(hybrid_px), 0.75 * median(voxel_px));
+  EXPECT_EQ(run.people_max, 1);
 }
 
 // The skeleton on the person in every view: points sampled along each bone

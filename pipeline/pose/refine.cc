@@ -1118,6 +1118,20 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
       out->confidence[j] *= std::exp(-x * x);
     }
   }
+  // Hybrid mode: a joint that two or more views' keypoints place (each ray
+  // within twice keypoint_scale_m of it) is as confident as they are,
+  // whatever the hull shows of its bone.
+  if (o_.keypoint_weight > 0 && !keypoints.empty()) {
+    std::array<int, kNumJoints> agree{};
+    std::array<float, kNumJoints> sum{};
+    for (const JointRay& ray : keypoints)
+      if (RayDistance(ray, out->joints[ray.joint].cast<double>()) <= 2.0 * o_.keypoint_scale_m) {
+        ++agree[ray.joint];
+        sum[ray.joint] += ray.confidence;
+      }
+    for (int j = 0; j < kNumJoints; ++j)
+      if (agree[j] >= 2) out->confidence[j] = std::max(out->confidence[j], sum[j] / agree[j]);
+  }
 
   // The body fit (RefineOptions::fit_body): from the kept fit, the bone
   // groups' lengths free, on a frame where every joint is confidently placed.

@@ -154,7 +154,9 @@ struct RefineOptions {
 struct RefineResult {
   JointPositions joints{};
   // 0..1: the share of the joint's bone inside the hull, times the two
-  // fits' agreement on the joint (RefineOptions::disagreement_scale_m).
+  // fits' agreement on the joint (RefineOptions::disagreement_scale_m); in
+  // hybrid mode at least the mean confidence of the keypoints placing it,
+  // when two or more rays pass within 2 keypoint_scale_m of it.
   std::array<float, kNumJoints> confidence{};
   double initial_cost = 0, final_cost = 0;
   int iterations = 0;
