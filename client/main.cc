@@ -107,6 +107,7 @@ struct UploadArgs {
   int64_t session = 0;
   int frames = -1, queue_depth = 0;
   bool close = false, drop_oldest = false, quiet = false;
+  bool with_images = false;  // --keypoints beside the dataset's images: the hybrid mode
 };
 
 // Keypoint frame sets, one JSON FrameSet per line (docs/api.md, "Keypoint
@@ -171,6 +172,8 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
   if (!ds.ok()) return Fail(ds.status());
   Dataset& d = **ds;
   std::unique_ptr<KeypointLines> keypoints;
+  if (a.with_images && a.keypoints.empty())
+    return Fail(InvalidArgumentError("--with-images needs --keypoints (the detections to send beside the images)"));
   if (!a.keypoints.empty()) {
     StatusOr<std::unique_ptr<KeypointLines>> k = KeypointLines::Open(a.keypoints);
     if (!k.ok()) return Fail(k.status());
@@ -206,7 +209,7 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
     std::cout << "session " << session << " (" << s->name() << ", " << s->cameras_size()
               << " cameras)" << std::endl;
   }
-  if (need_background && d.num_background_frames() > 0 && !keypoints) {
+  if (need_background && d.num_background_frames() > 0 && (!keypoints || a.with_images)) {
     StatusOr<std::vector<pb::FrameSet>> bg = DatasetBackground(d, 100);
     if (!bg.ok()) return Fail(bg.status());
     StatusOr<pb::BackgroundSummary> b = c.UploadBackground(session, *bg);
@@ -234,7 +237,30 @@ int Upload(VoxcapClient& c, const UploadArgs& a) {
             return false;
           }
           ++next;
-          if (fs->frame() > after) return true;
+          if (fs->frame() <= after) continue;
+          if (a.with_images) {
+            // The hybrid mode: the dataset's images of the line's frame, its
+            // detections beside them.
+            if (fs->frame() < 0 || fs->frame() >= d.num_frames()) {
+              read_error = InvalidArgumentError("--keypoints line for frame " + std::to_string(fs->frame()) +
+                                                ": the dataset has frames 0 to " + std::to_string(d.num_frames() - 1));
+              return false;
+            }
+            if (fs->views_size() != static_cast<int>(d.rig().cameras.size())) {
+              read_error = InvalidArgumentError("--keypoints line for frame " + std::to_string(fs->frame()) + " has " +
+                                                std::to_string(fs->views_size()) + " views, the dataset's rig " +
+                                                std::to_string(d.rig().cameras.size()));
+              return false;
+            }
+            pb::FrameSet images;
+            read_error = DatasetFrameSet(d, static_cast<int>(fs->frame()), &images);
+            if (!read_error.ok()) return false;
+            for (int v = 0; v < images.views_size(); ++v)
+              *images.mutable_views(v)->mutable_detections() = std::move(*fs->mutable_views(v)->mutable_detections());
+            images.set_timestamp_us(fs->timestamp_us());
+            *fs = std::move(images);
+          }
+          return true;
         }
         while (!keypoints && next < total) {
           read_error = DatasetFrameSet(d, next++, fs);
@@ -332,6 +358,9 @@ int main(int argc, char** argv) {
                      "send the 2D detections of this file instead of the dataset's images: one JSON FrameSet per "
                      "line, views with detections only (docs/api.md); the dataset gives the rig, no background "
                      "is sent");
+  upload->add_flag("--with-images", ua.with_images,
+                   "with --keypoints: send each line's detections beside the dataset's images of its frame (the "
+                   "hybrid mode, recommended for real cameras; the background is sent too)");
 
   CLI::App* tracks = app.add_subcommand("tracks", "the people of a session");
   tracks->add_option("id", id)->required();

@@ -280,10 +280,12 @@ bool InReference(int f) { return f % 5 == 0; }
 
 // MoveNet's detections of the reference frames
 // (tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json, one person
-// per image), per frame and view of `rig`.
-std::map<int, std::vector<std::vector<Detection2D>>> ReferenceDetections(const Rig& rig) {
+// per image; with `every_frame`, movenet_keypoints_all.json, of every
+// frame), per frame and view of `rig`.
+std::map<int, std::vector<std::vector<Detection2D>>> ReferenceDetections(const Rig& rig, bool every_frame = false) {
   std::map<int, std::vector<std::vector<Detection2D>>> frames;
-  std::ifstream in(kSrc + "/tests/data/uu-infomcv-4cam-1person/movenet_keypoints.json");
+  std::ifstream in(kSrc + "/tests/data/uu-infomcv-4cam-1person/movenet_keypoints" + (every_frame ? "_all" : "") +
+                   ".json");
   EXPECT_TRUE(in.good());
   if (!in.good()) return frames;
   const nlohmann::json ref = nlohmann::json::parse(in);
@@ -307,7 +309,7 @@ std::map<int, std::vector<std::vector<Detection2D>>> ReferenceDetections(const R
   return frames;
 }
 
-// `hybrid`: MoveNet's detections beside the images of the frames that have them.
+// `hybrid`: MoveNet's detections of every frame beside its images.
 UuRun* MakeUuRun(bool hybrid) {
   {
     auto* r = new UuRun;
@@ -336,7 +338,8 @@ UuRun* MakeUuRun(bool hybrid) {
     std::vector<std::vector<cv::Mat>> backgrounds;
     EXPECT_TRUE(ReadBackgrounds(d, &backgrounds).ok());
     EXPECT_TRUE((*pipe)->SetBackground(backgrounds).ok());
-    const auto detections = hybrid ? ReferenceDetections(r->rig) : std::map<int, std::vector<std::vector<Detection2D>>>{};
+    const auto detections =
+        hybrid ? ReferenceDetections(r->rig, true) : std::map<int, std::vector<std::vector<Detection2D>>>{};
     std::vector<cv::Mat> views;
     for (int f = 0; f < d.num_frames(); ++f) {
       const Status read = d.ReadFrame(f, &views);
@@ -583,18 +586,18 @@ TEST(RealData, UuInfomcvKeypointPathBesideTheVoxelPath) {
 }
 
 // Hybrid mode (issue 16 item 3) on the same recording: the images as
-// always, and on the reference frames (every 5th) MoveNet's detections
-// beside them. The hybrid skeleton against the keypoint path's (issue 16's
-// target: a median of at most 60 mm, 80 % within 100 mm) and against the
-// voxel path's, its limbs' reprojection onto the detections, and its
-// steadiness (the keypoints arrive on every 5th frame only).
+// always, MoveNet's detections of every frame beside them
+// (movenet_keypoints_all.json). On every frame, the hybrid skeleton against
+// the keypoint path's from the same detections (issue 16's target: a median
+// of at most 60 mm, 80 % within 100 mm) and against the voxel path's, its
+// limbs' reprojection onto the detections, and its steadiness.
 TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
   const UuRun& voxels = RunUu();
   const UuRun& run = RunUuHybrid();
   ASSERT_GT(run.frames, 0);
   const size_t nv = run.rig.cameras.size();
-  const auto frames = ReferenceDetections(run.rig);
-  ASSERT_FALSE(frames.empty());
+  const auto frames = ReferenceDetections(run.rig, true);
+  ASSERT_EQ(frames.size(), static_cast<size_t>(run.frames));
   auto pipe = CapturePipeline::Create(run.rig, {}, nullptr);
   ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
   auto only = [](const UuRun& r, int64_t f) -> const PersonPose* {
@@ -613,6 +616,8 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
         }
   };
   std::vector<double> to_keypoints, voxel_to_keypoints, to_voxels, hybrid_px, voxel_px;
+  std::array<std::vector<double>, kNumJoints> per_joint;
+  std::vector<double> height;
   int compared = 0, missing = 0;
   for (const auto& [f, views] : frames) {
     FrameOutput out;
@@ -629,7 +634,9 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
     ++compared;
     reproject(h->joints, views, &hybrid_px);
     if (v) reproject(v->joints, views, &voxel_px);
+    height.push_back(h->height_m);
     for (int j = kLShoulder; j <= kRAnkle; ++j) {
+      per_joint[j].push_back((h->joints[j] - kp.joints[j]).norm());
       to_keypoints.push_back((h->joints[j] - kp.joints[j]).norm());
       if (v) voxel_to_keypoints.push_back((v->joints[j] - kp.joints[j]).norm());
       if (v) to_voxels.push_back((h->joints[j] - v->joints[j]).norm());
@@ -654,7 +661,7 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
       if (m > max_jump) max_jump = m, jump_frame = static_cast<int>(f), jump_joint = j;
     }
   }
-  std::printf("uu-infomcv hybrid (MoveNet on every 5th frame): limb joints vs the keypoint path a median %.0f mm, "
+  std::printf("uu-infomcv hybrid (MoveNet on every frame): limb joints vs the keypoint path a median %.0f mm, "
               "%.2f within 100 mm (voxel path %.0f mm, %.2f), %d frames compared, %d without a hybrid pose; "
               "hybrid vs voxel path %.0f mm; reprojection onto MoveNet %.1f px (voxel path %.1f px); largest joint "
               "move between frames %.3f m (%s, frame %d)\n",
@@ -662,6 +669,10 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
               within(voxel_to_keypoints), compared, missing, 1e3 * median(to_voxels), median(hybrid_px),
               median(voxel_px), max_jump, jump_joint >= 0 ? std::string(JointName(jump_joint)).c_str() : "-",
               jump_frame);
+  for (int j = kLShoulder; j <= kRAnkle; ++j)
+    std::printf("  %-11s median %4.0f mm from the keypoint path's\n", std::string(JointName(j)).c_str(),
+                1e3 * median(per_joint[j]));
+  std::printf("  standing height used: median %.2f m\n", median(height));
   EXPECT_GE(compared, static_cast<int>(frames.size()) * 9 / 10 - 3);
   EXPECT_LT(median(to_keypoints), 0.75 * median(voxel_to_keypoints)) << "the keypoints move the fit towards them";
   EXPECT_LT(median(hybrid_px), 0.75 * median(voxel_px));

@@ -1063,13 +1063,12 @@ TEST(Server, TheClientUploadsARealVideoRecording) {
 // `voxcap upload --keypoints`: MoveNet's keypoints of the real recording
 // (every 5th frame) as the JSON lines a detector client writes, streamed
 // by the CLI into a keypoint session with the recording's rig.
-TEST(Server, TheClientUploadsKeypointLines) {
-  TempDir dir;
-  ServerProcess server;
-  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db"}).ok());
+// The real recording's MoveNet keypoints (every 5th frame) as keypoint
+// lines, one JSON FrameSet per line; the frames written.
+size_t WriteUuKeypointLines(const std::string& path) {
   const std::string data = std::string(VOXCAP_SOURCE_DIR) + "/tests/data/uu-infomcv-4cam-1person";
   std::ifstream in(data + "/movenet_keypoints.json");
-  ASSERT_TRUE(in.good());
+  EXPECT_TRUE(in.good());
   const nlohmann::json ref = nlohmann::json::parse(in);
   std::map<int, std::map<int, nlohmann::json>> by_frame;  // frame -> camera number -> keypoints
   for (const nlohmann::json& im : ref.at("images")) {
@@ -1078,40 +1077,52 @@ TEST(Server, TheClientUploadsKeypointLines) {
     for (const auto& p : im.at("keypoints")) k.push_back(p[0]), k.push_back(p[1]), k.push_back(p[2]);
     by_frame[std::stoi(file.substr(1, 5))][file[file.find("_cam") + 4] - '1'] = k;
   }
-  const std::string lines = dir / "keypoints.jsonl";
-  {
-    std::ofstream out(lines);
-    for (const auto& [f, cams] : by_frame) {
-      nlohmann::json fs = {{"frame", f}, {"timestamp_us", int64_t{f} * 40000}, {"views", nlohmann::json::array()}};
-      for (int c = 0; c < 4; ++c) {
-        nlohmann::json v = {{"detections", nlohmann::json::array()}};
-        if (cams.count(c)) v["detections"].push_back({{"keypoints", cams.at(c)}});
-        fs["views"].push_back(v);
-      }
-      out << fs.dump() << "\n";
+  std::ofstream out(path);
+  for (const auto& [f, cams] : by_frame) {
+    nlohmann::json fs = {{"frame", f}, {"timestamp_us", int64_t{f} * 40000}, {"views", nlohmann::json::array()}};
+    for (int c = 0; c < 4; ++c) {
+      nlohmann::json v = {{"detections", nlohmann::json::array()}};
+      if (cams.count(c)) v["detections"].push_back({{"keypoints", cams.at(c)}});
+      fs["views"].push_back(v);
     }
+    out << fs.dump() << "\n";
   }
+  return by_frame.size();
+}
+
+// `voxcap --server ADDRESS upload ARGS`: its exit code and output.
+std::pair<int, std::string> RunUpload(const ServerProcess& server, const std::string& args) {
+  const std::string cmd = std::string(VOXCAP_CLIENT_BINARY) + " --server " + server.address() + " upload " + args +
+                          " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[512];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int st = p ? pclose(p) : -1;
+  return {WEXITSTATUS(st), out};
+}
+
+TEST(Server, TheClientUploadsKeypointLines) {
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db"}).ok());
+  const std::string data = std::string(VOXCAP_SOURCE_DIR) + "/tests/data/uu-infomcv-4cam-1person";
+  const std::string lines = dir / "keypoints.jsonl";
+  const size_t frames = WriteUuKeypointLines(lines);
   auto run = [&](const std::string& file) {
-    const std::string cmd = std::string(VOXCAP_CLIENT_BINARY) + " --server " + server.address() + " upload " + data +
-                            " --volume auto --keypoints " + file + " --pace max --close --quiet 2>&1";
-    FILE* p = popen(cmd.c_str(), "r");
-    std::string out;
-    char buf[512];
-    while (p && fgets(buf, sizeof buf, p)) out += buf;
-    const int st = p ? pclose(p) : -1;
-    return std::make_pair(WEXITSTATUS(st), out);
+    return RunUpload(server, data + " --volume auto --keypoints " + file + " --pace max --close --quiet");
   };
   const auto [code, out] = run(lines);
   ASSERT_EQ(code, 0) << out;
-  const std::string sent = "uploaded " + std::to_string(by_frame.size()) + " frame sets: " +
-                           std::to_string(by_frame.size()) + " results, 0 errors";
+  const std::string sent = "uploaded " + std::to_string(frames) + " frame sets: " +
+                           std::to_string(frames) + " results, 0 errors";
   EXPECT_NE(out.find(sent), std::string::npos) << out;
   EXPECT_EQ(out.find("background"), std::string::npos) << "no background for keypoints: " << out;
   auto c = Connect(server);
   auto tracks = c->Tracks(1);
   ASSERT_TRUE(tracks.ok()) << tracks.status().ToString();
   ASSERT_EQ(tracks->size(), 1u) << out;
-  EXPECT_GE((*tracks)[0].frames(), static_cast<int64_t>(by_frame.size()) - 3);
+  EXPECT_GE((*tracks)[0].frames(), static_cast<int64_t>(frames) - 3);
   // A line that is not a frame set stops the upload with its line number.
   const std::string broken = dir / "broken.jsonl";
   {
@@ -1122,6 +1133,51 @@ TEST(Server, TheClientUploadsKeypointLines) {
   const auto [code2, out2] = run(broken);
   EXPECT_NE(code2, 0) << out2;
   EXPECT_NE(out2.find("broken.jsonl line 3: not a FrameSet in JSON"), std::string::npos) << out2;
+}
+
+// The hybrid mode from the CLI: the same keypoint lines beside the real
+// recording's images of their frames (voxcap upload --keypoints --with-images):
+// the background goes first, every frame set is answered without an error,
+// and the one person is tracked and posed.
+TEST(Server, TheClientUploadsKeypointsBesideTheImages) {
+  TempDir dir;
+  ServerProcess server;
+  ASSERT_TRUE(server.Start({"--db", dir / "voxcap.db", "--codebook", CodebookPath()}).ok());
+  const std::string data = std::string(VOXCAP_SOURCE_DIR) + "/tests/data/uu-infomcv-4cam-1person";
+  const std::string lines = dir / "keypoints.jsonl";
+  const size_t frames = WriteUuKeypointLines(lines);
+  const auto [code, out] =
+      RunUpload(server, data + " --volume auto:0.03 --keypoints " + lines + " --with-images --pace max --close --quiet");
+  ASSERT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("background: "), std::string::npos) << out;
+  EXPECT_NE(out.find("uploaded " + std::to_string(frames) + " frame sets: " + std::to_string(frames) +
+                     " results, 0 errors"),
+            std::string::npos)
+      << out;
+  auto c = Connect(server);
+  auto tracks = c->Tracks(1);
+  ASSERT_TRUE(tracks.ok()) << tracks.status().ToString();
+  ASSERT_EQ(tracks->size(), 1u) << out;
+  auto poses = c->Poses(1, (*tracks)[0].id());
+  ASSERT_TRUE(poses.ok()) << poses.status().ToString();
+  EXPECT_GE(poses->size(), frames * 9 / 10);
+  // --with-images alone, and a line for a frame the dataset does not have,
+  // are refused with the reason.
+  const auto [code2, out2] = RunUpload(server, data + " --with-images --quiet");
+  EXPECT_NE(code2, 0);
+  EXPECT_NE(out2.find("--with-images needs --keypoints"), std::string::npos) << out2;
+  const std::string far = dir / "far.jsonl";
+  {
+    std::ifstream in(lines);
+    std::string first;
+    std::getline(in, first);
+    nlohmann::json fs = nlohmann::json::parse(first);
+    fs["frame"] = 100000;
+    std::ofstream(far) << fs.dump() << "\n";
+  }
+  const auto [code3, out3] = RunUpload(server, data + " --volume auto --keypoints " + far + " --with-images --quiet");
+  EXPECT_NE(code3, 0);
+  EXPECT_NE(out3.find("--keypoints line for frame 100000: the dataset has frames 0 to 425"), std::string::npos) << out3;
 }
 
 // The detector client (client/detector/voxcap-detect.mjs, MoveNet on
