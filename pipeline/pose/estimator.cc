@@ -146,6 +146,12 @@ struct PoseEstimator::Person {
   std::vector<std::array<float, kNumJoints>> body_samples;
   bool has_body = false;
   std::array<float, kNumJoints> body{};  // [0]: standing height, m
+  // Hybrid mode (HybridOptions::body_from_keypoints): the limb bones the
+  // keypoints measured, per group (upper arm, forearm, thigh, shin; left
+  // and right pooled), newest last; and the body they make.
+  std::array<std::deque<float>, 4> keypoint_bones;
+  bool has_keypoint_body = false;
+  std::array<float, kNumJoints> keypoint_body{};  // [0]: standing height, m
   bool have_previous = false;
   JointPositions previous{};  // the track: the previous fit
   JointPositions reported{};  // the previous report (hold_unconfident)
@@ -188,6 +194,41 @@ struct PoseEstimator::Person {
     }
     body[0] = std::clamp(body[0], 0.8f, 2.3f);
     has_body = true;
+  }
+
+  // Hybrid mode: one frame's placed joints (RayPoints) add their limb
+  // bones; the body follows once every group has `min_frames`.
+  void AddKeypointBones(const std::array<Eigen::Vector3d, kNumJoints>& at, const std::array<bool, kNumJoints>& placed,
+                        int min_frames, int window) {
+    constexpr int kBones[4][2][2] = {{{kLShoulder, kLElbow}, {kRShoulder, kRElbow}},
+                                     {{kLElbow, kLWrist}, {kRElbow, kRWrist}},
+                                     {{kLHip, kLKnee}, {kRHip, kRKnee}},
+                                     {{kLKnee, kLAnkle}, {kRKnee, kRAnkle}}};
+    for (int g = 0; g < 4; ++g)
+      for (const auto& bone : kBones[g]) {
+        if (!placed[bone[0]] || !placed[bone[1]]) continue;
+        keypoint_bones[g].push_back(static_cast<float>((at[bone[1]] - at[bone[0]]).norm()));
+        while (static_cast<int>(keypoint_bones[g].size()) > window) keypoint_bones[g].pop_front();
+      }
+    if (bone_frames == 0) return;
+    std::array<float, 4> median{};
+    for (int g = 0; g < 4; ++g) {
+      if (static_cast<int>(keypoint_bones[g].size()) < min_frames) return;
+      std::vector<float> v(keypoint_bones[g].begin(), keypoint_bones[g].end());
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      median[g] = v[v.size() / 2];
+    }
+    // The height these bones imply against the codebook's proportions.
+    double measured = 0, fraction = 0;
+    for (int g = 0; g < 4; ++g)
+      for (const auto& bone : kBones[g]) measured += median[g], fraction += Fraction(bone[1]);
+    if (!(fraction > 0)) return;
+    const float height = std::clamp(static_cast<float>(measured / fraction), 0.8f, 2.3f);
+    keypoint_body[0] = height;
+    for (int j = 1; j < kNumJoints; ++j) keypoint_body[j] = Fraction(j) * height;
+    for (int g = 0; g < 4; ++g)
+      for (const auto& bone : kBones[g]) keypoint_body[bone[1]] = median[g];
+    has_keypoint_body = true;
   }
 
   float StandingHeight(float pct) const {
@@ -262,10 +303,13 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     const auto t0 = Clock::now();
     p.heights.push_back(HeadTopZ(p.voxels, voxel, static_cast<float>(p.frame_height), options_));
     while (static_cast<int>(p.heights.size()) > options_.height_window) p.heights.pop_front();
-    // A body restored from a checkpoint counts only while the body fit is on.
-    const bool body = p.has_body && options_.body_frames > 0;
-    const float height = body && options_.body_height ? p.body[0]
-                                                      : p.StandingHeight(options_.height_percentile);
+    // A body restored from a checkpoint counts only while the body fit is
+    // on; the keypoints' body (hybrid mode) takes precedence.
+    const bool keypoint_body = p.has_keypoint_body && options_.hybrid.body_from_keypoints;
+    const bool body = keypoint_body || (p.has_body && options_.body_frames > 0);
+    const std::array<float, kNumJoints>& bones = keypoint_body ? p.keypoint_body : p.body;
+    const float height = keypoint_body || (body && options_.body_height) ? bones[0]
+                                                                         : p.StandingHeight(options_.height_percentile);
     CylinderFeature f;
     ComputeCylinderFeature(p.voxels, options_.floor_z_m, height, &f);
     const auto t1 = Clock::now();
@@ -282,6 +326,12 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
     if (!assigned.empty()) {
       KeypointRays(cameras_, *detections, assigned[w], options_.hybrid, &pend.rays);
       for (int d : assigned[w]) pend.views_with_keypoints += d >= 0;
+      if (options_.hybrid.body_from_keypoints) {
+        std::array<Eigen::Vector3d, kNumJoints> at;
+        std::array<bool, kNumJoints> placed;
+        if (RayPoints(pend.rays, options_.hybrid.max_ray_rms_m, &at, &placed) > 0)
+          p.AddKeypointBones(at, placed, options_.hybrid.body_min_frames, options_.hybrid.body_window);
+      }
     }
     p.pending.push_back(std::move(pend));
     PoseCandidate decided;
@@ -313,7 +363,7 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
       model.height_m = use.height_m;
       model.trunk_scale = p.trunk_scale;
       for (int j = 1; j < kNumJoints; ++j)
-        model.bone_m[j] = body ? p.body[j] : p.Fraction(j) * use.height_m;
+        model.bone_m[j] = body ? bones[j] : p.Fraction(j) * use.height_m;
       RefineResult rr;
       const float dt = p.have_previous ? (use.timestamp_us - p.previous_us) * 1e-6f : 1.0f;
       // Alternatives for limb recombination: the frame's runners-up in the

@@ -5,6 +5,8 @@
 #include <limits>
 #include <string>
 
+#include <Eigen/Dense>
+
 #include "core/joints.h"
 
 namespace voxcap {
@@ -19,7 +21,47 @@ Status HybridOptions::Check() const {
       cell_px > 256 || max_voxels < 1)
     return InvalidArgumentError(
         "hybrid: 0 <= min_confidence <= 1, 0 < min_share <= 1, 1 <= cell_px <= 256, max_voxels >= 1");
+  if (body_min_frames < 1 || body_window < body_min_frames || !(max_ray_rms_m > 0) || !std::isfinite(max_ray_rms_m))
+    return InvalidArgumentError("hybrid: 1 <= body_min_frames <= body_window, max_ray_rms_m > 0");
   return OkStatus();
+}
+
+int RayPoints(std::span<const JointRay> rays, double max_rms_m, std::array<Eigen::Vector3d, kNumJoints>* points,
+              std::array<bool, kNumJoints>* placed) {
+  std::array<Eigen::Matrix3d, kNumJoints> a;
+  std::array<Eigen::Vector3d, kNumJoints> b;
+  std::array<int, kNumJoints> views{};
+  for (int j = 0; j < kNumJoints; ++j) a[j].setZero(), b[j].setZero();
+  for (const JointRay& r : rays) {
+    if (!(r.confidence > 0) || r.joint < 0 || r.joint >= kNumJoints) continue;
+    const Eigen::Matrix3d m = r.confidence * (Eigen::Matrix3d::Identity() - r.direction * r.direction.transpose());
+    a[r.joint] += m;
+    b[r.joint] += m * r.origin;
+    ++views[r.joint];
+  }
+  placed->fill(false);
+  int n = 0;
+  for (int j = 0; j < kNumJoints; ++j) {
+    if (views[j] < 2) continue;
+    // Rays nearly parallel (two views from one side) fix no point.
+    const double t = a[j].trace();
+    if (!(a[j].determinant() >= 1e-6 * t * t * t)) continue;
+    const Eigen::Vector3d x = a[j].ldlt().solve(b[j]);
+    if (!x.allFinite()) continue;
+    double ss = 0;
+    int k = 0;
+    for (const JointRay& r : rays) {
+      if (r.joint != j || !(r.confidence > 0)) continue;
+      const Eigen::Vector3d v = x - r.origin;
+      ss += (v - v.dot(r.direction) * r.direction).squaredNorm();
+      ++k;
+    }
+    if (std::sqrt(ss / k) > max_rms_m) continue;
+    (*points)[j] = x;
+    (*placed)[j] = true;
+    ++n;
+  }
+  return n;
 }
 
 Status AssignDetections(const std::vector<Camera>& cameras, const std::vector<std::span<const Eigen::Vector3f>>& people,

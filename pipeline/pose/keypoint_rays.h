@@ -17,11 +17,13 @@
 //   KeypointRays(cameras, detections, assigned[p], {}, &rays);
 #pragma once
 
+#include <array>
 #include <span>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "core/joints.h"
 #include "core/status.h"
 #include "pipeline/geometry/camera.h"
 #include "pipeline/keypoints/associate.h"
@@ -34,8 +36,29 @@ struct HybridOptions {
   float min_share = 0.5f;       // of a detection's confident keypoints' confidence on the person
   int cell_px = 4;              // depth-buffer cell, pixels
   int max_voxels = 4000;        // per person and view splatted (evenly subsampled beyond)
+  // The person's bones from the keypoints: the upper arms, forearms, thighs
+  // and shins (left and right pooled) measured between joints that rays of
+  // two or more views place (RayPoints), their median over the person's
+  // last body_window such frames; once each has body_min_frames, the
+  // person's model takes them, and the standing height they imply (their
+  // sum against the codebook's proportions of the same bones) sizes the
+  // rest and the codebook query, as PoseOptions::body_frames does from the
+  // body fit. A hull top is not a height when the person sits.
+  bool body_from_keypoints = true;
+  int body_min_frames = 5;
+  int body_window = 300;
+  // RayPoints: a joint counts as placed when its rays pass at most this far
+  // (RMS) from their least-squares point.
+  float max_ray_rms_m = 0.05f;
   Status Check() const;
 };
+
+// The joints the rays place: per joint with rays of two or more views
+// whose directions are not nearly parallel, their confidence-weighted
+// least-squares point, when the rays pass within max_rms_m (RMS) of it.
+// Returns how many joints are placed.
+int RayPoints(std::span<const JointRay> rays, double max_rms_m, std::array<Eigen::Vector3d, kNumJoints>* points,
+              std::array<bool, kNumJoints>* placed);
 
 // `people[p]`: person p's voxel centres (world, m). `detections[v]`: camera
 // v's. Out: assigned[p][v], the detection of view v that is person p's, or

@@ -11,6 +11,7 @@
 #include <ceres/ceres.h>
 
 #include "pipeline/pose/distance_field.h"
+#include "pipeline/pose/keypoint_rays.h"
 #include "pipeline/pose/silhouette.h"
 
 namespace voxcap {
@@ -42,8 +43,10 @@ Status RefineOptions::Check() const {
         "refine: silhouette_weight >= 0, 1 <= silhouette_rays <= 4096, 1 <= silhouette_max_rays <= 65536, "
         "0 <= silhouette_slack_voxels <= 10");
   if (!(keypoint_weight >= 0) || !std::isfinite(keypoint_weight) || !(keypoint_scale_m > 0) ||
-      !std::isfinite(keypoint_scale_m) || !(keypoint_cap_m > 0) || !std::isfinite(keypoint_cap_m))
-    return InvalidArgumentError("refine: keypoint_weight >= 0, keypoint_scale_m > 0, keypoint_cap_m > 0 (finite)");
+      !std::isfinite(keypoint_scale_m) || !(keypoint_cap_m > 0) || !std::isfinite(keypoint_cap_m) ||
+      !(keypoint_start_rms_m > 0) || !std::isfinite(keypoint_start_rms_m))
+    return InvalidArgumentError(
+        "refine: keypoint_weight >= 0, keypoint_scale_m, keypoint_cap_m and keypoint_start_rms_m > 0 (finite)");
   if (!(same_basin_voxels >= 0) || !(disagreement_scale_m >= 0))
     return InvalidArgumentError("refine: same_basin_voxels and disagreement_scale_m must be >= 0");
   return OkStatus();
@@ -811,36 +814,15 @@ void StartFrom(const JointPositions& start, double* root, double (*dir)[3]) {
   }
 }
 
-// Hybrid mode's start: `from` with every joint seen by at least two rays
+// Hybrid mode's start: `from` with every joint the rays place (RayPoints)
 // moved to the rays' confidence-weighted least-squares point (bones kept
 // at the model's lengths: each joint goes along the direction from its
 // placed parent towards its point). False when no joint was seen twice.
 bool KeypointStart(const BodyModel& model, const JointPositions& from, std::span<const JointRay> keypoints,
-                   JointPositions* out) {
-  std::array<Eigen::Matrix3d, kNumJoints> a;
-  std::array<Eigen::Vector3d, kNumJoints> b;
-  std::array<int, kNumJoints> views{};
-  for (int j = 0; j < kNumJoints; ++j) a[j].setZero(), b[j].setZero();
-  for (const JointRay& r : keypoints) {
-    if (!(r.confidence > 0)) continue;
-    const Eigen::Matrix3d m = r.confidence * (Eigen::Matrix3d::Identity() - r.direction * r.direction.transpose());
-    a[r.joint] += m;
-    b[r.joint] += m * r.origin;
-    ++views[r.joint];
-  }
+                   double max_rms_m, JointPositions* out) {
   std::array<bool, kNumJoints> seen{};
   std::array<Eigen::Vector3d, kNumJoints> point;
-  bool any = false;
-  for (int j = 0; j < kNumJoints; ++j) {
-    if (views[j] < 2) continue;
-    Eigen::LDLT<Eigen::Matrix3d> ldlt(a[j]);
-    // Rays nearly parallel (two views from one side) fix no point.
-    if (ldlt.info() != Eigen::Success || a[j].determinant() < 1e-6 * std::pow(a[j].trace(), 3)) continue;
-    point[j] = ldlt.solve(b[j]);
-    seen[j] = point[j].allFinite();
-    any |= seen[j];
-  }
-  if (!any) return false;
+  if (RayPoints(keypoints, max_rms_m, &point, &seen) == 0) return false;
   JointPositions pos = from;
   // The root between the hips when both are seen (the model's pelvis is
   // their midpoint's neighbour; the offset is kept from `from`).
@@ -920,7 +902,7 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   // does not hold decodes to a pose whose fit stays in the wrong basin).
   JointPositions keypoint_start;
   const JointPositions* start = &init;
-  if (o_.keypoint_weight > 0 && KeypointStart(model, init, keypoints, &keypoint_start)) {
+  if (o_.keypoint_weight > 0 && KeypointStart(model, init, keypoints, o_.keypoint_start_rms_m, &keypoint_start)) {
     double kroot[3], kdir[kNumJoints][3] = {};
     StartFrom(keypoint_start, kroot, kdir);
     StartFrom(init, root, dir);

@@ -148,6 +148,9 @@ struct RefineOptions {
   float keypoint_weight = 2.0f;
   float keypoint_scale_m = 0.05f;
   float keypoint_cap_m = 0.3f;
+  // The start from the keypoints takes the joints whose rays pass within
+  // this far (RMS) of their least-squares point (RayPoints).
+  float keypoint_start_rms_m = 0.05f;
   Status Check() const;
 };
 
