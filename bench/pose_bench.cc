@@ -21,7 +21,9 @@
 #include "io/files.h"
 #include "pipeline/codec/codec.h"
 #include "pipeline/pose/distance_field.h"
+#include "pipeline/pose/keypoint_rays.h"
 #include "pipeline/pose/silhouette.h"
+#include "sim/detector.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 
@@ -54,6 +56,7 @@ struct Frame {
   int64_t timestamp_us = 0;
   std::vector<Eigen::Vector3f> person;  // the first track's voxel centres
   float height = 0;
+  std::vector<std::vector<Detection2D>> detections;  // the studio detector's (hybrid mode)
 };
 
 struct Sequence {
@@ -88,6 +91,7 @@ const Sequence& GetSequence(const std::string& scene_file) {
   if (!(*pipe)->SetBackground(bgs).ok()) std::abort();
   s.volume = (*studio)->volume();
   s.cameras = (*studio)->rig().cameras;
+  const SyntheticDetector detector((*studio)->rig(), {});
   for (int f = 0; f < (*studio)->num_frames(); ++f) {
     const FrameTruth truth = (*studio)->Truth(f);
     std::vector<cv::Mat> images;
@@ -103,6 +107,7 @@ const Sequence& GetSequence(const std::string& scene_file) {
     fr.hull = std::move(out.hull);
     fr.labels = std::move(out.labels);
     fr.timestamp_us = truth.timestamp_us;
+    fr.detections = detector.Detect(truth).views;
     const int id = fr.labels.tracks[0].id;
     fr.height = static_cast<float>(fr.labels.tracks[0].height_m);
     for (size_t i = 0; i < fr.hull.voxels.size(); ++i)
@@ -298,7 +303,8 @@ void BM_Refinement(benchmark::State& state) {
 }
 
 // The whole per-person estimate (feature + retrieval + decoding + refinement).
-void EstimateFrames(benchmark::State& state, const std::string& scene, bool parallel) {
+// `hybrid`: with the studio detector's detections (faults as its defaults).
+void EstimateFrames(benchmark::State& state, const std::string& scene, bool parallel, bool hybrid = false) {
   const auto one = parallel ? nullptr : OneThread();
   const Sequence& s = GetSequence(scene);
   auto cb = GetCodebook();
@@ -319,7 +325,8 @@ void EstimateFrames(benchmark::State& state, const std::string& scene, bool para
       state.ResumeTiming();
     }
     out.clear();
-    if (!est->Estimate(s.frames[k].hull, s.frames[k].labels, s.frames[k].timestamp_us, &out).ok())
+    if (!est->Estimate(s.frames[k].hull, s.frames[k].labels, s.frames[k].timestamp_us, &out,
+                       hybrid ? &s.frames[k].detections : nullptr).ok())
       std::abort();
     people += static_cast<int64_t>(out.size());
   }
@@ -330,6 +337,27 @@ void EstimateFrames(benchmark::State& state, const std::string& scene, bool para
 void BM_PersonTotal(benchmark::State& state) { EstimateFrames(state, "pose_walk.yaml", false); }
 void BM_FourPeopleParallel(benchmark::State& state) {
   EstimateFrames(state, "label_cross_four.yaml", true);
+}
+// Hybrid mode: the same with the detections of 8 views (association,
+// keypoint rays in the fits, the bones from the keypoints).
+void BM_PersonHybrid(benchmark::State& state) { EstimateFrames(state, "pose_walk.yaml", false, true); }
+void BM_FourPeopleHybrid(benchmark::State& state) { EstimateFrames(state, "label_cross_four.yaml", true, true); }
+// The association alone: four people's voxels, 8 views of detections.
+void BM_AssignDetections(benchmark::State& state) {
+  const auto one = OneThread();
+  const Sequence& s = GetSequence("label_cross_four.yaml");
+  size_t f = 0;
+  std::vector<std::vector<int>> assigned;
+  for (auto _ : state) {
+    const Frame& fr = s.frames[f++ % s.frames.size()];
+    std::map<int, std::vector<Eigen::Vector3f>> people;
+    for (size_t i = 0; i < fr.hull.voxels.size(); ++i)
+      if (fr.labels.voxel_track[i] > 0)
+        people[fr.labels.voxel_track[i]].push_back(s.volume.Center(static_cast<int64_t>(fr.hull.voxels[i])).cast<float>());
+    std::vector<std::span<const Eigen::Vector3f>> spans;
+    for (const auto& [id, v] : people) spans.emplace_back(v);
+    if (!AssignDetections(s.cameras, spans, 0.03f, fr.detections, {}, &assigned).ok()) std::abort();
+  }
 }
 
 BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond)->Iterations(400);
@@ -342,6 +370,9 @@ BENCHMARK(BM_SilhouetteRays)->Unit(benchmark::kMillisecond)->Iterations(400);
 BENCHMARK(BM_Refinement)->Unit(benchmark::kMillisecond)->Iterations(200)->ArgsProduct({{0, 1}, {0, 1}});
 BENCHMARK(BM_PersonTotal)->Unit(benchmark::kMillisecond)->Iterations(200)->ArgsProduct({{0, 1}, {0, 1}});
 BENCHMARK(BM_FourPeopleParallel)->Unit(benchmark::kMillisecond)->Iterations(100)->ArgsProduct({{0, 1}, {0, 1}});
+BENCHMARK(BM_PersonHybrid)->Unit(benchmark::kMillisecond)->Iterations(200)->Args({1, 0});
+BENCHMARK(BM_FourPeopleHybrid)->Unit(benchmark::kMillisecond)->Iterations(100)->Args({1, 0});
+BENCHMARK(BM_AssignDetections)->Unit(benchmark::kMillisecond)->Iterations(200);
 
 }  // namespace
 }  // namespace voxcap

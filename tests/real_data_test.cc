@@ -676,6 +676,11 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
   EXPECT_GE(compared, static_cast<int>(frames.size()) * 9 / 10 - 3);
   EXPECT_LT(median(to_keypoints), 0.75 * median(voxel_to_keypoints)) << "the keypoints move the fit towards them";
   EXPECT_LT(median(hybrid_px), 0.75 * median(voxel_px));
+  // The targets (60 mm, 80 %) with a margin; measured 23 mm, 0.96
+  // (docs/keypoints.md "Hybrid mode"). Bounds that catch a regression.
+  EXPECT_LT(median(to_keypoints), 0.045);
+  EXPECT_GT(within(to_keypoints), 0.9);
+  EXPECT_LT(max_jump, 0.3);
   EXPECT_EQ(run.people_max, 1);
 }
 
