@@ -13,6 +13,7 @@
 #include <tbb/parallel_for.h>
 
 #include "pipeline/pipeline.h"
+#include "sim/detector.h"
 #include "sim/scene.h"
 #include "sim/studio.h"
 
@@ -154,6 +155,49 @@ TEST(Checkpoint, TheBodyFitIsPartOfTheState) {
   EXPECT_GT(differ, 0) << "the body fit changed nothing: the test would not see a lost body";
 }
 
+// Hybrid mode: the bones the keypoints measured are in the state too: a
+// restored pipeline given the same detections goes on exactly as the
+// original, and one restored without them (an older layout) does not.
+TEST(Checkpoint, TheKeypointsBonesArePartOfTheState) {
+  const Take& t = TwoPeople();
+  auto cb = DefaultCodebook();
+  ASSERT_TRUE(cb);
+  const SyntheticDetector detector(t.studio->rig(), {});
+  auto step = [&](CapturePipeline& p, int f, FrameOutput* out) {
+    VOXCAP_RETURN_IF_ERROR(p.CarveAndLabel(t.masks[f], f, t.timestamps[f], out));
+    out->detections = detector.Detect(t.studio->Truth(f)).views;
+    return p.EstimatePoses(out);
+  };
+  constexpr int kCut = 30;
+  auto original = CapturePipeline::Create(t.studio->rig(), {}, cb);
+  ASSERT_TRUE(original.ok()) << original.status().ToString();
+  FrameOutput out;
+  for (int f = 0; f <= kCut; ++f) ASSERT_TRUE(step(**original, f, &out).ok());
+  const std::string label = (*original)->LabelState(), pose = (*original)->PoseState();
+  auto restored = CapturePipeline::Create(t.studio->rig(), {}, cb);
+  auto older = CapturePipeline::Create(t.studio->rig(), {}, cb);
+  ASSERT_TRUE(restored.ok() && older.ok());
+  ASSERT_TRUE((*restored)->RestoreState(label, pose, 1).ok());
+  ASSERT_TRUE((*older)->RestoreState(label, AsPreviousLayout(pose), 1).ok());
+  int poses = 0, differ = 0;
+  for (int f = kCut + 1; f < kCut + 6; ++f) {
+    FrameOutput a, b, c;
+    ASSERT_TRUE(step(**original, f, &a).ok());
+    ASSERT_TRUE(step(**restored, f, &b).ok());
+    ASSERT_TRUE(step(**older, f, &c).ok());
+    ASSERT_EQ(a.poses.size(), b.poses.size());
+    for (size_t k = 0; k < a.poses.size(); ++k) {
+      for (int j = 0; j < kNumJoints; ++j) ASSERT_EQ(a.poses[k].joints[j], b.poses[k].joints[j]) << "frame " << f;
+      ASSERT_EQ(a.poses[k].height_m, b.poses[k].height_m);
+      ++poses;
+    }
+    for (size_t k = 0; k < std::min(a.poses.size(), c.poses.size()); ++k)
+      differ += a.poses[k].height_m != c.poses[k].height_m;
+  }
+  EXPECT_GT(poses, 5);
+  EXPECT_GT(differ, 0) << "the keypoints' bones changed nothing: the test would not see them lost";
+}
+
 // The pose state as an earlier release wrote it ("VPE2": no previous axis,
 // no previous report and no body fit per person), made from this build's
 // by leaving them out.
@@ -221,6 +265,13 @@ std::string AsPreviousLayout(const std::string& state) {
     uint64_t samples = 0;
     ok = ok && r.Varint(&samples);
     for (uint64_t k = 0; k < samples * joints; ++k) f32(false);
+    for (int g = 0; g < 4; ++g) {  // the keypoints' bones (VPE6): left out
+      uint64_t n = 0;
+      ok = ok && r.Varint(&n);
+      for (uint64_t k = 0; k < n; ++k) f32(false);
+    }
+    if (u8(false))
+      for (uint64_t k = 0; k < joints; ++k) f32(false);
   }
   EXPECT_TRUE(ok && r.done());
   return w.Take();

@@ -425,7 +425,9 @@ Status PoseEstimator::Estimate(const Hull& hull, const LabeledFrame& labels,
 
 namespace {
 
-constexpr uint32_t kPoseStateMagic = 0x35455056;  // "VPE5": bump when the layout changes
+constexpr uint32_t kPoseStateMagic = 0x36455056;  // "VPE6": bump when the layout changes
+// The layout before the keypoints' bones (read: none measured yet).
+constexpr uint32_t kPoseStateMagicV5 = 0x35455056;  // "VPE5"
 // The layout before the body fit (read: no body yet, the fit starts afresh).
 constexpr uint32_t kPoseStateMagicV4 = 0x34455056;  // "VPE4"
 // The layout before the previous report was kept (read: the report is
@@ -475,6 +477,15 @@ std::string PoseEstimator::SaveState() const {
     b.Varint(p->body_samples.size());
     for (const auto& sample : p->body_samples)
       for (float v : sample) b.F32(v);
+    // The keypoints' bones (hybrid mode, from VPE6 on): the samples; the
+    // body they make is computed again from them.
+    for (const auto& group : p->keypoint_bones) {
+      b.Varint(group.size());
+      for (float v : group) b.F32(v);
+    }
+    b.U8(p->has_keypoint_body);
+    if (p->has_keypoint_body)
+      for (float v : p->keypoint_body) b.F32(v);
   }
   return b.Take();
 }
@@ -486,12 +497,13 @@ Status PoseEstimator::RestoreState(std::string_view state) {
   ByteReader r(state);
   uint32_t magic = 0;
   uint64_t joints = 0, count = 0;
-  if (!r.U32(&magic) || (magic != kPoseStateMagic && magic != kPoseStateMagicV4 &&
+  if (!r.U32(&magic) || (magic != kPoseStateMagic && magic != kPoseStateMagicV5 && magic != kPoseStateMagicV4 &&
                          magic != kPoseStateMagicV3 && magic != kPoseStateMagicV2))
     return bad("unknown format");
   const bool has_axis = magic != kPoseStateMagicV2;
-  const bool has_report = magic == kPoseStateMagic || magic == kPoseStateMagicV4;
-  const bool has_body = magic == kPoseStateMagic;
+  const bool has_report = magic == kPoseStateMagic || magic == kPoseStateMagicV5 || magic == kPoseStateMagicV4;
+  const bool has_body = magic == kPoseStateMagic || magic == kPoseStateMagicV5;
+  const bool has_keypoint_bones = magic == kPoseStateMagic;
   if (!r.Varint(&joints) || joints != kNumJoints) return bad("another joint set");
   if (!r.Varint(&count) || count > kMaxPeople || count > r.left()) return bad("person count");
   std::map<int, std::unique_ptr<Person>> people;
@@ -565,6 +577,27 @@ Status PoseEstimator::RestoreState(std::string_view state) {
       for (auto& sample : p->body_samples)
         for (float& v : sample)
           if (!r.F32(&v) || !std::isfinite(v) || !(v > 0) || v >= 10) return bad("body samples");
+    }
+    if (has_keypoint_bones) {
+      for (auto& group : p->keypoint_bones) {
+        uint64_t n = 0;
+        if (!r.Varint(&n) || n > static_cast<uint64_t>(options_.hybrid.body_window) || n * 4 > r.left())
+          return bad("keypoint bones");
+        for (uint64_t k = 0; k < n; ++k) {
+          float v = 0;
+          if (!r.F32(&v) || !std::isfinite(v) || !(v >= 0) || v >= 10) return bad("keypoint bones");
+          group.push_back(v);
+        }
+      }
+      uint8_t known = 0;
+      if (!r.U8(&known) || known > 1) return bad("keypoint body");
+      p->has_keypoint_body = known != 0;
+      if (p->has_keypoint_body)
+        for (int j = 0; j < kNumJoints; ++j) {
+          float& v = p->keypoint_body[j];
+          if (!r.F32(&v) || !std::isfinite(v) || !(v >= 0) || v >= 10 || (j == 0 && !(v >= 0.8f && v <= 2.3f)))
+            return bad("keypoint body");
+        }
     }
     people[static_cast<int>(id)] = std::move(p);
   }
