@@ -319,6 +319,52 @@ TEST_F(HttpTest, KeypointFrameSetsInJson) {
   EXPECT_EQ(r.status, 200) << r.body;
 }
 
+// The hybrid mode in JSON: images (base64 JPEG) with detections beside
+// them; skeletons for both people, and a malformed detection beside the
+// images refused with 400 before anything is decoded.
+TEST_F(HttpTest, HybridFrameSetsInJson) {
+  const StudioRecording& rec = Recording();
+  Reply created = Call(port_, http::verb::post, "/v1/sessions", ToJson(rec.SessionRequest("hybrid")));
+  ASSERT_EQ(created.status, 200) << created.body;
+  const std::string id = created.Json()["id"].get<std::string>();
+  pb::BackgroundUpload up;
+  for (const pb::FrameSet& fs : rec.Background()) *up.add_frame_sets() = fs;
+  ASSERT_EQ(Call(port_, http::verb::post, "/v1/sessions/" + id + "/background", ToJson(up)).status, 200);
+  const SyntheticDetector detector(rec.studio->rig(), {});
+  auto body = [&](int f) {
+    pb::FrameSet fs = rec.FrameSet(f);
+    const auto views = detector.Detect(rec.truth[static_cast<size_t>(f)]).views;
+    for (size_t v = 0; v < views.size(); ++v)
+      for (const Detection2D& d : views[v]) {
+        pb::Detection* out = fs.mutable_views(static_cast<int>(v))->add_detections();
+        for (const Keypoint2D& k : d) {
+          out->add_keypoints(static_cast<float>(k.x));
+          out->add_keypoints(static_cast<float>(k.y));
+          out->add_keypoints(k.confidence);
+        }
+      }
+    return fs;
+  };
+  int posed = 0;
+  for (int f = 0; f < 12; ++f) {
+    Reply r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", ToJson(body(f)));
+    ASSERT_EQ(r.status, 200) << r.body.substr(0, 300);
+    for (const auto& p : r.Json().value("people", nlohmann::json::array())) posed += !p["joints"].empty();
+  }
+  EXPECT_GT(posed, 12);
+  pb::FrameSet bad = body(12);
+  for (pb::View& v : *bad.mutable_views())
+    if (v.detections_size() > 0) {
+      v.mutable_detections(0)->set_keypoints(2, 7);
+      break;
+    }
+  Reply r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", ToJson(bad));
+  EXPECT_EQ(r.status, 400) << r.body.substr(0, 300);
+  EXPECT_NE(r.body.find("confidence is outside [0, 1]"), std::string::npos) << r.body.substr(0, 300);
+  r = Call(port_, http::verb::post, "/v1/sessions/" + id + "/frames", ToJson(body(13)));
+  EXPECT_EQ(r.status, 200) << r.body.substr(0, 300);
+}
+
 TEST_F(HttpTest, BadRequestsGetTheRightStatus) {
   auto status = [&](http::verb m, const std::string& t, const std::string& body = "",
                     const std::string& token = kToken) { return Call(port_, m, t, body, token).status; };
