@@ -144,18 +144,35 @@ class Refine : public ::testing::Test {
     voxels_ = VoxelizeBody(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f));
     model_ = BodyModel::FromJoints(Joints(truth_), 1.75f);
   }
+  // The truth with the root shifted and the left forearm and right shin
+  // swung by ~30 degrees.
+  JointPositions Perturbed() const {
+    JointPositions init = Joints(truth_);
+    for (auto& j : init) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
+    const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
+    init[kLWrist] = init[kLElbow] + r * (init[kLWrist] - init[kLElbow]);
+    init[kRAnkle] = init[kRKnee] + r * (init[kRAnkle] - init[kRKnee]);
+    return init;
+  }
+  // The ring of four cameras VoxelizeBodyHull carves with, and its hull of
+  // the truth (phantom volume included).
+  static Rig FourCameraRing() {
+    RingSpec ring;
+    ring.cameras = 4;
+    ring.radius_m = 4.2;
+    ring.target = {0, 0, 0.9};
+    return MakeRingRig(ring, 1);
+  }
+  std::vector<Eigen::Vector3f> FourCameraHull() const {
+    return VoxelizeBodyHull(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f), 4);
+  }
   BodyPoints truth_, other_, before_;
   std::vector<Eigen::Vector3f> voxels_;
   BodyModel model_;
 };
 
 TEST_F(Refine, RecoversJointsFromAPerturbedStart) {
-  JointPositions init = Joints(truth_);
-  // Shifted root, left forearm and right shin swung by ~30 degrees.
-  for (auto& j : init) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
-  const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
-  init[kLWrist] = init[kLElbow] + r * (init[kLWrist] - init[kLElbow]);
-  init[kRAnkle] = init[kRKnee] + r * (init[kRAnkle] - init[kRKnee]);
+  const JointPositions init = Perturbed();
   const double before = MeanErrorMm(init, Joints(truth_));
   PoseRefiner refiner({});
   RefineResult out;
@@ -294,19 +311,10 @@ TEST_F(Refine, TheBodyFitMeasuresTheBones) {
 // of RecoversJointsFromAPerturbedStart, and from another pose of the walk
 // with the true one among the alternatives (limb recombination).
 TEST_F(Refine, TheSilhouettesHoldAgainstPhantomVolume) {
-  RingSpec ring;  // the ring VoxelizeBodyHull carves with
-  ring.cameras = 4;
-  ring.radius_m = 4.2;
-  ring.target = {0, 0, 0.9};
-  const Rig rig = MakeRingRig(ring, 1);
-  const std::vector<Eigen::Vector3f> hull =
-      VoxelizeBodyHull(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f), 4);
+  const Rig rig = FourCameraRing();
+  const std::vector<Eigen::Vector3f> hull = FourCameraHull();
   ASSERT_GT(hull.size(), voxels_.size() * 11 / 10);  // phantom volume
-  JointPositions perturbed = Joints(truth_);
-  for (auto& j : perturbed) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
-  const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
-  perturbed[kLWrist] = perturbed[kLElbow] + r * (perturbed[kLWrist] - perturbed[kLElbow]);
-  perturbed[kRAnkle] = perturbed[kRKnee] + r * (perturbed[kRAnkle] - perturbed[kRKnee]);
+  const JointPositions perturbed = Perturbed();
   RefineOptions with, without;
   with.silhouette_weight = 1.0f;
   without.silhouette_weight = 0.0f;
@@ -360,13 +368,8 @@ std::vector<std::vector<Detection2D>> Detect(const Rig& rig, const std::vector<B
 // truth than the voxels alone; a view whose detection is another pose's
 // (a wrong association) is outweighed by the three right ones (Huber).
 TEST_F(Refine, KeypointRaysPlaceTheJointsThePhantomVolumeHides) {
-  RingSpec ring;
-  ring.cameras = 4;
-  ring.radius_m = 4.2;
-  ring.target = {0, 0, 0.9};
-  const Rig rig = MakeRingRig(ring, 1);
-  const std::vector<Eigen::Vector3f> hull =
-      VoxelizeBodyHull(BuildBody(truth_, {}), 0.03f, Eigen::Vector3f(0.01f, 0.0f, 0.02f), 4);
+  const Rig rig = FourCameraRing();
+  const std::vector<Eigen::Vector3f> hull = FourCameraHull();
   std::mt19937 rng(7);
   const auto detections = Detect(rig, {truth_}, 3.0, &rng);
   const std::vector<int> every_view(rig.cameras.size(), 0);
@@ -377,11 +380,7 @@ TEST_F(Refine, KeypointRaysPlaceTheJointsThePhantomVolumeHides) {
   auto mixed = detections;
   mixed[2] = Detect(rig, {other_}, 3.0, &rng)[2];
   KeypointRays(rig.cameras, mixed, every_view, {}, &wrong);
-  JointPositions perturbed = Joints(truth_);
-  for (auto& j : perturbed) j += Eigen::Vector3f(0.04f, -0.03f, 0.02f);
-  const Eigen::Matrix3f r = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()).toRotationMatrix();
-  perturbed[kLWrist] = perturbed[kLElbow] + r * (perturbed[kLWrist] - perturbed[kLElbow]);
-  perturbed[kRAnkle] = perturbed[kRKnee] + r * (perturbed[kRAnkle] - perturbed[kRKnee]);
+  const JointPositions perturbed = Perturbed();
   const std::vector<JointPositions> alts = {Joints(other_)};
   for (int k = 0; k < 2; ++k) {
     const JointPositions init = k == 0 ? perturbed : Joints(other_);

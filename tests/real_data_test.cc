@@ -309,6 +309,20 @@ std::map<int, std::vector<std::vector<Detection2D>>> ReferenceDetections(const R
   return frames;
 }
 
+// Reprojection of a skeleton's limb joints (COCO 5..16 = voxcap 5..16)
+// onto the detections it is compared with, over keypoints scored >= 0.3 (px).
+void ReprojectLimbs(const Rig& rig, const JointPositions& j, const std::vector<std::vector<Detection2D>>& views,
+                    std::vector<double>* px) {
+  for (size_t c = 0; c < rig.cameras.size() && c < views.size(); ++c)
+    for (const Detection2D& d : views[c])
+      for (int k = kLShoulder; k <= kRAnkle; ++k) {
+        if (d[static_cast<size_t>(k)].confidence < 0.3f) continue;
+        Eigen::Vector2d p;
+        if (!rig.cameras[c].Project(j[k].cast<double>(), &p)) continue;
+        px->push_back((p - Eigen::Vector2d(d[static_cast<size_t>(k)].x, d[static_cast<size_t>(k)].y)).norm());
+      }
+}
+
 // `hybrid`: MoveNet's detections of every frame beside its images.
 UuRun* MakeUuRun(bool hybrid) {
   {
@@ -528,24 +542,12 @@ TEST(RealData, UuInfomcvSkeletonMatchesTriangulatedKeypoints) {
 TEST(RealData, UuInfomcvKeypointPathBesideTheVoxelPath) {
   const UuRun& run = RunUu();
   ASSERT_GT(run.frames, 0);
-  const size_t nv = run.rig.cameras.size();
   const auto frames = ReferenceDetections(run.rig);
   ASSERT_FALSE(frames.empty());
   auto pipe = CapturePipeline::Create(run.rig, {}, nullptr);
   ASSERT_TRUE(pipe.ok()) << pipe.status().ToString();
-  // Reprojection of a skeleton's limb joints (COCO 5..16 = voxcap 5..16)
-  // onto the detections it is compared with, over keypoints scored >= 0.3.
   auto reproject = [&](const JointPositions& j, const std::vector<std::vector<Detection2D>>& views,
-                       std::vector<double>* px) {
-    for (size_t c = 0; c < nv; ++c)
-      for (const Detection2D& d : views[c])
-        for (int k = kLShoulder; k <= kRAnkle; ++k) {
-          if (d[static_cast<size_t>(k)].confidence < 0.3f) continue;
-          Eigen::Vector2d p;
-          if (!run.rig.cameras[c].Project(j[k].cast<double>(), &p)) continue;
-          px->push_back((p - Eigen::Vector2d(d[static_cast<size_t>(k)].x, d[static_cast<size_t>(k)].y)).norm());
-        }
-  };
+                       std::vector<double>* px) { ReprojectLimbs(run.rig, j, views, px); };
   std::vector<double> kp_px, voxel_px, apart, apart_all;
   int posed = 0, both = 0;
   std::set<int> ids;
@@ -595,7 +597,6 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
   const UuRun& voxels = RunUu();
   const UuRun& run = RunUuHybrid();
   ASSERT_GT(run.frames, 0);
-  const size_t nv = run.rig.cameras.size();
   const auto frames = ReferenceDetections(run.rig, true);
   ASSERT_EQ(frames.size(), static_cast<size_t>(run.frames));
   auto pipe = CapturePipeline::Create(run.rig, {}, nullptr);
@@ -605,16 +606,7 @@ TEST(RealData, UuInfomcvHybridJoinsTheKeypointsToTheVoxels) {
     return it != r.poses.end() && it->second.size() == 1 ? &it->second[0] : nullptr;
   };
   auto reproject = [&](const JointPositions& j, const std::vector<std::vector<Detection2D>>& views,
-                       std::vector<double>* px) {
-    for (size_t c = 0; c < nv; ++c)
-      for (const Detection2D& d : views[c])
-        for (int k = kLShoulder; k <= kRAnkle; ++k) {
-          if (d[static_cast<size_t>(k)].confidence < 0.3f) continue;
-          Eigen::Vector2d p;
-          if (!run.rig.cameras[c].Project(j[k].cast<double>(), &p)) continue;
-          px->push_back((p - Eigen::Vector2d(d[static_cast<size_t>(k)].x, d[static_cast<size_t>(k)].y)).norm());
-        }
-  };
+                       std::vector<double>* px) { ReprojectLimbs(run.rig, j, views, px); };
   std::vector<double> to_keypoints, voxel_to_keypoints, to_voxels, hybrid_px, voxel_px;
   std::array<std::vector<double>, kNumJoints> per_joint;
   std::vector<double> height;

@@ -87,6 +87,38 @@ StatusOr<std::vector<pb::FrameResult>> StreamSets(VoxcapClient& c, int64_t id, c
   return results;
 }
 
+// The recording's empty-room frames and frame `f`, decoded (per view).
+std::vector<std::vector<cv::Mat>> DecodedBackground(const Recording& rec) {
+  std::vector<std::vector<cv::Mat>> bg(static_cast<size_t>(rec.studio->num_views()));
+  for (const auto& frame : rec.background)
+    for (size_t v = 0; v < bg.size(); ++v)
+      bg[v].push_back(*DecodeJpeg(reinterpret_cast<const uint8_t*>(frame[v].data()), frame[v].size()));
+  return bg;
+}
+std::vector<cv::Mat> DecodedFrame(const Recording& rec, int f) {
+  std::vector<cv::Mat> images(static_cast<size_t>(rec.studio->num_views()));
+  for (size_t v = 0; v < images.size(); ++v)
+    images[v] = *DecodeJpeg(reinterpret_cast<const uint8_t*>(rec.frames[f][v].data()), rec.frames[f][v].size());
+  return images;
+}
+
+// A skeleton's mean joint error (m) against the nearest true person of frame `f`.
+double NearestTruthError(const Recording& rec, int f, const JointPositions& joints) {
+  double best = 1e9;
+  for (const PersonTruth& t : rec.truth[static_cast<size_t>(f)].people) {
+    double e = 0;
+    for (int j = 0; j < kNumJoints; ++j) e += (t.points[j].cast<float>() - joints[j]).norm();
+    best = std::min(best, e / static_cast<double>(kNumJoints));
+  }
+  return best;
+}
+JointPositions JointsOf(const pb::Person& p) {
+  JointPositions j{};
+  for (int k = 0; k < kNumJoints && 3 * k + 2 < p.joints_size(); ++k)
+    j[k] = Eigen::Vector3f(p.joints(3 * k), p.joints(3 * k + 1), p.joints(3 * k + 2));
+  return j;
+}
+
 class TempDir {
  public:
   TempDir() {
@@ -185,22 +217,13 @@ TEST(Server, StreamedResultsEqualTheInProcessPipelineAndAreStored) {
   auto pipe = CapturePipeline::Create(rec.studio->rig(), {}, std::shared_ptr<const Codebook>(std::move(*cb)));
   ASSERT_TRUE(pipe.ok());
   const int views = rec.studio->num_views();
-  std::vector<std::vector<cv::Mat>> bg(views);
-  for (const auto& frame : rec.background) {
-    for (int v = 0; v < views; ++v) {
-      bg[v].push_back(*DecodeJpeg(reinterpret_cast<const uint8_t*>(frame[v].data()), frame[v].size()));
-    }
-  }
-  ASSERT_TRUE((*pipe)->SetBackground(bg).ok());
+  ASSERT_TRUE((*pipe)->SetBackground(DecodedBackground(rec)).ok());
   int people_with_joints = 0, compared = 0;
   double err_sum = 0;
   int err_n = 0;
   std::vector<std::string> events_in_results;
   for (int f = 0; f < kFrames; ++f) {
-    std::vector<cv::Mat> images(views);
-    for (int v = 0; v < views; ++v) {
-      images[v] = *DecodeJpeg(reinterpret_cast<const uint8_t*>(rec.frames[f][v].data()), rec.frames[f][v].size());
-    }
+    const std::vector<cv::Mat> images = DecodedFrame(rec, f);
     FrameOutput out;
     ASSERT_TRUE((*pipe)->Process(images, f, rec.timestamps[f], &out).ok());
     const pb::FrameResult& r = results[f];
@@ -517,16 +540,7 @@ TEST(Server, MasksAndPngViewsAreAccepted) {
   ASSERT_EQ(results.back().people_size(), 2);
   for (const pb::Person& p : results.back().people()) {
     ASSERT_EQ(p.joints_size(), 3 * kNumJoints);
-    double best = 1e9;
-    for (const PersonTruth& t : rec.truth[39].people) {
-      double e = 0;
-      for (int j = 0; j < kNumJoints; ++j) {
-        e += (t.points[j].cast<float>() -
-              Eigen::Vector3f(p.joints(3 * j), p.joints(3 * j + 1), p.joints(3 * j + 2))).norm();
-      }
-      best = std::min(best, e / static_cast<double>(kNumJoints));
-    }
-    EXPECT_LT(best, 0.08) << "person " << p.id() << " from true masks is near a true person";
+    EXPECT_LT(NearestTruthError(rec, 39, JointsOf(p)), 0.08) << "person " << p.id() << " from true masks is near a true person";
   }
   // PNG views through the colour segmentation.
   const int64_t png = NewSession(*c, rec);
@@ -624,14 +638,7 @@ TEST(Server, AKeypointSessionGivesSkeletonsFromDetections) {
     for (const pb::Person& p : r.people()) {
       ids.insert(p.id());
       ASSERT_EQ(p.joints_size(), 3 * kNumJoints);
-      double best = 1e9;
-      for (const PersonTruth& t : rec.truth[static_cast<size_t>(r.frame())].people) {
-        double e = 0;
-        for (int j = 0; j < kNumJoints; ++j)
-          e += (t.points[j].cast<float>() - Eigen::Vector3f(p.joints(3 * j), p.joints(3 * j + 1), p.joints(3 * j + 2))).norm();
-        best = std::min(best, e / kNumJoints);
-      }
-      sum += best;
+      sum += NearestTruthError(rec, static_cast<int>(r.frame()), JointsOf(p));
       ++scored;
     }
   }
@@ -732,28 +739,13 @@ TEST(Server, AHybridSessionFitsTheSkeletonsToTheDetections) {
   auto hybrid = CapturePipeline::Create(rec.studio->rig(), {}, codebook);
   auto voxels = CapturePipeline::Create(rec.studio->rig(), {}, codebook);
   ASSERT_TRUE(hybrid.ok() && voxels.ok());
-  const int views = rec.studio->num_views();
-  std::vector<std::vector<cv::Mat>> bg(views);
-  for (const auto& frame : rec.background)
-    for (int v = 0; v < views; ++v)
-      bg[v].push_back(*DecodeJpeg(reinterpret_cast<const uint8_t*>(frame[v].data()), frame[v].size()));
+  const auto bg = DecodedBackground(rec);
   ASSERT_TRUE((*hybrid)->SetBackground(bg).ok());
   ASSERT_TRUE((*voxels)->SetBackground(bg).ok());
-  auto error = [&](int f, const JointPositions& j) {
-    double best = 1e9;
-    for (const PersonTruth& t : rec.truth[static_cast<size_t>(f)].people) {
-      double e = 0;
-      for (int k = 0; k < kNumJoints; ++k) e += (t.points[k].cast<float>() - j[k]).norm();
-      best = std::min(best, e / double(kNumJoints));
-    }
-    return best;
-  };
   double with_sum = 0, without_sum = 0;
   int compared = 0, differ = 0;
   for (int f = 0; f < kHybridFrames; ++f) {
-    std::vector<cv::Mat> images(views);
-    for (int v = 0; v < views; ++v)
-      images[v] = *DecodeJpeg(reinterpret_cast<const uint8_t*>(rec.frames[f][v].data()), rec.frames[f][v].size());
+    const std::vector<cv::Mat> images = DecodedFrame(rec, f);
     KeypointFrame d = detector.Detect(rec.truth[static_cast<size_t>(f)]);
     for (auto& view : d.views)  // as the wire carries them
       for (Detection2D& det : view)
@@ -774,8 +766,8 @@ TEST(Server, AHybridSessionFitsTheSkeletonsToTheDetections) {
       EXPECT_GE(pose.keypoint_views, 4) << "8 views: most see the person";
     }
     for (size_t i = 0; i < a.poses.size(); ++i) {
-      with_sum += error(f, a.poses[i].joints);
-      without_sum += error(f, b.poses[i].joints);
+      with_sum += NearestTruthError(rec, f, a.poses[i].joints);
+      without_sum += NearestTruthError(rec, f, b.poses[i].joints);
       ASSERT_EQ(a.poses[i].track, b.poses[i].track);
       double moved = 0;
       for (int k = 0; k < kNumJoints; ++k) moved += (a.poses[i].joints[k] - b.poses[i].joints[k]).norm();
