@@ -239,8 +239,10 @@ class Evaluation {
 
   // Skeletons: the whole pipeline again (its own segmenters and tracks),
   // scored against the true joints at 30 mm voxels as the scene gives.
+  // `hybrid`: with the studio detector's detections (default faults)
+  // beside the images (the hybrid mode, docs/keypoints.md).
   StatusOr<nlohmann::json> PoseReport(const std::string& scene_path, const std::string& codebook_path,
-                                      int frames) const {
+                                      int frames, bool hybrid = false) const {
     StatusOr<std::unique_ptr<Codebook>> cb = Codebook::Load(codebook_path);
     if (!cb.ok()) return cb.status();
     nlohmann::json pj;
@@ -261,6 +263,7 @@ class Evaluation {
     po.pipeline.segment = segment;
     po.pipeline.carve = carve;
     po.pipeline.guide = guide;
+    po.hybrid = hybrid;
     tbb::global_control all_threads(tbb::global_control::max_allowed_parallelism,
                                     tbb::this_task_arena::max_concurrency());
     StatusOr<PoseRun> run = RunPoseScene(scene_path, shared, po);
@@ -331,7 +334,7 @@ class Evaluation {
                 lj["plain_components_contact_voxel_accuracy"].dump().c_str(),
                 lj["id_switches"].get<int>(), lj["tracks"].get<int>(), lj["phantom_tracks"].get<int>(),
                 lj["label_frame_median_ms"].get<double>(), lj["label_to_plain_components_ratio"].get<double>());
-    for (const char* stage : {"pose"}) {
+    for (const char* stage : {"pose", "hybrid"}) {
       const nlohmann::json& pj = report[stage];
       if (pj.is_null()) {
         std::printf("%s: not built yet\n", stage);
@@ -345,11 +348,11 @@ class Evaluation {
         std::snprintf(b, sizeof b, format, v.get<double>());
         return std::string(b);
       };
-      std::printf("pose: %lld of %lld person-frames found (%lld missing), MPJPE %s mm (codebook only %s), "
+      std::printf("%s: %lld of %lld person-frames found (%lld missing), MPJPE %s mm (codebook only %s), "
                   "wrists %s mm, PCK@100 %s, "
                   "largest joint jump %.3f m; per person median ms: feature %.2f, retrieval %.2f, "
                   "decoding %.2f, refinement %.2f\n",
-                  static_cast<long long>(sc["truth_poses"].get<int64_t>() - sc["missing_poses"].get<int64_t>()),
+                  stage, static_cast<long long>(sc["truth_poses"].get<int64_t>() - sc["missing_poses"].get<int64_t>()),
                   static_cast<long long>(sc["truth_poses"].get<int64_t>()),
                   static_cast<long long>(sc["missing_poses"].get<int64_t>()),
                   fig(sc["refined"]["mpjpe_mm"], "%.1f").c_str(), fig(sc["codebook_only"]["mpjpe_mm"], "%.1f").c_str(),
@@ -643,6 +646,10 @@ int main(int argc, char** argv) {
   StatusOr<nlohmann::json> pose = e.PoseReport(scene_path, codebook_path, frames);
   if (!pose.ok()) return Fail(pose.status());
   report["pose"] = *pose;
+  // The hybrid mode: the same with the studio detector's detections beside the images.
+  StatusOr<nlohmann::json> hybrid = e.PoseReport(scene_path, codebook_path, frames, true);
+  if (!hybrid.ok()) return Fail(hybrid.status().WithPrefix("hybrid"));
+  report["hybrid"] = *hybrid;
   // The keypoint path on the same scene and rig, from the studio detector's
   // keypoints with its default faults (docs/keypoints.md).
   KeypointRunOptions ko;
