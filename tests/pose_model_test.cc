@@ -483,6 +483,29 @@ TEST(Hybrid, DetectionsGoToThePeopleTheyFallOn) {
   EXPECT_NE(s.message().find("keypoint 3"), std::string::npos) << s.message();
 }
 
+// Hostile geometry: a 16384-pixel square camera and a person's voxels a
+// few centimetres from its lens. The depth buffer stays at most 2^20 cells
+// and a voxel covers at most 33 x 33 of them, so this is quick and small
+// (ASan checks the bounds); the detection still goes to the person.
+TEST(Hybrid, HugeViewsAndVoxelsAtTheLensStayBounded) {
+  Camera cam;
+  cam.name = "huge";
+  cam.width = cam.height = kMaxCameraSide;
+  cam.fx = cam.fy = 8000;
+  cam.cx = cam.cy = kMaxCameraSide / 2.0;
+  cam.cam_from_world = Eigen::Isometry3d::Identity();  // looking along +z from the origin
+  std::vector<Eigen::Vector3f> voxels;
+  for (int i = 0; i < 2000; ++i)
+    voxels.emplace_back(0.001f * (i % 40) - 0.02f, 0.001f * (i / 40 % 50) - 0.025f, 0.02f);
+  const std::vector<std::span<const Eigen::Vector3f>> people = {voxels};
+  Detection2D d{};
+  for (Keypoint2D& k : d) k = {cam.cx + 10, cam.cy - 10, 0.9f};
+  std::vector<std::vector<int>> assigned;
+  ASSERT_TRUE(AssignDetections({cam}, people, 0.03f, {{d}}, {}, &assigned).ok());
+  ASSERT_EQ(assigned.size(), 1u);
+  EXPECT_EQ(assigned[0][0], 0);
+}
+
 TEST_F(Refine, BadInputIsRefused) {
   PoseRefiner refiner({});
   RefineResult out;

@@ -13,8 +13,10 @@ namespace voxcap {
 
 // The COCO limb keypoints carry the voxcap joints' indices (shoulders to
 // ankles, left before right, in both orders).
-static_assert(kCocoLShoulder == kLShoulder && kCocoRShoulder == kRShoulder && kCocoLElbow == kLElbow &&
-              kCocoRWrist == kRWrist && kCocoLHip == kLHip && kCocoRAnkle == kRAnkle);
+constexpr bool SameIndex(int coco, int joint) { return coco == joint; }
+static_assert(SameIndex(kCocoLShoulder, kLShoulder) && SameIndex(kCocoRShoulder, kRShoulder) &&
+              SameIndex(kCocoLElbow, kLElbow) && SameIndex(kCocoRWrist, kRWrist) && SameIndex(kCocoLHip, kLHip) &&
+              SameIndex(kCocoRAnkle, kRAnkle));
 
 Status HybridOptions::Check() const {
   if (!(min_confidence >= 0 && min_confidence <= 1) || !(min_share > 0 && min_share <= 1) || cell_px < 1 ||
@@ -77,7 +79,11 @@ Status AssignDetections(const std::vector<Camera>& cameras, const std::vector<st
   for (size_t v = 0; v < cameras.size(); ++v) {
     if (detections[v].empty() || n == 0) continue;
     const Camera& cam = cameras[v];
-    const int cw = (cam.width + o.cell_px - 1) / o.cell_px, ch = (cam.height + o.cell_px - 1) / o.cell_px;
+    // At most kMaxCells cells whatever the image size (a 16384-pixel square
+    // camera would otherwise take 134 MB of buffer): larger cells beyond.
+    constexpr double kMaxCells = 1 << 20;
+    const int cell = std::max(o.cell_px, static_cast<int>(std::ceil(std::sqrt(double(cam.width) * cam.height / kMaxCells))));
+    const int cw = (cam.width + cell - 1) / cell, ch = (cam.height + cell - 1) / cell;
     depth.assign(static_cast<size_t>(cw) * ch, std::numeric_limits<float>::infinity());
     owner.assign(depth.size(), -1);
     const double fold = cam.FoldRadius2();
@@ -93,8 +99,10 @@ Status AssignDetections(const std::vector<Camera>& cameras, const std::vector<st
         // Half the voxel's projected width (a subsampled person's voxels
         // stand for `step` of them: their footprint grows by its cube root).
         const double half = 0.5 * f * voxel_size_m * std::cbrt(double(step)) / z;
-        const int r = static_cast<int>(half / o.cell_px);
-        const int cx = static_cast<int>((px.x() + 0.5) / o.cell_px), cy = static_cast<int>((px.y() + 0.5) / o.cell_px);
+        // At most 16 cells either way: a voxel a few centimetres from a lens
+        // (a volume drawn through a camera) would otherwise cover the image.
+        const int r = static_cast<int>(std::min(half / cell, 16.0));
+        const int cx = static_cast<int>((px.x() + 0.5) / cell), cy = static_cast<int>((px.y() + 0.5) / cell);
         for (int y = std::max(0, cy - r); y <= std::min(ch - 1, cy + r); ++y)
           for (int xx = std::max(0, cx - r); xx <= std::min(cw - 1, cx + r); ++xx) {
             const size_t c = static_cast<size_t>(y) * cw + xx;
@@ -117,7 +125,7 @@ Status AssignDetections(const std::vector<Camera>& cameras, const std::vector<st
         if (!(k.confidence >= o.min_confidence)) continue;
         total += k.confidence;
         if (!cam.InImage(Eigen::Vector2d(k.x, k.y))) continue;
-        const int cx = static_cast<int>((k.x + 0.5) / o.cell_px), cy = static_cast<int>((k.y + 0.5) / o.cell_px);
+        const int cx = static_cast<int>((k.x + 0.5) / cell), cy = static_cast<int>((k.y + 0.5) / cell);
         if (cx < 0 || cy < 0 || cx >= cw || cy >= ch) continue;
         const int who = owner[static_cast<size_t>(cy) * cw + cx];
         if (who >= 0) score[who] += k.confidence;

@@ -34,7 +34,7 @@ namespace voxcap {
 struct HybridOptions {
   float min_confidence = 0.3f;  // weaker keypoints neither vote nor become rays (as the keypoint path)
   float min_share = 0.5f;       // of a detection's confident keypoints' confidence on the person
-  int cell_px = 4;              // depth-buffer cell, pixels
+  int cell_px = 4;              // depth-buffer cell, pixels (larger on images over 2^20 cells of it)
   int max_voxels = 1500;        // per person and view splatted (evenly subsampled beyond)
   // The person's bones from the keypoints: the upper arms, forearms, thighs
   // and shins (left and right pooled) measured between joints that rays of
