@@ -902,15 +902,17 @@ Status PoseRefiner::Refine(std::span<const Eigen::Vector3f> voxels, float voxel_
   // does not hold decodes to a pose whose fit stays in the wrong basin).
   JointPositions keypoint_start;
   const JointPositions* start = &init;
+  StartFrom(init, root, dir);
   if (o_.keypoint_weight > 0 && KeypointStart(model, init, keypoints, o_.keypoint_start_rms_m, &keypoint_start)) {
     double kroot[3], kdir[kNumJoints][3] = {};
     StartFrom(keypoint_start, kroot, kdir);
-    StartFrom(init, root, dir);
     if (Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, kroot, kdir, keypoints, &o_) >
-        Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, root, dir, keypoints, &o_))
+        Explained(df, surface, model, pb.scale, o_.recombine_support_voxels, root, dir, keypoints, &o_)) {
       start = &keypoint_start;
+      std::copy(kroot, kroot + 3, root);
+      std::copy(&kdir[0][0], &kdir[0][0] + 3 * kNumJoints, &dir[0][0]);
+    }
   }
-  StartFrom(*start, root, dir);
   const std::vector<CapsuleDef>& caps = Capsules();
   out->limbs_replaced = 0;
   out->started_from_prediction = false;
